@@ -1,0 +1,58 @@
+//! Exit codes of the supervisor and the mapping from errors to them.
+
+use std::process::ExitCode;
+
+/// The run passed (or the command succeeded).
+pub const OK: u8 = 0;
+/// Bad configuration or command line: the message names the file, key and allowed range.
+pub const CONFIG: u8 = 2;
+/// The run ended as failed by the deadline policy (escalation to safe-stop).
+pub const DEADLINE_FAILED: u8 = 3;
+/// A peer process (plant or controller) was lost during the run.
+pub const PEER_LOST: u8 = 4;
+/// An internal error (IPC setup, I/O, a bug).
+pub const INTERNAL: u8 = 5;
+/// Stopped by SIGINT/SIGTERM; the report was still written.
+pub const INTERRUPTED: u8 = 130;
+
+/// An error with the exit code it should produce.
+#[derive(Debug)]
+pub struct Failure {
+    pub code: u8,
+    pub error: anyhow::Error,
+}
+
+pub type Outcome = Result<u8, Failure>;
+
+pub trait WithCode<T> {
+    fn code(self, code: u8) -> Result<T, Failure>;
+}
+
+impl<T, E: Into<anyhow::Error>> WithCode<T> for Result<T, E> {
+    fn code(self, code: u8) -> Result<T, Failure> {
+        self.map_err(|e| Failure {
+            code,
+            error: e.into(),
+        })
+    }
+}
+
+pub fn report(r: Outcome) -> ExitCode {
+    match r {
+        Ok(c) => ExitCode::from(c),
+        Err(f) => {
+            eprintln!("error: {:#}", f.error);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+#[allow(dead_code)]
+pub const ALL: [u8; 6] = [
+    OK,
+    CONFIG,
+    DEADLINE_FAILED,
+    PEER_LOST,
+    INTERNAL,
+    INTERRUPTED,
+];

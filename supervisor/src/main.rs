@@ -1,0 +1,49 @@
+//! `supervisor`: the rig's front end. `simulate` and `sweep` run the control core in-process;
+//! `run` starts and watches the three-process rig.
+//!
+//! Exit codes (documented in README.md): 0 success, 2 bad configuration or usage,
+//! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 130 interrupted.
+
+mod exit;
+mod output;
+mod plots;
+mod simulate;
+mod sweep;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "supervisor",
+    version,
+    about = "wmr-hil supervisor: simulate, sweep, and run the three-process HIL rig"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run one or all controllers in-process on a scenario (deterministic, no IPC, no clock).
+    Simulate(simulate::Args),
+    /// Monte-Carlo over initial poses: the distribution of settling times per controller.
+    Sweep(sweep::Args),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("WMR_LOG")
+                .unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Simulate(a) => simulate::run(a),
+        Cmd::Sweep(a) => sweep::run(a),
+    };
+    exit::report(r)
+}

@@ -1,0 +1,279 @@
+//! PNG plots of traces (plotters, bitmap backend): per controller and overlays of several.
+
+use anyhow::{anyhow, Result};
+use common::trace::Sample;
+use plotters::prelude::*;
+use std::path::Path;
+
+const W: u32 = 1000;
+const H: u32 = 600;
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(0, 0, 0),
+];
+
+/// One curve of a chart.
+pub struct Series<'a> {
+    pub name: &'a str,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub dashed: bool,
+}
+
+fn bounds(series: &[Series]) -> ((f64, f64), (f64, f64)) {
+    let mut xr = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut yr = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in series {
+        for &(x, y) in &s.points {
+            if x.is_finite() && y.is_finite() {
+                xr = (xr.0.min(x), xr.1.max(x));
+                yr = (yr.0.min(y), yr.1.max(y));
+            }
+        }
+    }
+    let pad = |r: (f64, f64)| {
+        if !r.0.is_finite() {
+            return (0.0, 1.0);
+        }
+        let d = (r.1 - r.0).max(1e-12) * 0.05;
+        (r.0 - d, r.1 + d)
+    };
+    (pad(xr), pad(yr))
+}
+
+/// A line chart; `equal_axes` keeps metres square for trajectories.
+pub fn line_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    equal_axes: bool,
+) -> Result<()> {
+    let ((mut x0, mut x1), (mut y0, mut y1)) = bounds(series);
+    if equal_axes {
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let half = ((x1 - x0) / 2.0).max((y1 - y0) / 2.0 * W as f64 / H as f64);
+        (x0, x1) = (cx - half, cx + half);
+        let half_y = half * H as f64 / W as f64;
+        (y0, y1) = (cy - half_y, cy + half_y);
+    }
+    let root = BitMapBackend::new(path, (W, H)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    for s in series {
+        let color = s.color;
+        let pts = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite());
+        let anno = if s.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1)))
+                .map_err(|e| anyhow!("{e}"))?
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+        };
+        anno.label(s.name).legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+        });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present()
+        .map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
+}
+
+fn pts(samples: &[Sample], f: impl Fn(&Sample) -> (f64, f64)) -> Vec<(f64, f64)> {
+    samples.iter().map(f).collect()
+}
+
+/// Trajectory against the reference, e inside ±P, τ_L/τ_R and σ for one controller.
+pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
+    line_chart(
+        &dir.join(format!("trajectory-{name}.png")),
+        &format!("{name}: trajectory of T"),
+        "X [m]",
+        "Y [m]",
+        &[
+            Series {
+                name: "reference",
+                points: pts(s, |s| (s.xd_m[0], s.xd_m[1])),
+                color: PALETTE[5],
+                dashed: true,
+            },
+            Series {
+                name: "robot (T)",
+                points: pts(s, |s| (s.z[0], s.z[1])),
+                color: PALETTE[0],
+                dashed: false,
+            },
+        ],
+        true,
+    )?;
+    line_chart(
+        &dir.join(format!("errors-{name}.png")),
+        &format!("{name}: tracking error inside the funnel ±P(t)"),
+        "t [s]",
+        "e [m]",
+        &[
+            Series {
+                name: "+P",
+                points: pts(s, |s| (s.t_s, s.p_m)),
+                color: PALETTE[5],
+                dashed: true,
+            },
+            Series {
+                name: "-P",
+                points: pts(s, |s| (s.t_s, -s.p_m)),
+                color: PALETTE[5],
+                dashed: true,
+            },
+            Series {
+                name: "e_X",
+                points: pts(s, |s| (s.t_s, s.error_m()[0])),
+                color: PALETTE[0],
+                dashed: false,
+            },
+            Series {
+                name: "e_Y",
+                points: pts(s, |s| (s.t_s, s.error_m()[1])),
+                color: PALETTE[1],
+                dashed: false,
+            },
+        ],
+        false,
+    )?;
+    line_chart(
+        &dir.join(format!("torques-{name}.png")),
+        &format!("{name}: wheel torques"),
+        "t [s]",
+        "torque [N·m]",
+        &[
+            Series {
+                name: "tau_L",
+                points: pts(s, |s| (s.t_s, s.tau_wheel_nm[0])),
+                color: PALETTE[0],
+                dashed: false,
+            },
+            Series {
+                name: "tau_R",
+                points: pts(s, |s| (s.t_s, s.tau_wheel_nm[1])),
+                color: PALETTE[1],
+                dashed: false,
+            },
+        ],
+        false,
+    )?;
+    line_chart(
+        &dir.join(format!("sigma-{name}.png")),
+        &format!("{name}: sliding variable"),
+        "t [s]",
+        "sigma",
+        &[
+            Series {
+                name: "sigma_X",
+                points: pts(s, |s| (s.t_s, s.sigma[0])),
+                color: PALETTE[0],
+                dashed: false,
+            },
+            Series {
+                name: "sigma_Y",
+                points: pts(s, |s| (s.t_s, s.sigma[1])),
+                color: PALETTE[1],
+                dashed: false,
+            },
+        ],
+        false,
+    )
+}
+
+/// Overlays of several controllers on one scenario: trajectories, ‖e‖ and τ_u.
+pub fn overlay_plots(dir: &Path, scenario: &str, runs: &[(&str, &[Sample])]) -> Result<()> {
+    let mut traj = vec![Series {
+        name: "reference",
+        points: pts(runs[0].1, |s| (s.xd_m[0], s.xd_m[1])),
+        color: PALETTE[5],
+        dashed: true,
+    }];
+    let mut err = vec![Series {
+        name: "P(t)",
+        points: pts(runs[0].1, |s| (s.t_s, s.p_m)),
+        color: PALETTE[5],
+        dashed: true,
+    }];
+    let mut tau = Vec::new();
+    for (i, (name, s)) in runs.iter().enumerate() {
+        let c = PALETTE[i % 5];
+        traj.push(Series {
+            name,
+            points: pts(s, |s| (s.z[0], s.z[1])),
+            color: c,
+            dashed: false,
+        });
+        err.push(Series {
+            name,
+            points: pts(s, |s| {
+                let e = s.error_m();
+                (s.t_s, e[0].abs().max(e[1].abs()))
+            }),
+            color: c,
+            dashed: false,
+        });
+        tau.push(Series {
+            name,
+            points: pts(s, |s| (s.t_s, s.tau_body_nm[0])),
+            color: c,
+            dashed: false,
+        });
+    }
+    line_chart(
+        &dir.join("overlay-trajectory.png"),
+        &format!("{scenario}: trajectories"),
+        "X [m]",
+        "Y [m]",
+        &traj,
+        true,
+    )?;
+    line_chart(
+        &dir.join("overlay-errors.png"),
+        &format!("{scenario}: max(|e_X|,|e_Y|) against P(t)"),
+        "t [s]",
+        "error [m]",
+        &err,
+        false,
+    )?;
+    line_chart(
+        &dir.join("overlay-torque.png"),
+        &format!("{scenario}: tau_u = tau_L + tau_R"),
+        "t [s]",
+        "torque [N·m]",
+        &tau,
+        false,
+    )
+}
