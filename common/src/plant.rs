@@ -20,12 +20,20 @@ pub type State5 = SVector<f64, 5>;
 /// [`Disturbance`]: crate::disturbance::Disturbance
 pub trait DisturbanceSource {
     fn inputs(&self, t_s: f64) -> BodyInputs;
+    /// Skid vˢ(t) alone: all the measurement needs.
+    fn skid_mps(&self, t_s: f64) -> f64 {
+        self.inputs(t_s).vs
+    }
 }
 
 impl DisturbanceSource for crate::disturbance::Disturbance {
     #[inline]
     fn inputs(&self, t_s: f64) -> BodyInputs {
         crate::disturbance::Disturbance::inputs(self, t_s)
+    }
+    #[inline]
+    fn skid_mps(&self, t_s: f64) -> f64 {
+        self.skid_mps.eval(t_s).0
     }
 }
 
@@ -114,15 +122,15 @@ impl Plant {
 
     /// What the controller measures at time t (SPEC §10.5): T's position, T's velocity including
     /// skid, and θ.
-    pub fn measure(&self, inputs_now: &BodyInputs) -> Measurement {
+    pub fn measure(&self, skid_now_mps: f64) -> Measurement {
         let z = &self.z;
         let (s, c) = z[2].sin_cos();
         let (u, r) = (z[3], z[4]);
         Measurement {
             pos: Vector2::new(z[0], z[1]),
             vel: Vector2::new(
-                u * c - self.derived.l_at * r * s - inputs_now.vs * s,
-                u * s + self.derived.l_at * r * c + inputs_now.vs * c,
+                u * c - self.derived.l_at * r * s - skid_now_mps * s,
+                u * s + self.derived.l_at * r * c + skid_now_mps * c,
             ),
             theta: z[2],
         }

@@ -57,12 +57,12 @@ pub fn xi2(chi: f64, e2: f64, pdot: f64, rho: f64) -> f64 {
     chi * (e2 - pdot * rho)
 }
 
-/// Σ of eq (19): the part of ξ̈₁/χ that does not come from ë₁.
+/// Σ of eq (19): the part of ξ̈₁/χ that does not come from ë₁. Uses (2/π)·atan ξ₁ = ρ, which
+/// is exact for the arctan ETF and saves an atan per channel and tick.
 #[inline]
-pub fn sigma_term(v: &PpfValue, xi1: f64, xi2: f64) -> f64 {
+pub fn sigma_term(v: &PpfValue, rho: f64, xi1: f64, xi2: f64) -> f64 {
     let q = 1.0 + xi1 * xi1;
-    FRAC_2_PI
-        * (v.pddot * xi1.atan() + 2.0 * v.pdot * xi2 / q - 2.0 * v.p * xi1 * xi2 * xi2 / (q * q))
+    v.pddot * rho + FRAC_2_PI * (2.0 * v.pdot * xi2 / q - 2.0 * v.p * xi1 * xi2 * xi2 / (q * q))
 }
 
 #[cfg(test)]
@@ -125,7 +125,10 @@ mod tests {
             let x2_fd = (xi1_of(t + h) - xi1_of(t - h)) / (2.0 * h);
             prop_assert!((x2 - x2_fd).abs() < 1e-5 * (1.0 + x2.abs()), "xi2 {x2} fd {x2_fd}");
             let x1dd_fd = (xi1_of(t + h) - 2.0 * xi1_of(t) + xi1_of(t - h)) / (h * h);
-            let x1dd = c * (e1dd - sigma_term(&v, x1, x2));
+            // Σ as printed in eq (19), with atan, against our ρ form
+            let printed = FRAC_2_PI * (v.pddot * x1.atan() + 2.0 * v.pdot * x2 / (1.0 + x1 * x1) - 2.0 * v.p * x1 * x2 * x2 / (1.0 + x1 * x1).powi(2));
+            prop_assert!((printed - sigma_term(&v, rho, x1, x2)).abs() < 1e-9 * (1.0 + printed.abs()));
+            let x1dd = c * (e1dd - sigma_term(&v, rho, x1, x2));
             prop_assert!((x1dd - x1dd_fd).abs() < 1e-3 * (1.0 + x1dd.abs()), "xi1dd {x1dd} fd {x1dd_fd}");
         }
 

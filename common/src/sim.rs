@@ -86,7 +86,7 @@ pub fn simulate_with<D: DisturbanceSource>(
     let mut samples = Vec::with_capacity(n as usize);
     for k in 0..n {
         let t = tick_time(k, h);
-        let meas = plant.measure(&dist.inputs(t));
+        let meas = plant.measure(dist.skid_mps(t));
         let r = traj.eval(t);
         let out = ctrl.step(t, &meas, &r);
         let z = plant.state();

@@ -7,7 +7,7 @@ use super::{
     ControllerSnapshot, Measurement, Reference,
 };
 use crate::error::{Checker, ConfigError};
-use crate::math::{abs_pow, sig, sign};
+use crate::math::{abs_pow, sign};
 use crate::nominal::NominalModel;
 use crate::ppf::{chi, etf_xi1, sigma_term, xi2, Ppf, PpfValue};
 use nalgebra::Vector2;
@@ -105,25 +105,31 @@ impl FppGains {
 /// |ρ| is kept at most this far inside the funnel edge (SPEC §10.1).
 pub const RHO_LIMIT: f64 = 1.0 - 1e-6;
 
-/// Γ₁(x) = ⌊x⌉^{1/2} + γ⌊x⌉^{3/2} (SPEC §2, eq 2).
+/// Γ₁(x) = ⌊x⌉^{1/2} + γ⌊x⌉^{3/2} (SPEC §2, eq 2), with one square root.
 #[inline]
 pub fn gamma1(x: f64, gamma: f64) -> f64 {
-    sig(x, 0.5) + gamma * sig(x, 1.5)
+    let r = x.abs().sqrt();
+    sign(x) * r + gamma * x * r
 }
 
 /// Γ₂(x) = Γ₁'(x)Γ₁(x) = ½sign(x) + 2γx + (3/2)γ²⌊x⌉² (SPEC §2, eq 2).
 #[inline]
 pub fn gamma2(x: f64, gamma: f64) -> f64 {
-    0.5 * sign(x) + 2.0 * gamma * x + 1.5 * gamma * gamma * sig(x, 2.0)
+    0.5 * sign(x) + 2.0 * gamma * x + 1.5 * gamma * gamma * x * x.abs()
 }
 
 /// Ω(ξ₁) of SPEC §4 and its time derivative for ξ̇₁ = ξ₂: ⌊ξ₁⌉^α₃ outside ε, linear inside.
+/// |ξ₁|^(α₃−1) is evaluated only for |ξ₁| ≥ ε (SPEC §10.4), once for both values.
 #[inline]
 pub fn omega(xi1: f64, xi2: f64, alpha3: f64, eps: f64) -> (f64, f64) {
-    if xi1.abs() >= eps {
-        (sig(xi1, alpha3), alpha3 * abs_pow(xi1, alpha3 - 1.0) * xi2)
+    let k = if xi1.abs() >= eps {
+        abs_pow(xi1, alpha3 - 1.0)
     } else {
-        let k = eps.powf(alpha3 - 1.0);
+        eps.powf(alpha3 - 1.0)
+    };
+    if xi1.abs() >= eps {
+        (xi1 * k, alpha3 * k * xi2)
+    } else {
         (k * xi1, k * xi2)
     }
 }
@@ -172,9 +178,11 @@ impl FppNftsmc {
         let xi1 = etf_xi1(rho);
         let chi = chi(xi1, v.p);
         let xi2 = xi2(chi, e2, v.pdot, rho);
-        let sig_term = sigma_term(v, xi1, xi2);
-        let pi = g.kappa1 * xi1 + g.kappa2 * sig(xi1, g.alpha2);
-        let pi_dot = (g.kappa1 + g.kappa2 * g.alpha2 * abs_pow(xi1, g.alpha2 - 1.0)) * xi2;
+        let sig_term = sigma_term(v, rho, xi1, xi2);
+        // ⌊ξ₁⌉^α₂ = ξ₁|ξ₁|^(α₂−1): one powf serves Π and Π̇
+        let w = abs_pow(xi1, g.alpha2 - 1.0);
+        let pi = g.kappa1 * xi1 + g.kappa2 * xi1 * w;
+        let pi_dot = (g.kappa1 + g.kappa2 * g.alpha2 * w) * xi2;
         let (om, om_dot) = omega(xi1, xi2, g.alpha3, g.epsilon);
         let sigma = xi2 + pi + g.kappa3 * om;
         let sw = -g.beta1 * gamma1(sigma, g.gamma) + vartheta;
@@ -305,6 +313,18 @@ mod tests {
             let lemma1 = -c.gains.beta1 * gamma1(ch0.sigma, c.gains.gamma) + th + ch0.chi * dist;
             prop_assume!((ch0.xi1.abs() - c.gains.epsilon).abs() > 1e-3);
             prop_assert!((fd - lemma1).abs() < 1e-4 * (1.0 + lemma1.abs()), "fd {fd} lemma1 {lemma1}");
+        }
+    }
+
+    proptest! {
+        /// The one-sqrt Γ₁ and the product form of Γ₂ equal the signed-power definitions of eq (2).
+        #[test]
+        fn gamma_forms_match_signed_powers(x in -100.0f64..100.0, gamma in 0.0f64..1.0) {
+            use crate::math::sig;
+            let g1 = sig(x, 0.5) + gamma * sig(x, 1.5);
+            let g2 = 0.5 * sign(x) + 2.0 * gamma * x + 1.5 * gamma * gamma * sig(x, 2.0);
+            prop_assert!((gamma1(x, gamma) - g1).abs() < 1e-12 * (1.0 + g1.abs()));
+            prop_assert!((gamma2(x, gamma) - g2).abs() < 1e-12 * (1.0 + g2.abs()));
         }
     }
 

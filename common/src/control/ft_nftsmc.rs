@@ -77,9 +77,10 @@ impl FtNftsmc {
     pub fn channel(&self, e1: f64, e2: f64, xdd_d: f64) -> (f64, f64) {
         let g = &self.gains;
         let (om, om_dot) = omega(e1, e2, g.nu3, g.epsilon);
-        let s = e2 + g.kappa2 * sig(e1, g.nu2) + g.kappa3 * om;
+        let w = abs_pow(e1, g.nu2 - 1.0);
+        let s = e2 + g.kappa2 * e1 * w + g.kappa3 * om;
         let a = xdd_d
-            - g.kappa2 * g.nu2 * abs_pow(e1, g.nu2 - 1.0) * e2
+            - g.kappa2 * g.nu2 * w * e2
             - g.kappa3 * om_dot
             - g.kappa * sig(s, g.nu)
             - (g.d_bar + g.mu) * sign(s);

@@ -73,18 +73,20 @@ impl Nftsmc {
         }
     }
 
-    /// (s, s_r, a) for one channel given its s_I.
+    /// (s, s_r, a, ⌊s⌉^ν₂) for one channel given its s_I; the last is ṡ_I.
     #[inline]
-    pub fn channel(&self, e1: f64, e2: f64, xdd_d: f64, s_int: f64) -> (f64, f64, f64) {
+    pub fn channel(&self, e1: f64, e2: f64, xdd_d: f64, s_int: f64) -> (f64, f64, f64, f64) {
         let g = &self.gains;
-        let s = e2 + g.kappa1 * e1 + g.kappa2 * sig(e1, g.nu1);
+        let w = abs_pow(e1, g.nu1 - 1.0);
+        let s = e2 + g.kappa1 * e1 + g.kappa2 * e1 * w;
         let s_r = s + g.kappa3 * s_int;
+        let s_pow = sig(s, g.nu2);
         let a = xdd_d
             - g.kappa1 * e2
-            - g.kappa2 * g.nu1 * abs_pow(e1, g.nu1 - 1.0) * e2
-            - g.kappa3 * sig(s, g.nu2)
+            - g.kappa2 * g.nu1 * w * e2
+            - g.kappa3 * s_pow
             - (g.d_bar + g.mu) * sign(s_r);
-        (s, s_r, a)
+        (s, s_r, a, s_pow)
     }
 }
 
@@ -99,8 +101,8 @@ impl Controller for Nftsmc {
         }
         let e1 = m.pos - r.pos;
         let e2 = m.vel - r.vel;
-        let (sx, srx, ax) = self.channel(e1.x, e2.x, r.acc.x, self.s_int[0]);
-        let (sy, sry, ay) = self.channel(e1.y, e2.y, r.acc.y, self.s_int[1]);
+        let (_, srx, ax, dx) = self.channel(e1.x, e2.x, r.acc.x, self.s_int[0]);
+        let (_, sry, ay, dy) = self.channel(e1.y, e2.y, r.acc.y, self.s_int[1]);
         match finish(
             &self.model,
             Vector2::new(ax, ay),
@@ -109,9 +111,9 @@ impl Controller for Nftsmc {
             0,
         ) {
             Some(out) => {
-                let nu2 = self.gains.nu2;
-                self.s_int[0] += self.h_s * sig(sx, nu2);
-                self.s_int[1] += self.h_s * sig(sy, nu2);
+                // forward Euler after use, as for ϑ in FPP-NFTSMC
+                self.s_int[0] += self.h_s * dx;
+                self.s_int[1] += self.h_s * dy;
                 out
             }
             None => safe_output(super::flags::NONFINITE_INTERNAL),
@@ -144,7 +146,7 @@ mod tests {
         fn recursive_surface_derivative(e1 in -1.0f64..1.0, e2 in -1.0f64..1.0, si in -1.0f64..1.0, d in -1.5f64..1.5) {
             prop_assume!(e1.abs() > 1e-3);
             let c = Nftsmc::new(NftsmcGains::default(), NominalModel::new(&RobotParams::default()), 1e-3);
-            let (s, s_r, a) = c.channel(e1, e2, 0.0, si);
+            let (s, s_r, a, _) = c.channel(e1, e2, 0.0, si);
             let h = 1e-7;
             let acc = a + d;
             let sr_at = |t: f64| {
