@@ -182,6 +182,32 @@ impl Plant {
     }
 }
 
+impl Plant {
+    /// One step of safe-stop: zero drive torque, brake engaged. The brake decelerates u and r at
+    /// no more than `decel_mps2` and `alpha_radps2` down to exactly zero and then holds the robot
+    /// (wheels locked: slip, skid and external forces no longer move it). The kinematics of §1.1
+    /// integrate the mean velocity over the step. Returns true once the robot is at rest.
+    pub fn brake_step(&mut self, h_s: f64, decel_mps2: f64, alpha_radps2: f64) -> bool {
+        let toward_zero = |v: f64, dv: f64| if v.abs() <= dv { 0.0 } else { v - dv * v.signum() };
+        let z = self.z;
+        let (u0, r0) = (z[3], z[4]);
+        let u1 = toward_zero(u0, decel_mps2 * h_s);
+        let r1 = toward_zero(r0, alpha_radps2 * h_s);
+        let (um, rm) = (0.5 * (u0 + u1), 0.5 * (r0 + r1));
+        let th_m = z[2] + 0.5 * rm * h_s;
+        let (s, c) = th_m.sin_cos();
+        let l = self.derived.l_at;
+        self.z = State5::new(
+            z[0] + h_s * (um * c - l * rm * s),
+            z[1] + h_s * (um * s + l * rm * c),
+            z[2] + h_s * rm,
+            u1,
+            r1,
+        );
+        u1 == 0.0 && r1 == 0.0
+    }
+}
+
 /// Time of tick k: t_k = k·h. Every process computes it this one way, so the in-process
 /// simulator and the three-process rig see bit-identical times.
 #[inline]
@@ -269,6 +295,30 @@ mod tests {
             let b = wheel_to_body(body_to_wheel(Vector2::new(tu, tr)));
             prop_assert!((b.x - tu).abs() < 1e-12 && (b.y - tr).abs() < 1e-12);
         }
+    }
+
+    /// Braking brings the robot to rest within |u|/a + a step, speed never growing, and holds it.
+    #[test]
+    fn brake_comes_to_rest_and_holds() {
+        let mut p = Plant::new(RobotParams::default(), [0.0; 3], 1);
+        p.set_state(State5::new(0.0, 0.0, 0.3, 0.5, -0.8));
+        let (a, alpha) = (2.0, 8.0);
+        let mut prev = (0.5f64, 0.8f64);
+        let mut rest_at = None;
+        for k in 0..1000 {
+            let at_rest = p.brake_step(1e-3, a, alpha);
+            let z = p.state();
+            assert!(z[3].abs() <= prev.0 && z[4].abs() <= prev.1);
+            prev = (z[3].abs(), z[4].abs());
+            if at_rest && rest_at.is_none() {
+                rest_at = Some(k);
+            }
+        }
+        let k = rest_at.expect("at rest");
+        assert!(k as f64 * 1e-3 <= (0.5 / a).max(0.8 / alpha) + 1e-3);
+        let held = p.state();
+        p.brake_step(1e-3, a, alpha);
+        assert_eq!(p.state(), held);
     }
 
     #[test]

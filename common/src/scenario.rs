@@ -63,6 +63,8 @@ pub struct RigConfig {
     pub max_torque_nm: f64,
     /// How long `supervisor run` waits for every service to connect [ms].
     pub connect_timeout_ms: u64,
+    /// The real-time profile (`[rig.rt]`); `supervisor run --rt` enables it too.
+    pub rt: crate::rt::RtConfig,
 }
 
 impl Default for RigConfig {
@@ -72,6 +74,7 @@ impl Default for RigConfig {
             miss_policy: MissPolicy::Hold,
             max_torque_nm: 1000.0,
             connect_timeout_ms: 10_000,
+            rt: crate::rt::RtConfig::default(),
         }
     }
 }

@@ -1,1 +1,197 @@
-fn main() {}
+//! controller-proc: runs one controller of `common` against the plant over iceoryx2.
+//!
+//! Blocks on the state event in a WaitSet (no busy loop; `--busy-poll` is an opt-in for normal
+//! priority only), computes τ_k from state k with the reference trajectory of the same scenario,
+//! publishes it and notifies. The control maths is exactly what `supervisor simulate` runs.
+//!
+//! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error (a contract mismatch
+//! included: the message names both versions).
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use common::alloc_count::{allocations, CountingAlloc};
+use common::contract::{self, command_kind, phase, role, state_flags, Command, State, Torque};
+use common::control::{Controller, ControllerKind, Measurement};
+use common::ipc::{self, Heartbeat, Services};
+use common::rt::{self, now_ns};
+use common::scenario::Scenario;
+use common::sim::build_controller;
+use iceoryx2::prelude::*;
+use nalgebra::Vector2;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+#[derive(Parser)]
+#[command(name = "controller-proc", version, about = "wmr-hil controller process")]
+struct Args {
+    #[arg(long)]
+    run_id: String,
+    #[arg(long)]
+    scenario: PathBuf,
+    /// fpp-nftsmc, smc, nftsmc or ft-nftsmc.
+    #[arg(long, default_value = "fpp-nftsmc")]
+    controller: ControllerKind,
+    /// Poll for state instead of blocking (normal priority only: at SCHED_FIFO a busy loop is
+    /// throttled by the kernel and starves the plant).
+    #[arg(long)]
+    busy_poll: bool,
+    #[arg(long)]
+    rt: bool,
+    #[arg(long)]
+    supervised: bool,
+    /// Test hook: speak another contract version, as a build from other sources would.
+    #[arg(long, hide = true)]
+    speak_contract_version: Option<u32>,
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("controller-proc: error: {e:#}");
+            let code = if e.downcast_ref::<common::ConfigError>().is_some() { 2 } else { 5 };
+            std::process::ExitCode::from(code)
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let a = Args::parse();
+    if a.supervised {
+        // SAFETY: plain prctl/getppid calls; SIGTERM is handled below.
+        unsafe {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            if libc::getppid() == 1 {
+                return Ok(());
+            }
+        }
+    }
+    if let Some(v) = a.speak_contract_version {
+        contract::speak_version_for_test(v);
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler")?;
+    }
+    let scn = Scenario::load(&a.scenario)?;
+    if a.busy_poll && (a.rt || scn.rig.rt.enabled) {
+        bail!("--busy-poll is refused with the real-time profile: a busy loop at SCHED_FIFO is throttled and starves the plant");
+    }
+    let traj = scn.trajectory.build();
+    let mut ctrl = build_controller(&scn, a.controller);
+
+    let node = ipc::node(&a.run_id, "controller")?;
+    let svc = match Services::open(&node, "controller-proc") {
+        Ok(s) => s,
+        Err(e) => {
+            // tell the supervisor why, in the one payload every version understands
+            if let Ok(st) = node
+                .service_builder(&ServiceName::new(contract::service::STATUS_CONTROLLER).expect("valid name"))
+                .publish_subscribe::<contract::Status>()
+                .open()
+            {
+                if let Ok(mut hb) = Heartbeat::new(&st, role::CONTROLLER, "wmr/status/controller") {
+                    hb.beat(phase::FAILED);
+                }
+            }
+            return Err(e.into());
+        }
+    };
+    let mut hb = Heartbeat::new(&svc.status_controller, role::CONTROLLER, "wmr/status/controller")?;
+    let torque_pub = ipc::publisher(&svc.torque, "wmr/torque")?;
+    let torque_notify = ipc::notifier(&svc.torque_event, "wmr/torque/event")?;
+    let state_sub = ipc::subscriber(&svc.state, 1, "wmr/state")?;
+    let state_listen = ipc::listener(&svc.state_event, "wmr/state/event")?;
+    let cmd_sub = ipc::subscriber(&svc.command, 16, "wmr/command")?;
+
+    let rt_cfg = rt::RtConfig { enabled: a.rt || scn.rig.rt.enabled, ..scn.rig.rt };
+    let applied = rt::apply(&rt_cfg, rt_cfg.controller_priority, rt_cfg.controller_cpu);
+    for w in &applied.warnings {
+        eprintln!("controller-proc: warning: {w}");
+    }
+    hb.status.rt_flags = applied.flags();
+    rt::prefault_stack(128 * 1024);
+
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<iceoryx2::service::ipc::Service>()
+        .map_err(|e| anyhow::anyhow!("iceoryx2: creating the WaitSet: {e:?}"))?;
+    let guard = waitset.attach_notification(&state_listen).map_err(|e| anyhow::anyhow!("iceoryx2: attaching the state listener: {e:?}"))?;
+
+    let kind_id = a.controller.id();
+    let mut answered: Option<u64> = None;
+    let mut alloc0: Option<u64> = None;
+    let mut last_beat = now_ns();
+    hb.beat(phase::READY);
+    let mut finished = false;
+    while !finished && !stop.load(Ordering::Relaxed) {
+        if !a.busy_poll {
+            let _ = waitset.wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(&guard) {
+                        // drain, or the WaitSet wakes again at once
+                        let _ = state_listen.try_wait(|_| {});
+                    }
+                    CallbackProgression::Stop
+                },
+                Duration::from_millis(50),
+            );
+        }
+        // newest state (buffer 1): answer it once
+        if let Ok(Some(s)) = state_sub.receive() {
+            let st: State = *s;
+            drop(s);
+            let t_receive = now_ns();
+            if st.flags & state_flags::FINAL != 0 {
+                finished = true;
+            } else if answered != Some(st.seq) {
+                if alloc0.is_none() {
+                    alloc0 = Some(allocations());
+                }
+                answered = Some(st.seq);
+                let m = Measurement {
+                    pos: Vector2::new(st.x_m, st.y_m),
+                    vel: Vector2::new(st.xdot_mps, st.ydot_mps),
+                    theta: st.theta_rad,
+                };
+                let r = traj.eval(st.t_s);
+                let out = ctrl.step(st.t_s, &m, &r);
+                let w = out.wheel_torques_nm();
+                let tq = Torque {
+                    seq: st.seq,
+                    tau_l_nm: w[0],
+                    tau_r_nm: w[1],
+                    t_receive_ns: t_receive,
+                    t_send_ns: now_ns(),
+                    sigma: [out.sigma.x, out.sigma.y],
+                    flags: out.flags,
+                    controller_id: kind_id,
+                };
+                ipc::send(&torque_pub, tq);
+                let _ = torque_notify.notify();
+                hb.status.last_seq = st.seq;
+            }
+        }
+        while let Ok(Some(c)) = cmd_sub.receive() {
+            let c: Command = *c;
+            if c.kind == command_kind::STOP {
+                finished = true;
+            }
+        }
+        let now = now_ns();
+        if now - last_beat >= 100_000_000 {
+            last_beat = now;
+            hb.status.loop_allocations = alloc0.map_or(0, |a0| allocations() - a0);
+            hb.beat(if answered.is_some() { phase::RUNNING } else { phase::READY });
+        }
+    }
+    hb.status.loop_allocations = alloc0.map_or(0, |a0| allocations() - a0);
+    hb.beat(phase::DONE);
+    Ok(())
+}

@@ -4,9 +4,13 @@
 //! Exit codes (documented in README.md): 0 success, 2 bad configuration or usage,
 //! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 130 interrupted.
 
+mod cleanup;
 mod exit;
+mod hist;
 mod output;
 mod plots;
+mod report;
+mod rig;
 mod simulate;
 mod sweep;
 
@@ -30,6 +34,8 @@ enum Cmd {
     Simulate(simulate::Args),
     /// Monte-Carlo over initial poses: the distribution of settling times per controller.
     Sweep(sweep::Args),
+    /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
+    Run(rig::Args),
 }
 
 fn main() -> ExitCode {
@@ -44,6 +50,7 @@ fn main() -> ExitCode {
     let r = match cli.cmd {
         Cmd::Simulate(a) => simulate::run(a),
         Cmd::Sweep(a) => sweep::run(a),
+        Cmd::Run(a) => rig::run(a),
     };
     exit::report(r)
 }

@@ -14,7 +14,8 @@ pub struct ControlResult {
     pub metrics: Metrics,
     pub nonfinite_events: u64,
     pub final_state: [f64; 5],
-    pub trace_sha256: String,
+    /// Null when the rig's trace is incomplete.
+    pub trace_sha256: Option<String>,
 }
 
 fn opt(v: Option<f64>) -> String {

@@ -92,7 +92,7 @@ pub fn result_of(scn: &Scenario, run: &SimRun) -> ControlResult {
         metrics: run.metrics(scn),
         nonfinite_events: run.counters.nonfinite_events,
         final_state: run.final_state,
-        trace_sha256: run.trace_sha256(),
+        trace_sha256: Some(run.trace_sha256()),
     }
 }
 

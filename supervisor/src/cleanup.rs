@@ -1,0 +1,108 @@
+//! Leaving nothing behind: stale iceoryx2 resources of dead runs are removed at start, and every
+//! file of this run's prefix in /dev/shm and /tmp/iceoryx2 is removed at the end, whatever the
+//! exit path. A run's prefix is `wmr_<run id>_` (run ids have no `_`), so a prefix names exactly
+//! one run.
+
+use common::contract;
+use common::ipc;
+use std::collections::BTreeSet;
+use std::fs;
+use std::path::Path;
+
+const SHM: &str = "/dev/shm";
+const IOX_ROOT: &str = "/tmp/iceoryx2";
+
+/// Run ids that have files in /dev/shm or under /tmp/iceoryx2.
+pub fn runs_with_files() -> BTreeSet<String> {
+    let mut ids = BTreeSet::new();
+    let mut scan = |dir: &Path| {
+        if let Ok(rd) = fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                if let Some(rest) = name.strip_prefix("wmr_") {
+                    if let Some((id, _)) = rest.split_once('_') {
+                        ids.insert(id.to_string());
+                    }
+                }
+            }
+        }
+    };
+    scan(Path::new(SHM));
+    scan(&Path::new(IOX_ROOT).join("services"));
+    scan(&Path::new(IOX_ROOT).join("nodes"));
+    ids
+}
+
+/// Removes the resources of every run none of whose nodes is alive. Returns the run ids cleaned.
+pub fn clean_dead_runs(except: &str) -> Vec<String> {
+    let mut cleaned = Vec::new();
+    for id in runs_with_files() {
+        if id == except || contract::validate_run_id(&id).is_err() {
+            continue;
+        }
+        let alive = ipc::list_nodes(&id).map(|v| v.iter().any(|(_, alive)| *alive)).unwrap_or(true);
+        if !alive {
+            let _ = ipc::clean_dead_nodes(&id);
+            remove_prefix_files(&id);
+            cleaned.push(id);
+        }
+    }
+    cleaned
+}
+
+/// Deletes every file of run `id` in /dev/shm and /tmp/iceoryx2 (call after all nodes are gone).
+/// Returns the number of files removed.
+pub fn remove_prefix_files(id: &str) -> usize {
+    let prefix = contract::prefix(id);
+    let mut n = 0;
+    let mut rm_in = |dir: &Path| {
+        if let Ok(rd) = fs::read_dir(dir) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) && fs::remove_file(e.path()).is_ok() {
+                    n += 1;
+                }
+            }
+        }
+    };
+    rm_in(Path::new(SHM));
+    rm_in(&Path::new(IOX_ROOT).join("services"));
+    rm_in(&Path::new(IOX_ROOT).join("nodes"));
+    // node folders are named by node id; remove ours once they hold only our files
+    if let Ok(rd) = fs::read_dir(Path::new(IOX_ROOT).join("nodes")) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                let files: Vec<_> = fs::read_dir(&p).map(|r| r.flatten().collect()).unwrap_or_default();
+                if !files.is_empty() && files.iter().all(|f| f.file_name().to_string_lossy().starts_with(&prefix)) {
+                    n += files.len();
+                    let _ = fs::remove_dir_all(&p);
+                }
+            }
+        }
+    }
+    n
+}
+
+/// Files of run `id` that still exist (for the report and the tests).
+pub fn residue(id: &str) -> Vec<String> {
+    let prefix = contract::prefix(id);
+    let mut out = Vec::new();
+    let mut walk = |dir: &Path, depth: usize| {
+        fn go(dir: &Path, depth: usize, prefix: &str, out: &mut Vec<String>) {
+            if let Ok(rd) = fs::read_dir(dir) {
+                for e in rd.flatten() {
+                    let p = e.path();
+                    if p.is_dir() && depth > 0 {
+                        go(&p, depth - 1, prefix, out);
+                    } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                        out.push(p.display().to_string());
+                    }
+                }
+            }
+        }
+        go(dir, depth, &prefix, &mut out);
+    };
+    walk(Path::new(SHM), 0);
+    walk(Path::new(IOX_ROOT), 2);
+    out
+}

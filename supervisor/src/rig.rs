@@ -1,0 +1,447 @@
+//! `supervisor run`: starts plant-proc and controller-proc, connects to every service, starts the
+//! run on a common t_0, watches it (child exit, dead nodes, heartbeats, Ctrl-C), stops everything
+//! and writes the report. The supervisor is not on the 1 kHz path: it reads state and torque as
+//! one more subscriber with a deep buffer.
+
+use crate::cleanup;
+use crate::exit::{self, Failure, Outcome, WithCode};
+use crate::report::{self, Collected, Loss, RunInfo};
+use crate::simulate::{load_scenario, parse_kind};
+use anyhow::{anyhow, Context};
+use common::contract::{self, command_kind, phase, role, state_flags, Command, State, Status, Torque};
+use common::control::ControllerKind;
+use common::ipc::{self, Heartbeat, Services};
+use common::rt::{now_ns, sleep_until_ns};
+use iceoryx2::service::port_factory::PortFactory;
+use common::scenario::MissPolicy;
+use std::path::PathBuf;
+use std::process::{Child, Command as Proc, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// fpp-nftsmc, smc, nftsmc or ft-nftsmc.
+    #[arg(long, default_value = "fpp-nftsmc", value_parser = parse_kind)]
+    pub controller: ControllerKind,
+    /// Run length [s]; default the scenario's duration.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Initial pose X,Y,THETA overriding the scenario's.
+    #[arg(long, value_parser = crate::simulate::parse_pose, allow_hyphen_values = true)]
+    pub initial: Option<[f64; 3]>,
+    /// No clock: the plant waits for each torque (as fast as the IPC goes).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Deadline D after each tick [µs]; default the scenario's, else h/2.
+    #[arg(long)]
+    pub deadline_us: Option<u64>,
+    /// hold or zero: what the plant applies on a missed tick.
+    #[arg(long)]
+    pub miss_policy: Option<String>,
+    /// Real-time profile (SCHED_FIFO, mlockall, affinity, timer slack, DMA latency).
+    #[arg(long)]
+    pub rt: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Run folder; default runs/<UTC time>-<run id>.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run id (the iceoryx2 namespace); default generated.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Connect to a plant already running with this run id (a drive bridge) instead of spawning one.
+    #[arg(long)]
+    pub attach: bool,
+    #[arg(long)]
+    pub plant_bin: Option<PathBuf>,
+    #[arg(long)]
+    pub controller_bin: Option<PathBuf>,
+    /// Do not write plots (faster; CSV and report are still written).
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Test hook: start controller-proc speaking another contract version.
+    #[arg(long, hide = true)]
+    pub controller_contract_version: Option<u32>,
+}
+
+/// A spawned child process; killed and reaped when dropped, so no exit path leaves one running.
+pub struct ChildProc {
+    pub name: &'static str,
+    pub child: Child,
+    pub exit: Option<std::process::ExitStatus>,
+}
+
+impl ChildProc {
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+    /// Non-blocking reap; Some once it has exited.
+    pub fn poll(&mut self) -> Option<std::process::ExitStatus> {
+        if self.exit.is_none() {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                self.exit = Some(s);
+            }
+        }
+        self.exit
+    }
+    /// Waits up to `ms` for a voluntary exit, then kills.
+    pub fn finish(&mut self, ms: u64) {
+        let until = now_ns() + ms * 1_000_000;
+        while self.poll().is_none() && now_ns() < until {
+            sleep_until_ns(now_ns() + 2_000_000);
+        }
+        if self.poll().is_none() {
+            let _ = self.child.kill();
+            self.exit = self.child.wait().ok();
+        }
+    }
+}
+
+impl Drop for ChildProc {
+    fn drop(&mut self) {
+        if self.poll().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn bin_path(name: &str, over: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    if let Some(p) = over {
+        return Ok(p.clone());
+    }
+    let exe = std::env::current_exe().context("locating the supervisor executable")?;
+    let p = exe.parent().ok_or_else(|| anyhow!("supervisor has no parent folder"))?.join(name);
+    if !p.exists() {
+        anyhow::bail!("{} not found beside the supervisor ({}); build the workspace or pass --{}-bin", name, p.display(), name.trim_end_matches("-proc"));
+    }
+    Ok(p)
+}
+
+pub fn generated_run_id() -> String {
+    format!("r{}x{}", std::process::id(), now_ns() % 1_000_000_000)
+}
+
+/// Utility: UTC timestamp `YYYYmmddTHHMMSSZ` without a date crate.
+pub fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // civil-from-days (Howard Hinnant)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+struct Ports {
+    state_sub: ipc::Sub<State>,
+    torque_sub: ipc::Sub<Torque>,
+    status_plant: ipc::Sub<Status>,
+    status_ctrl: ipc::Sub<Status>,
+    cmd_pub: ipc::Pub<Command>,
+    cmd_notify: ipc::Notifier,
+    cmd_seq: u64,
+}
+
+impl Ports {
+    fn command(&mut self, kind: u32, t0_ns: u64, ticks: u64) {
+        self.cmd_seq += 1;
+        ipc::send(&self.cmd_pub, Command { seq: self.cmd_seq, kind, t0_ns, ticks, ..Default::default() });
+        let _ = self.cmd_notify.notify();
+    }
+}
+
+/// Latest status of a child, and when its heartbeat last changed.
+#[derive(Default, Clone, Copy)]
+pub struct Seen {
+    pub status: Option<Status>,
+    pub last_beat_ns: u64,
+}
+
+fn drain_status(sub: &ipc::Sub<Status>, seen: &mut Seen) {
+    while let Ok(Some(s)) = sub.receive() {
+        if seen.status.is_none_or(|o| o.beat != s.beat) {
+            seen.last_beat_ns = now_ns();
+        }
+        seen.status = Some(*s);
+    }
+}
+
+pub fn run(a: Args) -> Outcome {
+    let (scn, pose) = load_scenario(&a.scenario, a.initial)?;
+    let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
+    contract::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
+    if let Some(p) = &a.miss_policy {
+        if p != "hold" && p != "zero" {
+            return Err(anyhow!("--miss-policy `{p}`: expected hold or zero")).code(exit::CONFIG);
+        }
+    }
+    let h_s = scn.sim.step_s;
+    let duration = a.duration.unwrap_or(scn.sim.duration_s);
+    if !(duration.is_finite() && duration > 0.0 && duration / h_s <= common::scenario::MAX_TICKS as f64) {
+        return Err(anyhow!("--duration {duration}: expected 0 < duration <= {} s", common::scenario::MAX_TICKS as f64 * h_s)).code(exit::CONFIG);
+    }
+    let ticks = (duration / h_s).round() as u64;
+    let deadline_ns = a.deadline_us.map_or(scn.deadline_ns(), |us| us * 1000);
+    let h_ns = (h_s * 1e9).round() as u64;
+    if deadline_ns == 0 || deadline_ns >= h_ns {
+        return Err(anyhow!("--deadline-us {}: expected 1 <= D < step = {} µs", deadline_ns / 1000, h_ns / 1000)).code(exit::CONFIG);
+    }
+    let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // one handler per process (ctrlc); installed before any priority change, so it inherits none
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler").code(exit::INTERNAL)?;
+    }
+    let cleaned = cleanup::clean_dead_runs(&run_id);
+
+    let mut info = RunInfo {
+        run_id: run_id.clone(),
+        scenario_file: a.scenario.display().to_string(),
+        controller: a.controller,
+        lockstep: a.lockstep,
+        ticks,
+        deadline_ns,
+        h_ns,
+        initial: pose,
+        miss_policy: match a.miss_policy.as_deref() {
+            Some("zero") => MissPolicy::Zero,
+            Some(_) => MissPolicy::Hold,
+            None => scn.rig.miss_policy,
+        },
+        pids: report::Pids { supervisor: std::process::id(), plant: None, controller: None },
+        stale_runs_cleaned: cleaned,
+        t0_ns: 0,
+        loss: None,
+        interrupted: false,
+        residue: Vec::new(),
+        exit_plant: None,
+        exit_controller: None,
+        status_plant: None,
+        status_controller: None,
+    };
+
+    let result = {
+        // everything iceoryx2 lives in this scope, so it is gone before the files are swept
+        let r = drive(&a, &scn, &run_id, pose, ticks, &stop, &mut info);
+        let _ = ipc::clean_dead_nodes(&run_id);
+        r
+    };
+    cleanup::remove_prefix_files(&run_id);
+    info.residue = cleanup::residue(&run_id);
+
+    let collected = match result {
+        Ok(c) => c,
+        Err(f) => return Err(f),
+    };
+    let rep = report::build(&scn, &info, &collected);
+    report::write_folder(&out_dir, &scn, &rep, &collected, !a.no_plots).with_context(|| format!("writing the run folder {}", out_dir.display())).code(exit::INTERNAL)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
+    } else {
+        print!("{}", report::text(&rep));
+        println!("run folder: {}", out_dir.display());
+    }
+    Ok(rep.exit_code)
+}
+
+/// Spawns, connects, runs and stops; returns what was collected. Children are reaped on every path.
+fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3], ticks: u64, stop: &AtomicBool, info: &mut RunInfo) -> Result<Collected, Failure> {
+    let node = ipc::node(run_id, "supervisor").code(exit::INTERNAL)?;
+    let svc = Services::open(&node, "supervisor").code(exit::INTERNAL)?;
+    let mut hb = Heartbeat::new(&svc.status_supervisor, role::SUPERVISOR, "wmr/status/supervisor").code(exit::INTERNAL)?;
+    hb.beat(phase::READY);
+    let mut ports = Ports {
+        state_sub: ipc::subscriber(&svc.state, contract::MONITOR_BUFFER, "wmr/state").code(exit::INTERNAL)?,
+        torque_sub: ipc::subscriber(&svc.torque, contract::MONITOR_BUFFER, "wmr/torque").code(exit::INTERNAL)?,
+        status_plant: ipc::subscriber(&svc.status_plant, 16, "wmr/status/plant").code(exit::INTERNAL)?,
+        status_ctrl: ipc::subscriber(&svc.status_controller, 16, "wmr/status/controller").code(exit::INTERNAL)?,
+        cmd_pub: ipc::publisher(&svc.command, "wmr/command").code(exit::INTERNAL)?,
+        cmd_notify: ipc::notifier(&svc.command_event, "wmr/command/event").code(exit::INTERNAL)?,
+        cmd_seq: 0,
+    };
+
+    let scenario = a.scenario.display().to_string();
+    let spawn = |name: &'static str, bin: PathBuf, extra: Vec<String>| -> Result<ChildProc, Failure> {
+        let mut cmd = Proc::new(&bin);
+        cmd.arg("--run-id").arg(run_id).arg("--scenario").arg(&scenario).arg("--supervised").args(extra);
+        if a.rt {
+            cmd.arg("--rt");
+        }
+        // own process group: a terminal's Ctrl-C reaches the supervisor only, which stops the rig
+        use std::os::unix::process::CommandExt;
+        cmd.process_group(0).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
+        let child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
+        Ok(ChildProc { name, child, exit: None })
+    };
+    let mut plant = if a.attach {
+        None
+    } else {
+        let mut extra = vec!["--initial".to_string(), format!("{},{},{}", pose[0], pose[1], pose[2])];
+        if a.lockstep {
+            extra.push("--lockstep".into());
+        }
+        extra.push("--deadline-us".into());
+        extra.push((info.deadline_ns / 1000).to_string());
+        if let Some(p) = &a.miss_policy {
+            extra.push("--miss-policy".into());
+            extra.push(p.clone());
+        }
+        Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
+    };
+    let mut extra = vec!["--controller".to_string(), a.controller.name().to_string()];
+    if let Some(v) = a.controller_contract_version {
+        extra.push("--speak-contract-version".into());
+        extra.push(v.to_string());
+    }
+    let mut ctrl = spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?;
+    info.pids.plant = plant.as_ref().map(|p| p.pid());
+    info.pids.controller = Some(ctrl.pid());
+
+    // Connect: both peers READY, every endpoint present.
+    let mut seen_plant = Seen::default();
+    let mut seen_ctrl = Seen::default();
+    let give_up = now_ns() + scn.rig.connect_timeout_ms * 1_000_000;
+    loop {
+        drain_status(&ports.status_plant, &mut seen_plant);
+        drain_status(&ports.status_ctrl, &mut seen_ctrl);
+        for (s, who) in [(&seen_plant, "plant-proc"), (&seen_ctrl, "controller-proc")] {
+            if let Some(st) = s.status {
+                if st.contract_version != contract::spoken_version() {
+                    return Err(anyhow!(
+                        "contract mismatch: {who} speaks wmr contract v{}, this supervisor speaks v{}; rebuild both from the same source",
+                        st.contract_version,
+                        contract::spoken_version()
+                    ))
+                    .code(exit::CONFIG);
+                }
+            }
+        }
+        let mut missing = Vec::new();
+        if seen_plant.status.is_none_or(|s| s.phase != phase::READY) {
+            missing.push("plant READY status (wmr/status/plant)");
+        }
+        if seen_ctrl.status.is_none_or(|s| s.phase != phase::READY) {
+            missing.push("controller READY status (wmr/status/controller)");
+        }
+        if svc.state.dynamic_config().number_of_publishers() < 1 {
+            missing.push("state publisher (plant)");
+        }
+        if svc.torque.dynamic_config().number_of_publishers() < 1 {
+            missing.push("torque publisher (controller)");
+        }
+        if svc.torque.dynamic_config().number_of_subscribers() < 2 {
+            missing.push("torque subscriber (plant)");
+        }
+        if svc.state.dynamic_config().number_of_subscribers() < 2 {
+            missing.push("state subscriber (controller)");
+        }
+        if missing.is_empty() {
+            break;
+        }
+        for c in plant.iter_mut().chain(std::iter::once(&mut ctrl)) {
+            if let Some(st) = c.poll() {
+                return Err(anyhow!("{} exited with {st} before the rig connected (its error is printed above); still missing: {}", c.name, missing.join(", "))).code(exit::PEER_LOST);
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            return Err(anyhow!("interrupted while connecting")).code(exit::INTERRUPTED);
+        }
+        if now_ns() > give_up {
+            return Err(anyhow!("timed out after {} ms waiting for: {}", scn.rig.connect_timeout_ms, missing.join(", "))).code(exit::PEER_LOST);
+        }
+        sleep_until_ns(now_ns() + 1_000_000);
+    }
+
+    // Start on a common t_0 a little ahead, so both peers see START before the first tick.
+    let t0 = now_ns() + 20_000_000;
+    info.t0_ns = t0;
+    ports.command(command_kind::START, t0, ticks);
+    hb.beat(phase::RUNNING);
+
+    let mut col = Collected::new(ticks);
+    let mut next = now_ns();
+    let mut stop_sent = false;
+    let mut safe_stop_sent_ns: Option<u64> = None;
+    let period = 1_000_000u64;
+    loop {
+        next += period;
+        sleep_until_ns(next);
+        let now = now_ns();
+        col.drain(&ports.state_sub, &ports.torque_sub);
+        drain_status(&ports.status_plant, &mut seen_plant);
+        drain_status(&ports.status_ctrl, &mut seen_ctrl);
+        if col.final_state.is_some() {
+            break;
+        }
+        if stop.load(Ordering::Relaxed) && !stop_sent {
+            info.interrupted = true;
+            ports.command(command_kind::STOP, 0, 0);
+            stop_sent = true;
+        }
+        // watchdog: a child that exited, or whose node died
+        if info.loss.is_none() {
+            if let Some(st) = ctrl.poll() {
+                info.loss = Some(Loss::new("controller", &format!("controller-proc exited: {st}"), now, col.last_state_ns));
+                let cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                info.loss.as_mut().expect("set").stale_nodes_cleaned = cleaned;
+                ports.command(command_kind::SAFE_STOP, 0, 0);
+                safe_stop_sent_ns = Some(now_ns());
+                info.loss.as_mut().expect("set").safe_stop_commanded_ns = safe_stop_sent_ns;
+            } else if let Some(p) = plant.as_mut() {
+                if let Some(st) = p.poll() {
+                    info.loss = Some(Loss::new("plant", &format!("plant-proc exited: {st}"), now, col.last_state_ns));
+                    info.loss.as_mut().expect("set").stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                    ports.command(command_kind::STOP, 0, 0);
+                    break;
+                }
+            }
+        }
+        // after safe-stop: let the robot come to rest (or 2 s), then end the run
+        if let Some(t) = safe_stop_sent_ns {
+            let at_rest = col.last_state.is_some_and(|s| s.flags & state_flags::AT_REST != 0);
+            if (at_rest || now > t + 2_000_000_000) && !stop_sent {
+                ports.command(command_kind::STOP, 0, 0);
+                stop_sent = true;
+            }
+        }
+        // a plant that says nothing for 2 s while running is lost too
+        if info.loss.is_none() && col.last_state_ns > 0 && now > col.last_state_ns + 2_000_000_000 && !a.lockstep {
+            info.loss = Some(Loss::new("plant", "no state for 2 s", now, col.last_state_ns));
+            ports.command(command_kind::STOP, 0, 0);
+            break;
+        }
+        if plant.is_none() && seen_plant.status.is_some_and(|s| s.phase == phase::DONE) && col.final_state.is_none() && now > seen_plant.last_beat_ns + 1_000_000_000 {
+            break;
+        }
+    }
+    // stop everything that still runs, and reap it
+    if !stop_sent {
+        ports.command(command_kind::STOP, 0, 0);
+    }
+    ctrl.finish(3000);
+    if let Some(p) = plant.as_mut() {
+        p.finish(3000);
+    }
+    col.drain(&ports.state_sub, &ports.torque_sub);
+    drain_status(&ports.status_plant, &mut seen_plant);
+    drain_status(&ports.status_ctrl, &mut seen_ctrl);
+    info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
+    info.exit_controller = ctrl.exit.map(|s| s.to_string());
+    info.status_plant = seen_plant.status;
+    info.status_controller = seen_ctrl.status;
+    hb.beat(phase::DONE);
+    Ok(col)
+}
