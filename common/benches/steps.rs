@@ -11,8 +11,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 fn u_shape() -> Scenario {
-    Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/u-shape.toml"))
-        .expect("scenario")
+    Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/u-shape.toml")).expect("scenario")
 }
 
 fn controller_steps(c: &mut Criterion) {
@@ -26,11 +25,7 @@ fn controller_steps(c: &mut Criterion) {
                 let t = tick_time(k % 14_000, 1e-3);
                 k += 1;
                 let r = traj.eval(t);
-                let m = Measurement {
-                    pos: r.pos + Vector2::new(1e-3, -2e-3),
-                    vel: r.vel,
-                    theta: 0.1,
-                };
+                let m = Measurement { pos: r.pos + Vector2::new(1e-3, -2e-3), vel: r.vel, theta: 0.1 };
                 black_box(ctrl.step(black_box(t), &m, &r))
             })
         });
@@ -55,9 +50,7 @@ fn whole_run(c: &mut Criterion) {
     let mut g = c.benchmark_group("u_shape_14s");
     g.sample_size(20);
     for kind in ControllerKind::ALL {
-        g.bench_function(kind.name(), |b| {
-            b.iter(|| black_box(simulate(&scn, kind, scn.initial.pose)))
-        });
+        g.bench_function(kind.name(), |b| b.iter(|| black_box(simulate(&scn, kind, scn.initial.pose))));
     }
     g.finish();
 }

@@ -146,10 +146,7 @@ impl Disturbance {
     }
 
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "disturbance",
-        };
+        let c = Checker { file, prefix: "disturbance" };
         self.slip_left_mps.validate(&c, "slip_left_mps")?;
         self.slip_right_mps.validate(&c, "slip_right_mps")?;
         self.skid_mps.validate(&c, "skid_mps")?;
@@ -165,23 +162,13 @@ mod tests {
     use proptest::prelude::*;
 
     fn skid() -> RaisedCosinePulse {
-        RaisedCosinePulse {
-            amplitude: 0.1,
-            t_on_s: 4.0,
-            t_off_s: 4.0 + 2.0 * PI,
-            ramp_s: 0.5,
-        }
+        RaisedCosinePulse { amplitude: 0.1, t_on_s: 4.0, t_off_s: 4.0 + 2.0 * PI, ramp_s: 0.5 }
     }
 
     #[test]
     fn pulse_is_continuous_with_continuous_derivative_at_its_corners() {
         let p = skid();
-        for &tc in &[
-            p.t_on_s,
-            p.t_on_s + p.ramp_s,
-            p.t_off_s,
-            p.t_off_s + p.ramp_s,
-        ] {
+        for &tc in &[p.t_on_s, p.t_on_s + p.ramp_s, p.t_off_s, p.t_off_s + p.ramp_s] {
             let (a, da) = p.eval(tc - 1e-9);
             let (b, db) = p.eval(tc + 1e-9);
             assert!((a - b).abs() < 1e-9, "value jump at {tc}");

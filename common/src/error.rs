@@ -16,12 +16,7 @@ pub enum ConfigError {
     #[error("{file}: {message}")]
     Parse { file: String, message: String },
     #[error("{file}: key `{key}` = {value} is out of range: allowed {allowed}")]
-    OutOfRange {
-        file: String,
-        key: String,
-        value: String,
-        allowed: String,
-    },
+    OutOfRange { file: String, key: String, value: String, allowed: String },
 }
 
 impl ConfigError {
@@ -55,12 +50,7 @@ impl Checker<'_> {
         if v.is_finite() && v > lo && v < hi {
             Ok(())
         } else {
-            Err(ConfigError::out_of_range(
-                self.file,
-                &self.key(key),
-                v,
-                &range_text(lo, hi, false),
-            ))
+            Err(ConfigError::out_of_range(self.file, &self.key(key), v, &range_text(lo, hi, false)))
         }
     }
 
@@ -74,12 +64,7 @@ impl Checker<'_> {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
-            Err(ConfigError::out_of_range(
-                self.file,
-                &self.key(key),
-                v,
-                &range_text(0.0, f64::INFINITY, true),
-            ))
+            Err(ConfigError::out_of_range(self.file, &self.key(key), v, &range_text(0.0, f64::INFINITY, true)))
         }
     }
 
@@ -88,32 +73,16 @@ impl Checker<'_> {
         if v.is_finite() {
             Ok(())
         } else {
-            Err(ConfigError::out_of_range(
-                self.file,
-                &self.key(key),
-                v,
-                "any finite number",
-            ))
+            Err(ConfigError::out_of_range(self.file, &self.key(key), v, "any finite number"))
         }
     }
 
     /// A rule that is not a simple interval; `allowed` says it in words.
-    pub fn rule(
-        &self,
-        key: &str,
-        ok: bool,
-        v: impl ToString,
-        allowed: &str,
-    ) -> Result<(), ConfigError> {
+    pub fn rule(&self, key: &str, ok: bool, v: impl ToString, allowed: &str) -> Result<(), ConfigError> {
         if ok {
             Ok(())
         } else {
-            Err(ConfigError::out_of_range(
-                self.file,
-                &self.key(key),
-                v,
-                allowed,
-            ))
+            Err(ConfigError::out_of_range(self.file, &self.key(key), v, allowed))
         }
     }
 }

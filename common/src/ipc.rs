@@ -50,10 +50,14 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(name).map_err(ice(format!("service name `{name}`")))
 }
 
-/// Opens (or creates) a data service of the contract. One publisher only, so a second plant or
-/// controller on the same run fails loudly instead of cross-talking.
-fn pubsub<T: Debug + ZeroCopySend + Copy>(node: &IpcNode, name: &str, history: usize, who: &str) -> Result<PubSub<T>, IpcError> {
-    let r = node
+/// The contract's publish-subscribe settings; every process opens every service with exactly
+/// these (iceoryx2 refuses an opener whose requirements differ).
+fn pubsub_builder<T: Debug + ZeroCopySend + Copy>(
+    node: &IpcNode,
+    name: &str,
+    history: usize,
+) -> Result<iceoryx2::service::builder::publish_subscribe::Builder<T, (), ipc::Service>, IpcError> {
+    Ok(node
         .service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
         .history_size(history)
@@ -61,9 +65,21 @@ fn pubsub<T: Debug + ZeroCopySend + Copy>(node: &IpcNode, name: &str, history: u
         .enable_safe_overflow(true)
         .max_publishers(1)
         .max_subscribers(8)
-        .max_nodes(8)
-        .open_or_create();
-    match r {
+        .max_nodes(8))
+}
+
+/// History of the status services: a late subscriber still gets the last status.
+const STATUS_HISTORY: usize = 1;
+
+/// Opens (or creates) a data service of the contract. One publisher only, so a second plant or
+/// controller on the same run fails loudly instead of cross-talking.
+fn pubsub<T: Debug + ZeroCopySend + Copy>(
+    node: &IpcNode,
+    name: &str,
+    history: usize,
+    who: &str,
+) -> Result<PubSub<T>, IpcError> {
+    match pubsub_builder::<T>(node, name, history)?.open_or_create() {
         Ok(s) => Ok(s),
         Err(e) if format!("{e:?}").contains("IncompatibleTypes") => Err(IpcError::ContractMismatch {
             service: name.to_string(),
@@ -85,16 +101,29 @@ fn event(node: &IpcNode, name: &str) -> Result<Event, IpcError> {
         .map_err(ice(format!("opening event service `{name}`")))
 }
 
+/// Exit code of plant-proc and controller-proc when their contract version differs from the rig's.
+pub const EXIT_CONTRACT_MISMATCH: u8 = 6;
+
 /// The contract version the other processes of this run announce in their status, if any.
 pub fn peer_version(node: &IpcNode) -> Option<u32> {
     let mine = contract::spoken_version();
     [contract::service::STATUS_SUPERVISOR, contract::service::STATUS_PLANT, contract::service::STATUS_CONTROLLER]
         .iter()
         .filter_map(|n| {
-            let svc = node.service_builder(&ServiceName::new(n).ok()?).publish_subscribe::<Status>().open().ok()?;
+            let svc = pubsub_builder::<Status>(node, n, STATUS_HISTORY).ok()?.open().ok()?;
             let sub = svc.subscriber_builder().create().ok()?;
-            let s = sub.receive().ok()??;
-            Some(s.contract_version)
+            // history reaches a new subscriber on the publisher's next send: peers beat every ms
+            // while connecting, so 200 ms is plenty
+            let until = crate::rt::now_ns() + 200_000_000;
+            loop {
+                if let Ok(Some(s)) = sub.receive() {
+                    return Some(s.contract_version);
+                }
+                if crate::rt::now_ns() > until {
+                    return None;
+                }
+                crate::rt::sleep_until_ns(crate::rt::now_ns() + 1_000_000);
+            }
         })
         .find(|&v| v != mine)
 }
@@ -117,9 +146,9 @@ impl Services {
     pub fn open(node: &IpcNode, who: &str) -> Result<Services, IpcError> {
         use contract::service as s;
         // status first: a peer that fails on a versioned service can still read our version
-        let status_plant = pubsub::<Status>(node, s::STATUS_PLANT, 1, who)?;
-        let status_controller = pubsub::<Status>(node, s::STATUS_CONTROLLER, 1, who)?;
-        let status_supervisor = pubsub::<Status>(node, s::STATUS_SUPERVISOR, 1, who)?;
+        let status_plant = pubsub::<Status>(node, s::STATUS_PLANT, STATUS_HISTORY, who)?;
+        let status_controller = pubsub::<Status>(node, s::STATUS_CONTROLLER, STATUS_HISTORY, who)?;
+        let status_supervisor = pubsub::<Status>(node, s::STATUS_SUPERVISOR, STATUS_HISTORY, who)?;
         Ok(Services {
             state: pubsub(node, s::STATE, 0, who)?,
             state_event: event(node, s::STATE_EVENT)?,
@@ -136,11 +165,17 @@ impl Services {
 
 /// Publisher of a service, with a clear error.
 pub fn publisher<T: Debug + ZeroCopySend + Copy>(svc: &PubSub<T>, what: &str) -> Result<Pub<T>, IpcError> {
-    svc.publisher_builder().create().map_err(ice(format!("publisher on {what} (is another process of this run already publishing it?)")))
+    svc.publisher_builder()
+        .create()
+        .map_err(ice(format!("publisher on {what} (is another process of this run already publishing it?)")))
 }
 
 /// Subscriber with its own buffer size (1 = always the newest sample).
-pub fn subscriber<T: Debug + ZeroCopySend + Copy>(svc: &PubSub<T>, buffer: usize, what: &str) -> Result<Sub<T>, IpcError> {
+pub fn subscriber<T: Debug + ZeroCopySend + Copy>(
+    svc: &PubSub<T>,
+    buffer: usize,
+    what: &str,
+) -> Result<Sub<T>, IpcError> {
     svc.subscriber_builder().buffer_size(buffer).create().map_err(ice(format!("subscriber on {what}")))
 }
 
@@ -190,14 +225,24 @@ impl Heartbeat {
     }
 }
 
-/// Nodes of a run prefix, as (name, pid-alive) pairs; used by the supervisor's watchdog.
+/// Opens the status service of `name` (for a process whose versioned services failed to open).
+pub fn status_service(node: &IpcNode, name: &str) -> Result<PubSub<Status>, IpcError> {
+    pubsub::<Status>(node, name, STATUS_HISTORY, "status")
+}
+
+/// Nodes of a run prefix, as (name, dead) pairs: `dead` only for nodes iceoryx2 positively
+/// knows to be dead; nodes alive, being created or inaccessible count as not dead.
 pub fn list_nodes(run_id: &str) -> Result<Vec<(String, bool)>, IpcError> {
     let cfg = contract::config(run_id).map_err(IpcError::Config)?;
     let mut out = Vec::new();
     Node::<ipc::Service>::list(&cfg, |st| {
         match st {
-            NodeState::Alive(v) => out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), true)),
-            NodeState::Dead(v) => out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), false)),
+            NodeState::Alive(v) => {
+                out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), true))
+            }
+            NodeState::Dead(v) => {
+                out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), false))
+            }
             _ => {}
         }
         CallbackProgression::Continue

@@ -9,9 +9,9 @@
 pub mod alloc_count;
 pub mod contract;
 pub mod control;
-pub mod ipc;
 pub mod disturbance;
 pub mod error;
+pub mod ipc;
 pub mod math;
 pub mod metrics;
 pub mod nominal;

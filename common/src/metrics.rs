@@ -32,32 +32,17 @@ pub fn settling_time(samples: &[Sample], band_m: f64) -> Option<f64> {
         let e = s.error_m();
         e[0].abs().max(e[1].abs()) < band_m
     };
-    let first_of_tail = samples
-        .iter()
-        .rposition(|s| !inside(s))
-        .map_or(0, |i| i + 1);
+    let first_of_tail = samples.iter().rposition(|s| !inside(s)).map_or(0, |i| i + 1);
     samples.get(first_of_tail).map(|s| s.t_s)
 }
 
-pub fn compute(
-    samples: &[Sample],
-    ppf: &Ppf,
-    clamp_events: u64,
-    saturation_events: u64,
-) -> Metrics {
+pub fn compute(samples: &[Sample], ppf: &Ppf, clamp_events: u64, saturation_events: u64) -> Metrics {
     let norm2 = |s: &Sample| {
         let e = s.error_m();
         e[0] * e[0] + e[1] * e[1]
     };
-    let (sum2, n1) = samples
-        .iter()
-        .filter(|s| s.t_s >= 1.0)
-        .fold((0.0, 0u64), |(a, n), s| (a + norm2(s), n + 1));
-    let max3 = samples
-        .iter()
-        .filter(|s| s.t_s >= 3.0)
-        .map(|s| norm2(s).sqrt())
-        .fold(0.0, f64::max);
+    let (sum2, n1) = samples.iter().filter(|s| s.t_s >= 1.0).fold((0.0, 0u64), |(a, n), s| (a + norm2(s), n + 1));
+    let max3 = samples.iter().filter(|s| s.t_s >= 3.0).map(|s| norm2(s).sqrt()).fold(0.0, f64::max);
     let ratio = samples
         .iter()
         .map(|s| {
@@ -68,23 +53,13 @@ pub fn compute(
     let tv = samples
         .windows(2)
         .filter(|w| w[0].t_s >= 1.0)
-        .map(|w| {
-            (w[1].tau_body_nm[0] - w[0].tau_body_nm[0]).abs()
-                + (w[1].tau_body_nm[1] - w[0].tau_body_nm[1]).abs()
-        })
+        .map(|w| (w[1].tau_body_nm[0] - w[0].tau_body_nm[0]).abs() + (w[1].tau_body_nm[1] - w[0].tau_body_nm[1]).abs())
         .sum();
-    let peak = samples
-        .iter()
-        .map(|s| s.tau_body_nm[0].abs().max(s.tau_body_nm[1].abs()))
-        .fold(0.0, f64::max);
+    let peak = samples.iter().map(|s| s.tau_body_nm[0].abs().max(s.tau_body_nm[1].abs())).fold(0.0, f64::max);
     Metrics {
         settling_time_s_10mm: settling_time(samples, 0.01),
         settling_time_s_2mm: settling_time(samples, 0.002),
-        rms_error_m_after_1s: if n1 > 0 {
-            (sum2 / n1 as f64).sqrt()
-        } else {
-            f64::NAN
-        },
+        rms_error_m_after_1s: if n1 > 0 { (sum2 / n1 as f64).sqrt() } else { f64::NAN },
         max_error_m_after_3s: max3,
         max_error_to_bound_ratio: ratio,
         torque_total_variation_after_1s: tv,
@@ -99,12 +74,7 @@ mod tests {
     use super::*;
 
     fn sample(t: f64, ex: f64, tau: f64) -> Sample {
-        Sample {
-            t_s: t,
-            z: [ex, 0.0, 0.0, 0.0, 0.0],
-            tau_body_nm: [tau, 0.0],
-            ..Default::default()
-        }
+        Sample { t_s: t, z: [ex, 0.0, 0.0, 0.0, 0.0], tau_body_nm: [tau, 0.0], ..Default::default() }
     }
 
     #[test]
@@ -125,17 +95,8 @@ mod tests {
 
     #[test]
     fn total_variation_and_peak() {
-        let ppf = Ppf {
-            p0_m: 0.5,
-            p_inf_m: 0.01,
-            lambda_per_s: 1.5,
-        };
-        let s = [
-            sample(0.5, 0.0, 9.0),
-            sample(1.0, 0.0, 1.0),
-            sample(1.5, 0.0, -1.0),
-            sample(2.0, 0.0, 2.0),
-        ];
+        let ppf = Ppf { p0_m: 0.5, p_inf_m: 0.01, lambda_per_s: 1.5 };
+        let s = [sample(0.5, 0.0, 9.0), sample(1.0, 0.0, 1.0), sample(1.5, 0.0, -1.0), sample(2.0, 0.0, 2.0)];
         let m = compute(&s, &ppf, 0, 0);
         assert_eq!(m.torque_total_variation_after_1s, 2.0 + 3.0);
         assert_eq!(m.peak_torque_nm, 9.0);

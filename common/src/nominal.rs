@@ -20,23 +20,13 @@ impl NominalModel {
     /// M₀(θ) = R(θ)·diag(g_u, g_r).
     pub fn m(&self, theta: f64) -> Matrix2<f64> {
         let (s, c) = theta.sin_cos();
-        Matrix2::new(
-            self.d.g_u * c,
-            -self.d.g_r * s,
-            self.d.g_u * s,
-            self.d.g_r * c,
-        )
+        Matrix2::new(self.d.g_u * c, -self.d.g_r * s, self.d.g_u * s, self.d.g_r * c)
     }
 
     /// M₀⁻¹(θ) = diag(1/g_u, 1/g_r)·R(θ)ᵀ, closed form (no LU on the hot path).
     pub fn m_inv(&self, theta: f64) -> Matrix2<f64> {
         let (s, c) = theta.sin_cos();
-        Matrix2::new(
-            c / self.d.g_u,
-            s / self.d.g_u,
-            -s / self.d.g_r,
-            c / self.d.g_r,
-        )
+        Matrix2::new(c / self.d.g_u, s / self.d.g_u, -s / self.d.g_r, c / self.d.g_r)
     }
 
     /// The nominal body velocities (u₀, r₀) recovered from the T-point velocity (SPEC §1.1):
@@ -56,12 +46,7 @@ impl NominalModel {
 
     /// τ = M₀⁻¹(θ)·a − Υ₀: the common outer structure of every controller (SPEC §5.1), from the
     /// virtual acceleration `a` of the tracking point. Returns [τ_u, τ_r].
-    pub fn torque_from_accel(
-        &self,
-        a: &Vector2<f64>,
-        x2: &Vector2<f64>,
-        theta: f64,
-    ) -> Vector2<f64> {
+    pub fn torque_from_accel(&self, a: &Vector2<f64>, x2: &Vector2<f64>, theta: f64) -> Vector2<f64> {
         self.m_inv(theta) * a - self.upsilon0(x2, theta)
     }
 }
@@ -155,12 +140,7 @@ mod tests {
 
     /// d/dt of the T-point velocity along the body-frame flow, by central differences in time of
     /// the kinematic map applied to (θ, u, r) advanced with the body dynamics; vˢ advanced by dvs.
-    fn t_point_accel_fd(
-        p: &RobotParams,
-        z: [f64; 5],
-        tau: Vector2<f64>,
-        inp: &BodyInputs,
-    ) -> Vector2<f64> {
+    fn t_point_accel_fd(p: &RobotParams, z: [f64; 5], tau: Vector2<f64>, inp: &BodyInputs) -> Vector2<f64> {
         let dz = body_derivative(p, &p.derived(), &z.into(), tau, inp);
         let h = 1e-6;
         let at = |s: f64| {

@@ -72,8 +72,7 @@ impl RobotParams {
         let ie = self.it_kgm2 + self.n * self.n * self.im_kgm2;
         let r2 = self.r_m * self.r_m;
         let omega_u = self.m_kg * r2 + 2.0 * ie;
-        let omega_r =
-            2.0 * self.b_m * self.b_m * ie + r2 * (self.iz_kgm2 + self.m_kg * self.d_m * self.d_m);
+        let omega_r = 2.0 * self.b_m * self.b_m * ie + r2 * (self.iz_kgm2 + self.m_kg * self.d_m * self.d_m);
         let l_at = self.d_m + self.l_m;
         let nr = self.n * self.r_m;
         Derived {
@@ -84,8 +83,7 @@ impl RobotParams {
             g_u: nr / omega_u,
             g_r: nr * self.b_m * l_at / omega_r,
             ups1: -(self.l_m * self.m_kg * r2 + 2.0 * l_at * ie) / nr,
-            ups2: (2.0 * self.b_m * self.b_m * ie
-                + r2 * (self.iz_kgm2 - self.m_kg * self.d_m * self.l_m))
+            ups2: (2.0 * self.b_m * self.b_m * ie + r2 * (self.iz_kgm2 - self.m_kg * self.d_m * self.l_m))
                 / (nr * self.b_m * l_at),
         }
     }
@@ -99,12 +97,7 @@ impl RobotParams {
         c.positive("b_m", self.b_m)?;
         c.finite("d_m", self.d_m)?;
         c.finite("l_m", self.l_m)?;
-        c.rule(
-            "l_m",
-            (self.d_m + self.l_m).abs() > 1e-9,
-            self.l_m,
-            "d_m + l_m != 0 (otherwise M(θ) is singular)",
-        )?;
+        c.rule("l_m", (self.d_m + self.l_m).abs() > 1e-9, self.l_m, "d_m + l_m != 0 (otherwise M(θ) is singular)")?;
         c.non_negative("it_kgm2", self.it_kgm2)?;
         c.non_negative("im_kgm2", self.im_kgm2)?;
         c.positive("n", self.n)?;
@@ -168,11 +161,7 @@ mod tests {
 
     #[test]
     fn singular_geometry_is_rejected_with_key() {
-        let p = RobotParams {
-            d_m: 0.1,
-            l_m: -0.1,
-            ..Default::default()
-        };
+        let p = RobotParams { d_m: 0.1, l_m: -0.1, ..Default::default() };
         let e = p.validate("x.toml", "robot").unwrap_err().to_string();
         assert!(e.contains("x.toml") && e.contains("robot.l_m"), "{e}");
     }

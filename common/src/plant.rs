@@ -39,23 +39,14 @@ impl DisturbanceSource for crate::disturbance::Disturbance {
 
 /// ż of SPEC §1.1–1.2 for body torques τ = [τ_u, τ_r].
 #[inline]
-pub fn body_derivative(
-    p: &RobotParams,
-    d: &Derived,
-    z: &State5,
-    tau: Vector2<f64>,
-    inp: &BodyInputs,
-) -> State5 {
+pub fn body_derivative(p: &RobotParams, d: &Derived, z: &State5, tau: Vector2<f64>, inp: &BodyInputs) -> State5 {
     let (s, c) = z[2].sin_cos();
     let (u, r) = (z[3], z[4]);
     let r2 = p.r_m * p.r_m;
-    let delta_u =
-        (r2 * inp.px + p.m_kg * r2 * r * inp.vs - d.ie * (inp.dul_s + inp.dur_s)) / d.omega_u;
-    let delta_r = (p.d_m * r2 * inp.py
-        - inp.md * r2
-        - p.m_kg * p.d_m * r2 * inp.dvs
-        - p.b_m * d.ie * (inp.dul_s - inp.dur_s))
-        / d.omega_r;
+    let delta_u = (r2 * inp.px + p.m_kg * r2 * r * inp.vs - d.ie * (inp.dul_s + inp.dur_s)) / d.omega_u;
+    let delta_r =
+        (p.d_m * r2 * inp.py - inp.md * r2 - p.m_kg * p.d_m * r2 * inp.dvs - p.b_m * d.ie * (inp.dul_s - inp.dur_s))
+            / d.omega_r;
     State5::new(
         u * c - d.l_at * r * s - inp.vs * s,
         u * s + d.l_at * r * c + inp.vs * c,
@@ -150,13 +141,7 @@ impl Plant {
     }
 
     /// Integrates [t0, t0 + h] with the wheel torques held (RK4, `substeps` sub-steps).
-    pub fn step<D: DisturbanceSource>(
-        &mut self,
-        t0_s: f64,
-        h_s: f64,
-        wheel_nm: [f64; 2],
-        dist: &D,
-    ) -> StepInfo {
+    pub fn step<D: DisturbanceSource>(&mut self, t0_s: f64, h_s: f64, wheel_nm: [f64; 2], dist: &D) -> StepInfo {
         let (applied, saturated) = self.saturate(wheel_nm);
         let tau = wheel_to_body(applied);
         let hs = h_s / f64::from(self.substeps);
@@ -175,10 +160,7 @@ impl Plant {
             inp_a = inp_b;
         }
         self.z = z;
-        StepInfo {
-            applied_wheel_nm: applied,
-            saturated,
-        }
+        StepInfo { applied_wheel_nm: applied, saturated }
     }
 }
 
@@ -253,10 +235,7 @@ mod tests {
         let e1 = (run(0.02, t_end, &d) - reference).norm();
         let e2 = (run(0.01, t_end, &d) - reference).norm();
         let ratio = e1 / e2;
-        assert!(
-            (12.0..20.0).contains(&ratio),
-            "ratio {ratio} (e1 {e1}, e2 {e2})"
-        );
+        assert!((12.0..20.0).contains(&ratio), "ratio {ratio} (e1 {e1}, e2 {e2})");
     }
 
     /// With no torque, no force and r = 0, the robot rolls straight at constant speed along θ.
@@ -323,10 +302,7 @@ mod tests {
 
     #[test]
     fn saturation_clips_and_reports() {
-        let params = RobotParams {
-            torque_limit_nm: Some(1.0),
-            ..Default::default()
-        };
+        let params = RobotParams { torque_limit_nm: Some(1.0), ..Default::default() };
         let p = Plant::new(params, [0.0; 3], 1);
         assert_eq!(p.saturate([2.0, -0.5]), ([1.0, -0.5], true));
         assert_eq!(p.saturate([0.5, -0.5]), ([0.5, -0.5], false));

@@ -25,11 +25,7 @@ pub struct PpfValue {
 impl Ppf {
     pub fn eval(&self, t_s: f64) -> PpfValue {
         let a = (self.p0_m - self.p_inf_m) * (-self.lambda_per_s * t_s).exp();
-        PpfValue {
-            p: a + self.p_inf_m,
-            pdot: -self.lambda_per_s * a,
-            pddot: self.lambda_per_s * self.lambda_per_s * a,
-        }
+        PpfValue { p: a + self.p_inf_m, pdot: -self.lambda_per_s * a, pddot: self.lambda_per_s * self.lambda_per_s * a }
     }
 }
 
@@ -71,11 +67,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn ppf() -> Ppf {
-        Ppf {
-            p0_m: 0.5,
-            p_inf_m: 0.01,
-            lambda_per_s: 1.5,
-        }
+        Ppf { p0_m: 0.5, p_inf_m: 0.01, lambda_per_s: 1.5 }
     }
 
     #[test]

@@ -17,7 +17,10 @@ pub fn now_ns() -> u64 {
 /// Sleeps until CLOCK_MONOTONIC reaches `t_ns` (absolute; restarts after signals).
 #[inline]
 pub fn sleep_until_ns(t_ns: u64) {
-    let ts = libc::timespec { tv_sec: (t_ns / 1_000_000_000) as libc::time_t, tv_nsec: (t_ns % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
     loop {
         // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
         let r = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };

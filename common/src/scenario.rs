@@ -108,28 +108,20 @@ impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: file.clone(), source })?;
         Self::from_toml(&text, &file)
     }
 
     /// Parses and validates scenario text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, ConfigError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })?;
+        let s: Scenario =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.to_string(), message: e.to_string() })?;
         s.validate(file)?;
         Ok(s)
     }
 
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "sim",
-        };
+        let c = Checker { file, prefix: "sim" };
         c.positive("duration_s", self.sim.duration_s)?;
         c.open("step_s", self.sim.step_s, 0.0, 1.0)?;
         c.rule(
@@ -149,30 +141,14 @@ impl Scenario {
         self.trajectory.validate(file)?;
         self.disturbance.validate(file)?;
         self.controller.validate(file)?;
-        let r = Checker {
-            file,
-            prefix: "rig",
-        };
+        let r = Checker { file, prefix: "rig" };
         if let Some(d) = self.rig.deadline_us {
             let h_us = self.sim.step_s * 1e6;
-            r.rule(
-                "deadline_us",
-                d >= 1 && (d as f64) < h_us,
-                d,
-                &format!("1 <= deadline_us < step_s = {h_us} µs"),
-            )?;
+            r.rule("deadline_us", d >= 1 && (d as f64) < h_us, d, &format!("1 <= deadline_us < step_s = {h_us} µs"))?;
         }
         r.positive("max_torque_nm", self.rig.max_torque_nm)?;
-        r.rule(
-            "connect_timeout_ms",
-            self.rig.connect_timeout_ms >= 1,
-            self.rig.connect_timeout_ms,
-            "value >= 1",
-        )?;
-        let i = Checker {
-            file,
-            prefix: "initial",
-        };
+        r.rule("connect_timeout_ms", self.rig.connect_timeout_ms >= 1, self.rig.connect_timeout_ms, "value >= 1")?;
+        let i = Checker { file, prefix: "initial" };
         for (k, v) in self.initial.pose.iter().enumerate() {
             i.finite(&format!("pose[{k}]"), *v)?;
         }
@@ -183,11 +159,7 @@ impl Scenario {
     pub fn check_initial_pose(&self, file: &str, pose: [f64; 3]) -> Result<(), ConfigError> {
         let e = self.initial_error(pose);
         let p0 = self.controller.fpp_nftsmc.p0_m;
-        Checker {
-            file,
-            prefix: "initial",
-        }
-        .rule(
+        Checker { file, prefix: "initial" }.rule(
             "pose",
             e < p0,
             format!("{pose:?} (initial error {e:.4} m per channel)"),
@@ -220,19 +192,13 @@ mod tests {
     use super::*;
 
     pub(crate) fn u_shape_text() -> String {
-        std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../scenarios/u-shape.toml"
-        ))
-        .unwrap()
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/u-shape.toml")).unwrap()
     }
 
     #[test]
     fn shipped_scenarios_load() {
         for f in ["u-shape.toml", "line.toml"] {
-            let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../scenarios")
-                .join(f);
+            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(f);
             Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"));
         }
     }
@@ -249,44 +215,16 @@ mod tests {
     fn each_bad_value_is_rejected_with_its_key() {
         let base = u_shape_text();
         let cases: &[(&str, &str, &str)] = &[
-            (
-                "[controller.fpp_nftsmc]",
-                "p_inf_m = 0.6",
-                "controller.fpp_nftsmc.p0_m",
-            ),
-            (
-                "[controller.fpp_nftsmc]",
-                "p_inf_m = -0.1",
-                "controller.fpp_nftsmc.p_inf_m",
-            ),
-            (
-                "[controller.fpp_nftsmc]",
-                "alpha2 = 1.0",
-                "controller.fpp_nftsmc.alpha2",
-            ),
-            (
-                "[controller.fpp_nftsmc]",
-                "alpha3 = 1.2",
-                "controller.fpp_nftsmc.alpha3",
-            ),
-            (
-                "[controller.fpp_nftsmc]",
-                "epsilon = 0.0",
-                "controller.fpp_nftsmc.epsilon",
-            ),
+            ("[controller.fpp_nftsmc]", "p_inf_m = 0.6", "controller.fpp_nftsmc.p0_m"),
+            ("[controller.fpp_nftsmc]", "p_inf_m = -0.1", "controller.fpp_nftsmc.p_inf_m"),
+            ("[controller.fpp_nftsmc]", "alpha2 = 1.0", "controller.fpp_nftsmc.alpha2"),
+            ("[controller.fpp_nftsmc]", "alpha3 = 1.2", "controller.fpp_nftsmc.alpha3"),
+            ("[controller.fpp_nftsmc]", "epsilon = 0.0", "controller.fpp_nftsmc.epsilon"),
             ("[controller.fpp_nftsmc]", "p0_m = 0.05", "initial.pose"),
             ("[controller.nftsmc]", "nu1 = 2.5", "controller.nftsmc.nu1"),
             ("[controller.nftsmc]", "nu2 = 1.5", "controller.nftsmc.nu2"),
-            (
-                "[controller.ft_nftsmc]",
-                "nu2 = 0.5",
-                "controller.ft_nftsmc.nu2",
-            ),
-            (
-                "[controller.ft_nftsmc]",
-                "nu = 1.0",
-                "controller.ft_nftsmc.nu",
-            ),
+            ("[controller.ft_nftsmc]", "nu2 = 0.5", "controller.ft_nftsmc.nu2"),
+            ("[controller.ft_nftsmc]", "nu = 1.0", "controller.ft_nftsmc.nu"),
             ("[controller.smc]", "mu = 0.0", "controller.smc.mu"),
             ("[robot]", "m_kg = -1.0", "robot.m_kg"),
             ("[robot]", "l_m = -0.05", "robot.l_m"),

@@ -70,12 +70,7 @@ pub fn simulate(scn: &Scenario, kind: ControllerKind, pose: [f64; 3]) -> SimRun 
 }
 
 /// As [`simulate`] with any disturbance source (scenario plus injections, for example).
-pub fn simulate_with<D: DisturbanceSource>(
-    scn: &Scenario,
-    kind: ControllerKind,
-    pose: [f64; 3],
-    dist: &D,
-) -> SimRun {
+pub fn simulate_with<D: DisturbanceSource>(scn: &Scenario, kind: ControllerKind, pose: [f64; 3], dist: &D) -> SimRun {
     let h = scn.sim.step_s;
     let n = scn.ticks();
     let traj = scn.trajectory.build();
@@ -103,11 +98,5 @@ pub fn simulate_with<D: DisturbanceSource>(
             p_m: ppf.eval(t).p,
         });
     }
-    SimRun {
-        controller: kind,
-        initial: pose,
-        samples,
-        final_state: plant.state().into(),
-        counters,
-    }
+    SimRun { controller: kind, initial: pose, samples, final_state: plant.state().into(), counters }
 }

@@ -44,16 +44,7 @@ impl TraceHasher {
 
     pub fn update(&mut self, s: &Sample) {
         let mut buf = [0u8; 64];
-        let vals = [
-            s.t_s,
-            s.z[0],
-            s.z[1],
-            s.z[2],
-            s.z[3],
-            s.z[4],
-            s.tau_body_nm[0],
-            s.tau_body_nm[1],
-        ];
+        let vals = [s.t_s, s.z[0], s.z[1], s.z[2], s.z[3], s.z[4], s.tau_body_nm[0], s.tau_body_nm[1]];
         for (i, v) in vals.iter().enumerate() {
             buf[i * 8..i * 8 + 8].copy_from_slice(&v.to_le_bytes());
         }
@@ -66,11 +57,7 @@ impl TraceHasher {
     }
 
     pub fn finish_hex(self) -> String {
-        self.h
-            .finalize()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect()
+        self.h.finalize().iter().map(|b| format!("{b:02x}")).collect()
     }
 }
 
@@ -88,20 +75,12 @@ mod tests {
     /// The byte layout is the documented one: against a hash over an independently built buffer.
     #[test]
     fn hash_is_over_le_bytes_of_the_eight_fields() {
-        let s = Sample {
-            t_s: 0.5,
-            z: [1.0, 2.0, 3.0, 4.0, 5.0],
-            tau_body_nm: [6.0, 7.0],
-            ..Default::default()
-        };
+        let s = Sample { t_s: 0.5, z: [1.0, 2.0, 3.0, 4.0, 5.0], tau_body_nm: [6.0, 7.0], ..Default::default() };
         let mut bytes = Vec::new();
         for v in [0.5f64, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0] {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
-        let expect: String = Sha256::digest(&bytes)
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+        let expect: String = Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect();
         assert_eq!(trace_sha256(&[s]), expect);
         // a field outside the eight does not change it
         let mut s2 = s;

@@ -72,31 +72,18 @@ pub struct Trajectory {
 
 impl TrajectoryConfig {
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "trajectory",
-        };
+        let c = Checker { file, prefix: "trajectory" };
         c.finite("start_m[0]", self.start_m[0])?;
         c.finite("start_m[1]", self.start_m[1])?;
         c.finite("heading_rad", self.heading_rad)?;
         c.non_negative("t_start_s", self.t_start_s)?;
         c.positive("speed_mps", self.speed_mps)?;
         c.positive("accel_mps2", self.accel_mps2)?;
-        c.rule(
-            "segment",
-            !self.segments.is_empty(),
-            0,
-            "at least one [[trajectory.segment]]",
-        )?;
+        c.rule("segment", !self.segments.is_empty(), 0, "at least one [[trajectory.segment]]")?;
         for (i, s) in self.segments.iter().enumerate() {
             match *s {
-                Segment::Line { length_m } => {
-                    c.positive(&format!("segment[{i}].length_m"), length_m)?
-                }
-                Segment::Arc {
-                    radius_m,
-                    angle_deg,
-                } => {
+                Segment::Line { length_m } => c.positive(&format!("segment[{i}].length_m"), length_m)?,
+                Segment::Arc { radius_m, angle_deg } => {
                     c.positive(&format!("segment[{i}].radius_m"), radius_m)?;
                     c.rule(
                         &format!("segment[{i}].angle_deg"),
@@ -118,21 +105,12 @@ impl TrajectoryConfig {
         for seg in &self.segments {
             let (len, kappa) = match *seg {
                 Segment::Line { length_m } => (length_m, 0.0),
-                Segment::Arc {
-                    radius_m,
-                    angle_deg,
-                } => {
+                Segment::Arc { radius_m, angle_deg } => {
                     let ang = angle_deg.to_radians();
                     (radius_m * ang.abs(), ang.signum() / radius_m)
                 }
             };
-            let piece = Piece {
-                s0,
-                len,
-                p0: p,
-                h0: h,
-                kappa,
-            };
+            let piece = Piece { s0, len, p0: p, h0: h, kappa };
             let (end, _, _) = piece.geometry(len);
             p = end;
             h += kappa * len;
@@ -143,15 +121,7 @@ impl TrajectoryConfig {
         let v = self.speed_mps.min((self.accel_mps2 * s0).sqrt());
         let t_acc = v / self.accel_mps2;
         let t_cruise = (s0 - v * t_acc) / v;
-        Trajectory {
-            pieces,
-            total_m: s0,
-            t0: self.t_start_s,
-            v,
-            a: self.accel_mps2,
-            t_acc,
-            t_cruise,
-        }
+        Trajectory { pieces, total_m: s0, t0: self.t_start_s, v, a: self.accel_mps2, t_acc, t_cruise }
     }
 }
 
@@ -214,11 +184,7 @@ impl Trajectory {
             }
         }
         let (pos, tan, nor) = piece.geometry(s - piece.s0);
-        Reference {
-            pos,
-            vel: tan * sd,
-            acc: nor * (piece.kappa * sd * sd) + tan * sdd,
-        }
+        Reference { pos, vel: tan * sd, acc: nor * (piece.kappa * sd * sd) + tan * sdd }
     }
 }
 
@@ -237,10 +203,7 @@ mod tests {
             accel_mps2: 0.5,
             segments: vec![
                 Segment::Line { length_m: 1.75 },
-                Segment::Arc {
-                    radius_m: 1.0,
-                    angle_deg: 180.0,
-                },
+                Segment::Arc { radius_m: 1.0, angle_deg: 180.0 },
                 Segment::Line { length_m: 1.25 },
             ],
         }
@@ -255,18 +218,11 @@ mod tests {
         for &t in &[4.5, 6.0, 8.0, 10.0] {
             let phi = -PI / 2.0 + 0.5 * (t - 4.0);
             let r = tr.eval(t);
-            assert!(
-                (r.pos - Vector2::new(2.75 + phi.cos(), 2.0 + phi.sin())).norm() < 1e-12,
-                "t {t}"
-            );
+            assert!((r.pos - Vector2::new(2.75 + phi.cos(), 2.0 + phi.sin())).norm() < 1e-12, "t {t}");
         }
         assert!((tr.t_end_s() - (7.0 + 2.0 * PI)).abs() < 1e-12);
         let end = tr.eval(14.0);
-        assert!(
-            (end.pos - Vector2::new(1.5, 3.0)).norm() < 1e-12,
-            "{}",
-            end.pos
-        );
+        assert!((end.pos - Vector2::new(1.5, 3.0)).norm() < 1e-12, "{}", end.pos);
         assert_eq!(end.vel, Vector2::zeros());
     }
 
@@ -286,9 +242,7 @@ mod tests {
         assert!((tr.profile(8.0).0 - 3.75).abs() < 1e-12);
         let r = tr.eval(5.0);
         let s = 0.25 + 0.5 * 4.0;
-        assert!(
-            (r.pos - Vector2::new(1.0 + s / 2f64.sqrt(), 1.0 + s / 2f64.sqrt())).norm() < 1e-12
-        );
+        assert!((r.pos - Vector2::new(1.0 + s / 2f64.sqrt(), 1.0 + s / 2f64.sqrt())).norm() < 1e-12);
     }
 
     /// Continuity in position and velocity at every phase boundary (accel → cruise, each

@@ -4,8 +4,8 @@
 //! priority only), computes τ_k from state k with the reference trajectory of the same scenario,
 //! publishes it and notifies. The control maths is exactly what `supervisor simulate` runs.
 //!
-//! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error (a contract mismatch
-//! included: the message names both versions).
+//! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
+//! mismatch (the message names both versions).
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
@@ -54,7 +54,13 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("controller-proc: error: {e:#}");
-            let code = if e.downcast_ref::<common::ConfigError>().is_some() { 2 } else { 5 };
+            let code = if e.downcast_ref::<common::ConfigError>().is_some() {
+                2
+            } else if matches!(e.downcast_ref::<ipc::IpcError>(), Some(ipc::IpcError::ContractMismatch { .. })) {
+                ipc::EXIT_CONTRACT_MISMATCH
+            } else {
+                5
+            };
             std::process::ExitCode::from(code)
         }
     }
@@ -77,7 +83,8 @@ fn run() -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the SIGINT/SIGTERM handler")?;
     }
     let scn = Scenario::load(&a.scenario)?;
     if a.busy_poll && (a.rt || scn.rig.rt.enabled) {
@@ -91,11 +98,7 @@ fn run() -> Result<()> {
         Ok(s) => s,
         Err(e) => {
             // tell the supervisor why, in the one payload every version understands
-            if let Ok(st) = node
-                .service_builder(&ServiceName::new(contract::service::STATUS_CONTROLLER).expect("valid name"))
-                .publish_subscribe::<contract::Status>()
-                .open()
-            {
+            if let Ok(st) = ipc::status_service(&node, contract::service::STATUS_CONTROLLER) {
                 if let Ok(mut hb) = Heartbeat::new(&st, role::CONTROLLER, "wmr/status/controller") {
                     hb.beat(phase::FAILED);
                 }
@@ -122,7 +125,9 @@ fn run() -> Result<()> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<iceoryx2::service::ipc::Service>()
         .map_err(|e| anyhow::anyhow!("iceoryx2: creating the WaitSet: {e:?}"))?;
-    let guard = waitset.attach_notification(&state_listen).map_err(|e| anyhow::anyhow!("iceoryx2: attaching the state listener: {e:?}"))?;
+    let guard = waitset
+        .attach_notification(&state_listen)
+        .map_err(|e| anyhow::anyhow!("iceoryx2: attaching the state listener: {e:?}"))?;
 
     let kind_id = a.controller.id();
     let mut answered: Option<u64> = None;

@@ -7,7 +7,8 @@
 //! Safe-stop (on command, or when no valid torque arrived for the watchdog time): zero torque,
 //! robot braked to rest, state still published.
 //!
-//! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error.
+//! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
+//! mismatch (the message names both versions).
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
@@ -67,7 +68,13 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("plant-proc: error: {e:#}");
-            let code = if e.downcast_ref::<common::ConfigError>().is_some() { 2 } else { 5 };
+            let code = if e.downcast_ref::<common::ConfigError>().is_some() {
+                2
+            } else if matches!(e.downcast_ref::<ipc::IpcError>(), Some(ipc::IpcError::ContractMismatch { .. })) {
+                ipc::EXIT_CONTRACT_MISMATCH
+            } else {
+                5
+            };
             std::process::ExitCode::from(code)
         }
     }
@@ -124,7 +131,10 @@ impl<D: DisturbanceSource> Loop<'_, D> {
 
     #[inline]
     fn valid(&self, t: &Torque) -> bool {
-        t.tau_l_nm.is_finite() && t.tau_r_nm.is_finite() && t.tau_l_nm.abs() <= self.max_torque && t.tau_r_nm.abs() <= self.max_torque
+        t.tau_l_nm.is_finite()
+            && t.tau_r_nm.is_finite()
+            && t.tau_l_nm.abs() <= self.max_torque
+            && t.tau_r_nm.abs() <= self.max_torque
     }
 
     /// Integrates tick k with τ_k (or the miss policy) and prepares the flags of state k+1.
@@ -174,7 +184,8 @@ fn run() -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the SIGINT/SIGTERM handler")?;
     }
     let scn = Scenario::load(&a.scenario)?;
     let pose = match &a.initial {
@@ -296,7 +307,7 @@ fn run() -> Result<()> {
             lp.safe_stop = true;
         }
         k += 1;
-        if k % 100 == 0 {
+        if k.is_multiple_of(100) {
             hb.status.last_seq = k;
             hb.status.loop_allocations = allocations() - alloc0;
             hb.beat(if lp.safe_stop { phase::SAFE_STOP } else { phase::RUNNING });
@@ -319,7 +330,11 @@ fn receive_command(sub: &ipc::Sub<Command>) -> Option<Command> {
 /// Takes every torque sample waiting. Returns Some((torque, rejected)) once τ_k was seen: a valid
 /// one gives Some(τ), an invalid one None with rejected = true. Older seqs are late: discarded.
 #[inline]
-fn take_torque<D: DisturbanceSource>(sub: &ipc::Sub<Torque>, k: u64, lp: &mut Loop<D>) -> Option<(Option<[f64; 2]>, bool)> {
+fn take_torque<D: DisturbanceSource>(
+    sub: &ipc::Sub<Torque>,
+    k: u64,
+    lp: &mut Loop<D>,
+) -> Option<(Option<[f64; 2]>, bool)> {
     let mut found = None;
     while let Ok(Some(s)) = sub.receive() {
         if s.seq == k {

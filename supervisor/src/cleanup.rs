@@ -33,15 +33,34 @@ pub fn runs_with_files() -> BTreeSet<String> {
     ids
 }
 
-/// Removes the resources of every run none of whose nodes is alive. Returns the run ids cleaned.
+/// A run younger than this is never judged dead: it may be setting up (files before nodes).
+const MIN_AGE_S: u64 = 10;
+
+/// Seconds since the newest of run `id`'s files in /dev/shm was modified.
+fn age_s(id: &str) -> u64 {
+    let prefix = contract::prefix(id);
+    let newest = fs::read_dir(SHM)
+        .map(|rd| {
+            rd.flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                .filter_map(|e| e.metadata().ok()?.modified().ok())
+                .max()
+        })
+        .ok()
+        .flatten();
+    newest.and_then(|t| t.elapsed().ok()).map_or(u64::MAX, |d| d.as_secs())
+}
+
+/// Removes the resources of every other run whose nodes are all dead (none alive, none being set
+/// up) and whose files are at least 10 s old. Returns the run ids cleaned.
 pub fn clean_dead_runs(except: &str) -> Vec<String> {
     let mut cleaned = Vec::new();
     for id in runs_with_files() {
-        if id == except || contract::validate_run_id(&id).is_err() {
+        if id == except || contract::validate_run_id(&id).is_err() || age_s(&id) < MIN_AGE_S {
             continue;
         }
-        let alive = ipc::list_nodes(&id).map(|v| v.iter().any(|(_, alive)| *alive)).unwrap_or(true);
-        if !alive {
+        let all_dead = ipc::list_nodes(&id).map(|v| v.iter().all(|(_, dead)| *dead)).unwrap_or(false);
+        if all_dead {
             let _ = ipc::clean_dead_nodes(&id);
             remove_prefix_files(&id);
             cleaned.push(id);

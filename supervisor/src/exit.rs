@@ -30,10 +30,7 @@ pub trait WithCode<T> {
 
 impl<T, E: Into<anyhow::Error>> WithCode<T> for Result<T, E> {
     fn code(self, code: u8) -> Result<T, Failure> {
-        self.map_err(|e| Failure {
-            code,
-            error: e.into(),
-        })
+        self.map_err(|e| Failure { code, error: e.into() })
     }
 }
 
@@ -48,11 +45,4 @@ pub fn report(r: Outcome) -> ExitCode {
 }
 
 #[allow(dead_code)]
-pub const ALL: [u8; 6] = [
-    OK,
-    CONFIG,
-    DEADLINE_FAILED,
-    PEER_LOST,
-    INTERNAL,
-    INTERRUPTED,
-];
+pub const ALL: [u8; 6] = [OK, CONFIG, DEADLINE_FAILED, PEER_LOST, INTERNAL, INTERRUPTED];

@@ -44,11 +44,7 @@ pub fn table(rows: &[ControlResult]) -> String {
             r.controller.name(),
             r.metrics.rms_error_m_after_1s,
             r.metrics.max_error_m_after_3s,
-            format!(
-                "{} / {}",
-                opt(r.metrics.settling_time_s_10mm),
-                opt(r.metrics.settling_time_s_2mm)
-            ),
+            format!("{} / {}", opt(r.metrics.settling_time_s_10mm), opt(r.metrics.settling_time_s_2mm)),
             r.metrics.max_error_to_bound_ratio,
             r.metrics.torque_total_variation_after_1s,
             r.metrics.peak_torque_nm,

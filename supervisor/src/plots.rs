@@ -71,31 +71,16 @@ pub fn line_chart(
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| anyhow!("{e}"))?;
     for s in series {
         let color = s.color;
-        let pts = s
-            .points
-            .iter()
-            .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite());
+        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
         let anno = if s.dashed {
-            chart
-                .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1)))
-                .map_err(|e| anyhow!("{e}"))?
+            chart.draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1))).map_err(|e| anyhow!("{e}"))?
         } else {
-            chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                .map_err(|e| anyhow!("{e}"))?
+            chart.draw_series(LineSeries::new(pts, color.stroke_width(2))).map_err(|e| anyhow!("{e}"))?
         };
-        anno.label(s.name).legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-        });
+        anno.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
     chart
         .configure_series_labels()
@@ -104,8 +89,7 @@ pub fn line_chart(
         .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(|e| anyhow!("{e}"))?;
-    root.present()
-        .map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
+    root.present().map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
     Ok(())
 }
 
@@ -121,18 +105,8 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
         "X [m]",
         "Y [m]",
         &[
-            Series {
-                name: "reference",
-                points: pts(s, |s| (s.xd_m[0], s.xd_m[1])),
-                color: PALETTE[5],
-                dashed: true,
-            },
-            Series {
-                name: "robot (T)",
-                points: pts(s, |s| (s.z[0], s.z[1])),
-                color: PALETTE[0],
-                dashed: false,
-            },
+            Series { name: "reference", points: pts(s, |s| (s.xd_m[0], s.xd_m[1])), color: PALETTE[5], dashed: true },
+            Series { name: "robot (T)", points: pts(s, |s| (s.z[0], s.z[1])), color: PALETTE[0], dashed: false },
         ],
         true,
     )?;
@@ -142,30 +116,10 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
         "t [s]",
         "e [m]",
         &[
-            Series {
-                name: "+P",
-                points: pts(s, |s| (s.t_s, s.p_m)),
-                color: PALETTE[5],
-                dashed: true,
-            },
-            Series {
-                name: "-P",
-                points: pts(s, |s| (s.t_s, -s.p_m)),
-                color: PALETTE[5],
-                dashed: true,
-            },
-            Series {
-                name: "e_X",
-                points: pts(s, |s| (s.t_s, s.error_m()[0])),
-                color: PALETTE[0],
-                dashed: false,
-            },
-            Series {
-                name: "e_Y",
-                points: pts(s, |s| (s.t_s, s.error_m()[1])),
-                color: PALETTE[1],
-                dashed: false,
-            },
+            Series { name: "+P", points: pts(s, |s| (s.t_s, s.p_m)), color: PALETTE[5], dashed: true },
+            Series { name: "-P", points: pts(s, |s| (s.t_s, -s.p_m)), color: PALETTE[5], dashed: true },
+            Series { name: "e_X", points: pts(s, |s| (s.t_s, s.error_m()[0])), color: PALETTE[0], dashed: false },
+            Series { name: "e_Y", points: pts(s, |s| (s.t_s, s.error_m()[1])), color: PALETTE[1], dashed: false },
         ],
         false,
     )?;
@@ -175,18 +129,8 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
         "t [s]",
         "torque [N·m]",
         &[
-            Series {
-                name: "tau_L",
-                points: pts(s, |s| (s.t_s, s.tau_wheel_nm[0])),
-                color: PALETTE[0],
-                dashed: false,
-            },
-            Series {
-                name: "tau_R",
-                points: pts(s, |s| (s.t_s, s.tau_wheel_nm[1])),
-                color: PALETTE[1],
-                dashed: false,
-            },
+            Series { name: "tau_L", points: pts(s, |s| (s.t_s, s.tau_wheel_nm[0])), color: PALETTE[0], dashed: false },
+            Series { name: "tau_R", points: pts(s, |s| (s.t_s, s.tau_wheel_nm[1])), color: PALETTE[1], dashed: false },
         ],
         false,
     )?;
@@ -196,18 +140,8 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
         "t [s]",
         "sigma",
         &[
-            Series {
-                name: "sigma_X",
-                points: pts(s, |s| (s.t_s, s.sigma[0])),
-                color: PALETTE[0],
-                dashed: false,
-            },
-            Series {
-                name: "sigma_Y",
-                points: pts(s, |s| (s.t_s, s.sigma[1])),
-                color: PALETTE[1],
-                dashed: false,
-            },
+            Series { name: "sigma_X", points: pts(s, |s| (s.t_s, s.sigma[0])), color: PALETTE[0], dashed: false },
+            Series { name: "sigma_Y", points: pts(s, |s| (s.t_s, s.sigma[1])), color: PALETTE[1], dashed: false },
         ],
         false,
     )
@@ -221,21 +155,12 @@ pub fn overlay_plots(dir: &Path, scenario: &str, runs: &[(&str, &[Sample])]) -> 
         color: PALETTE[5],
         dashed: true,
     }];
-    let mut err = vec![Series {
-        name: "P(t)",
-        points: pts(runs[0].1, |s| (s.t_s, s.p_m)),
-        color: PALETTE[5],
-        dashed: true,
-    }];
+    let mut err =
+        vec![Series { name: "P(t)", points: pts(runs[0].1, |s| (s.t_s, s.p_m)), color: PALETTE[5], dashed: true }];
     let mut tau = Vec::new();
     for (i, (name, s)) in runs.iter().enumerate() {
         let c = PALETTE[i % 5];
-        traj.push(Series {
-            name,
-            points: pts(s, |s| (s.z[0], s.z[1])),
-            color: c,
-            dashed: false,
-        });
+        traj.push(Series { name, points: pts(s, |s| (s.z[0], s.z[1])), color: c, dashed: false });
         err.push(Series {
             name,
             points: pts(s, |s| {
@@ -245,12 +170,7 @@ pub fn overlay_plots(dir: &Path, scenario: &str, runs: &[(&str, &[Sample])]) -> 
             color: c,
             dashed: false,
         });
-        tau.push(Series {
-            name,
-            points: pts(s, |s| (s.t_s, s.tau_body_nm[0])),
-            color: c,
-            dashed: false,
-        });
+        tau.push(Series { name, points: pts(s, |s| (s.t_s, s.tau_body_nm[0])), color: c, dashed: false });
     }
     line_chart(
         &dir.join("overlay-trajectory.png"),

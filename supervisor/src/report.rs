@@ -52,7 +52,6 @@ pub struct RunInfo {
     pub scenario_file: String,
     pub controller: ControllerKind,
     pub lockstep: bool,
-    pub ticks: u64,
     pub deadline_ns: u64,
     pub h_ns: u64,
     pub initial: [f64; 3],
@@ -351,12 +350,24 @@ pub fn write_folder(dir: &Path, scn: &Scenario, rep: &RunReport, col: &Collected
 
 pub fn text(r: &RunReport) -> String {
     let t = &r.timing;
-    let p = |x: &Percentiles| format!("p50 {:.1}  p90 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}", x.p50, x.p90, x.p99, x.p999, x.max);
+    let p = |x: &Percentiles| {
+        format!("p50 {:.1}  p90 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}", x.p50, x.p90, x.p99, x.p999, x.max)
+    };
     let mut s = String::new();
-    s += &format!("run {} ({}, {}): {} — exit code {}\n", r.run_id, r.control.scenario, r.control.controller, r.outcome, r.exit_code);
+    s += &format!(
+        "run {} ({}, {}): {} — exit code {}\n",
+        r.run_id, r.control.scenario, r.control.controller, r.outcome, r.exit_code
+    );
     s += &format!(
         "  {} mode, {} cycles, step {} µs, deadline {} µs: {} misses (longest run {}, rejected {}, late {})\n",
-        t.mode, t.cycles, t.step_us, t.deadline_us, t.deadline_misses.total, t.deadline_misses.longest_consecutive, t.deadline_misses.rejected, t.deadline_misses.late_discarded
+        t.mode,
+        t.cycles,
+        t.step_us,
+        t.deadline_us,
+        t.deadline_misses.total,
+        t.deadline_misses.longest_consecutive,
+        t.deadline_misses.rejected,
+        t.deadline_misses.late_discarded
     );
     if t.mode == "real-time" {
         s += &format!("  wake-up lateness µs:   {}\n", p(&t.wake_lateness_us));
@@ -369,7 +380,8 @@ pub fn text(r: &RunReport) -> String {
     s += &crate::output::table(std::slice::from_ref(&r.control));
     s += &format!("  trace_sha256 {}\n", r.control.trace_sha256.as_deref().unwrap_or("(incomplete trace)"));
     if let Some(l) = &r.loss {
-        s += &format!("  LOST {}: {} (detected {:.0} µs after its last state)\n", l.what, l.how, l.detection_latency_us);
+        s +=
+            &format!("  LOST {}: {} (detected {:.0} µs after its last state)\n", l.what, l.how, l.detection_latency_us);
     }
     s
 }

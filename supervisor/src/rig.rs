@@ -12,8 +12,8 @@ use common::contract::{self, command_kind, phase, role, state_flags, Command, St
 use common::control::ControllerKind;
 use common::ipc::{self, Heartbeat, Services};
 use common::rt::{now_ns, sleep_until_ns};
-use iceoryx2::service::port_factory::PortFactory;
 use common::scenario::MissPolicy;
+use iceoryx2::service::port_factory::PortFactory;
 use std::path::PathBuf;
 use std::process::{Child, Command as Proc, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -117,7 +117,12 @@ fn bin_path(name: &str, over: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the supervisor executable")?;
     let p = exe.parent().ok_or_else(|| anyhow!("supervisor has no parent folder"))?.join(name);
     if !p.exists() {
-        anyhow::bail!("{} not found beside the supervisor ({}); build the workspace or pass --{}-bin", name, p.display(), name.trim_end_matches("-proc"));
+        anyhow::bail!(
+            "{} not found beside the supervisor ({}); build the workspace or pass --{}-bin",
+            name,
+            p.display(),
+            name.trim_end_matches("-proc")
+        );
     }
     Ok(p)
 }
@@ -178,7 +183,7 @@ fn drain_status(sub: &ipc::Sub<Status>, seen: &mut Seen) {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let (scn, pose) = load_scenario(&a.scenario, a.initial)?;
+    let (scn, pose) = load_scenario(&a.scenario, a.initial, a.duration)?;
     let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
     contract::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
     if let Some(p) = &a.miss_policy {
@@ -187,15 +192,12 @@ pub fn run(a: Args) -> Outcome {
         }
     }
     let h_s = scn.sim.step_s;
-    let duration = a.duration.unwrap_or(scn.sim.duration_s);
-    if !(duration.is_finite() && duration > 0.0 && duration / h_s <= common::scenario::MAX_TICKS as f64) {
-        return Err(anyhow!("--duration {duration}: expected 0 < duration <= {} s", common::scenario::MAX_TICKS as f64 * h_s)).code(exit::CONFIG);
-    }
-    let ticks = (duration / h_s).round() as u64;
+    let ticks = scn.ticks();
     let deadline_ns = a.deadline_us.map_or(scn.deadline_ns(), |us| us * 1000);
     let h_ns = (h_s * 1e9).round() as u64;
     if deadline_ns == 0 || deadline_ns >= h_ns {
-        return Err(anyhow!("--deadline-us {}: expected 1 <= D < step = {} µs", deadline_ns / 1000, h_ns / 1000)).code(exit::CONFIG);
+        return Err(anyhow!("--deadline-us {}: expected 1 <= D < step = {} µs", deadline_ns / 1000, h_ns / 1000))
+            .code(exit::CONFIG);
     }
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
 
@@ -203,7 +205,9 @@ pub fn run(a: Args) -> Outcome {
     {
         let stop = stop.clone();
         // one handler per process (ctrlc); installed before any priority change, so it inherits none
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler").code(exit::INTERNAL)?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the SIGINT/SIGTERM handler")
+            .code(exit::INTERNAL)?;
     }
     let cleaned = cleanup::clean_dead_runs(&run_id);
 
@@ -212,7 +216,6 @@ pub fn run(a: Args) -> Outcome {
         scenario_file: a.scenario.display().to_string(),
         controller: a.controller,
         lockstep: a.lockstep,
-        ticks,
         deadline_ns,
         h_ns,
         initial: pose,
@@ -242,12 +245,11 @@ pub fn run(a: Args) -> Outcome {
     cleanup::remove_prefix_files(&run_id);
     info.residue = cleanup::residue(&run_id);
 
-    let collected = match result {
-        Ok(c) => c,
-        Err(f) => return Err(f),
-    };
+    let collected = result?;
     let rep = report::build(&scn, &info, &collected);
-    report::write_folder(&out_dir, &scn, &rep, &collected, !a.no_plots).with_context(|| format!("writing the run folder {}", out_dir.display())).code(exit::INTERNAL)?;
+    report::write_folder(&out_dir, &scn, &rep, &collected, !a.no_plots)
+        .with_context(|| format!("writing the run folder {}", out_dir.display()))
+        .code(exit::INTERNAL)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
     } else {
@@ -258,10 +260,19 @@ pub fn run(a: Args) -> Outcome {
 }
 
 /// Spawns, connects, runs and stops; returns what was collected. Children are reaped on every path.
-fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3], ticks: u64, stop: &AtomicBool, info: &mut RunInfo) -> Result<Collected, Failure> {
+fn drive(
+    a: &Args,
+    scn: &common::scenario::Scenario,
+    run_id: &str,
+    pose: [f64; 3],
+    ticks: u64,
+    stop: &AtomicBool,
+    info: &mut RunInfo,
+) -> Result<Collected, Failure> {
     let node = ipc::node(run_id, "supervisor").code(exit::INTERNAL)?;
     let svc = Services::open(&node, "supervisor").code(exit::INTERNAL)?;
-    let mut hb = Heartbeat::new(&svc.status_supervisor, role::SUPERVISOR, "wmr/status/supervisor").code(exit::INTERNAL)?;
+    let mut hb =
+        Heartbeat::new(&svc.status_supervisor, role::SUPERVISOR, "wmr/status/supervisor").code(exit::INTERNAL)?;
     hb.beat(phase::READY);
     let mut ports = Ports {
         state_sub: ipc::subscriber(&svc.state, contract::MONITOR_BUFFER, "wmr/state").code(exit::INTERNAL)?,
@@ -306,7 +317,8 @@ fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3
         extra.push("--speak-contract-version".into());
         extra.push(v.to_string());
     }
-    let mut ctrl = spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?;
+    let mut ctrl =
+        spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?;
     info.pids.plant = plant.as_ref().map(|p| p.pid());
     info.pids.controller = Some(ctrl.pid());
 
@@ -353,14 +365,44 @@ fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3
         }
         for c in plant.iter_mut().chain(std::iter::once(&mut ctrl)) {
             if let Some(st) = c.poll() {
-                return Err(anyhow!("{} exited with {st} before the rig connected (its error is printed above); still missing: {}", c.name, missing.join(", "))).code(exit::PEER_LOST);
+                if st.code() == Some(i32::from(ipc::EXIT_CONTRACT_MISMATCH)) {
+                    return Err(anyhow!(
+                        "contract mismatch: {} does not speak wmr contract v{} as this supervisor does (its message above names its version); rebuild both from the same source",
+                        c.name,
+                        contract::spoken_version()
+                    ))
+                    .code(exit::CONFIG);
+                }
+                // its last status may say why (a contract mismatch): read it before giving up
+                drain_status(&ports.status_plant, &mut seen_plant);
+                drain_status(&ports.status_ctrl, &mut seen_ctrl);
+                for (s, who) in [(&seen_plant, "plant-proc"), (&seen_ctrl, "controller-proc")] {
+                    if let Some(v) = s.status.map(|s| s.contract_version).filter(|&v| v != contract::spoken_version()) {
+                        return Err(anyhow!(
+                            "contract mismatch: {who} speaks wmr contract v{v}, this supervisor speaks v{}; rebuild both from the same source",
+                            contract::spoken_version()
+                        ))
+                        .code(exit::CONFIG);
+                    }
+                }
+                return Err(anyhow!(
+                    "{} exited with {st} before the rig connected (its error is printed above); still missing: {}",
+                    c.name,
+                    missing.join(", ")
+                ))
+                .code(exit::PEER_LOST);
             }
         }
         if stop.load(Ordering::Relaxed) {
             return Err(anyhow!("interrupted while connecting")).code(exit::INTERRUPTED);
         }
         if now_ns() > give_up {
-            return Err(anyhow!("timed out after {} ms waiting for: {}", scn.rig.connect_timeout_ms, missing.join(", "))).code(exit::PEER_LOST);
+            return Err(anyhow!(
+                "timed out after {} ms waiting for: {}",
+                scn.rig.connect_timeout_ms,
+                missing.join(", ")
+            ))
+            .code(exit::PEER_LOST);
         }
         sleep_until_ns(now_ns() + 1_000_000);
     }
@@ -370,6 +412,11 @@ fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3
     info.t0_ns = t0;
     ports.command(command_kind::START, t0, ticks);
     hb.beat(phase::RUNNING);
+    eprintln!(
+        "supervisor: started run {run_id}: {ticks} ticks, plant pid {}, controller pid {}",
+        info.pids.plant.map_or("attached".to_string(), |p| p.to_string()),
+        ctrl.pid()
+    );
 
     let mut col = Collected::new(ticks);
     let mut next = now_ns();
@@ -394,7 +441,8 @@ fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3
         // watchdog: a child that exited, or whose node died
         if info.loss.is_none() {
             if let Some(st) = ctrl.poll() {
-                info.loss = Some(Loss::new("controller", &format!("controller-proc exited: {st}"), now, col.last_state_ns));
+                info.loss =
+                    Some(Loss::new("controller", &format!("controller-proc exited: {st}"), now, col.last_state_ns));
                 let cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
                 info.loss.as_mut().expect("set").stale_nodes_cleaned = cleaned;
                 ports.command(command_kind::SAFE_STOP, 0, 0);
@@ -403,7 +451,8 @@ fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3
             } else if let Some(p) = plant.as_mut() {
                 if let Some(st) = p.poll() {
                     info.loss = Some(Loss::new("plant", &format!("plant-proc exited: {st}"), now, col.last_state_ns));
-                    info.loss.as_mut().expect("set").stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                    info.loss.as_mut().expect("set").stale_nodes_cleaned =
+                        ipc::clean_dead_nodes(run_id).unwrap_or_default();
                     ports.command(command_kind::STOP, 0, 0);
                     break;
                 }
@@ -423,7 +472,11 @@ fn drive(a: &Args, scn: &common::scenario::Scenario, run_id: &str, pose: [f64; 3
             ports.command(command_kind::STOP, 0, 0);
             break;
         }
-        if plant.is_none() && seen_plant.status.is_some_and(|s| s.phase == phase::DONE) && col.final_state.is_none() && now > seen_plant.last_beat_ns + 1_000_000_000 {
+        if plant.is_none()
+            && seen_plant.status.is_some_and(|s| s.phase == phase::DONE)
+            && col.final_state.is_none()
+            && now > seen_plant.last_beat_ns + 1_000_000_000
+        {
             break;
         }
     }

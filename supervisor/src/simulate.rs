@@ -41,15 +41,11 @@ pub fn parse_kind(s: &str) -> Result<ControllerKind, String> {
 
 /// `X,Y,THETA` in metres and radians.
 pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("`{p}`: {e}")))
-        .collect::<Result<_, _>>()?;
+    let v: Vec<f64> =
+        s.split(',').map(|p| p.trim().parse::<f64>().map_err(|e| format!("`{p}`: {e}"))).collect::<Result<_, _>>()?;
     match v.as_slice() {
         [x, y, th] if v.iter().all(|x| x.is_finite()) => Ok([*x, *y, *th]),
-        _ => Err(format!(
-            "expected X,Y,THETA (three finite numbers), got `{s}`"
-        )),
+        _ => Err(format!("expected X,Y,THETA (three finite numbers), got `{s}`")),
     }
 }
 
@@ -64,6 +60,9 @@ pub struct Args {
     /// Initial pose X,Y,THETA of T [m, m, rad], overriding the scenario's `[initial] pose`.
     #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     pub initial: Option<[f64; 3]>,
+    /// Run length [s], overriding the scenario's `[sim] duration_s`.
+    #[arg(long)]
+    pub duration: Option<f64>,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -72,15 +71,19 @@ pub struct Args {
     pub out: Option<PathBuf>,
 }
 
-/// Loads a scenario and applies an `--initial` override, checking it against the PPF.
+/// Loads a scenario and applies `--initial` and `--duration` overrides, validating the result.
 pub fn load_scenario(
     path: &Path,
     initial: Option<[f64; 3]>,
+    duration: Option<f64>,
 ) -> Result<(Scenario, [f64; 3]), exit::Failure> {
-    let scn = Scenario::load(path).code(exit::CONFIG)?;
+    let mut scn = Scenario::load(path).code(exit::CONFIG)?;
+    if let Some(d) = duration {
+        scn.sim.duration_s = d;
+        scn.validate("--duration").code(exit::CONFIG)?;
+    }
     let pose = initial.unwrap_or(scn.initial.pose);
-    scn.check_initial_pose("--initial", pose)
-        .code(exit::CONFIG)?;
+    scn.check_initial_pose("--initial", pose).code(exit::CONFIG)?;
     Ok((scn, pose))
 }
 
@@ -97,7 +100,7 @@ pub fn result_of(scn: &Scenario, run: &SimRun) -> ControlResult {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let (scn, pose) = load_scenario(&a.scenario, a.initial)?;
+    let (scn, pose) = load_scenario(&a.scenario, a.initial, a.duration)?;
     let kinds = a.controller.kinds();
     let runs: Vec<SimRun> = kinds.iter().map(|&k| simulate(&scn, k, pose)).collect();
     let results: Vec<ControlResult> = runs.iter().map(|r| result_of(&scn, r)).collect();
@@ -123,8 +126,7 @@ pub fn run(a: Args) -> Outcome {
 }
 
 /// The CSV columns of a trace (the control-core issue's list).
-pub const CSV_HEADER: &str =
-    "t,x_d,y_d,X,Y,theta,u,r,e_X,e_Y,tau_L,tau_R,tau_u,tau_r,sigma_X,sigma_Y,P";
+pub const CSV_HEADER: &str = "t,x_d,y_d,X,Y,theta,u,r,e_X,e_Y,tau_L,tau_R,tau_u,tau_r,sigma_X,sigma_Y,P";
 
 pub fn write_csv(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
@@ -166,10 +168,7 @@ fn write_outputs(dir: &Path, scn: &Scenario, runs: &[SimRun]) -> anyhow::Result<
         crate::plots::controller_plots(dir, name, &r.samples)?;
     }
     if runs.len() > 1 {
-        let named: Vec<(&str, &[Sample])> = runs
-            .iter()
-            .map(|r| (r.controller.name(), r.samples.as_slice()))
-            .collect();
+        let named: Vec<(&str, &[Sample])> = runs.iter().map(|r| (r.controller.name(), r.samples.as_slice())).collect();
         crate::plots::overlay_plots(dir, &scn.name, &named)?;
     }
     Ok(())

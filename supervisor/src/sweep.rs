@@ -21,12 +21,8 @@ pub struct PoseBox {
 /// `x=A..B,y=C..D,theta=E..F`; any axis may be left out and keeps its default.
 pub fn parse_box(s: &str, mut b: PoseBox) -> Result<PoseBox, String> {
     for part in s.split(',').filter(|p| !p.trim().is_empty()) {
-        let (k, v) = part
-            .split_once('=')
-            .ok_or_else(|| format!("`{part}`: expected key=A..B"))?;
-        let (a, z) = v
-            .split_once("..")
-            .ok_or_else(|| format!("`{part}`: expected A..B"))?;
+        let (k, v) = part.split_once('=').ok_or_else(|| format!("`{part}`: expected key=A..B"))?;
+        let (a, z) = v.split_once("..").ok_or_else(|| format!("`{part}`: expected A..B"))?;
         let a: f64 = a.trim().parse().map_err(|e| format!("`{part}`: {e}"))?;
         let z: f64 = z.trim().parse().map_err(|e| format!("`{part}`: {e}"))?;
         if !(a.is_finite() && z.is_finite() && a <= z) {
@@ -57,6 +53,9 @@ pub struct Args {
     /// fpp-nftsmc, smc, nftsmc, ft-nftsmc or all.
     #[arg(long, default_value = "all", value_parser = parse_selection)]
     pub controller: Selection,
+    /// Run length [s] of each simulation, overriding the scenario's.
+    #[arg(long)]
+    pub duration: Option<f64>,
     #[arg(long)]
     pub json: bool,
 }
@@ -77,6 +76,9 @@ impl SplitMix {
     }
 }
 
+/// One simulated pose: (pose, t_s 10 mm, t_s 2 mm, clamp events).
+type PoseRun = ([f64; 3], Option<f64>, Option<f64>, u64);
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Distribution {
     pub min: Option<f64>,
@@ -91,13 +93,7 @@ fn distribution(mut v: Vec<Option<f64>>) -> Distribution {
     let mut t: Vec<f64> = v.drain(..).flatten().collect();
     t.sort_by(f64::total_cmp);
     let q = |p: f64| (!t.is_empty()).then(|| t[((t.len() - 1) as f64 * p).round() as usize]);
-    Distribution {
-        min: t.first().copied(),
-        median: q(0.5),
-        p95: q(0.95),
-        max: t.last().copied(),
-        never_settled: never,
-    }
+    Distribution { min: t.first().copied(), median: q(0.5), p95: q(0.95), max: t.last().copied(), never_settled: never }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -118,13 +114,19 @@ pub struct SweepReport {
     pub seed: u64,
     pub samples: usize,
     pub pose_box: PoseBox,
+    /// Poses simulated (initial error < p₀).
+    pub inside_ppf_domain: usize,
     /// Poses whose initial error is ≥ p₀: outside the PPF's domain, not simulated.
     pub outside_ppf_domain: Vec<[f64; 3]>,
     pub controllers: Vec<ControllerSweep>,
 }
 
 pub fn run(a: Args) -> Outcome {
-    let scn = Scenario::load(&a.scenario).code(exit::CONFIG)?;
+    let mut scn = Scenario::load(&a.scenario).code(exit::CONFIG)?;
+    if let Some(d) = a.duration {
+        scn.sim.duration_s = d;
+        scn.validate("--duration").code(exit::CONFIG)?;
+    }
     let start = scn.trajectory.start_m;
     let default_box = PoseBox {
         x_m: (start[0] - 0.45, start[0] + 0.45),
@@ -132,63 +134,37 @@ pub fn run(a: Args) -> Outcome {
         theta_rad: (-std::f64::consts::PI, std::f64::consts::PI),
     };
     let pose_box = match &a.pose_box {
-        Some(s) => parse_box(s, default_box)
-            .map_err(|e| anyhow::anyhow!("--box: {e}"))
-            .code(exit::CONFIG)?,
+        Some(s) => parse_box(s, default_box).map_err(|e| anyhow::anyhow!("--box: {e}")).code(exit::CONFIG)?,
         None => default_box,
     };
     let report = sweep(&scn, a.samples, pose_box, a.seed, &a.controller.kinds());
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).code(exit::INTERNAL)?
-        );
+        println!("{}", serde_json::to_string_pretty(&report).code(exit::INTERNAL)?);
     } else {
         print!("{}", text(&report));
     }
     Ok(exit::OK)
 }
 
-pub fn sweep(
-    scn: &Scenario,
-    n: usize,
-    b: PoseBox,
-    seed: u64,
-    kinds: &[ControllerKind],
-) -> SweepReport {
+pub fn sweep(scn: &Scenario, n: usize, b: PoseBox, seed: u64, kinds: &[ControllerKind]) -> SweepReport {
     let mut rng = SplitMix(seed);
-    let poses: Vec<[f64; 3]> = (0..n)
-        .map(|_| {
-            [
-                rng.uniform(b.x_m),
-                rng.uniform(b.y_m),
-                rng.uniform(b.theta_rad),
-            ]
-        })
-        .collect();
+    let poses: Vec<[f64; 3]> =
+        (0..n).map(|_| [rng.uniform(b.x_m), rng.uniform(b.y_m), rng.uniform(b.theta_rad)]).collect();
     let p0 = scn.controller.fpp_nftsmc.p0_m;
-    let (inside, outside): (Vec<[f64; 3]>, Vec<[f64; 3]>) =
-        poses.into_iter().partition(|p| scn.initial_error(*p) < p0);
+    let (inside, outside): (Vec<[f64; 3]>, Vec<[f64; 3]>) = poses.into_iter().partition(|p| scn.initial_error(*p) < p0);
     let controllers = kinds
         .iter()
         .map(|&k| {
-            let runs: Vec<([f64; 3], Option<f64>, Option<f64>, u64)> = inside
+            let runs: Vec<PoseRun> = inside
                 .par_iter()
                 .map(|&p| {
                     let r = simulate(scn, k, p);
                     let m = r.metrics(scn);
-                    (
-                        p,
-                        m.settling_time_s_10mm,
-                        m.settling_time_s_2mm,
-                        m.clamp_events,
-                    )
+                    (p, m.settling_time_s_10mm, m.settling_time_s_2mm, m.clamp_events)
                 })
                 .collect();
-            let worst = runs.iter().max_by(|a, b| {
-                a.2.unwrap_or(f64::INFINITY)
-                    .total_cmp(&b.2.unwrap_or(f64::INFINITY))
-            });
+            let worst =
+                runs.iter().max_by(|a, b| a.2.unwrap_or(f64::INFINITY).total_cmp(&b.2.unwrap_or(f64::INFINITY)));
             ControllerSweep {
                 controller: k,
                 settling_time_s_10mm: distribution(runs.iter().map(|r| r.1).collect()),
@@ -204,6 +180,7 @@ pub fn sweep(
         seed,
         samples: n,
         pose_box: b,
+        inside_ppf_domain: inside.len(),
         outside_ppf_domain: outside,
         controllers,
     }
@@ -224,16 +201,10 @@ fn text(r: &SweepReport) -> String {
     );
     s += &format!(
         "{:<11} {:>31} {:>31} {:>7} {}\n",
-        "ctrl",
-        "t_s 10mm min/med/p95/max",
-        "t_s 2mm min/med/p95/max",
-        "exits",
-        "never(2mm)  worst pose"
+        "ctrl", "t_s 10mm min/med/p95/max", "t_s 2mm min/med/p95/max", "exits", "never(2mm)  worst pose"
     );
     for c in &r.controllers {
-        let d = |d: &super::sweep::Distribution| {
-            format!("{}/{}/{}/{}", f(d.min), f(d.median), f(d.p95), f(d.max))
-        };
+        let d = |d: &super::sweep::Distribution| format!("{}/{}/{}/{}", f(d.min), f(d.median), f(d.p95), f(d.max));
         s += &format!(
             "{:<11} {:>31} {:>31} {:>7} {:>5}  {:?} ({} s)\n",
             c.controller.name(),
@@ -241,11 +212,7 @@ fn text(r: &SweepReport) -> String {
             d(&c.settling_time_s_2mm),
             c.runs_with_funnel_exit,
             c.settling_time_s_2mm.never_settled,
-            c.worst_pose.map(|p| [
-                (p[0] * 1e3).round() / 1e3,
-                (p[1] * 1e3).round() / 1e3,
-                (p[2] * 1e3).round() / 1e3
-            ]),
+            c.worst_pose.map(|p| [(p[0] * 1e3).round() / 1e3, (p[1] * 1e3).round() / 1e3, (p[2] * 1e3).round() / 1e3]),
             f(c.worst_settling_time_s_2mm)
         );
     }
@@ -258,11 +225,7 @@ mod tests {
 
     #[test]
     fn box_parsing() {
-        let d = PoseBox {
-            x_m: (0.0, 1.0),
-            y_m: (0.0, 1.0),
-            theta_rad: (0.0, 0.0),
-        };
+        let d = PoseBox { x_m: (0.0, 1.0), y_m: (0.0, 1.0), theta_rad: (0.0, 0.0) };
         let b = parse_box("x=1..2,theta=-1..1", d).unwrap();
         assert_eq!(b.x_m, (1.0, 2.0));
         assert_eq!(b.y_m, (0.0, 1.0));
@@ -274,9 +237,6 @@ mod tests {
     #[test]
     fn distribution_quantiles() {
         let d = distribution(vec![Some(3.0), None, Some(1.0), Some(2.0)]);
-        assert_eq!(
-            (d.min, d.median, d.max, d.never_settled),
-            (Some(1.0), Some(2.0), Some(3.0), 1)
-        );
+        assert_eq!((d.min, d.median, d.max, d.never_settled), (Some(1.0), Some(2.0), Some(3.0), 1));
     }
 }

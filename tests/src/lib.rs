@@ -1,1 +1,115 @@
-//! Integration tests live in `tests/tests/`; this library is empty.
+//! Helpers for the integration tests in `tests/tests/`: locate the real binaries, give every rig
+//! run its own run id (its own iceoryx2 namespace), and check that a run left nothing behind.
+//!
+//! The binaries are the workspace's own, built beside this test (`cargo build --workspace` before
+//! `cargo test --workspace`, as the README's test command does).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// Folder with the workspace binaries of the profile this test was built in.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    // target/<profile>/deps/<test> → target/<profile>
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>").to_path_buf();
+    for b in ["supervisor", "plant-proc", "controller-proc"] {
+        assert!(
+            dir.join(b).exists(),
+            "{} is missing in {}: run `cargo build --workspace --bins` first",
+            b,
+            dir.display()
+        );
+    }
+    dir
+}
+
+pub fn supervisor() -> Command {
+    let mut c = Command::new(bin_dir().join("supervisor"));
+    c.current_dir(repo());
+    c
+}
+
+/// The repository root (scenarios/ lives there).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("repo root").to_path_buf()
+}
+
+pub fn scenario(name: &str) -> String {
+    repo().join("scenarios").join(name).display().to_string()
+}
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A run id unique to this test process and call.
+pub fn run_id(tag: &str) -> String {
+    format!("t{}-{}-{}", std::process::id(), tag, COUNTER.fetch_add(1, Ordering::Relaxed))
+}
+
+/// A fresh temporary folder for one test.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("wmr-test-{}", run_id(tag)));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+pub fn json_of(out: &Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not JSON ({e}); stdout:\n{}\nstderr:\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+/// `simulate --json` for one controller; returns its result object.
+pub fn simulate(scn: &str, controller: &str, extra: &[&str]) -> serde_json::Value {
+    let out = supervisor()
+        .args(["simulate", "--scenario", scn, "--controller", controller, "--json"])
+        .args(extra)
+        .output()
+        .expect("run supervisor");
+    assert!(out.status.success(), "simulate failed: {}", String::from_utf8_lossy(&out.stderr));
+    json_of(&out)
+}
+
+/// Files of a run id still present in /dev/shm or under /tmp/iceoryx2.
+pub fn residue(run_id: &str) -> Vec<String> {
+    let prefix = format!("wmr_{run_id}_");
+    let mut out = Vec::new();
+    fn walk(dir: &Path, depth: usize, prefix: &str, out: &mut Vec<String>) {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.is_dir() && depth > 0 {
+                    walk(&p, depth - 1, prefix, out);
+                } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                    out.push(p.display().to_string());
+                }
+            }
+        }
+    }
+    walk(Path::new("/dev/shm"), 0, &prefix, &mut out);
+    walk(Path::new("/tmp/iceoryx2"), 2, &prefix, &mut out);
+    out
+}
+
+/// True while a process with this pid exists (and is not a zombie).
+pub fn alive(pid: u64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'),
+        Err(_) => false,
+    }
+}
+
+/// Asserts that the run left no process and no file behind.
+pub fn assert_clean(run_id: &str, report: &serde_json::Value) {
+    let left = residue(run_id);
+    assert!(left.is_empty(), "run {run_id} left files behind: {left:?}");
+    for who in ["plant", "controller"] {
+        if let Some(pid) = report["pids"][who].as_u64() {
+            assert!(!alive(pid), "{who} (pid {pid}) of run {run_id} is still running");
+        }
+    }
+}

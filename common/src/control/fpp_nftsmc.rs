@@ -3,8 +3,8 @@
 //! integral state ϑ. Per-axis implementation of SPEC §5.1.
 
 use super::{
-    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind,
-    ControllerSnapshot, Measurement, Reference,
+    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind, ControllerSnapshot, Measurement,
+    Reference,
 };
 use crate::error::{Checker, ConfigError};
 use crate::math::{abs_pow, sign};
@@ -67,28 +67,20 @@ impl Default for FppGains {
 
 impl FppGains {
     pub fn ppf(&self) -> Ppf {
-        Ppf {
-            p0_m: self.p0_m,
-            p_inf_m: self.p_inf_m,
-            lambda_per_s: self.lambda_per_s,
-        }
+        Ppf { p0_m: self.p0_m, p_inf_m: self.p_inf_m, lambda_per_s: self.lambda_per_s }
     }
 
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "controller.fpp_nftsmc",
-        };
+        let c = Checker { file, prefix: "controller.fpp_nftsmc" };
         c.positive("p_inf_m", self.p_inf_m)?;
-        c.open("p0_m", self.p0_m, self.p_inf_m, f64::INFINITY)
-            .map_err(|_| {
-                ConfigError::out_of_range(
-                    file,
-                    "controller.fpp_nftsmc.p0_m",
-                    self.p0_m,
-                    &format!("p0_m > p_inf_m = {}", self.p_inf_m),
-                )
-            })?;
+        c.open("p0_m", self.p0_m, self.p_inf_m, f64::INFINITY).map_err(|_| {
+            ConfigError::out_of_range(
+                file,
+                "controller.fpp_nftsmc.p0_m",
+                self.p0_m,
+                &format!("p0_m > p_inf_m = {}", self.p_inf_m),
+            )
+        })?;
         c.positive("lambda_per_s", self.lambda_per_s)?;
         c.positive("kappa1", self.kappa1)?;
         c.positive("kappa2", self.kappa2)?;
@@ -122,11 +114,7 @@ pub fn gamma2(x: f64, gamma: f64) -> f64 {
 /// |ξ₁|^(α₃−1) is evaluated only for |ξ₁| ≥ ε (SPEC §10.4), once for both values.
 #[inline]
 pub fn omega(xi1: f64, xi2: f64, alpha3: f64, eps: f64) -> (f64, f64) {
-    let k = if xi1.abs() >= eps {
-        abs_pow(xi1, alpha3 - 1.0)
-    } else {
-        eps.powf(alpha3 - 1.0)
-    };
+    let k = if xi1.abs() >= eps { abs_pow(xi1, alpha3 - 1.0) } else { eps.powf(alpha3 - 1.0) };
     if xi1.abs() >= eps {
         (xi1 * k, alpha3 * k * xi2)
     } else {
@@ -159,13 +147,7 @@ pub struct FppNftsmc {
 
 impl FppNftsmc {
     pub fn new(gains: FppGains, model: NominalModel, h_s: f64) -> Self {
-        FppNftsmc {
-            gains,
-            model,
-            ppf: gains.ppf(),
-            h_s,
-            vartheta: [0.0; 2],
-        }
+        FppNftsmc { gains, model, ppf: gains.ppf(), h_s, vartheta: [0.0; 2] }
     }
 
     /// SPEC §5.1 for one channel, given ϑ of that channel. Pure.
@@ -191,15 +173,7 @@ impl FppNftsmc {
             Reading::B => sw,
         };
         let a = xdd_d + sig_term - (pi_dot + g.kappa3 * om_dot) / chi + sw;
-        Channel {
-            rho,
-            xi1,
-            xi2,
-            chi,
-            sigma,
-            a,
-            clamped,
-        }
+        Channel { rho, xi1, xi2, chi, sigma, a, clamped }
     }
 }
 
@@ -239,10 +213,7 @@ impl Controller for FppNftsmc {
     }
 
     fn snapshot(&self) -> ControllerSnapshot {
-        ControllerSnapshot {
-            kind: ControllerKind::FppNftsmc,
-            integral: self.vartheta,
-        }
+        ControllerSnapshot { kind: ControllerKind::FppNftsmc, integral: self.vartheta }
     }
 
     fn restore(&mut self, s: &ControllerSnapshot) -> bool {
@@ -261,11 +232,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn ctrl() -> FppNftsmc {
-        FppNftsmc::new(
-            FppGains::default(),
-            NominalModel::new(&RobotParams::default()),
-            1e-3,
-        )
+        FppNftsmc::new(FppGains::default(), NominalModel::new(&RobotParams::default()), 1e-3)
     }
 
     proptest! {
@@ -377,10 +344,7 @@ mod tests {
     #[test]
     fn nan_measurement_gives_zero_torque_and_flag() {
         let mut c = ctrl();
-        let m = Measurement {
-            pos: Vector2::new(f64::NAN, 0.0),
-            ..Default::default()
-        };
+        let m = Measurement { pos: Vector2::new(f64::NAN, 0.0), ..Default::default() };
         let out = c.step(0.0, &m, &Reference::default());
         assert_eq!(out.tau, Vector2::zeros());
         assert_ne!(out.flags & super::super::flags::NONFINITE_INPUT, 0);
@@ -390,10 +354,7 @@ mod tests {
     #[test]
     fn funnel_exit_is_clamped_and_flagged() {
         let mut c = ctrl();
-        let m = Measurement {
-            pos: Vector2::new(0.6, 0.0),
-            ..Default::default()
-        };
+        let m = Measurement { pos: Vector2::new(0.6, 0.0), ..Default::default() };
         let out = c.step(0.0, &m, &Reference::default());
         assert_ne!(out.flags & super::super::flags::CLAMP_X, 0);
         assert_eq!(out.flags & super::super::flags::CLAMP_Y, 0);
@@ -403,24 +364,15 @@ mod tests {
     #[test]
     fn snapshot_restore_round_trip_and_kind_check() {
         let mut c = ctrl();
-        let m = Measurement {
-            pos: Vector2::new(0.1, 0.1),
-            ..Default::default()
-        };
+        let m = Measurement { pos: Vector2::new(0.1, 0.1), ..Default::default() };
         for k in 0..10 {
             c.step(k as f64 * 1e-3, &m, &Reference::default());
         }
         let s = c.snapshot();
         let mut d = ctrl();
         assert!(d.restore(&s));
-        assert_eq!(
-            c.step(0.01, &m, &Reference::default()),
-            d.step(0.01, &m, &Reference::default())
-        );
-        let other = ControllerSnapshot {
-            kind: ControllerKind::Smc,
-            integral: [1.0, 1.0],
-        };
+        assert_eq!(c.step(0.01, &m, &Reference::default()), d.step(0.01, &m, &Reference::default()));
+        let other = ControllerSnapshot { kind: ControllerKind::Smc, integral: [1.0, 1.0] };
         assert!(!d.restore(&other));
     }
 }

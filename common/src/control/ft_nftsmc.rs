@@ -4,8 +4,8 @@
 
 use super::fpp_nftsmc::omega;
 use super::{
-    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind,
-    ControllerSnapshot, Measurement, Reference,
+    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind, ControllerSnapshot, Measurement,
+    Reference,
 };
 use crate::error::{Checker, ConfigError};
 use crate::math::{abs_pow, sig, sign};
@@ -45,10 +45,7 @@ impl Default for FtNftsmcGains {
 
 impl FtNftsmcGains {
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "controller.ft_nftsmc",
-        };
+        let c = Checker { file, prefix: "controller.ft_nftsmc" };
         c.positive("kappa2", self.kappa2)?;
         c.open("nu2", self.nu2, 1.0, f64::INFINITY)?;
         c.positive("kappa3", self.kappa3)?;
@@ -79,11 +76,8 @@ impl FtNftsmc {
         let (om, om_dot) = omega(e1, e2, g.nu3, g.epsilon);
         let w = abs_pow(e1, g.nu2 - 1.0);
         let s = e2 + g.kappa2 * e1 * w + g.kappa3 * om;
-        let a = xdd_d
-            - g.kappa2 * g.nu2 * w * e2
-            - g.kappa3 * om_dot
-            - g.kappa * sig(s, g.nu)
-            - (g.d_bar + g.mu) * sign(s);
+        let a =
+            xdd_d - g.kappa2 * g.nu2 * w * e2 - g.kappa3 * om_dot - g.kappa * sig(s, g.nu) - (g.d_bar + g.mu) * sign(s);
         (s, a)
     }
 }
@@ -101,20 +95,11 @@ impl Controller for FtNftsmc {
         let e2 = m.vel - r.vel;
         let (sx, ax) = self.channel(e1.x, e2.x, r.acc.x);
         let (sy, ay) = self.channel(e1.y, e2.y, r.acc.y);
-        finish(
-            &self.model,
-            Vector2::new(ax, ay),
-            m,
-            Vector2::new(sx, sy),
-            0,
-        )
-        .unwrap_or_else(|| safe_output(super::flags::NONFINITE_INTERNAL))
+        finish(&self.model, Vector2::new(ax, ay), m, Vector2::new(sx, sy), 0)
+            .unwrap_or_else(|| safe_output(super::flags::NONFINITE_INTERNAL))
     }
     fn snapshot(&self) -> ControllerSnapshot {
-        ControllerSnapshot {
-            kind: ControllerKind::FtNftsmc,
-            integral: [0.0; 2],
-        }
+        ControllerSnapshot { kind: ControllerKind::FtNftsmc, integral: [0.0; 2] }
     }
     fn restore(&mut self, s: &ControllerSnapshot) -> bool {
         s.kind == ControllerKind::FtNftsmc

@@ -94,12 +94,8 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
-    pub const ALL: [ControllerKind; 4] = [
-        ControllerKind::FppNftsmc,
-        ControllerKind::Smc,
-        ControllerKind::Nftsmc,
-        ControllerKind::FtNftsmc,
-    ];
+    pub const ALL: [ControllerKind; 4] =
+        [ControllerKind::FppNftsmc, ControllerKind::Smc, ControllerKind::Nftsmc, ControllerKind::FtNftsmc];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -137,11 +133,7 @@ impl FromStr for ControllerKind {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown controller `{s}`: expected one of fpp-nftsmc, smc, nftsmc, ft-nftsmc"
-                )
-            })
+            .ok_or_else(|| format!("unknown controller `{s}`: expected one of fpp-nftsmc, smc, nftsmc, ft-nftsmc"))
     }
 }
 
@@ -175,21 +167,12 @@ pub enum AnyController {
 
 impl AnyController {
     /// Builds controller `kind` with its gains, the nominal model and the sample period h.
-    pub fn new(
-        kind: ControllerKind,
-        gains: &ControllerGains,
-        model: NominalModel,
-        h_s: f64,
-    ) -> Self {
+    pub fn new(kind: ControllerKind, gains: &ControllerGains, model: NominalModel, h_s: f64) -> Self {
         match kind {
-            ControllerKind::FppNftsmc => {
-                AnyController::FppNftsmc(FppNftsmc::new(gains.fpp_nftsmc, model, h_s))
-            }
+            ControllerKind::FppNftsmc => AnyController::FppNftsmc(FppNftsmc::new(gains.fpp_nftsmc, model, h_s)),
             ControllerKind::Smc => AnyController::Smc(Smc::new(gains.smc, model)),
             ControllerKind::Nftsmc => AnyController::Nftsmc(Nftsmc::new(gains.nftsmc, model, h_s)),
-            ControllerKind::FtNftsmc => {
-                AnyController::FtNftsmc(FtNftsmc::new(gains.ft_nftsmc, model))
-            }
+            ControllerKind::FtNftsmc => AnyController::FtNftsmc(FtNftsmc::new(gains.ft_nftsmc, model)),
         }
     }
 
@@ -236,11 +219,7 @@ pub(crate) fn input_flags(t_s: f64, m: &Measurement, r: &Reference) -> u32 {
     let ok = t_s.is_finite()
         && m.theta.is_finite()
         && m.pos.iter().chain(m.vel.iter()).all(|v| v.is_finite())
-        && r.pos
-            .iter()
-            .chain(r.vel.iter())
-            .chain(r.acc.iter())
-            .all(|v| v.is_finite());
+        && r.pos.iter().chain(r.vel.iter()).chain(r.acc.iter()).all(|v| v.is_finite());
     if ok {
         0
     } else {
@@ -252,11 +231,7 @@ pub(crate) fn input_flags(t_s: f64, m: &Measurement, r: &Reference) -> u32 {
 /// so a trace shows where it happened.
 #[inline]
 pub(crate) fn safe_output(flag: u32) -> ControlOutput {
-    ControlOutput {
-        tau: Vector2::zeros(),
-        sigma: Vector2::new(f64::NAN, f64::NAN),
-        flags: flag,
-    }
+    ControlOutput { tau: Vector2::zeros(), sigma: Vector2::new(f64::NAN, f64::NAN), flags: flag }
 }
 
 /// Finishes a step: τ from the virtual acceleration, checked for finiteness.

@@ -3,8 +3,8 @@
 //! a = ẍ_d − κ₁e₂ − κ₂ν₁|e₁|^(ν₁−1)e₂ − κ₃⌊s⌉^ν₂ − (D̄ + μ)·sign(s_r).
 
 use super::{
-    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind,
-    ControllerSnapshot, Measurement, Reference,
+    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind, ControllerSnapshot, Measurement,
+    Reference,
 };
 use crate::error::{Checker, ConfigError};
 use crate::math::{abs_pow, sig, sign};
@@ -26,24 +26,13 @@ pub struct NftsmcGains {
 
 impl Default for NftsmcGains {
     fn default() -> Self {
-        NftsmcGains {
-            kappa1: 1.5,
-            kappa2: 1.0,
-            nu1: 1.5,
-            kappa3: 2.0,
-            nu2: 0.6,
-            d_bar: 1.5,
-            mu: 0.1,
-        }
+        NftsmcGains { kappa1: 1.5, kappa2: 1.0, nu1: 1.5, kappa3: 2.0, nu2: 0.6, d_bar: 1.5, mu: 0.1 }
     }
 }
 
 impl NftsmcGains {
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "controller.nftsmc",
-        };
+        let c = Checker { file, prefix: "controller.nftsmc" };
         c.positive("kappa1", self.kappa1)?;
         c.positive("kappa2", self.kappa2)?;
         c.open("nu1", self.nu1, 1.0, 2.0)?;
@@ -65,12 +54,7 @@ pub struct Nftsmc {
 
 impl Nftsmc {
     pub fn new(gains: NftsmcGains, model: NominalModel, h_s: f64) -> Self {
-        Nftsmc {
-            gains,
-            model,
-            h_s,
-            s_int: [0.0; 2],
-        }
+        Nftsmc { gains, model, h_s, s_int: [0.0; 2] }
     }
 
     /// (s, s_r, a, ⌊s⌉^ν₂) for one channel given its s_I; the last is ṡ_I.
@@ -81,11 +65,7 @@ impl Nftsmc {
         let s = e2 + g.kappa1 * e1 + g.kappa2 * e1 * w;
         let s_r = s + g.kappa3 * s_int;
         let s_pow = sig(s, g.nu2);
-        let a = xdd_d
-            - g.kappa1 * e2
-            - g.kappa2 * g.nu1 * w * e2
-            - g.kappa3 * s_pow
-            - (g.d_bar + g.mu) * sign(s_r);
+        let a = xdd_d - g.kappa1 * e2 - g.kappa2 * g.nu1 * w * e2 - g.kappa3 * s_pow - (g.d_bar + g.mu) * sign(s_r);
         (s, s_r, a, s_pow)
     }
 }
@@ -103,13 +83,7 @@ impl Controller for Nftsmc {
         let e2 = m.vel - r.vel;
         let (_, srx, ax, dx) = self.channel(e1.x, e2.x, r.acc.x, self.s_int[0]);
         let (_, sry, ay, dy) = self.channel(e1.y, e2.y, r.acc.y, self.s_int[1]);
-        match finish(
-            &self.model,
-            Vector2::new(ax, ay),
-            m,
-            Vector2::new(srx, sry),
-            0,
-        ) {
+        match finish(&self.model, Vector2::new(ax, ay), m, Vector2::new(srx, sry), 0) {
             Some(out) => {
                 // forward Euler after use, as for ϑ in FPP-NFTSMC
                 self.s_int[0] += self.h_s * dx;
@@ -120,10 +94,7 @@ impl Controller for Nftsmc {
         }
     }
     fn snapshot(&self) -> ControllerSnapshot {
-        ControllerSnapshot {
-            kind: ControllerKind::Nftsmc,
-            integral: self.s_int,
-        }
+        ControllerSnapshot { kind: ControllerKind::Nftsmc, integral: self.s_int }
     }
     fn restore(&mut self, s: &ControllerSnapshot) -> bool {
         if s.kind != ControllerKind::Nftsmc || !s.integral.iter().all(|v| v.is_finite()) {

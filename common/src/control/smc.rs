@@ -2,8 +2,8 @@
 //! a = ẍ_d − c·e₂ − (D̄ + μ)·sign(s).
 
 use super::{
-    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind,
-    ControllerSnapshot, Measurement, Reference,
+    finish, input_flags, safe_output, ControlOutput, Controller, ControllerKind, ControllerSnapshot, Measurement,
+    Reference,
 };
 use crate::error::{Checker, ConfigError};
 use crate::math::sign;
@@ -21,20 +21,13 @@ pub struct SmcGains {
 
 impl Default for SmcGains {
     fn default() -> Self {
-        SmcGains {
-            c: 1.5,
-            d_bar: 1.5,
-            mu: 0.1,
-        }
+        SmcGains { c: 1.5, d_bar: 1.5, mu: 0.1 }
     }
 }
 
 impl SmcGains {
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let c = Checker {
-            file,
-            prefix: "controller.smc",
-        };
+        let c = Checker { file, prefix: "controller.smc" };
         c.positive("c", self.c)?;
         c.non_negative("d_bar", self.d_bar)?;
         c.positive("mu", self.mu)
@@ -74,20 +67,11 @@ impl Controller for Smc {
         let e2 = m.vel - r.vel;
         let (sx, ax) = self.channel(e1.x, e2.x, r.acc.x);
         let (sy, ay) = self.channel(e1.y, e2.y, r.acc.y);
-        finish(
-            &self.model,
-            nalgebra::Vector2::new(ax, ay),
-            m,
-            nalgebra::Vector2::new(sx, sy),
-            0,
-        )
-        .unwrap_or_else(|| safe_output(super::flags::NONFINITE_INTERNAL))
+        finish(&self.model, nalgebra::Vector2::new(ax, ay), m, nalgebra::Vector2::new(sx, sy), 0)
+            .unwrap_or_else(|| safe_output(super::flags::NONFINITE_INTERNAL))
     }
     fn snapshot(&self) -> ControllerSnapshot {
-        ControllerSnapshot {
-            kind: ControllerKind::Smc,
-            integral: [0.0; 2],
-        }
+        ControllerSnapshot { kind: ControllerKind::Smc, integral: [0.0; 2] }
     }
     fn restore(&mut self, s: &ControllerSnapshot) -> bool {
         s.kind == ControllerKind::Smc

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
+# headers (plotters draws its PNG text through them). Idempotent; needs root (or sudo) only when
+# something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
+set -euo pipefail
+need=()
+command -v pkg-config >/dev/null 2>&1 || need+=(pkg-config)
+pkg-config --exists fontconfig 2>/dev/null || need+=(libfontconfig1-dev)
+pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
+if [ ${#need[@]} -gt 0 ]; then
+  echo "deps: installing ${need[*]}"
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" </dev/null
+fi
+command -v cargo >/dev/null 2>&1 || { echo "deps: cargo not found: install the Rust toolchain (rustup)" >&2; exit 1; }

@@ -1,0 +1,141 @@
+//! `supervisor simulate` and `sweep` as a user runs them: the real binary, real scenario files.
+
+use wmr_hil_tests::*;
+
+#[test]
+fn simulate_is_deterministic_and_complete() {
+    let scn = scenario("u-shape.toml");
+    let a = simulate(&scn, "all", &[]);
+    let b = simulate(&scn, "all", &[]);
+    let (a, b) = (a.as_array().expect("array for all"), b.as_array().expect("array"));
+    assert_eq!(a.len(), 4);
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["trace_sha256"], y["trace_sha256"], "two runs of {} differ", x["controller"]);
+        for key in [
+            "controller",
+            "scenario",
+            "initial",
+            "settling_time_s_10mm",
+            "settling_time_s_2mm",
+            "rms_error_m_after_1s",
+            "max_error_m_after_3s",
+            "max_error_to_bound_ratio",
+            "torque_total_variation_after_1s",
+            "peak_torque_nm",
+            "clamp_events",
+            "saturation_events",
+            "final_state",
+            "trace_sha256",
+        ] {
+            assert!(x.get(key).is_some(), "key {key} missing");
+        }
+    }
+    // the four controllers are different laws: four different traces
+    let mut hashes: Vec<_> = a.iter().map(|x| x["trace_sha256"].as_str().unwrap().to_string()).collect();
+    hashes.sort();
+    hashes.dedup();
+    assert_eq!(hashes.len(), 4);
+}
+
+#[test]
+fn initial_override_changes_the_run_and_is_checked_against_the_ppf() {
+    let scn = scenario("u-shape.toml");
+    let a = simulate(&scn, "fpp-nftsmc", &[]);
+    let b = simulate(&scn, "fpp-nftsmc", &["--initial", "1.4,1.4,0"]);
+    assert_eq!(b["initial"], serde_json::json!([1.4, 1.4, 0.0]));
+    assert_ne!(a["trace_sha256"], b["trace_sha256"]);
+    // p0 = 0.5 m: an initial error of 0.6 m is outside the funnel's domain
+    let out = supervisor().args(["simulate", "--scenario", &scn, "--initial", "1.6,1.0,0"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("initial.pose") && err.contains("p0_m"), "{err}");
+}
+
+#[test]
+fn bad_scenario_names_file_key_and_range() {
+    let dir = temp_dir("badscn");
+    let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap().replace("alpha3 = 0.6", "alpha3 = 1.6");
+    let f = dir.join("bad.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = supervisor().args(["simulate", "--scenario", f.to_str().unwrap()]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml") && err.contains("controller.fpp_nftsmc.alpha3") && err.contains("< 1"), "{err}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn out_writes_trace_csv_and_plots() {
+    let dir = temp_dir("out");
+    let out = supervisor()
+        .args(["simulate", "--scenario", &scenario("line.toml"), "--controller", "smc", "--duration", "2", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("trace-smc.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next().unwrap(), "t,x_d,y_d,X,Y,theta,u,r,e_X,e_Y,tau_L,tau_R,tau_u,tau_r,sigma_X,sigma_Y,P");
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 2000);
+    for r in &rows {
+        // internal consistency of each row: e = X − x_d, τ_u = τ_L + τ_R, τ_r = τ_L − τ_R
+        assert!((r[8] - (r[3] - r[1])).abs() < 1e-12 && (r[9] - (r[4] - r[2])).abs() < 1e-12);
+        assert!((r[12] - (r[10] + r[11])).abs() < 1e-9 && (r[13] - (r[10] - r[11])).abs() < 1e-9);
+    }
+    for p in ["trajectory-smc.png", "errors-smc.png", "torques-smc.png", "sigma-smc.png"] {
+        let bytes = std::fs::read(dir.join(p)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG"), "{p} is not a PNG");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn sweep_reports_every_pose_and_flags_those_outside_the_ppf() {
+    let out = supervisor()
+        .args([
+            "sweep",
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--samples",
+            "8",
+            "--box",
+            "x=0.3..1.7,y=0.9..1.1,theta=0..0",
+            "--seed",
+            "7",
+            "--controller",
+            "fpp-nftsmc",
+            "--json",
+            "--duration",
+            "3",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j = json_of(&out);
+    let outside = j["outside_ppf_domain"].as_array().unwrap();
+    // every reported outside pose really has |e_X| >= p0 = 0.5 (start at x = 1)
+    for p in outside {
+        assert!((p[0].as_f64().unwrap() - 1.0).abs() >= 0.5 || (p[1].as_f64().unwrap() - 1.0).abs() >= 0.5);
+    }
+    let inside = j["inside_ppf_domain"].as_u64().unwrap() as usize;
+    assert_eq!(inside + outside.len(), 8, "every pose is either simulated or reported outside");
+    let c = &j["controllers"][0];
+    let never = c["settling_time_s_2mm"]["never_settled"].as_u64().unwrap() as usize;
+    assert!(never <= inside);
+    // reproducible with the same seed
+    let again = supervisor()
+        .args([
+            "sweep",
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--samples",
+            "8",
+            "--box",
+            "x=0.3..1.7,y=0.9..1.1,theta=0..0",
+        ])
+        .args(["--seed", "7", "--controller", "fpp-nftsmc", "--json", "--duration", "3"])
+        .output()
+        .unwrap();
+    assert_eq!(json_of(&again)["outside_ppf_domain"], j["outside_ppf_domain"]);
+}
