@@ -11,6 +11,7 @@ pub mod contract;
 pub mod control;
 pub mod disturbance;
 pub mod error;
+pub mod inject;
 pub mod ipc;
 pub mod math;
 pub mod metrics;

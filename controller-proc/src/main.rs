@@ -1,7 +1,7 @@
 //! controller-proc: runs one controller of `common` against the plant over iceoryx2.
 //!
-//! Blocks on the state event in a WaitSet (no busy loop; `--busy-poll` is an opt-in for normal
-//! priority only), computes τ_k from state k with the reference trajectory of the same scenario,
+//! Blocks on the state event (Listener wait by default, or an iceoryx2 WaitSet; no busy loop;
+//! `--busy-poll` is an opt-in for normal priority only), computes τ_k from state k with the reference trajectory of the same scenario,
 //! publishes it and notifies. The control maths is exactly what `supervisor simulate` runs.
 //!
 //! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
@@ -36,6 +36,10 @@ struct Args {
     /// fpp-nftsmc, smc, nftsmc or ft-nftsmc.
     #[arg(long, default_value = "fpp-nftsmc")]
     controller: ControllerKind,
+    /// How to block for the next state: `listener` (Listener::timed_wait on the state event,
+    /// measured allocation-free) or `waitset` (iceoryx2 WaitSet, 2 allocations per wait).
+    #[arg(long, default_value = "listener", value_parser = ["listener", "waitset"])]
+    wait: String,
     /// Poll for state instead of blocking (normal priority only: at SCHED_FIFO a busy loop is
     /// throttled by the kernel and starves the plant).
     #[arg(long)]
@@ -136,7 +140,11 @@ fn run() -> Result<()> {
     hb.beat(phase::READY);
     let mut finished = false;
     while !finished && !stop.load(Ordering::Relaxed) {
-        if !a.busy_poll {
+        if a.busy_poll {
+            // opt-in, normal priority only (refused with --rt above)
+        } else if a.wait == "listener" {
+            let _ = state_listen.timed_wait(|_| {}, Duration::from_millis(50));
+        } else {
             let _ = waitset.wait_and_process_once_with_timeout(
                 |id| {
                     if id.has_event_from(&guard) {

@@ -63,6 +63,9 @@ pub struct Args {
     /// Do not write plots (faster; CSV and report are still written).
     #[arg(long)]
     pub no_plots: bool,
+    /// How controller-proc blocks for state: listener (default) or waitset.
+    #[arg(long, default_value = "listener", value_parser = ["listener", "waitset"])]
+    pub controller_wait: String,
     /// Test hook: start controller-proc speaking another contract version.
     #[arg(long, hide = true)]
     pub controller_contract_version: Option<u32>,
@@ -312,7 +315,8 @@ fn drive(
         }
         Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
     };
-    let mut extra = vec!["--controller".to_string(), a.controller.name().to_string()];
+    let mut extra =
+        vec!["--controller".to_string(), a.controller.name().to_string(), "--wait".into(), a.controller_wait.clone()];
     if let Some(v) = a.controller_contract_version {
         extra.push("--speak-contract-version".into());
         extra.push(v.to_string());
