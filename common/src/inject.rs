@@ -240,9 +240,11 @@ impl Inject {
                         "delay" => InjectKind::Delay,
                         "drop" => InjectKind::Drop,
                         "corrupt" => InjectKind::Corrupt,
-                        o => return Err(format!(
+                        o => {
+                            return Err(format!(
                             "kind: `{o}` is not one of force, slip, skid, payload, stall, kill, delay, drop, corrupt"
-                        )),
+                        ))
+                        }
                     })
                 }
                 _ => fields.push((k, v)),

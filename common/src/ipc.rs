@@ -238,12 +238,13 @@ pub fn list_nodes(run_id: &str) -> Result<Vec<(String, bool)>, IpcError> {
     Node::<ipc::Service>::list(&cfg, |st| {
         match st {
             NodeState::Alive(v) => {
-                out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), true))
-            }
-            NodeState::Dead(v) => {
                 out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), false))
             }
-            _ => {}
+            NodeState::Dead(v) => {
+                out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), true))
+            }
+            // being created, or not readable: never treat as dead
+            _ => out.push((String::from("?"), false)),
         }
         CallbackProgression::Continue
     })

@@ -43,11 +43,31 @@ pub struct InitialConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum MissPolicy {
-    /// Apply the last good torque again.
+    /// Count only: the plant applies the last good torque and the supervisor never escalates.
+    Warn,
+    /// Apply the last good torque again; escalate to safe-stop after `escalate_after` misses in a row.
     #[default]
     Hold,
-    /// Apply zero torque.
+    /// Apply zero torque; escalate likewise.
     Zero,
+}
+
+impl MissPolicy {
+    pub fn parse(s: &str) -> Result<MissPolicy, String> {
+        match s {
+            "warn" => Ok(MissPolicy::Warn),
+            "hold" => Ok(MissPolicy::Hold),
+            "zero" => Ok(MissPolicy::Zero),
+            o => Err(format!("miss policy `{o}`: expected warn, hold or zero")),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            MissPolicy::Warn => "warn",
+            MissPolicy::Hold => "hold",
+            MissPolicy::Zero => "zero",
+        }
+    }
 }
 
 /// `[rig]`: settings of the three-process rig (ignored by `simulate`).
@@ -63,6 +83,13 @@ pub struct RigConfig {
     pub max_torque_nm: f64,
     /// How long `supervisor run` waits for every service to connect [ms].
     pub connect_timeout_ms: u64,
+    /// After this many consecutive misses the supervisor commands safe-stop and the run fails
+    /// (policies hold and zero).
+    pub escalate_after: u64,
+    /// The plant's own watchdog: safe-stop after this many consecutive ticks without a valid torque.
+    pub plant_watchdog_ticks: u64,
+    /// Timing histograms discard this first part of the run [s] (reported as discarded).
+    pub warmup_s: f64,
     /// The real-time profile (`[rig.rt]`); `supervisor run --rt` enables it too.
     pub rt: crate::rt::RtConfig,
 }
@@ -74,6 +101,9 @@ impl Default for RigConfig {
             miss_policy: MissPolicy::Hold,
             max_torque_nm: 1000.0,
             connect_timeout_ms: 10_000,
+            escalate_after: 5,
+            plant_watchdog_ticks: 100,
+            warmup_s: 1.0,
             rt: crate::rt::RtConfig::default(),
         }
     }
@@ -98,6 +128,9 @@ pub struct Scenario {
     pub controller: ControllerGains,
     #[serde(default)]
     pub rig: RigConfig,
+    /// Scheduled disturbances and faults (`[[inject]]`).
+    #[serde(default)]
+    pub inject: Vec<crate::inject::Inject>,
 }
 
 /// Largest number of samples a scenario may ask for (a week at 1 kHz); guards against a typo
@@ -148,6 +181,17 @@ impl Scenario {
         }
         r.positive("max_torque_nm", self.rig.max_torque_nm)?;
         r.rule("connect_timeout_ms", self.rig.connect_timeout_ms >= 1, self.rig.connect_timeout_ms, "value >= 1")?;
+        r.rule("escalate_after", self.rig.escalate_after >= 1, self.rig.escalate_after, "value >= 1")?;
+        r.rule(
+            "plant_watchdog_ticks",
+            self.rig.plant_watchdog_ticks >= 1,
+            self.rig.plant_watchdog_ticks,
+            "value >= 1",
+        )?;
+        r.non_negative("warmup_s", self.rig.warmup_s)?;
+        for (k, i) in self.inject.iter().enumerate() {
+            i.validate(file, &format!("inject[{k}]"))?;
+        }
         let i = Checker { file, prefix: "initial" };
         for (k, v) in self.initial.pose.iter().enumerate() {
             i.finite(&format!("pose[{k}]"), *v)?;
@@ -171,6 +215,16 @@ impl Scenario {
     pub fn initial_error(&self, pose: [f64; 3]) -> f64 {
         let r0 = self.trajectory.build().eval(0.0);
         (pose[0] - r0.pos.x).abs().max((pose[1] - r0.pos.y).abs())
+    }
+
+    /// The physical injections (forces, slip, skid, payload): what `simulate` and the plant apply.
+    pub fn physical_injections(&self) -> Vec<crate::inject::Inject> {
+        self.inject.iter().copied().filter(|i| !i.kind.is_fault()).collect()
+    }
+
+    /// Writes the scenario as TOML (the resolved scenario of a run, CLI overrides included).
+    pub fn to_toml(&self) -> Result<String, String> {
+        toml::to_string(self).map_err(|e| e.to_string())
     }
 
     /// Number of samples N = round(duration / h).

@@ -3,6 +3,7 @@
 //! same `trace_sha256`).
 
 use crate::control::{flags, AnyController, Controller, ControllerKind};
+use crate::inject::{robot_params_at, Inject, InjectKind, WithInjections};
 use crate::metrics::{self, Metrics};
 use crate::nominal::NominalModel;
 use crate::plant::{tick_time, wheel_to_body, DisturbanceSource, Plant};
@@ -64,13 +65,33 @@ pub fn build_controller(scn: &Scenario, kind: ControllerKind) -> AnyController {
     AnyController::new(kind, &scn.controller, model, scn.sim.step_s)
 }
 
-/// Runs `kind` on `scn` from `pose` with the scenario's own disturbances.
+/// Runs `kind` on `scn` from `pose` with the scenario's disturbances and physical injections
+/// (faults are the rig's business and are ignored here).
 pub fn simulate(scn: &Scenario, kind: ControllerKind, pose: [f64; 3]) -> SimRun {
-    simulate_with(scn, kind, pose, &scn.disturbance)
+    let injections = scn.physical_injections();
+    simulate_with(scn, kind, pose, &WithInjections { base: &scn.disturbance, injections: &injections }, &injections)
 }
 
-/// As [`simulate`] with any disturbance source (scenario plus injections, for example).
-pub fn simulate_with<D: DisturbanceSource>(scn: &Scenario, kind: ControllerKind, pose: [f64; 3], dist: &D) -> SimRun {
+/// Sets the plant's true parameters for tick time t (payload injections); shared by the
+/// simulator and plant-proc so both change the plant at the same tick.
+#[inline]
+pub fn apply_payload(plant: &mut Plant, base: &crate::params::RobotParams, injections: &[Inject], t_s: f64) {
+    if injections.iter().any(|i| i.kind == InjectKind::Payload) {
+        let p = robot_params_at(base, injections, t_s);
+        if p != plant.params {
+            plant.set_params(p);
+        }
+    }
+}
+
+/// As [`simulate`] with any disturbance source and payload schedule.
+pub fn simulate_with<D: DisturbanceSource>(
+    scn: &Scenario,
+    kind: ControllerKind,
+    pose: [f64; 3],
+    dist: &D,
+    injections: &[Inject],
+) -> SimRun {
     let h = scn.sim.step_s;
     let n = scn.ticks();
     let traj = scn.trajectory.build();
@@ -81,6 +102,7 @@ pub fn simulate_with<D: DisturbanceSource>(scn: &Scenario, kind: ControllerKind,
     let mut samples = Vec::with_capacity(n as usize);
     for k in 0..n {
         let t = tick_time(k, h);
+        apply_payload(&mut plant, &scn.robot, injections, t);
         let meas = plant.measure(dist.skid_mps(t));
         let r = traj.eval(t);
         let out = ctrl.step(t, &meas, &r);

@@ -12,6 +12,7 @@ use clap::Parser;
 use common::alloc_count::{allocations, CountingAlloc};
 use common::contract::{self, command_kind, phase, role, state_flags, Command, State, Torque};
 use common::control::{Controller, ControllerKind, Measurement};
+use common::inject::{Inject, InjectKind};
 use common::ipc::{self, Heartbeat, Services};
 use common::rt::{self, now_ns};
 use common::scenario::Scenario;
@@ -68,6 +69,38 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::from(code)
         }
     }
+}
+
+/// What the scheduled controller faults do to the torque answering a state at time t.
+#[derive(Default)]
+struct FaultEffects {
+    drop: bool,
+    delay_us: f64,
+    corrupt: Option<f64>,
+}
+
+/// Faults are keyed to the state's simulation time, so they hit the same ticks in every run.
+/// `hits` counts per fault how often it acted (drop with a count, one-shot corrupt).
+fn fault_effects(faults: &[Inject], hits: &mut [u64], t: f64) -> FaultEffects {
+    let mut fx = FaultEffects::default();
+    for (f, n) in faults.iter().zip(hits.iter_mut()) {
+        let act = match (f.kind, f.for_s) {
+            (InjectKind::Drop, _) if f.count > 0 => t >= f.at_s && *n < f.count,
+            (InjectKind::Corrupt, None) => t >= f.at_s && *n == 0,
+            _ => f.active(t),
+        };
+        if !act {
+            continue;
+        }
+        *n += 1;
+        match f.kind {
+            InjectKind::Drop => fx.drop = true,
+            InjectKind::Delay => fx.delay_us = fx.delay_us.max(f.us),
+            InjectKind::Corrupt => fx.corrupt = Some(f.value),
+            _ => {}
+        }
+    }
+    fx
 }
 
 fn run() -> Result<()> {
@@ -134,6 +167,9 @@ fn run() -> Result<()> {
         .map_err(|e| anyhow::anyhow!("iceoryx2: attaching the state listener: {e:?}"))?;
 
     let kind_id = a.controller.id();
+    // faults this process carries out itself (the supervisor does stall and kill)
+    let faults: Vec<Inject> = scn.inject.iter().copied().filter(|i| i.kind.in_controller()).collect();
+    let mut fault_hits = vec![0u64; faults.len()];
     let mut answered: Option<u64> = None;
     let mut alloc0: Option<u64> = None;
     let mut last_beat = now_ns();
@@ -175,7 +211,14 @@ fn run() -> Result<()> {
                 };
                 let r = traj.eval(st.t_s);
                 let out = ctrl.step(st.t_s, &m, &r);
-                let w = out.wheel_torques_nm();
+                let mut w = out.wheel_torques_nm();
+                let fx = fault_effects(&faults, &mut fault_hits, st.t_s);
+                if let Some(v) = fx.corrupt {
+                    w = [v, v];
+                }
+                if fx.delay_us > 0.0 {
+                    rt::sleep_until_ns(now_ns() + (fx.delay_us * 1000.0) as u64);
+                }
                 let tq = Torque {
                     seq: st.seq,
                     tau_l_nm: w[0],
@@ -186,8 +229,10 @@ fn run() -> Result<()> {
                     flags: out.flags,
                     controller_id: kind_id,
                 };
-                ipc::send(&torque_pub, tq);
-                let _ = torque_notify.notify();
+                if !fx.drop {
+                    ipc::send(&torque_pub, tq);
+                    let _ = torque_notify.notify();
+                }
                 hb.status.last_seq = st.seq;
             }
         }

@@ -14,10 +14,12 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use common::alloc_count::{allocations, CountingAlloc};
 use common::contract::{command_kind, phase, role, state_flags, Command, State, Torque};
+use common::inject::WithInjections;
 use common::ipc::{self, Heartbeat, Services};
 use common::plant::{tick_time, DisturbanceSource, Plant};
 use common::rt::{self, now_ns, sleep_until_ns};
 use common::scenario::{MissPolicy, Scenario};
+use common::sim::apply_payload;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -46,12 +48,13 @@ struct Args {
     /// Deadline D after t_k [µs]; default from the scenario, else h/2.
     #[arg(long)]
     deadline_us: Option<u64>,
-    /// hold or zero.
+    /// warn, hold or zero (warn applies the last torque, as hold does).
     #[arg(long)]
     miss_policy: Option<String>,
-    /// Consecutive ticks without a valid torque after which the plant engages safe-stop by itself.
-    #[arg(long, default_value_t = 100)]
-    watchdog_ticks: u64,
+    /// Consecutive ticks without a valid torque after which the plant engages safe-stop by
+    /// itself; default the scenario's `rig.plant_watchdog_ticks`.
+    #[arg(long)]
+    watchdog_ticks: Option<u64>,
     /// Lockstep only: how long to wait for one torque before counting a miss [ms].
     #[arg(long, default_value_t = 5000)]
     lockstep_timeout_ms: u64,
@@ -161,7 +164,7 @@ impl<D: DisturbanceSource> Loop<'_, D> {
                         self.state.flags |= state_flags::PREV_REJECTED;
                     }
                     match self.policy {
-                        MissPolicy::Hold => self.last_good,
+                        MissPolicy::Warn | MissPolicy::Hold => self.last_good,
                         MissPolicy::Zero => [0.0, 0.0],
                     }
                 }
@@ -194,10 +197,11 @@ fn run() -> Result<()> {
     };
     let policy = match a.miss_policy.as_deref() {
         None => scn.rig.miss_policy,
-        Some("hold") => MissPolicy::Hold,
-        Some("zero") => MissPolicy::Zero,
-        Some(o) => bail!("--miss-policy `{o}`: expected hold or zero"),
+        Some(p) => MissPolicy::parse(p).map_err(|e| anyhow::anyhow!("--miss-policy: {e}"))?,
     };
+    let watchdog_ticks = a.watchdog_ticks.unwrap_or(scn.rig.plant_watchdog_ticks);
+    let injections = scn.physical_injections();
+    let dist = WithInjections { base: &scn.disturbance, injections: &injections };
     let h_s = scn.sim.step_s;
     let h_ns = (h_s * 1e9).round() as u64;
     let deadline_ns = a.deadline_us.map_or(scn.deadline_ns(), |us| us * 1000);
@@ -240,7 +244,7 @@ fn run() -> Result<()> {
 
     let mut lp = Loop {
         plant: Plant::new(scn.robot, pose, scn.sim.plant_substeps),
-        dist: &scn.disturbance,
+        dist: &dist,
         h_s,
         max_torque: scn.rig.max_torque_nm,
         policy,
@@ -267,6 +271,7 @@ fn run() -> Result<()> {
                 _ => {}
             }
         }
+        apply_payload(&mut lp.plant, &scn.robot, &injections, tick_time(k, h_s));
         lp.fill_state(k, t_nom, t_wake);
         let last = k >= ticks || stopped;
         if last {
@@ -302,7 +307,7 @@ fn run() -> Result<()> {
             take_torque(&torque_sub, k, &mut lp).unwrap_or((None, false))
         };
         lp.integrate(k, tau, rejected);
-        if !lp.safe_stop && lp.miss_run >= a.watchdog_ticks {
+        if !lp.safe_stop && lp.miss_run >= watchdog_ticks {
             // the controller is gone or hopeless: protect the robot without waiting for orders
             lp.safe_stop = true;
         }

@@ -9,8 +9,11 @@ mod exit;
 mod hist;
 mod output;
 mod plots;
+mod progress;
+mod record;
 mod report;
 mod rig;
+mod show;
 mod simulate;
 mod sweep;
 
@@ -36,6 +39,8 @@ enum Cmd {
     Sweep(sweep::Args),
     /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
     Run(rig::Args),
+    /// Summarise a finished run folder and render its plots again.
+    Report(show::Args),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +53,7 @@ fn main() -> ExitCode {
         Cmd::Simulate(a) => simulate::run(a),
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Run(a) => rig::run(a),
+        Cmd::Report(a) => show::run(a),
     };
     exit::report(r)
 }

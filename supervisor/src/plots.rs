@@ -54,6 +54,19 @@ pub fn line_chart(
     series: &[Series],
     equal_axes: bool,
 ) -> Result<()> {
+    line_chart_marked(path, title, x_label, y_label, series, equal_axes, &[])
+}
+
+/// A line chart with vertical markers (injections on the time axis: time, label).
+pub fn line_chart_marked(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    equal_axes: bool,
+    markers: &[(f64, String)],
+) -> Result<()> {
     let ((mut x0, mut x1), (mut y0, mut y1)) = bounds(series);
     if equal_axes {
         let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
@@ -82,6 +95,19 @@ pub fn line_chart(
         };
         anno.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
+    for (t, label) in markers.iter().filter(|(t, _)| *t >= x0 && *t <= x1) {
+        let m = RGBColor(160, 0, 160);
+        chart
+            .draw_series(DashedLineSeries::new([(*t, y0), (*t, y1)], 4, 4, m.stroke_width(1)))
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.clone(),
+                (*t, y1 - (y1 - y0) * 0.03),
+                ("sans-serif", 14).into_font().color(&m),
+            )))
+            .map_err(|e| anyhow!("{e}"))?;
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -99,6 +125,11 @@ fn pts(samples: &[Sample], f: impl Fn(&Sample) -> (f64, f64)) -> Vec<(f64, f64)>
 
 /// Trajectory against the reference, e inside ±P, τ_L/τ_R and σ for one controller.
 pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
+    controller_plots_marked(dir, name, s, &[])
+}
+
+/// As [`controller_plots`], with markers on the time axes.
+pub fn controller_plots_marked(dir: &Path, name: &str, s: &[Sample], markers: &[(f64, String)]) -> Result<()> {
     line_chart(
         &dir.join(format!("trajectory-{name}.png")),
         &format!("{name}: trajectory of T"),
@@ -110,7 +141,7 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
         ],
         true,
     )?;
-    line_chart(
+    line_chart_marked(
         &dir.join(format!("errors-{name}.png")),
         &format!("{name}: tracking error inside the funnel ±P(t)"),
         "t [s]",
@@ -122,8 +153,9 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
             Series { name: "e_Y", points: pts(s, |s| (s.t_s, s.error_m()[1])), color: PALETTE[1], dashed: false },
         ],
         false,
+        markers,
     )?;
-    line_chart(
+    line_chart_marked(
         &dir.join(format!("torques-{name}.png")),
         &format!("{name}: wheel torques"),
         "t [s]",
@@ -133,8 +165,9 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
             Series { name: "tau_R", points: pts(s, |s| (s.t_s, s.tau_wheel_nm[1])), color: PALETTE[1], dashed: false },
         ],
         false,
+        markers,
     )?;
-    line_chart(
+    line_chart_marked(
         &dir.join(format!("sigma-{name}.png")),
         &format!("{name}: sliding variable"),
         "t [s]",
@@ -144,6 +177,7 @@ pub fn controller_plots(dir: &Path, name: &str, s: &[Sample]) -> Result<()> {
             Series { name: "sigma_Y", points: pts(s, |s| (s.t_s, s.sigma[1])), color: PALETTE[1], dashed: false },
         ],
         false,
+        markers,
     )
 }
 
@@ -196,4 +230,103 @@ pub fn overlay_plots(dir: &Path, scenario: &str, runs: &[(&str, &[Sample])]) -> 
         &tau,
         false,
     )
+}
+
+/// What the run plots need besides the trace and the tick timings.
+pub struct RunPlotInfo<'a> {
+    pub controller: &'a str,
+    /// Injections on the time axis: (start time, kind).
+    pub markers: Vec<(f64, String)>,
+    pub misses_per_second: &'a [u64],
+    pub deadline_us: f64,
+}
+
+/// All plots of a rig run: the controller plots, the latency distribution on the "nines" axis,
+/// wake-up lateness over time and misses per second, injections marked on the time axes.
+pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::report::TickTiming]) -> Result<()> {
+    let m = &p.markers;
+    controller_plots_marked(dir, p.controller, s, m)?;
+    nines_chart(dir, ticks)?;
+    let late: Vec<(f64, f64)> = ticks.iter().filter_map(|t| Some((t.t_s, t.lateness_ns? as f64 / 1000.0))).collect();
+    if !late.is_empty() {
+        line_chart_marked(
+            &dir.join("lateness.png"),
+            "wake-up lateness t_wake − t_nominal per tick",
+            "t [s]",
+            "lateness [µs]",
+            &[Series { name: "lateness", points: late, color: PALETTE[0], dashed: false }],
+            false,
+            m,
+        )?;
+    }
+    let per_s = p.misses_per_second;
+    // start at zero so the axis shows absolute counts
+    let mut steps = vec![(0.0, 0.0)];
+    for (i, c) in per_s.iter().enumerate() {
+        steps.push((i as f64, *c as f64));
+        steps.push((i as f64 + 1.0, *c as f64));
+    }
+    line_chart_marked(
+        &dir.join("misses.png"),
+        &format!("deadline misses per second (D = {} µs)", p.deadline_us),
+        "t [s]",
+        "misses",
+        &[Series { name: "misses/s", points: steps, color: PALETTE[1], dashed: false }],
+        false,
+        m,
+    )
+}
+
+/// Latency against 1/(1−percentile) on a log axis (HdrHistogram's usual plot).
+pub fn nines_chart(dir: &Path, ticks: &[crate::report::TickTiming]) -> Result<()> {
+    let names = crate::report::TIMING_NAMES;
+    let mut curves = Vec::new();
+    let mut x_max: f64 = 10.0;
+    let mut y_max: f64 = 1.0;
+    for (m, name) in names.iter().enumerate() {
+        let mut v: Vec<f64> = ticks.iter().filter_map(|t| t.values()[m]).map(|x| x as f64 / 1000.0).collect();
+        if v.is_empty() {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len() as f64;
+        let mut pts = Vec::new();
+        let mut x = 0.0f64;
+        while x <= n.log10() {
+            let q = 1.0 - 10f64.powf(-x);
+            let idx = ((n - 1.0) * q).round() as usize;
+            pts.push((10f64.powf(x), v[idx]));
+            x += 0.05;
+        }
+        x_max = x_max.max(n);
+        y_max = y_max.max(*v.last().expect("non-empty"));
+        curves.push((*name, pts, PALETTE[m]));
+    }
+    let path = dir.join("latency-nines.png");
+    let root = BitMapBackend::new(&path, (W, H)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("latency by percentile (x: 1/(1−p); 10 = p90, 1000 = p99.9)", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((1f64..x_max).log_scale(), (0.1f64..y_max * 1.5).log_scale())
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("1/(1−percentile)").y_desc("latency [µs]").draw().map_err(|e| anyhow!("{e}"))?;
+    for (name, pts, c) in curves {
+        chart
+            .draw_series(LineSeries::new(pts.into_iter().map(|(x, y)| (x, y.max(0.1))), c.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
 }

@@ -60,12 +60,24 @@ pub struct RunInfo {
     pub t0_ns: u64,
     pub loss: Option<Loss>,
     pub interrupted: bool,
+    pub escalated: Option<Escalation>,
+    pub faults: Vec<crate::rig::SupervisorFault>,
     pub stale_runs_cleaned: Vec<String>,
     pub residue: Vec<String>,
     pub exit_plant: Option<String>,
     pub exit_controller: Option<String>,
     pub status_plant: Option<Status>,
     pub status_controller: Option<Status>,
+    pub rt_supervisor: Option<String>,
+}
+
+/// The deadline policy's escalation to safe-stop.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Escalation {
+    /// Simulation time of the state that completed the run of misses [s].
+    pub at_s: f64,
+    pub consecutive_misses: u64,
+    pub commanded_ns: u64,
 }
 
 /// Every state and torque message the supervisor received, by tick.
@@ -77,6 +89,12 @@ pub struct Collected {
     /// When the last state arrived here [ns].
     pub last_state_ns: u64,
     pub first_state_ns: u64,
+    /// t_publish of the newest state / t_send of the newest torque (the peers' own clocks are
+    /// CLOCK_MONOTONIC like ours, so detection latencies are exact).
+    pub last_state_published_ns: u64,
+    pub last_torque_sent_ns: u64,
+    /// Current run of consecutive misses, as the states report them.
+    pub miss_run: u64,
     pub out_of_range: u64,
 }
 
@@ -89,6 +107,9 @@ impl Collected {
             last_state: None,
             last_state_ns: 0,
             first_state_ns: 0,
+            last_state_published_ns: 0,
+            last_torque_sent_ns: 0,
+            miss_run: 0,
             out_of_range: 0,
         }
     }
@@ -101,7 +122,13 @@ impl Collected {
                 self.first_state_ns = now;
             }
             self.last_state_ns = now;
+            self.last_state_published_ns = s.t_publish_ns;
             self.last_state = Some(s);
+            if s.flags & state_flags::PREV_MISSED != 0 {
+                self.miss_run += 1;
+            } else if s.flags & state_flags::SAFE_STOP == 0 {
+                self.miss_run = 0;
+            }
             match self.states.get_mut(s.seq as usize) {
                 Some(slot) => *slot = Some(s),
                 None => self.out_of_range += 1,
@@ -112,6 +139,7 @@ impl Collected {
         }
         while let Ok(Some(t)) = torques.receive() {
             let t: Torque = *t;
+            self.last_torque_sent_ns = self.last_torque_sent_ns.max(t.t_send_ns);
             match self.torques.get_mut(t.seq as usize) {
                 Some(slot) => *slot = Some(t),
                 None => self.out_of_range += 1,
@@ -131,6 +159,8 @@ impl Collected {
 #[derive(Debug, Clone, Serialize)]
 pub struct Misses {
     pub total: u64,
+    /// Ticks spent in safe-stop (no torque taken, so not misses).
+    pub safe_stop_ticks: u64,
     pub longest_consecutive: u64,
     /// Torques that arrived in time but were rejected (non-finite or out of range).
     pub rejected: u64,
@@ -180,6 +210,12 @@ pub struct RunReport {
     pub timing: Timing,
     pub pids: Pids,
     pub loss: Option<Loss>,
+    /// The deadline policy's escalation to safe-stop, if it happened.
+    pub escalation: Option<Escalation>,
+    /// Every scheduled disturbance and fault, with what the rig did about it.
+    pub injections: Vec<InjectionReport>,
+    /// Ticks at the start left out of the latency histograms.
+    pub warmup_ticks_discarded: u64,
     pub allocations: Allocations,
     pub rt_flags: (Option<u32>, Option<u32>),
     pub child_exit: (Option<String>, Option<String>),
@@ -191,10 +227,174 @@ pub struct RunReport {
     pub scenario_resolved: Scenario,
 }
 
+/// One injection of the run and its effect.
+#[derive(Debug, Clone, Serialize)]
+pub struct InjectionReport {
+    pub spec: common::inject::Inject,
+    /// Deadline misses on ticks in [at, at + for + 0.1 s).
+    pub misses_in_window: u64,
+    /// Torques the plant rejected in that window (corrupt values).
+    pub rejected_in_window: u64,
+    /// Peak position error ‖e‖ in that window and its tick time [m, s] (physical injections).
+    pub peak_error_m: f64,
+    pub peak_error_at_s: f64,
+    /// Simulation time at which the plant reported safe-stop, if it did after the injection.
+    pub safe_stop_at_s: Option<f64>,
+    /// Supervisor faults: when the signal was sent and (stall) when the controller was resumed [ns].
+    pub applied_ns: Option<u64>,
+    pub resumed_ns: Option<u64>,
+    /// What the rig did, in words.
+    pub outcome: String,
+}
+
+fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &[Sample]) -> Vec<InjectionReport> {
+    let h_s = info.h_ns as f64 / 1e9;
+    scn.inject
+        .iter()
+        .map(|spec| {
+            let end = spec.for_s.map_or(f64::INFINITY, |d| spec.at_s + d) + 0.1;
+            let (k0, k1) = ((spec.at_s / h_s).floor() as usize, ((end / h_s).ceil() as usize).min(col.states.len()));
+            let mut misses = 0;
+            let mut rejected = 0;
+            let mut safe_stop_at_s = None;
+            for s in col.states.iter().take(k1 + 1).skip(k0 + 1).flatten() {
+                if s.flags & state_flags::PREV_MISSED != 0 {
+                    misses += 1;
+                }
+                if s.flags & state_flags::PREV_REJECTED != 0 {
+                    rejected += 1;
+                }
+            }
+            for s in col.states.iter().skip(k0).flatten() {
+                if s.flags & state_flags::SAFE_STOP != 0 {
+                    safe_stop_at_s = Some(s.t_s);
+                    break;
+                }
+            }
+            let (mut peak, mut peak_t) = (0.0f64, spec.at_s);
+            for smp in samples.iter().filter(|x| x.t_s >= spec.at_s && x.t_s < end.min(spec.at_s + 2.0)) {
+                let e = smp.error_m();
+                let n = (e[0] * e[0] + e[1] * e[1]).sqrt();
+                if n > peak {
+                    (peak, peak_t) = (n, smp.t_s);
+                }
+            }
+            let sup = info.faults.iter().find(|f| f.spec == *spec);
+            let outcome = describe(spec.kind, misses, rejected, safe_stop_at_s, info, peak);
+            InjectionReport {
+                spec: *spec,
+                misses_in_window: misses,
+                rejected_in_window: rejected,
+                peak_error_m: peak,
+                peak_error_at_s: peak_t,
+                safe_stop_at_s,
+                applied_ns: sup.and_then(|f| f.applied_ns),
+                resumed_ns: sup.and_then(|f| f.resumed_ns),
+                outcome,
+            }
+        })
+        .collect()
+}
+
+fn describe(
+    kind: common::inject::InjectKind,
+    misses: u64,
+    rejected: u64,
+    safe_stop: Option<f64>,
+    info: &RunInfo,
+    peak: f64,
+) -> String {
+    use common::inject::InjectKind::*;
+    let stop = safe_stop.map_or("no safe-stop".to_string(), |t| format!("safe-stop engaged at t = {t:.3} s"));
+    match kind {
+        Force | Slip | Skid | Payload => {
+            format!("physical disturbance; peak tracking error {peak:.2e} m in its window")
+        }
+        Kill => match &info.loss {
+            Some(l) => format!(
+                "controller lost ({}), detected {:.0} µs after its last torque; {stop}",
+                l.how, l.detection_latency_us
+            ),
+            None => "kill sent but no loss detected".to_string(),
+        },
+        Stall | Delay | Drop => format!(
+            "{misses} deadline misses in the window ({}); {stop}",
+            if info.escalated.is_some() { "escalated by the deadline policy" } else { "not escalated" }
+        ),
+        Corrupt => format!("{rejected} torques rejected by the plant (never integrated), {misses} misses; {stop}"),
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Versions {
     pub wmr_hil: &'static str,
     pub contract: u32,
+}
+
+/// Timing of one tick, from state k, torque k and state k+1.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TickTiming {
+    pub k: usize,
+    pub t_s: f64,
+    /// t_wake − t_nominal (real-time mode only).
+    pub lateness_ns: Option<u64>,
+    /// t_send of τ_k − t_publish of state k.
+    pub loop_ns: Option<u64>,
+    /// t_send − t_receive in the controller.
+    pub compute_ns: Option<u64>,
+    /// The plant's integration of tick k.
+    pub step_ns: Option<u64>,
+    pub missed: bool,
+    pub rejected: bool,
+    pub safe_stop: bool,
+    pub clamp: bool,
+    pub nonfinite: bool,
+}
+
+/// The four latencies, in the order of [`TIMING_NAMES`].
+impl TickTiming {
+    pub fn values(&self) -> [Option<u64>; 4] {
+        [self.lateness_ns, self.loop_ns, self.compute_ns, self.step_ns]
+    }
+}
+
+/// Names of the four latencies: report keys, `.hlog` tags and file names.
+pub const TIMING_NAMES: [&str; 4] = ["wake_lateness", "loop_latency", "controller_compute", "plant_step"];
+
+pub fn warmup_ticks(scn: &Scenario, info: &RunInfo) -> usize {
+    ((scn.rig.warmup_s * 1e9) / info.h_ns as f64).round() as usize
+}
+
+pub fn tick_timings(info: &RunInfo, col: &Collected) -> Vec<TickTiming> {
+    use common::control::flags as cf;
+    let n = col.cycles() as usize;
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let s = col.states[k];
+        let next = col.states.get(k + 1).copied().flatten();
+        let tq = col.torques[k];
+        let mut t = TickTiming { k, t_s: k as f64 * info.h_ns as f64 / 1e9, ..Default::default() };
+        if let Some(s) = s {
+            t.t_s = s.t_s;
+            if !info.lockstep && s.t_nominal_ns > 0 {
+                t.lateness_ns = Some(s.t_wake_ns.saturating_sub(s.t_nominal_ns));
+            }
+            t.loop_ns = tq.map(|q| q.t_send_ns.saturating_sub(s.t_publish_ns));
+        }
+        if let Some(q) = tq {
+            t.compute_ns = Some(q.t_send_ns.saturating_sub(q.t_receive_ns));
+            t.clamp = q.flags & (cf::CLAMP_X | cf::CLAMP_Y) != 0;
+            t.nonfinite = q.flags & (cf::NONFINITE_INPUT | cf::NONFINITE_INTERNAL) != 0;
+        }
+        if let Some(nx) = next {
+            t.step_ns = Some(nx.prev_step_ns);
+            t.missed = nx.flags & state_flags::PREV_MISSED != 0;
+            t.rejected = nx.flags & state_flags::PREV_REJECTED != 0;
+            t.safe_stop = nx.flags & state_flags::SAFE_STOP != 0;
+        }
+        out.push(t);
+    }
+    out
 }
 
 /// The trace the rig produced: sample k is state k's z and the torque the plant integrated over
@@ -228,52 +428,36 @@ pub fn trace(scn: &Scenario, col: &Collected) -> (Vec<Sample>, bool) {
 
 pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let (samples, complete) = trace(scn, col);
-    let n = col.cycles() as usize;
-    let mut lateness = Latency::new();
-    let mut loop_lat = Latency::new();
-    let mut compute = Latency::new();
-    let mut step = Latency::new();
+    let ticks = tick_timings(info, col);
+    let n = ticks.len();
+    let warmup_ticks = warmup_ticks(scn, info);
+    let mut hists = [Latency::new(), Latency::new(), Latency::new(), Latency::new()];
     let mut run = 0u64;
     let mut longest = 0u64;
     let secs = (n as f64 * info.h_ns as f64 / 1e9).ceil() as usize;
     let mut per_second = vec![0u64; secs.max(1)];
-    let mut clamp_events = 0;
-    let mut nonfinite = 0;
-    for k in 0..n {
-        let s = col.states[k];
-        let next = col.states.get(k + 1).copied().flatten();
-        let tq = col.torques[k];
-        if let Some(s) = s {
-            if !info.lockstep && s.t_nominal_ns > 0 {
-                lateness.record_ns(s.t_wake_ns.saturating_sub(s.t_nominal_ns));
-            }
-            if let Some(t) = tq {
-                loop_lat.record_ns(t.t_send_ns.saturating_sub(s.t_publish_ns));
-            }
-        }
-        if let Some(t) = tq {
-            compute.record_ns(t.t_send_ns.saturating_sub(t.t_receive_ns));
-            if t.flags & (common::control::flags::CLAMP_X | common::control::flags::CLAMP_Y) != 0 {
-                clamp_events += 1;
-            }
-            if t.flags & (common::control::flags::NONFINITE_INPUT | common::control::flags::NONFINITE_INTERNAL) != 0 {
-                nonfinite += 1;
-            }
-        }
-        if let Some(nx) = next {
-            step.record_ns(nx.prev_step_ns);
-            if nx.flags & state_flags::PREV_MISSED != 0 {
-                run += 1;
-                longest = longest.max(run);
-                let sec = (k as f64 * info.h_ns as f64 / 1e9) as usize;
-                if let Some(c) = per_second.get_mut(sec) {
-                    *c += 1;
+    for t in &ticks {
+        // miss counting covers the whole run; the latency histograms skip the warm-up
+        if t.k >= warmup_ticks {
+            for (h, v) in hists.iter_mut().zip(t.values()) {
+                if let Some(v) = v {
+                    h.record_ns(v);
                 }
-            } else {
-                run = 0;
             }
+        }
+        if t.missed {
+            run += 1;
+            longest = longest.max(run);
+            if let Some(c) = per_second.get_mut(t.t_s as usize) {
+                *c += 1;
+            }
+        } else {
+            run = 0;
         }
     }
+    let [lateness, loop_lat, compute, step] = hists;
+    let clamp_events = ticks.iter().filter(|t| t.clamp).count() as u64;
+    let nonfinite = ticks.iter().filter(|t| t.nonfinite).count() as u64;
     let last = col.final_state.or(col.last_state).unwrap_or_default();
     let m = metrics::compute(&samples, &scn.controller.fpp_nftsmc.ppf(), clamp_events, last.saturated_total);
     let wall_s = col.last_state_ns.saturating_sub(col.first_state_ns) as f64 / 1e9;
@@ -281,6 +465,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         ("interrupted", crate::exit::INTERRUPTED)
     } else if info.loss.is_some() {
         ("peer_lost", crate::exit::PEER_LOST)
+    } else if info.escalated.is_some() {
+        ("failed_deadline", crate::exit::DEADLINE_FAILED)
     } else if col.final_state.is_none() {
         ("incomplete", crate::exit::INTERNAL)
     } else {
@@ -308,6 +494,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             deadline_us: info.deadline_ns as f64 / 1000.0,
             deadline_misses: Misses {
                 total: last.misses_total,
+                safe_stop_ticks: ticks.iter().filter(|t| t.safe_stop).count() as u64,
                 longest_consecutive: longest,
                 rejected: last.rejected_total,
                 late_discarded: last.late_total,
@@ -322,6 +509,9 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         },
         pids: info.pids,
         loss: info.loss.clone(),
+        escalation: info.escalated,
+        injections: injection_reports(scn, info, col, &samples),
+        warmup_ticks_discarded: warmup_ticks.min(n) as u64,
         allocations: Allocations {
             plant_loop: info.status_plant.map(|s| s.loop_allocations),
             controller_loop: info.status_controller.map(|s| s.loop_allocations),
@@ -337,13 +527,33 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     }
 }
 
-pub fn write_folder(dir: &Path, scn: &Scenario, rep: &RunReport, col: &Collected, plots: bool) -> anyhow::Result<()> {
+pub fn write_folder(
+    dir: &Path,
+    scn: &Scenario,
+    info: &RunInfo,
+    rep: &RunReport,
+    col: &Collected,
+    plots: bool,
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(rep)?)?;
     let (samples, _) = trace(scn, col);
     crate::simulate::write_csv(&dir.join("trace.csv"), &samples)?;
+    let ticks = tick_timings(info, col);
+    crate::record::write_timing_csv(&dir.join("timing.csv"), &ticks)?;
+    crate::record::write_histograms(dir, &ticks, warmup_ticks(scn, info), info)?;
     if plots && !samples.is_empty() {
-        crate::plots::controller_plots(dir, rep.control.controller.name(), &samples)?;
+        let info = crate::plots::RunPlotInfo {
+            controller: rep.control.controller.name(),
+            markers: rep
+                .injections
+                .iter()
+                .map(|i| (i.spec.at_s, format!("{:?}", i.spec.kind).to_lowercase()))
+                .collect(),
+            misses_per_second: &rep.timing.deadline_misses.per_second,
+            deadline_us: rep.timing.deadline_us,
+        };
+        crate::plots::run_plots(dir, &info, &samples, &ticks)?;
     }
     Ok(())
 }

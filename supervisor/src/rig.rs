@@ -10,6 +10,7 @@ use crate::simulate::{load_scenario, parse_kind};
 use anyhow::{anyhow, Context};
 use common::contract::{self, command_kind, phase, role, state_flags, Command, State, Status, Torque};
 use common::control::ControllerKind;
+use common::inject::{Inject, InjectKind};
 use common::ipc::{self, Heartbeat, Services};
 use common::rt::{now_ns, sleep_until_ns};
 use common::scenario::MissPolicy;
@@ -38,9 +39,16 @@ pub struct Args {
     /// Deadline D after each tick [µs]; default the scenario's, else h/2.
     #[arg(long)]
     pub deadline_us: Option<u64>,
-    /// hold or zero: what the plant applies on a missed tick.
+    /// warn, hold or zero: what a missed tick means (default the scenario's `rig.miss_policy`).
+    #[arg(long, value_parser = MissPolicy::parse)]
+    pub miss_policy: Option<MissPolicy>,
+    /// Consecutive misses after which safe-stop is commanded and the run fails (hold, zero).
     #[arg(long)]
-    pub miss_policy: Option<String>,
+    pub escalate_after: Option<u64>,
+    /// A scheduled disturbance or fault, e.g. "at=5s kind=force px=20 for=0.5s",
+    /// "at=1s kind=kill", "at=2s kind=stall for=50ms" (repeatable).
+    #[arg(long = "inject")]
+    pub inject: Vec<String>,
     /// Real-time profile (SCHED_FIFO, mlockall, affinity, timer slack, DMA latency).
     #[arg(long)]
     pub rt: bool,
@@ -186,23 +194,31 @@ fn drain_status(sub: &ipc::Sub<Status>, seen: &mut Seen) {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let (scn, pose) = load_scenario(&a.scenario, a.initial, a.duration)?;
+    let (mut scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
     let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
     contract::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
-    if let Some(p) = &a.miss_policy {
-        if p != "hold" && p != "zero" {
-            return Err(anyhow!("--miss-policy `{p}`: expected hold or zero")).code(exit::CONFIG);
-        }
+    if let Some(p) = a.miss_policy {
+        scn.rig.miss_policy = p;
     }
-    let h_s = scn.sim.step_s;
+    if let Some(n) = a.escalate_after {
+        scn.rig.escalate_after = n;
+    }
+    if let Some(d) = a.deadline_us {
+        scn.rig.deadline_us = Some(d);
+    }
+    if a.rt {
+        scn.rig.rt.enabled = true;
+    }
+    scn.validate("command line").code(exit::CONFIG)?;
     let ticks = scn.ticks();
-    let deadline_ns = a.deadline_us.map_or(scn.deadline_ns(), |us| us * 1000);
-    let h_ns = (h_s * 1e9).round() as u64;
-    if deadline_ns == 0 || deadline_ns >= h_ns {
-        return Err(anyhow!("--deadline-us {}: expected 1 <= D < step = {} µs", deadline_ns / 1000, h_ns / 1000))
-            .code(exit::CONFIG);
-    }
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("creating {}", out_dir.display()))
+        .code(exit::INTERNAL)?;
+    // the children read exactly the scenario the supervisor resolved (CLI overrides included)
+    let resolved = out_dir.join("scenario.resolved.toml");
+    let text = scn.to_toml().map_err(|e| anyhow!("serialising the resolved scenario: {e}")).code(exit::INTERNAL)?;
+    std::fs::write(&resolved, text).with_context(|| format!("writing {}", resolved.display())).code(exit::INTERNAL)?;
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -219,38 +235,36 @@ pub fn run(a: Args) -> Outcome {
         scenario_file: a.scenario.display().to_string(),
         controller: a.controller,
         lockstep: a.lockstep,
-        deadline_ns,
-        h_ns,
+        deadline_ns: scn.deadline_ns(),
+        h_ns: (scn.sim.step_s * 1e9).round() as u64,
         initial: pose,
-        miss_policy: match a.miss_policy.as_deref() {
-            Some("zero") => MissPolicy::Zero,
-            Some(_) => MissPolicy::Hold,
-            None => scn.rig.miss_policy,
-        },
+        miss_policy: scn.rig.miss_policy,
         pids: report::Pids { supervisor: std::process::id(), plant: None, controller: None },
         stale_runs_cleaned: cleaned,
         t0_ns: 0,
         loss: None,
         interrupted: false,
+        escalated: None,
+        faults: Vec::new(),
         residue: Vec::new(),
         exit_plant: None,
         exit_controller: None,
         status_plant: None,
         status_controller: None,
+        rt_supervisor: None,
     };
 
     let result = {
         // everything iceoryx2 lives in this scope, so it is gone before the files are swept
-        let r = drive(&a, &scn, &run_id, pose, ticks, &stop, &mut info);
+        let r = drive(&a, &scn, &resolved, &run_id, ticks, &stop, &mut info);
         let _ = ipc::clean_dead_nodes(&run_id);
         r
     };
     cleanup::remove_prefix_files(&run_id);
     info.residue = cleanup::residue(&run_id);
-
     let collected = result?;
     let rep = report::build(&scn, &info, &collected);
-    report::write_folder(&out_dir, &scn, &rep, &collected, !a.no_plots)
+    report::write_folder(&out_dir, &scn, &info, &rep, &collected, !a.no_plots)
         .with_context(|| format!("writing the run folder {}", out_dir.display()))
         .code(exit::INTERNAL)?;
     if a.json {
@@ -262,12 +276,25 @@ pub fn run(a: Args) -> Outcome {
     Ok(rep.exit_code)
 }
 
+/// A fault the supervisor itself carries out (stall, kill), and what became of it.
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorFault {
+    pub spec: Inject,
+    pub applied_ns: Option<u64>,
+    pub resumed_ns: Option<u64>,
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: plain kill(2) on a child of ours.
+    unsafe { libc::kill(pid as i32, sig) };
+}
+
 /// Spawns, connects, runs and stops; returns what was collected. Children are reaped on every path.
 fn drive(
     a: &Args,
     scn: &common::scenario::Scenario,
+    resolved: &std::path::Path,
     run_id: &str,
-    pose: [f64; 3],
     ticks: u64,
     stop: &AtomicBool,
     info: &mut RunInfo,
@@ -287,13 +314,10 @@ fn drive(
         cmd_seq: 0,
     };
 
-    let scenario = a.scenario.display().to_string();
+    let scenario = resolved.display().to_string();
     let spawn = |name: &'static str, bin: PathBuf, extra: Vec<String>| -> Result<ChildProc, Failure> {
         let mut cmd = Proc::new(&bin);
         cmd.arg("--run-id").arg(run_id).arg("--scenario").arg(&scenario).arg("--supervised").args(extra);
-        if a.rt {
-            cmd.arg("--rt");
-        }
         // own process group: a terminal's Ctrl-C reaches the supervisor only, which stops the rig
         use std::os::unix::process::CommandExt;
         cmd.process_group(0).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
@@ -303,16 +327,7 @@ fn drive(
     let mut plant = if a.attach {
         None
     } else {
-        let mut extra = vec!["--initial".to_string(), format!("{},{},{}", pose[0], pose[1], pose[2])];
-        if a.lockstep {
-            extra.push("--lockstep".into());
-        }
-        extra.push("--deadline-us".into());
-        extra.push((info.deadline_ns / 1000).to_string());
-        if let Some(p) = &a.miss_policy {
-            extra.push("--miss-policy".into());
-            extra.push(p.clone());
-        }
+        let extra = if a.lockstep { vec!["--lockstep".to_string()] } else { Vec::new() };
         Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
     };
     let mut extra =
@@ -330,20 +345,25 @@ fn drive(
     let mut seen_plant = Seen::default();
     let mut seen_ctrl = Seen::default();
     let give_up = now_ns() + scn.rig.connect_timeout_ms * 1_000_000;
+    let mismatch = |seen_plant: &Seen, seen_ctrl: &Seen| -> Option<Failure> {
+        for (s, who) in [(seen_plant, "plant-proc"), (seen_ctrl, "controller-proc")] {
+            if let Some(v) = s.status.map(|s| s.contract_version).filter(|&v| v != contract::spoken_version()) {
+                return Some(Failure {
+                    code: exit::CONFIG,
+                    error: anyhow!(
+                        "contract mismatch: {who} speaks wmr contract v{v}, this supervisor speaks v{}; rebuild both from the same source",
+                        contract::spoken_version()
+                    ),
+                });
+            }
+        }
+        None
+    };
     loop {
         drain_status(&ports.status_plant, &mut seen_plant);
         drain_status(&ports.status_ctrl, &mut seen_ctrl);
-        for (s, who) in [(&seen_plant, "plant-proc"), (&seen_ctrl, "controller-proc")] {
-            if let Some(st) = s.status {
-                if st.contract_version != contract::spoken_version() {
-                    return Err(anyhow!(
-                        "contract mismatch: {who} speaks wmr contract v{}, this supervisor speaks v{}; rebuild both from the same source",
-                        st.contract_version,
-                        contract::spoken_version()
-                    ))
-                    .code(exit::CONFIG);
-                }
-            }
+        if let Some(f) = mismatch(&seen_plant, &seen_ctrl) {
+            return Err(f);
         }
         let mut missing = Vec::new();
         if seen_plant.status.is_none_or(|s| s.phase != phase::READY) {
@@ -377,17 +397,11 @@ fn drive(
                     ))
                     .code(exit::CONFIG);
                 }
-                // its last status may say why (a contract mismatch): read it before giving up
+                // its last status may say why: read it before giving up
                 drain_status(&ports.status_plant, &mut seen_plant);
                 drain_status(&ports.status_ctrl, &mut seen_ctrl);
-                for (s, who) in [(&seen_plant, "plant-proc"), (&seen_ctrl, "controller-proc")] {
-                    if let Some(v) = s.status.map(|s| s.contract_version).filter(|&v| v != contract::spoken_version()) {
-                        return Err(anyhow!(
-                            "contract mismatch: {who} speaks wmr contract v{v}, this supervisor speaks v{}; rebuild both from the same source",
-                            contract::spoken_version()
-                        ))
-                        .code(exit::CONFIG);
-                    }
+                if let Some(f) = mismatch(&seen_plant, &seen_ctrl) {
+                    return Err(f);
                 }
                 return Err(anyhow!(
                     "{} exited with {st} before the rig connected (its error is printed above); still missing: {}",
@@ -400,6 +414,7 @@ fn drive(
         if stop.load(Ordering::Relaxed) {
             return Err(anyhow!("interrupted while connecting")).code(exit::INTERRUPTED);
         }
+        hb.beat(phase::READY);
         if now_ns() > give_up {
             return Err(anyhow!(
                 "timed out after {} ms waiting for: {}",
@@ -409,6 +424,18 @@ fn drive(
             .code(exit::PEER_LOST);
         }
         sleep_until_ns(now_ns() + 1_000_000);
+    }
+
+    // The monitor runs below the loop processes' priority (and only with the real-time profile).
+    if scn.rig.rt.enabled {
+        let prio = scn.rig.rt.supervisor_priority;
+        info.rt_supervisor = Some(match common::rt::set_fifo(prio) {
+            Ok(()) => format!("SCHED_FIFO {prio}"),
+            Err(e) => {
+                eprintln!("supervisor: warning: SCHED_FIFO {prio} refused ({e}): monitor at normal priority");
+                "normal".to_string()
+            }
+        });
     }
 
     // Start on a common t_0 a little ahead, so both peers see START before the first tick.
@@ -422,10 +449,19 @@ fn drive(
         ctrl.pid()
     );
 
+    let mut faults: Vec<SupervisorFault> = scn
+        .inject
+        .iter()
+        .filter(|i| matches!(i.kind, InjectKind::Stall | InjectKind::Kill))
+        .map(|&spec| SupervisorFault { spec, applied_ns: None, resumed_ns: None })
+        .collect();
+    let progress = crate::progress::Progress::new(ticks);
+    let escalate = scn.rig.miss_policy != MissPolicy::Warn;
     let mut col = Collected::new(ticks);
     let mut next = now_ns();
     let mut stop_sent = false;
     let mut safe_stop_sent_ns: Option<u64> = None;
+    let mut next_node_check = now_ns();
     let period = 1_000_000u64;
     loop {
         next += period;
@@ -434,6 +470,7 @@ fn drive(
         col.drain(&ports.state_sub, &ports.torque_sub);
         drain_status(&ports.status_plant, &mut seen_plant);
         drain_status(&ports.status_ctrl, &mut seen_ctrl);
+        progress.update(&col);
         if col.final_state.is_some() {
             break;
         }
@@ -442,21 +479,65 @@ fn drive(
             ports.command(command_kind::STOP, 0, 0);
             stop_sent = true;
         }
-        // watchdog: a child that exited, or whose node died
+        // scheduled rig faults, keyed to the plant's simulation time
+        let t_sim = col.last_state.map_or(0.0, |s| s.t_s);
+        for f in faults.iter_mut() {
+            if f.applied_ns.is_none() && t_sim >= f.spec.at_s && ctrl.exit.is_none() {
+                f.applied_ns = Some(now);
+                signal(ctrl.pid(), if f.spec.kind == InjectKind::Kill { libc::SIGKILL } else { libc::SIGSTOP });
+            }
+            if let (Some(at), None, InjectKind::Stall) = (f.applied_ns, f.resumed_ns, f.spec.kind) {
+                if now >= at + (f.spec.for_s.unwrap_or(0.0) * 1e9) as u64 {
+                    f.resumed_ns = Some(now);
+                    signal(ctrl.pid(), libc::SIGCONT);
+                }
+            }
+        }
+        // deadline policy: N misses in a row → safe-stop, and the run fails
+        if escalate && info.escalated.is_none() && info.loss.is_none() && col.miss_run >= scn.rig.escalate_after {
+            ports.command(command_kind::SAFE_STOP, 0, 0);
+            safe_stop_sent_ns = Some(now);
+            info.escalated =
+                Some(report::Escalation { at_s: t_sim, consecutive_misses: col.miss_run, commanded_ns: now });
+        }
+        // watchdog: a child that exited, a node iceoryx2 sees dead, or a silent heartbeat
+        let mut node_dead: Option<&'static str> = None;
+        if now >= next_node_check {
+            // slow path (allocates): every 20 ms
+            next_node_check = now + 20_000_000;
+            if let Ok(nodes) = ipc::list_nodes(run_id) {
+                for (name, dead) in nodes {
+                    if dead && (name == "controller" || name == "plant") {
+                        node_dead = Some(if name == "plant" { "plant" } else { "controller" });
+                    }
+                }
+            }
+        }
+        let stalled_by_us =
+            faults.iter().any(|f| f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none());
+        let ctrl_silent = !stalled_by_us && seen_ctrl.last_beat_ns > 0 && now > seen_ctrl.last_beat_ns + 1_000_000_000;
         if info.loss.is_none() {
-            if let Some(st) = ctrl.poll() {
-                info.loss =
-                    Some(Loss::new("controller", &format!("controller-proc exited: {st}"), now, col.last_state_ns));
-                let cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
-                info.loss.as_mut().expect("set").stale_nodes_cleaned = cleaned;
+            let ctrl_exit = ctrl.poll();
+            if ctrl_exit.is_some() || node_dead == Some("controller") || ctrl_silent {
+                let how = match ctrl_exit {
+                    Some(st) => format!("controller-proc exited: {st}"),
+                    None if ctrl_silent => "controller heartbeat silent for 1 s".to_string(),
+                    None => "controller node dead (iceoryx2)".to_string(),
+                };
+                let mut loss = Loss::new("controller", &how, now, col.last_torque_sent_ns);
+                loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
                 ports.command(command_kind::SAFE_STOP, 0, 0);
                 safe_stop_sent_ns = Some(now_ns());
-                info.loss.as_mut().expect("set").safe_stop_commanded_ns = safe_stop_sent_ns;
-            } else if let Some(p) = plant.as_mut() {
-                if let Some(st) = p.poll() {
-                    info.loss = Some(Loss::new("plant", &format!("plant-proc exited: {st}"), now, col.last_state_ns));
-                    info.loss.as_mut().expect("set").stale_nodes_cleaned =
-                        ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                loss.safe_stop_commanded_ns = safe_stop_sent_ns;
+                info.loss = Some(loss);
+            } else {
+                let plant_exit = plant.as_mut().and_then(|p| p.poll());
+                if plant_exit.is_some() || node_dead == Some("plant") {
+                    let how = plant_exit
+                        .map_or("plant node dead (iceoryx2)".to_string(), |st| format!("plant-proc exited: {st}"));
+                    let mut loss = Loss::new("plant", &how, now, col.last_state_published_ns);
+                    loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                    info.loss = Some(loss);
                     ports.command(command_kind::STOP, 0, 0);
                     break;
                 }
@@ -472,19 +553,19 @@ fn drive(
         }
         // a plant that says nothing for 2 s while running is lost too
         if info.loss.is_none() && col.last_state_ns > 0 && now > col.last_state_ns + 2_000_000_000 && !a.lockstep {
-            info.loss = Some(Loss::new("plant", "no state for 2 s", now, col.last_state_ns));
+            info.loss = Some(Loss::new("plant", "no state for 2 s", now, col.last_state_published_ns));
             ports.command(command_kind::STOP, 0, 0);
             break;
         }
-        if plant.is_none()
-            && seen_plant.status.is_some_and(|s| s.phase == phase::DONE)
-            && col.final_state.is_none()
-            && now > seen_plant.last_beat_ns + 1_000_000_000
-        {
-            break;
+    }
+    progress.finish();
+    // resume a stalled controller so it can exit, stop everything that still runs, and reap it
+    for f in faults.iter_mut() {
+        if f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none() {
+            f.resumed_ns = Some(now_ns());
+            signal(ctrl.pid(), libc::SIGCONT);
         }
     }
-    // stop everything that still runs, and reap it
     if !stop_sent {
         ports.command(command_kind::STOP, 0, 0);
     }
@@ -495,6 +576,7 @@ fn drive(
     col.drain(&ports.state_sub, &ports.torque_sub);
     drain_status(&ports.status_plant, &mut seen_plant);
     drain_status(&ports.status_ctrl, &mut seen_ctrl);
+    info.faults = faults;
     info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
     info.exit_controller = ctrl.exit.map(|s| s.to_string());
     info.status_plant = seen_plant.status;

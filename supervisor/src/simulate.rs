@@ -5,6 +5,7 @@ use crate::exit::{self, Outcome, WithCode};
 use crate::output::{table, ControlResult};
 use anyhow::Context;
 use common::control::ControllerKind;
+use common::inject::Inject;
 use common::scenario::Scenario;
 use common::sim::{simulate, SimRun};
 use common::trace::Sample;
@@ -63,6 +64,10 @@ pub struct Args {
     /// Run length [s], overriding the scenario's `[sim] duration_s`.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// A scheduled disturbance, e.g. "at=5s kind=force px=20 for=0.5s" (repeatable); added to
+    /// the scenario's [[inject]] entries.
+    #[arg(long = "inject")]
+    pub inject: Vec<String>,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -71,19 +76,26 @@ pub struct Args {
     pub out: Option<PathBuf>,
 }
 
-/// Loads a scenario and applies `--initial` and `--duration` overrides, validating the result.
+/// Loads a scenario and applies `--initial`, `--duration` and `--inject` overrides, validating
+/// the result; the returned scenario is the resolved one (its `initial.pose` is the pose used).
 pub fn load_scenario(
     path: &Path,
     initial: Option<[f64; 3]>,
     duration: Option<f64>,
+    inject: &[String],
 ) -> Result<(Scenario, [f64; 3]), exit::Failure> {
     let mut scn = Scenario::load(path).code(exit::CONFIG)?;
     if let Some(d) = duration {
         scn.sim.duration_s = d;
-        scn.validate("--duration").code(exit::CONFIG)?;
+    }
+    for s in inject {
+        let i = Inject::parse(s).map_err(|e| anyhow::anyhow!("--inject \"{s}\": {e}")).code(exit::CONFIG)?;
+        scn.inject.push(i);
     }
     let pose = initial.unwrap_or(scn.initial.pose);
     scn.check_initial_pose("--initial", pose).code(exit::CONFIG)?;
+    scn.initial.pose = pose;
+    scn.validate(&path.display().to_string()).code(exit::CONFIG)?;
     Ok((scn, pose))
 }
 
@@ -100,7 +112,15 @@ pub fn result_of(scn: &Scenario, run: &SimRun) -> ControlResult {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let (scn, pose) = load_scenario(&a.scenario, a.initial, a.duration)?;
+    let (scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
+    if let Some(f) = scn.inject.iter().find(|i| i.kind.is_fault()) {
+        return Err(anyhow::anyhow!(
+            "injection {:?} at {} s is a fault of the rig; simulate has no rig (use `supervisor run`)",
+            f.kind,
+            f.at_s
+        ))
+        .code(exit::CONFIG);
+    }
     let kinds = a.controller.kinds();
     let runs: Vec<SimRun> = kinds.iter().map(|&k| simulate(&scn, k, pose)).collect();
     let results: Vec<ControlResult> = runs.iter().map(|r| result_of(&scn, r)).collect();
