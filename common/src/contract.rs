@@ -145,10 +145,12 @@ pub mod command_kind {
     pub const SAFE_STOP: u32 = 3;
 }
 
-/// Status and heartbeat, each process → supervisor. Frozen layout, unversioned type name.
+/// Status and heartbeat, each process → supervisor. Unversioned type name (`wmr::Status.s2`:
+/// bump the suffix only if this layout ever changes; it is what lets two contract versions still
+/// tell each other apart).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("wmr::Status")]
+#[type_name("wmr::Status.s2")]
 pub struct Status {
     /// [`role`].
     pub role: u32,
@@ -162,8 +164,10 @@ pub struct Status {
     pub t_ns: u64,
     /// Last tick handled.
     pub last_seq: u64,
-    /// Heap allocations the process made inside its tick loop since the start of the run.
+    /// Heap allocations the process's own code made inside its tick loop since the run started.
     pub loop_allocations: u64,
+    /// Heap allocations iceoryx2 made inside the tick loop (its loan creates one per sample).
+    pub loop_allocations_ipc: u64,
     /// Real-time settings in effect ([`rt_flags`]).
     pub rt_flags: u32,
     /// Exit/phase detail code (0 = none).
@@ -262,7 +266,7 @@ mod tests {
     fn type_names_carry_the_version() {
         assert_eq!(unsafe { <State as ZeroCopySend>::type_name() }, "wmr::State.v1");
         assert_eq!(unsafe { <Torque as ZeroCopySend>::type_name() }, "wmr::Torque.v1");
-        assert_eq!(unsafe { <Status as ZeroCopySend>::type_name() }, "wmr::Status");
+        assert_eq!(unsafe { <Status as ZeroCopySend>::type_name() }, "wmr::Status.s2");
     }
 
     /// Layout is part of the contract: a change of size must come with a version bump.
@@ -271,6 +275,6 @@ mod tests {
         assert_eq!(std::mem::size_of::<State>(), 8 * 4 + 8 * 8 + 8 * 7 + 8 * 2 + 8 + 4 + 4 + 8 * 4);
         assert_eq!(std::mem::size_of::<Torque>(), 8 + 16 + 16 + 16 + 8);
         assert_eq!(std::mem::size_of::<Command>(), 8 + 8 + 8 + 8 + 64);
-        assert_eq!(std::mem::size_of::<Status>(), 16 + 32 + 8);
+        assert_eq!(std::mem::size_of::<Status>(), 16 + 40 + 8);
     }
 }

@@ -201,10 +201,8 @@ impl Inject {
         }
         c.positive("ramp_s", self.ramp_s)?;
         match self.kind {
-            InjectKind::Stall | InjectKind::Drop => {
-                if self.kind == InjectKind::Stall || self.count == 0 {
-                    c.rule("for_s", self.for_s.is_some(), "absent", "a duration > 0 (for=...)")?;
-                }
+            InjectKind::Stall | InjectKind::Drop if self.kind == InjectKind::Stall || self.count == 0 => {
+                c.rule("for_s", self.for_s.is_some(), "absent", "a duration > 0 (for=...)")?;
             }
             InjectKind::Delay => c.positive("us", self.us)?,
             InjectKind::Corrupt => c.rule(

@@ -191,10 +191,35 @@ pub fn listener(svc: &Event, what: &str) -> Result<Listener, IpcError> {
 /// and reported by the processes' counting allocators).
 #[inline]
 pub fn send<T: Debug + ZeroCopySend + Copy>(p: &Pub<T>, v: T) -> bool {
-    match p.loan_uninit() {
+    crate::alloc_count::ipc_scope(|| match p.loan_uninit() {
         Ok(s) => s.write_payload(v).send().is_ok(),
         Err(_) => false,
-    }
+    })
+}
+
+/// Takes the next sample, if any (copied out; the sample is released at once).
+#[inline]
+pub fn receive<T: Debug + ZeroCopySend + Copy>(s: &Sub<T>) -> Option<T> {
+    crate::alloc_count::ipc_scope(|| match s.receive() {
+        Ok(Some(x)) => Some(*x),
+        _ => None,
+    })
+}
+
+/// Notifies the listeners of an event service.
+#[inline]
+pub fn notify(n: &Notifier) {
+    crate::alloc_count::ipc_scope(|| {
+        let _ = n.notify();
+    });
+}
+
+/// Blocks on an event for at most `timeout`, then drains it.
+#[inline]
+pub fn wait(l: &Listener, timeout: core::time::Duration) {
+    crate::alloc_count::ipc_scope(|| {
+        let _ = l.timed_wait(|_| {}, timeout);
+    });
 }
 
 /// Status heartbeat of one process.

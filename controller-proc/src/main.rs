@@ -71,6 +71,15 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// Allocations since the first state was answered: (our own, iceoryx2's).
+fn set_allocs(hb: &mut Heartbeat, since: Option<(u64, u64)>) {
+    if let Some((own0, ipc0)) = since {
+        let (own, ipc_n) = allocations();
+        hb.status.loop_allocations = own - own0;
+        hb.status.loop_allocations_ipc = ipc_n - ipc0;
+    }
+}
+
 /// What the scheduled controller faults do to the torque answering a state at time t.
 #[derive(Default)]
 struct FaultEffects {
@@ -171,7 +180,7 @@ fn run() -> Result<()> {
     let faults: Vec<Inject> = scn.inject.iter().copied().filter(|i| i.kind.in_controller()).collect();
     let mut fault_hits = vec![0u64; faults.len()];
     let mut answered: Option<u64> = None;
-    let mut alloc0: Option<u64> = None;
+    let mut alloc0: Option<(u64, u64)> = None;
     let mut last_beat = now_ns();
     hb.beat(phase::READY);
     let mut finished = false;
@@ -179,23 +188,23 @@ fn run() -> Result<()> {
         if a.busy_poll {
             // opt-in, normal priority only (refused with --rt above)
         } else if a.wait == "listener" {
-            let _ = state_listen.timed_wait(|_| {}, Duration::from_millis(50));
+            ipc::wait(&state_listen, Duration::from_millis(50));
         } else {
-            let _ = waitset.wait_and_process_once_with_timeout(
-                |id| {
-                    if id.has_event_from(&guard) {
-                        // drain, or the WaitSet wakes again at once
-                        let _ = state_listen.try_wait(|_| {});
-                    }
-                    CallbackProgression::Stop
-                },
-                Duration::from_millis(50),
-            );
+            let _ = common::alloc_count::ipc_scope(|| {
+                waitset.wait_and_process_once_with_timeout(
+                    |id| {
+                        if id.has_event_from(&guard) {
+                            // drain, or the WaitSet wakes again at once
+                            let _ = state_listen.try_wait(|_| {});
+                        }
+                        CallbackProgression::Stop
+                    },
+                    Duration::from_millis(50),
+                )
+            });
         }
         // newest state (buffer 1): answer it once
-        if let Ok(Some(s)) = state_sub.receive() {
-            let st: State = *s;
-            drop(s);
+        if let Some(st) = ipc::receive::<State>(&state_sub) {
             let t_receive = now_ns();
             if st.flags & state_flags::FINAL != 0 {
                 finished = true;
@@ -231,13 +240,12 @@ fn run() -> Result<()> {
                 };
                 if !fx.drop {
                     ipc::send(&torque_pub, tq);
-                    let _ = torque_notify.notify();
+                    ipc::notify(&torque_notify);
                 }
                 hb.status.last_seq = st.seq;
             }
         }
-        while let Ok(Some(c)) = cmd_sub.receive() {
-            let c: Command = *c;
+        while let Some(c) = ipc::receive::<Command>(&cmd_sub) {
             if c.kind == command_kind::STOP {
                 finished = true;
             }
@@ -245,11 +253,11 @@ fn run() -> Result<()> {
         let now = now_ns();
         if now - last_beat >= 100_000_000 {
             last_beat = now;
-            hb.status.loop_allocations = alloc0.map_or(0, |a0| allocations() - a0);
+            set_allocs(&mut hb, alloc0);
             hb.beat(if answered.is_some() { phase::RUNNING } else { phase::READY });
         }
     }
-    hb.status.loop_allocations = alloc0.map_or(0, |a0| allocations() - a0);
+    set_allocs(&mut hb, alloc0);
     hb.beat(phase::DONE);
     Ok(())
 }

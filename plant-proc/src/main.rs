@@ -253,7 +253,7 @@ fn run() -> Result<()> {
         miss_run: 0,
         safe_stop: false,
     };
-    let alloc0 = allocations();
+    let (own0, ipc0) = allocations();
     hb.beat(phase::RUNNING);
     let mut k = 0u64;
     loop {
@@ -282,7 +282,7 @@ fn run() -> Result<()> {
         }
         lp.state.t_publish_ns = now_ns();
         ipc::send(&state_pub, lp.state);
-        let _ = state_notify.notify();
+        ipc::notify(&state_notify);
         if last {
             break;
         }
@@ -300,7 +300,7 @@ fn run() -> Result<()> {
                 if now_ns() >= give_up || stop.load(Ordering::Relaxed) {
                     break (None, false);
                 }
-                let _ = torque_listen.timed_wait(|_| {}, core::time::Duration::from_millis(20));
+                ipc::wait(&torque_listen, core::time::Duration::from_millis(20));
             }
         } else {
             sleep_until_ns(t_nom + deadline_ns);
@@ -314,22 +314,21 @@ fn run() -> Result<()> {
         k += 1;
         if k.is_multiple_of(100) {
             hb.status.last_seq = k;
-            hb.status.loop_allocations = allocations() - alloc0;
+            let (own, ipc_n) = allocations();
+            (hb.status.loop_allocations, hb.status.loop_allocations_ipc) = (own - own0, ipc_n - ipc0);
             hb.beat(if lp.safe_stop { phase::SAFE_STOP } else { phase::RUNNING });
         }
     }
     hb.status.last_seq = k;
-    hb.status.loop_allocations = allocations() - alloc0;
+    let (own, ipc_n) = allocations();
+    (hb.status.loop_allocations, hb.status.loop_allocations_ipc) = (own - own0, ipc_n - ipc0);
     hb.beat(phase::DONE);
     Ok(())
 }
 
 #[inline]
 fn receive_command(sub: &ipc::Sub<Command>) -> Option<Command> {
-    match sub.receive() {
-        Ok(Some(s)) => Some(*s),
-        _ => None,
-    }
+    ipc::receive(sub)
 }
 
 /// Takes every torque sample waiting. Returns Some((torque, rejected)) once τ_k was seen: a valid
@@ -341,7 +340,7 @@ fn take_torque<D: DisturbanceSource>(
     lp: &mut Loop<D>,
 ) -> Option<(Option<[f64; 2]>, bool)> {
     let mut found = None;
-    while let Ok(Some(s)) = sub.receive() {
+    while let Some(s) = ipc::receive(sub) {
         if s.seq == k {
             found = Some(if lp.valid(&s) {
                 (Some([s.tau_l_nm, s.tau_r_nm]), false)

@@ -193,8 +193,12 @@ pub struct Timing {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Allocations {
+    /// Made by our own code in the tick loop (must be 0).
     pub plant_loop: Option<u64>,
     pub controller_loop: Option<u64>,
+    /// Made inside iceoryx2 calls in the tick loop (its loan allocates one Arc per sample sent).
+    pub plant_loop_iceoryx2: Option<u64>,
+    pub controller_loop_iceoryx2: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -251,7 +255,8 @@ fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &
     let h_s = info.h_ns as f64 / 1e9;
     scn.inject
         .iter()
-        .map(|spec| {
+        .enumerate()
+        .map(|(index, spec)| {
             let end = spec.for_s.map_or(f64::INFINITY, |d| spec.at_s + d) + 0.1;
             let (k0, k1) = ((spec.at_s / h_s).floor() as usize, ((end / h_s).ceil() as usize).min(col.states.len()));
             let mut misses = 0;
@@ -279,7 +284,7 @@ fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &
                     (peak, peak_t) = (n, smp.t_s);
                 }
             }
-            let sup = info.faults.iter().find(|f| f.spec == *spec);
+            let sup = info.faults.iter().find(|f| f.index == index);
             let outcome = describe(spec.kind, misses, rejected, safe_stop_at_s, info, peak);
             InjectionReport {
                 spec: *spec,
@@ -515,6 +520,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         allocations: Allocations {
             plant_loop: info.status_plant.map(|s| s.loop_allocations),
             controller_loop: info.status_controller.map(|s| s.loop_allocations),
+            plant_loop_iceoryx2: info.status_plant.map(|s| s.loop_allocations_ipc),
+            controller_loop_iceoryx2: info.status_controller.map(|s| s.loop_allocations_ipc),
         },
         rt_flags: (info.status_plant.map(|s| s.rt_flags), info.status_controller.map(|s| s.rt_flags)),
         child_exit: (info.exit_plant.clone(), info.exit_controller.clone()),

@@ -279,6 +279,8 @@ pub fn run(a: Args) -> Outcome {
 /// A fault the supervisor itself carries out (stall, kill), and what became of it.
 #[derive(Debug, Clone, Copy)]
 pub struct SupervisorFault {
+    /// Index of the entry in the scenario's `inject` list.
+    pub index: usize,
     pub spec: Inject,
     pub applied_ns: Option<u64>,
     pub resumed_ns: Option<u64>,
@@ -452,8 +454,9 @@ fn drive(
     let mut faults: Vec<SupervisorFault> = scn
         .inject
         .iter()
-        .filter(|i| matches!(i.kind, InjectKind::Stall | InjectKind::Kill))
-        .map(|&spec| SupervisorFault { spec, applied_ns: None, resumed_ns: None })
+        .enumerate()
+        .filter(|(_, i)| matches!(i.kind, InjectKind::Stall | InjectKind::Kill))
+        .map(|(index, &spec)| SupervisorFault { index, spec, applied_ns: None, resumed_ns: None })
         .collect();
     let progress = crate::progress::Progress::new(ticks);
     let escalate = scn.rig.miss_policy != MissPolicy::Warn;
@@ -516,6 +519,14 @@ fn drive(
         let stalled_by_us =
             faults.iter().any(|f| f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none());
         let ctrl_silent = !stalled_by_us && seen_ctrl.last_beat_ns > 0 && now > seen_ctrl.last_beat_ns + 1_000_000_000;
+        // a child that exits at the end of the run has already published (or received) the final
+        // state: drain before calling anything a loss
+        if ctrl.poll().is_some() || plant.as_mut().is_some_and(|p| p.poll().is_some()) {
+            col.drain(&ports.state_sub, &ports.torque_sub);
+            if col.final_state.is_some() {
+                break;
+            }
+        }
         if info.loss.is_none() {
             let ctrl_exit = ctrl.poll();
             if ctrl_exit.is_some() || node_dead == Some("controller") || ctrl_silent {

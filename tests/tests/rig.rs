@@ -38,7 +38,7 @@ fn lockstep_equals_simulate_for_every_controller_and_scenario() {
                 let expected = simulate(&path, ctrl, &[]);
                 let id = run_id("lock");
                 let (code, rep, err) = run_rig(&id, &["--scenario", &path, "--controller", ctrl, "--lockstep"]);
-                assert_eq!(code, 0, "{scn}/{ctrl}: {err}");
+                assert_eq!(code, 0, "{scn}/{ctrl}: {err} {}", rep["loss"]);
                 assert_eq!(rep["outcome"], "passed");
                 assert_eq!(rep["trace_complete"], true);
                 assert_eq!(
@@ -47,6 +47,9 @@ fn lockstep_equals_simulate_for_every_controller_and_scenario() {
                 );
                 assert_eq!(rep["final_state"], expected["final_state"]);
                 assert_eq!(rep["timing"]["deadline_misses"]["total"], 0);
+                // counting allocator: our own tick code allocates nothing once running
+                assert_eq!(rep["allocations"]["plant_loop"], 0, "{scn}/{ctrl}: plant loop allocated");
+                assert_eq!(rep["allocations"]["controller_loop"], 0, "{scn}/{ctrl}: controller loop allocated");
                 assert_clean(&id, &rep);
             }));
         }
@@ -60,7 +63,8 @@ fn lockstep_equals_simulate_for_every_controller_and_scenario() {
 fn realtime_run_ends_with_a_complete_report() {
     let path = scenario("u-shape.toml");
     let id = run_id("rt");
-    let (code, rep, err) = run_rig(&id, &["--scenario", &path, "--duration", "2"]);
+    // warn: a VM stall must not escalate this timing-agnostic test
+    let (code, rep, err) = run_rig(&id, &["--scenario", &path, "--duration", "2", "--miss-policy", "warn"]);
     assert_eq!(code, 0, "{err}");
     let t = &rep["timing"];
     assert_eq!(t["mode"], "real-time");
@@ -74,6 +78,9 @@ fn realtime_run_ends_with_a_complete_report() {
     for who in ["supervisor", "plant", "controller"] {
         assert!(rep["pids"][who].as_u64().is_some(), "pid of {who} missing");
     }
+    // real-time loops too: no allocation of our own per tick
+    assert_eq!(rep["allocations"]["plant_loop"], 0);
+    assert_eq!(rep["allocations"]["controller_loop"], 0);
     // without a miss the plant integrated exactly the torques simulate computes: same trace
     if t["deadline_misses"]["total"] == 0 {
         let expected = simulate(&path, "fpp-nftsmc", &["--duration", "2"]);
@@ -155,7 +162,7 @@ fn finish(mut child: Child, mut err: BufReader<std::process::ChildStderr>) -> (i
 fn sigint_stops_the_rig_and_still_writes_the_report() {
     let id = run_id("int");
     let dir = temp_dir("int");
-    let (child, _, err) = start_running(&id, &dir, &[]);
+    let (child, _, err) = start_running(&id, &dir, &["--miss-policy", "warn"]);
     // SAFETY: signalling our own child
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let (code, rep, stderr) = finish(child, err);
@@ -168,20 +175,232 @@ fn sigint_stops_the_rig_and_still_writes_the_report() {
 }
 
 #[test]
-fn killed_controller_is_detected_safe_stopped_and_cleaned_up() {
+fn controller_killed_at_one_second_is_detected_safe_stopped_and_cleaned_up() {
     let id = run_id("kill");
-    let dir = temp_dir("kill");
-    let (child, ctrl_pid, err) = start_running(&id, &dir, &[]);
-    // SAFETY: the controller is a process of this test's own run
-    unsafe { libc::kill(ctrl_pid as i32, libc::SIGKILL) };
-    let (code, rep, stderr) = finish(child, err);
+    let (code, rep, stderr) = run_rig(
+        &id,
+        &[
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--duration",
+            "3",
+            "--miss-policy",
+            "warn",
+            "--inject",
+            "at=1s kind=kill",
+        ],
+    );
     assert_eq!(code, 4, "{stderr}");
     assert_eq!(rep["outcome"], "peer_lost");
     assert_eq!(rep["loss"]["what"], "controller");
-    assert!(rep["loss"]["detection_latency_us"].as_f64().is_some());
+    assert!(rep["loss"]["detection_latency_us"].as_f64().unwrap() >= 0.0);
     assert!(rep["loss"]["safe_stop_commanded_ns"].as_u64().is_some());
-    assert!(dir.join("report.json").exists());
+    let inj = &rep["injections"][0];
+    assert_eq!(inj["spec"]["kind"], "kill");
+    // the plant reported safe-stop after the kill, and the robot ended at rest
+    assert!(inj["safe_stop_at_s"].as_f64().unwrap() >= 1.0, "{inj}");
+    let z = rep["final_state"].as_array().unwrap();
+    assert_eq!((z[3].as_f64(), z[4].as_f64()), (Some(0.0), Some(0.0)), "robot not braked to rest: {z:?}");
     assert_clean(&id, &rep);
+}
+
+#[test]
+fn stall_escalates_to_safe_stop_with_the_default_policy() {
+    let id = run_id("stall");
+    let (code, rep, stderr) = run_rig(
+        &id,
+        &["--scenario", &scenario("u-shape.toml"), "--duration", "3", "--inject", "at=1.5s kind=stall for=50ms"],
+    );
+    // 50 ms without torque is 50 misses in a row, far beyond the default N = 5
+    assert_eq!(code, 3, "{stderr}");
+    assert_eq!(rep["outcome"], "failed_deadline");
+    let esc = &rep["escalation"];
+    assert!(esc["consecutive_misses"].as_u64().unwrap() >= 5, "{esc}");
+    assert!(rep["timing"]["deadline_misses"]["safe_stop_ticks"].as_u64().unwrap() > 0);
+    assert_clean(&id, &rep);
+}
+
+#[test]
+fn stall_with_hold_and_large_n_is_ridden_out_and_recovered() {
+    let id = run_id("hold");
+    let (code, rep, stderr) = run_rig(
+        &id,
+        &[
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--duration",
+            "4",
+            "--miss-policy",
+            "hold",
+            "--escalate-after",
+            "1000000",
+            "--inject",
+            "at=1.5s kind=stall for=50ms",
+        ],
+    );
+    assert_eq!(code, 0, "{stderr}");
+    let inj = &rep["injections"][0];
+    // the controller was stopped for at least 50 ms: every tick due in that time missed
+    assert!(inj["misses_in_window"].as_u64().unwrap() >= 45, "{inj}");
+    assert!(inj["resumed_ns"].as_u64().unwrap() >= inj["applied_ns"].as_u64().unwrap() + 50_000_000);
+    assert!(inj["safe_stop_at_s"].is_null());
+    // recovered: back inside the 1 cm band by the end
+    assert!(rep["settling_time_s_10mm"].as_f64().is_some(), "did not recover: {}", rep["settling_time_s_10mm"]);
+    assert_clean(&id, &rep);
+}
+
+#[test]
+fn corrupt_torques_are_rejected_counted_and_never_integrated() {
+    let mut hs = Vec::new();
+    for value in ["nan", "inf", "-inf", "1e9"] {
+        hs.push(std::thread::spawn(move || {
+            let id = run_id("bad");
+            let spec = format!("at=1s kind=corrupt value={value} for=20ms");
+            let (code, rep, stderr) = run_rig(
+                &id,
+                // warn: 20 rejections are 20 misses in a row, which the default policy escalates
+                &[
+                    "--scenario",
+                    &scenario("u-shape.toml"),
+                    "--duration",
+                    "2",
+                    "--lockstep",
+                    "--miss-policy",
+                    "warn",
+                    "--inject",
+                    &spec,
+                ],
+            );
+            assert_eq!(code, 0, "{value}: {stderr}");
+            let m = &rep["timing"]["deadline_misses"];
+            assert_eq!(m["rejected"], 20, "{value}: {m}");
+            assert_eq!(rep["injections"][0]["rejected_in_window"], 20);
+            for z in rep["final_state"].as_array().unwrap() {
+                assert!(z.as_f64().is_some_and(f64::is_finite), "{value}: plant state not finite");
+            }
+            // the torques the plant applied are all finite and in range
+            assert!(rep["peak_torque_nm"].as_f64().unwrap() < 100.0);
+            assert_clean(&id, &rep);
+        }));
+    }
+    for h in hs {
+        h.join().unwrap();
+    }
+}
+
+#[test]
+fn force_pulse_is_a_transient_the_controller_rejects_and_lockstep_equals_simulate() {
+    let path = scenario("u-shape.toml");
+    let pulse = "at=5s kind=force px=40 py=-30 for=0.3s";
+    let plain = simulate(&path, "fpp-nftsmc", &["--duration", "7"]);
+    let with = simulate(&path, "fpp-nftsmc", &["--duration", "7", "--inject", pulse]);
+    assert_ne!(plain["trace_sha256"], with["trace_sha256"], "the pulse changed nothing");
+    let id = run_id("pulse");
+    let (code, rep, stderr) = run_rig(&id, &["--scenario", &path, "--duration", "7", "--lockstep", "--inject", pulse]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(rep["trace_sha256"], with["trace_sha256"], "lockstep with the injection differs from simulate");
+    // a transient: the error peaks inside the pulse window, above the pre-pulse level...
+    let inj = &rep["injections"][0];
+    let peak = inj["peak_error_m"].as_f64().unwrap();
+    assert!(inj["peak_error_at_s"].as_f64().unwrap() >= 5.0);
+    assert!(peak > 5.0 * plain["max_error_m_after_3s"].as_f64().unwrap(), "no visible transient: {peak}");
+    // ...and is rejected: still inside the funnel, back in the 2 mm band before the end
+    assert!(rep["max_error_to_bound_ratio"].as_f64().unwrap() < 1.0);
+    assert!(rep["settling_time_s_2mm"].as_f64().unwrap() < 7.0);
+    assert_clean(&id, &rep);
+}
+
+#[test]
+fn hlog_files_read_back_with_hdrhistogram_give_the_report_counts() {
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    use hdrhistogram::serialization::Deserializer;
+    let id = run_id("hlog");
+    let dir = temp_dir("hlog");
+    let out = supervisor()
+        .args(["run", "--run-id", &id, "--json", "--no-plots", "--miss-policy", "warn", "--duration", "3"])
+        .args(["--scenario", &scenario("u-shape.toml"), "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rep = json_of(&out);
+    for (name, key) in [
+        ("wake_lateness", "wake_lateness_us"),
+        ("loop_latency", "loop_latency_us"),
+        ("controller_compute", "controller_compute_us"),
+        ("plant_step", "plant_step_us"),
+    ] {
+        let bytes = std::fs::read(dir.join(format!("{name}.hlog"))).unwrap();
+        let mut de = Deserializer::new();
+        let mut total = 0u64;
+        let mut intervals = 0;
+        for entry in IntervalLogIterator::new(&bytes) {
+            if let LogEntry::Interval(h) = entry.expect("valid log entry") {
+                assert_eq!(h.tag().map(|t| t.as_str()), Some(name));
+                let decoded = base64_decode(h.encoded_histogram());
+                let hist: hdrhistogram::Histogram<u64> = de.deserialize(&mut decoded.as_slice()).expect("V2 histogram");
+                total += hist.len();
+                intervals += 1;
+            }
+        }
+        assert_eq!(total, rep["timing"][key]["count"].as_u64().unwrap(), "{name}");
+        assert!(intervals >= 2, "{name}: one interval per second expected");
+        let hgrm = std::fs::read_to_string(dir.join(format!("{name}.hgrm"))).unwrap();
+        assert!(
+            hgrm.contains(&format!("Total count    = {:>12}", total)),
+            "{name}.hgrm:
+{hgrm}"
+        );
+    }
+    assert_clean(&id, &rep);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Standard base64 (the interval log's encoding), decoded here without another dependency.
+fn base64_decode(s: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => panic!("not base64: {c}"),
+    };
+    let b: Vec<u8> = s.bytes().filter(|c| *c != b'=').collect();
+    let mut out = Vec::with_capacity(b.len() * 3 / 4);
+    for chunk in b.chunks(4) {
+        let v: Vec<u32> = chunk.iter().map(|&c| u32::from(val(c))).collect();
+        let n = v.iter().enumerate().fold(0u32, |acc, (i, x)| acc | (x << (18 - 6 * i)));
+        out.push((n >> 16) as u8);
+        if v.len() > 2 {
+            out.push((n >> 8) as u8);
+        }
+        if v.len() > 3 {
+            out.push(n as u8);
+        }
+    }
+    out
+}
+
+#[test]
+fn report_command_summarises_and_re_renders_a_run_folder() {
+    let id = run_id("show");
+    let dir = temp_dir("show");
+    let out = supervisor()
+        .args(["run", "--run-id", &id, "--lockstep", "--duration", "1", "--no-plots"])
+        .args(["--scenario", &scenario("line.toml"), "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(!dir.join("latency-nines.png").exists());
+    let show = supervisor().arg("report").arg(&dir).output().unwrap();
+    assert!(show.status.success(), "{}", String::from_utf8_lossy(&show.stderr));
+    let text = String::from_utf8_lossy(&show.stdout);
+    assert!(text.contains(&id) && text.contains("lockstep") && text.contains("trace_sha256"), "{text}");
+    for p in ["latency-nines.png", "misses.png", "errors-fpp-nftsmc.png", "trajectory-fpp-nftsmc.png"] {
+        assert!(std::fs::read(dir.join(p)).unwrap().starts_with(b"\x89PNG"), "{p}");
+    }
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -139,3 +139,58 @@ fn sweep_reports_every_pose_and_flags_those_outside_the_ppf() {
         .unwrap();
     assert_eq!(json_of(&again)["outside_ppf_domain"], j["outside_ppf_domain"]);
 }
+
+/// Each malformed injection — on the command line or as a scenario's [[inject]] entry — is
+/// rejected with exit code 2, naming the bad field.
+#[test]
+fn malformed_injections_are_rejected_naming_the_field() {
+    let scn = scenario("u-shape.toml");
+    for (spec, field) in [
+        ("at=1s kind=force px=abc", "px"),
+        ("kind=force", "at"),
+        ("at=1s kind=wobble", "kind"),
+        ("at=1s kind=force for=-1s", "for"),
+    ] {
+        let out = supervisor().args(["simulate", "--scenario", &scn, "--inject", spec]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{spec}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(field), "`{spec}`: {err}");
+    }
+    let dir = temp_dir("inj");
+    let base = std::fs::read_to_string(&scn).unwrap();
+    for (entry, field) in [
+        ("[[inject]]\nkind = \"force\"\npx_n = 3.0\n", "at_s"),
+        ("[[inject]]\nat_s = 1.0\nkind = \"shove\"\n", "shove"),
+        ("[[inject]]\nat_s = 1.0\nkind = \"force\"\npx = 3.0\n", "px"),
+        ("[[inject]]\nat_s = 1.0\nkind = \"force\"\nfor_s = 0.0\n", "inject[0].for_s"),
+        ("[[inject]]\nat_s = 1.0\nkind = \"stall\"\n", "inject[0].for_s"),
+    ] {
+        let f = dir.join("inj.toml");
+        std::fs::write(&f, format!("{base}\n{entry}")).unwrap();
+        let out = supervisor().args(["simulate", "--scenario", f.to_str().unwrap()]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{entry}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(field) && err.contains("inj.toml"), "{entry}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn simulate_refuses_rig_faults() {
+    let out = supervisor()
+        .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--inject", "at=1s kind=kill"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("supervisor run"));
+}
+
+/// The scenario-format document shows the shipped files as they are.
+#[test]
+fn scenario_doc_embeds_the_shipped_scenarios() {
+    let doc = std::fs::read_to_string(repo().join("docs/scenario-format.md")).unwrap();
+    for f in ["u-shape.toml", "line.toml"] {
+        let text = std::fs::read_to_string(scenario(f)).unwrap();
+        assert!(doc.contains(&text), "docs/scenario-format.md does not contain the current {f}");
+    }
+}
