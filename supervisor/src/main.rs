@@ -4,6 +4,7 @@
 //! Exit codes (documented in README.md): 0 success, 2 bad configuration or usage,
 //! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 130 interrupted.
 
+mod bench;
 mod cleanup;
 mod exit;
 mod hist;
@@ -41,6 +42,14 @@ enum Cmd {
     Run(rig::Args),
     /// Summarise a finished run folder and render its plots again.
     Report(show::Args),
+    /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
+    Bench(bench::Args),
+    /// (internal) the bare periodic loop of `bench`.
+    #[command(hide = true)]
+    Floor(bench::FloorArgs),
+    /// (internal) burn one CPU for `bench --load`.
+    #[command(hide = true)]
+    Burn(bench::BurnArgs),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +63,9 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Run(a) => rig::run(a),
         Cmd::Report(a) => show::run(a),
+        Cmd::Bench(a) => bench::run(a),
+        Cmd::Floor(a) => bench::floor(a),
+        Cmd::Burn(a) => bench::burn(a),
     };
     exit::report(r)
 }

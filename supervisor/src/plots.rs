@@ -330,3 +330,52 @@ pub fn nines_chart(dir: &Path, ticks: &[crate::report::TickTiming]) -> Result<()
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
 }
+
+/// Several HdrHistograms on the "nines" axis (values in ns, drawn in µs).
+pub fn nines_from_histograms(path: &Path, title: &str, curves: &[(&str, &hdrhistogram::Histogram<u64>)]) -> Result<()> {
+    let mut x_max: f64 = 10.0;
+    let mut y_max: f64 = 1.0;
+    let mut lines = Vec::new();
+    for (i, (name, h)) in curves.iter().enumerate() {
+        if h.is_empty() {
+            continue;
+        }
+        let n = h.len() as f64;
+        let mut pts = Vec::new();
+        let mut x = 0.0f64;
+        while x <= n.log10() {
+            let q = 1.0 - 10f64.powf(-x);
+            pts.push((10f64.powf(x), (h.value_at_quantile(q) as f64 / 1000.0).max(0.1)));
+            x += 0.05;
+        }
+        x_max = x_max.max(n);
+        y_max = y_max.max(h.max() as f64 / 1000.0);
+        lines.push((*name, pts, PALETTE[i % PALETTE.len()]));
+    }
+    let root = BitMapBackend::new(path, (W, H)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((1f64..x_max).log_scale(), (0.1f64..y_max * 1.5).log_scale())
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("1/(1−percentile)").y_desc("µs").draw().map_err(|e| anyhow!("{e}"))?;
+    for (name, pts, c) in lines {
+        chart
+            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}

@@ -39,6 +39,9 @@ pub struct Args {
     /// Deadline D after each tick [µs]; default the scenario's, else h/2.
     #[arg(long)]
     pub deadline_us: Option<u64>,
+    /// Loop period h [µs], overriding the scenario's `sim.step_s` (the deadline default follows).
+    #[arg(long)]
+    pub step_us: Option<u64>,
     /// warn, hold or zero: what a missed tick means (default the scenario's `rig.miss_policy`).
     #[arg(long, value_parser = MissPolicy::parse)]
     pub miss_policy: Option<MissPolicy>,
@@ -193,7 +196,36 @@ fn drain_status(sub: &ipc::Sub<Status>, seen: &mut Seen) {
     }
 }
 
+/// The process-wide stop flag, set by SIGINT/SIGTERM. ctrlc allows one handler per process, and
+/// `bench` runs the rig several times, so it is installed once.
+pub fn stop_flag() -> Result<Arc<AtomicBool>, Failure> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    if let Some(f) = FLAG.get() {
+        return Ok(f.clone());
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = stop.clone();
+    // installed before any priority change, so the handler thread inherits none
+    ctrlc::set_handler(move || s2.store(true, Ordering::Relaxed))
+        .context("installing the SIGINT/SIGTERM handler")
+        .code(exit::INTERNAL)?;
+    Ok(FLAG.get_or_init(|| stop).clone())
+}
+
 pub fn run(a: Args) -> Outcome {
+    let json = a.json;
+    let (rep, _, out_dir) = execute(&a)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
+    } else {
+        print!("{}", report::text(&rep));
+        println!("run folder: {}", out_dir.display());
+    }
+    Ok(rep.exit_code)
+}
+
+/// One rig run: returns its report, its per-tick timing and its run folder.
+pub fn execute(a: &Args) -> Result<(report::RunReport, Vec<report::TickTiming>, PathBuf), Failure> {
     let (mut scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
     let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
     contract::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
@@ -202,6 +234,12 @@ pub fn run(a: Args) -> Outcome {
     }
     if let Some(n) = a.escalate_after {
         scn.rig.escalate_after = n;
+    }
+    if let Some(h) = a.step_us {
+        scn.sim.step_s = h as f64 * 1e-6;
+        if a.deadline_us.is_none() {
+            scn.rig.deadline_us = None;
+        }
     }
     if let Some(d) = a.deadline_us {
         scn.rig.deadline_us = Some(d);
@@ -220,14 +258,7 @@ pub fn run(a: Args) -> Outcome {
     let text = scn.to_toml().map_err(|e| anyhow!("serialising the resolved scenario: {e}")).code(exit::INTERNAL)?;
     std::fs::write(&resolved, text).with_context(|| format!("writing {}", resolved.display())).code(exit::INTERNAL)?;
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // one handler per process (ctrlc); installed before any priority change, so it inherits none
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the SIGINT/SIGTERM handler")
-            .code(exit::INTERNAL)?;
-    }
+    let stop = stop_flag()?;
     let cleaned = cleanup::clean_dead_runs(&run_id);
 
     let mut info = RunInfo {
@@ -256,7 +287,7 @@ pub fn run(a: Args) -> Outcome {
 
     let result = {
         // everything iceoryx2 lives in this scope, so it is gone before the files are swept
-        let r = drive(&a, &scn, &resolved, &run_id, ticks, &stop, &mut info);
+        let r = drive(a, &scn, &resolved, &run_id, ticks, &stop, &mut info);
         let _ = ipc::clean_dead_nodes(&run_id);
         r
     };
@@ -267,13 +298,7 @@ pub fn run(a: Args) -> Outcome {
     report::write_folder(&out_dir, &scn, &info, &rep, &collected, !a.no_plots)
         .with_context(|| format!("writing the run folder {}", out_dir.display()))
         .code(exit::INTERNAL)?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
-    } else {
-        print!("{}", report::text(&rep));
-        println!("run folder: {}", out_dir.display());
-    }
-    Ok(rep.exit_code)
+    Ok((rep, report::tick_timings(&info, &collected), out_dir))
 }
 
 /// A fault the supervisor itself carries out (stall, kill), and what became of it.

@@ -415,3 +415,30 @@ fn controller_of_another_contract_version_is_refused_clearly() {
     let left = residue(&id);
     assert!(left.is_empty(), "{left:?}");
 }
+
+#[test]
+fn bench_measures_floor_and_rig_side_by_side() {
+    let dir = temp_dir("bench");
+    let out = supervisor()
+        .args(["bench", "--scenario", &scenario("u-shape.toml"), "--seconds", "1", "--rounds", "1", "--json", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = json_of(&out);
+    let (f, g) = (&r["floor"]["wake_lateness_us"], &r["rig"]["wake_lateness_us"]);
+    assert!(f["count"].as_u64().unwrap() > 0 && g["count"].as_u64().unwrap() > 0);
+    // the ratios are the rig's percentiles over the floor's
+    for p in ["p50", "p99", "p999", "max"] {
+        let want = g[p].as_f64().unwrap() / f[p].as_f64().unwrap();
+        let got = r["ratio_rig_to_floor"][p].as_f64().unwrap();
+        assert!((want - got).abs() <= 1e-9 * want.abs().max(1.0), "{p}: {got} != {want}");
+    }
+    for share in [&r["floor"]["late_over_deadline_share"], &r["rig"]["late_over_deadline_share"]] {
+        assert!((0.0..=1.0).contains(&share.as_f64().unwrap()));
+    }
+    for file in ["bench.json", "bench.hlog", "bench-nines.png"] {
+        assert!(dir.join(file).exists(), "{file} missing");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

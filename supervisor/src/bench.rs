@@ -1,0 +1,597 @@
+//! `supervisor bench`: the rig measured against this machine's own floor. Interleaved in rounds,
+//! so both see the same machine weather: (a) a bare absolute-time periodic loop with the plant's
+//! real-time settings (our cyclictest, run as its own process), (b) the full three-process rig,
+//! and (c) `cyclictest` itself when it is installed. Reports wake-up lateness percentiles, the
+//! share of periods late by more than D, the rig's loop latency, the ratios rig/floor, and with
+//! `--rates` the miss rate per loop rate. Writes bench.json, bench.hlog and bench-nines.png.
+
+use crate::exit::{self, Failure, Outcome, WithCode};
+use crate::rig;
+use anyhow::{anyhow, Context};
+use clap::Parser;
+use common::rt::{self, now_ns, sleep_until_ns, RtConfig};
+use common::scenario::Scenario;
+use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer, V2Serializer};
+use hdrhistogram::Histogram;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "scenarios/u-shape.toml")]
+    pub scenario: PathBuf,
+    /// Measured seconds per side (floor and rig each), split over the rounds.
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    #[arg(long, default_value_t = 6)]
+    pub rounds: u32,
+    /// Real-time profile for the floor loop and the rig (SCHED_FIFO, mlockall, affinity, ...).
+    #[arg(long)]
+    pub rt: bool,
+    /// Burn CPU on the other core during the measurement.
+    #[arg(long)]
+    pub load: bool,
+    /// Also run the rig at these loop rates [Hz], e.g. 1000,2000,5000,10000.
+    #[arg(long, value_delimiter = ',')]
+    pub rates: Vec<u32>,
+    /// Seconds per rate for --rates (default: seconds / rounds).
+    #[arg(long)]
+    pub rate_seconds: Option<f64>,
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Bench folder; default runs/bench-<UTC time>.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Hidden: the bare periodic loop (the floor).
+#[derive(clap::Args)]
+pub struct FloorArgs {
+    #[arg(long)]
+    pub ticks: u64,
+    #[arg(long)]
+    pub period_ns: u64,
+    #[arg(long)]
+    pub warmup_ticks: u64,
+    #[arg(long)]
+    pub rt: bool,
+    #[arg(long)]
+    pub priority: u8,
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Where to write the lateness histogram (V2 serialised).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Hidden: burn one CPU.
+#[derive(clap::Args)]
+pub struct BurnArgs {
+    #[arg(long)]
+    pub cpu: usize,
+    #[arg(long)]
+    pub seconds: f64,
+}
+
+fn hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("bounds")
+}
+
+/// The floor loop: wake at t_0 + k·h on the absolute clock, record how late, nothing else.
+pub fn floor(a: FloorArgs) -> Outcome {
+    let cfg = RtConfig { enabled: a.rt, ..RtConfig::default() };
+    let applied = rt::apply(&cfg, a.priority, a.cpu);
+    for w in &applied.warnings {
+        eprintln!("floor: warning: {w}");
+    }
+    rt::prefault_stack(128 * 1024);
+    let mut h = hist();
+    let t0 = now_ns() + 2_000_000;
+    for k in 0..a.ticks {
+        let t = t0 + k * a.period_ns;
+        sleep_until_ns(t);
+        let late = now_ns().saturating_sub(t);
+        if k >= a.warmup_ticks {
+            h.saturating_record(late.max(1));
+        }
+    }
+    let mut buf = Vec::new();
+    V2Serializer::new().serialize(&h, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+    std::fs::write(&a.out, buf).with_context(|| format!("writing {}", a.out.display())).code(exit::INTERNAL)?;
+    Ok(exit::OK)
+}
+
+pub fn burn(a: BurnArgs) -> Outcome {
+    let cfg = RtConfig { enabled: true, dma_latency_zero: false, ..RtConfig::default() };
+    // affinity only: a burner at SCHED_FIFO would be throttled and distort the measurement
+    let _ = rt::apply(&RtConfig { enabled: false, ..cfg }, 0, None);
+    // SAFETY: plain sched_setaffinity on ourselves.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(a.cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+    let until = now_ns() + (a.seconds * 1e9) as u64;
+    let mut x = 1u64;
+    while now_ns() < until {
+        for _ in 0..10_000 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
+        std::hint::black_box(x);
+    }
+    Ok(exit::OK)
+}
+
+/// Percentiles of a side [µs].
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Pct {
+    pub count: u64,
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub p9999: f64,
+    pub max: f64,
+}
+
+fn pct(h: &Histogram<u64>) -> Pct {
+    if h.is_empty() {
+        return Pct::default();
+    }
+    let us = |ns: u64| ns as f64 / 1000.0;
+    Pct {
+        count: h.len(),
+        p50: us(h.value_at_quantile(0.5)),
+        p99: us(h.value_at_quantile(0.99)),
+        p999: us(h.value_at_quantile(0.999)),
+        p9999: us(h.value_at_quantile(0.9999)),
+        max: us(h.max()),
+    }
+}
+
+/// Share of recorded values above `d_ns`.
+fn share_above(h: &Histogram<u64>, d_ns: u64) -> f64 {
+    if h.is_empty() {
+        return 0.0;
+    }
+    let above: u64 = h.iter_recorded().filter(|v| v.value_iterated_to() > d_ns).map(|v| v.count_at_value()).sum();
+    above as f64 / h.len() as f64
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Side {
+    pub wake_lateness_us: Pct,
+    /// Share of periods whose wake-up was later than the deadline D.
+    pub late_over_deadline_share: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RigSide {
+    #[serde(flatten)]
+    pub side: Side,
+    pub loop_latency_us: Pct,
+    pub cycles: u64,
+    pub deadline_misses: u64,
+    pub miss_rate: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Ratios {
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub p9999: f64,
+    pub max: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RateResult {
+    pub rate_hz: u32,
+    pub deadline_us: f64,
+    pub cycles: u64,
+    pub deadline_misses: u64,
+    pub miss_rate: f64,
+    pub wake_lateness_us: Pct,
+    pub loop_latency_us: Pct,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Machine {
+    pub nproc: usize,
+    pub kernel: String,
+    pub cpu_model: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub machine: Machine,
+    pub seconds_per_side: f64,
+    pub rounds: u32,
+    pub rt: bool,
+    pub load: bool,
+    pub period_us: f64,
+    pub deadline_us: f64,
+    pub floor: Side,
+    pub rig: RigSide,
+    /// cyclictest (rt-tests) with the same period and priority, if installed.
+    pub cyclictest: Option<Side>,
+    pub cyclictest_note: String,
+    /// rig / floor wake-up lateness per percentile.
+    pub ratio_rig_to_floor: Ratios,
+    pub rates: Vec<RateResult>,
+    /// The highest rate whose miss rate stayed below 1e-4.
+    pub highest_rate_below_1e4_misses: Option<u32>,
+}
+
+fn machine() -> Machine {
+    let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default();
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default().trim().to_string();
+    Machine { nproc: std::thread::available_parallelism().map_or(1, |n| n.get()), kernel, cpu_model }
+}
+
+#[derive(Parser)]
+struct RunOnly {
+    #[command(flatten)]
+    args: rig::Args,
+}
+
+fn rig_args(list: &[String]) -> Result<rig::Args, Failure> {
+    let mut v = vec!["run".to_string()];
+    v.extend_from_slice(list);
+    RunOnly::try_parse_from(v).map(|r| r.args).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)
+}
+
+/// cyclictest with the floor's period, priority and CPU; its `-h` histogram (1 µs buckets)
+/// becomes an HdrHistogram. None when it is not installed.
+fn cyclictest(loops: u64, period_us: u64, prio: u8, cpu: Option<usize>, rt_on: bool) -> Option<Histogram<u64>> {
+    let mut cmd = Command::new("cyclictest");
+    cmd.args(["-q", "-m", "-i", &period_us.to_string(), "-l", &loops.to_string(), "-h", "20000"]);
+    if rt_on {
+        cmd.args(["-p", &prio.to_string()]);
+    }
+    if let Some(c) = cpu {
+        cmd.args(["-a", &c.to_string()]);
+    }
+    let out = cmd.stdin(Stdio::null()).stderr(Stdio::null()).output().ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut h = hist();
+    let mut max_us = 0u64;
+    for l in text.lines() {
+        if let Some(rest) = l.strip_prefix("# Max Latencies:") {
+            max_us = rest.split_whitespace().filter_map(|x| x.parse().ok()).max().unwrap_or(0);
+        } else if let Some(rest) = l.strip_prefix("# Histogram Overflows:") {
+            let n: u64 = rest.split_whitespace().filter_map(|x| x.parse::<u64>().ok()).sum();
+            if n > 0 {
+                let _ = h.record_n(20_000_000, n);
+            }
+        } else if !l.starts_with('#') {
+            let mut it = l.split_whitespace();
+            if let (Some(b), Some(c)) = (it.next(), it.next()) {
+                if let (Ok(b), Ok(c)) = (b.parse::<u64>(), c.parse::<u64>()) {
+                    if c > 0 {
+                        let _ = h.record_n((b * 1000).max(1), c);
+                    }
+                }
+            }
+        }
+    }
+    if max_us > 0 {
+        let _ = h.record(max_us * 1000);
+    }
+    Some(h)
+}
+
+pub fn run(a: Args) -> Outcome {
+    let scn = Scenario::load(&a.scenario).code(exit::CONFIG)?;
+    if !(a.seconds > 0.0 && a.rounds >= 1) {
+        return Err(anyhow!("--seconds must be > 0 and --rounds >= 1")).code(exit::CONFIG);
+    }
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("bench-{}", rig::utc_stamp())));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display())).code(exit::INTERNAL)?;
+    let h_ns = (scn.sim.step_s * 1e9).round() as u64;
+    let d_ns = scn.deadline_ns();
+    let per_round = a.seconds / f64::from(a.rounds);
+    let ticks = (per_round * 1e9 / h_ns as f64).round() as u64;
+    let warmup = ((scn.rig.warmup_s * 1e9) / h_ns as f64).round() as u64;
+    let cfg = scn.rig.rt;
+    let exe = std::env::current_exe().context("locating the supervisor").code(exit::INTERNAL)?;
+    let stop = rig::stop_flag()?;
+
+    // --load: one burner on the core the loops are not pinned to (or CPU 0)
+    let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
+    let other = match loop_cpu {
+        Some(1) | None => 0,
+        Some(_) => 1,
+    };
+    let mut burner = if a.load {
+        let total = 2.0 * a.seconds + 30.0 * f64::from(a.rounds) + a.rates.len() as f64 * (per_round + 10.0);
+        Some(rig::ChildProc {
+            name: "burn",
+            child: Command::new(&exe)
+                .args(["burn", "--cpu", &other.to_string(), "--seconds", &total.to_string()])
+                .stdout(Stdio::null())
+                .spawn()
+                .context("starting the CPU burner")
+                .code(exit::INTERNAL)?,
+            exit: None,
+        })
+    } else {
+        None
+    };
+
+    let mut floor_h = hist();
+    let mut rig_late = hist();
+    let mut rig_loop = hist();
+    let mut cyc_h: Option<Histogram<u64>> = None;
+    let mut cyc_note = String::new();
+    let (mut cycles, mut misses) = (0u64, 0u64);
+    let mut intervals: Vec<(&'static str, u32, Histogram<u64>)> = Vec::new();
+    let base_args = |extra: &[String]| -> Vec<String> {
+        let mut v = vec![
+            "--scenario".to_string(),
+            a.scenario.display().to_string(),
+            "--miss-policy".into(),
+            "warn".into(),
+            "--no-plots".into(),
+        ];
+        if a.rt {
+            v.push("--rt".into());
+        }
+        if let Some(c) = &a.controller {
+            v.push("--controller".into());
+            v.push(c.clone());
+        }
+        v.extend_from_slice(extra);
+        v
+    };
+    for r in 0..a.rounds {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+        // (a) the floor, as its own process
+        let f = out.join(format!("floor-{r}.hist"));
+        let mut fc = Command::new(&exe);
+        fc.args(["floor", "--ticks", &(ticks + warmup).to_string(), "--period-ns", &h_ns.to_string()]);
+        fc.args(["--warmup-ticks", &warmup.to_string(), "--priority", &cfg.plant_priority.to_string(), "--out"])
+            .arg(&f);
+        if a.rt {
+            fc.arg("--rt");
+            if let Some(c) = cfg.plant_cpu {
+                fc.args(["--cpu", &c.to_string()]);
+            }
+        }
+        let st = fc.status().context("running the floor loop").code(exit::INTERNAL)?;
+        if !st.success() {
+            return Err(anyhow!("floor loop failed: {st}")).code(exit::INTERNAL);
+        }
+        let bytes = std::fs::read(&f).code(exit::INTERNAL)?;
+        let h: Histogram<u64> = Deserializer::new()
+            .deserialize(&mut bytes.as_slice())
+            .map_err(|e| anyhow!("{e:?}"))
+            .code(exit::INTERNAL)?;
+        let _ = std::fs::remove_file(&f);
+        floor_h.add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        intervals.push(("floor_lateness", r, h));
+
+        // (b) the rig, for as long plus its warm-up
+        let dur = per_round + scn.rig.warmup_s;
+        let ra = rig_args(&base_args(&[
+            "--duration".into(),
+            dur.to_string(),
+            "--out".into(),
+            out.join(format!("rig-round-{r}")).display().to_string(),
+        ]))?;
+        let (rep, ticks_t, _) = rig::execute(&ra)?;
+        let (mut hl, mut hp) = (hist(), hist());
+        for t in ticks_t.iter().filter(|t| t.k as u64 >= warmup) {
+            if let Some(v) = t.lateness_ns {
+                hl.saturating_record(v.max(1));
+            }
+            if let Some(v) = t.loop_ns {
+                hp.saturating_record(v.max(1));
+            }
+        }
+        cycles += ticks_t.iter().filter(|t| t.k as u64 >= warmup).count() as u64;
+        misses += ticks_t.iter().filter(|t| t.k as u64 >= warmup && t.missed).count() as u64;
+        let _ = rep;
+        rig_late.add(&hl).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        rig_loop.add(&hp).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        intervals.push(("rig_lateness", r, hl));
+        intervals.push(("rig_loop_latency", r, hp));
+
+        // (c) cyclictest, if it is there
+        match cyclictest(ticks, h_ns / 1000, cfg.plant_priority, if a.rt { cfg.plant_cpu } else { None }, a.rt) {
+            Some(h) => {
+                cyc_h.get_or_insert_with(hist).add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+                intervals.push(("cyclictest", r, h));
+            }
+            None => {
+                cyc_note = "cyclictest not found: install it with `apt-get install rt-tests` for a third column".into()
+            }
+        }
+    }
+
+    // --rates: the rig at each loop rate
+    let mut rates = Vec::new();
+    for &hz in &a.rates {
+        if hz == 0 || stop.load(std::sync::atomic::Ordering::Relaxed) {
+            continue;
+        }
+        let step_us = (1e6 / f64::from(hz)).round() as u64;
+        let secs = a.rate_seconds.unwrap_or(per_round) + scn.rig.warmup_s;
+        let ra = rig_args(&base_args(&[
+            "--duration".into(),
+            secs.to_string(),
+            "--step-us".into(),
+            step_us.to_string(),
+            "--out".into(),
+            out.join(format!("rig-rate-{hz}")).display().to_string(),
+        ]))?;
+        let (rep, ticks_t, _) = rig::execute(&ra)?;
+        let w = ((scn.rig.warmup_s * 1e6) / step_us as f64).round() as usize;
+        let (mut hl, mut hp) = (hist(), hist());
+        let mut m = 0;
+        let mut n = 0;
+        for t in ticks_t.iter().filter(|t| t.k >= w) {
+            n += 1;
+            m += u64::from(t.missed);
+            if let Some(v) = t.lateness_ns {
+                hl.saturating_record(v.max(1));
+            }
+            if let Some(v) = t.loop_ns {
+                hp.saturating_record(v.max(1));
+            }
+        }
+        rates.push(RateResult {
+            rate_hz: hz,
+            deadline_us: rep.timing.deadline_us,
+            cycles: n,
+            deadline_misses: m,
+            miss_rate: if n > 0 { m as f64 / n as f64 } else { f64::NAN },
+            wake_lateness_us: pct(&hl),
+            loop_latency_us: pct(&hp),
+        });
+    }
+    if let Some(b) = burner.as_mut() {
+        let _ = b.child.kill();
+        b.finish(1000);
+    }
+    let fl = pct(&floor_h);
+    let rl = pct(&rig_late);
+    let ratio = |x: f64, y: f64| if y > 0.0 { x / y } else { f64::NAN };
+    let rep = BenchReport {
+        machine: machine(),
+        seconds_per_side: a.seconds,
+        rounds: a.rounds,
+        rt: a.rt,
+        load: a.load,
+        period_us: h_ns as f64 / 1000.0,
+        deadline_us: d_ns as f64 / 1000.0,
+        floor: Side { wake_lateness_us: fl, late_over_deadline_share: share_above(&floor_h, d_ns) },
+        rig: RigSide {
+            side: Side { wake_lateness_us: rl, late_over_deadline_share: share_above(&rig_late, d_ns) },
+            loop_latency_us: pct(&rig_loop),
+            cycles,
+            deadline_misses: misses,
+            miss_rate: if cycles > 0 { misses as f64 / cycles as f64 } else { f64::NAN },
+        },
+        cyclictest: cyc_h
+            .as_ref()
+            .map(|h| Side { wake_lateness_us: pct(h), late_over_deadline_share: share_above(h, d_ns) }),
+        cyclictest_note: cyc_note,
+        ratio_rig_to_floor: Ratios {
+            p50: ratio(rl.p50, fl.p50),
+            p99: ratio(rl.p99, fl.p99),
+            p999: ratio(rl.p999, fl.p999),
+            p9999: ratio(rl.p9999, fl.p9999),
+            max: ratio(rl.max, fl.max),
+        },
+        highest_rate_below_1e4_misses: rates.iter().filter(|r| r.miss_rate < 1e-4).map(|r| r.rate_hz).max(),
+        rates,
+    };
+    write_outputs(&out, &rep, &intervals, &floor_h, &rig_late, &rig_loop, cyc_h.as_ref()).code(exit::INTERNAL)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
+    } else {
+        print!("{}", text(&rep));
+        println!("bench folder: {}", out.display());
+    }
+    Ok(exit::OK)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    dir: &Path,
+    rep: &BenchReport,
+    intervals: &[(&'static str, u32, Histogram<u64>)],
+    floor: &Histogram<u64>,
+    rig_late: &Histogram<u64>,
+    rig_loop: &Histogram<u64>,
+    cyc: Option<&Histogram<u64>>,
+) -> anyhow::Result<()> {
+    std::fs::write(dir.join("bench.json"), serde_json::to_string_pretty(rep)?)?;
+    let mut buf = Vec::new();
+    {
+        let mut ser = V2DeflateSerializer::new();
+        let mut b = IntervalLogWriterBuilder::new();
+        b.add_comment("wmr-hil bench: one interval per round and side, values in ns");
+        let mut log = b.begin_log_with(&mut buf, &mut ser)?;
+        for (tag, round, h) in intervals {
+            log.write_histogram(h, Duration::from_secs(u64::from(*round)), Duration::from_secs(1), Tag::new(tag))
+                .map_err(|e| anyhow!("{e:?}"))?;
+        }
+    }
+    std::fs::write(dir.join("bench.hlog"), buf)?;
+    let mut curves: Vec<(&str, &Histogram<u64>)> =
+        vec![("floor lateness", floor), ("rig lateness", rig_late), ("rig loop latency", rig_loop)];
+    if let Some(c) = cyc {
+        curves.push(("cyclictest", c));
+    }
+    crate::plots::nines_from_histograms(
+        &dir.join("bench-nines.png"),
+        "floor vs rig: wake-up lateness and loop latency",
+        &curves,
+    )
+}
+
+fn text(r: &BenchReport) -> String {
+    let row = |name: &str, p: &Pct, share: f64| {
+        format!(
+            "{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>12.2e}\n",
+            name, p.p50, p.p99, p.p999, p.p9999, p.max, share
+        )
+    };
+    let mut s = format!(
+        "bench: {} s per side in {} rounds, period {} µs, deadline {} µs, rt {}, load {} ({} cores, {})\n",
+        r.seconds_per_side, r.rounds, r.period_us, r.deadline_us, r.rt, r.load, r.machine.nproc, r.machine.kernel
+    );
+    s += &format!(
+        "{:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>12}\n",
+        "wake lateness µs", "p50", "p99", "p99.9", "p99.99", "max", "late > D"
+    );
+    s += &row("floor", &r.floor.wake_lateness_us, r.floor.late_over_deadline_share);
+    s += &row("rig", &r.rig.side.wake_lateness_us, r.rig.side.late_over_deadline_share);
+    if let Some(c) = &r.cyclictest {
+        s += &row("cyclictest", &c.wake_lateness_us, c.late_over_deadline_share);
+    } else {
+        s += &format!("{}\n", r.cyclictest_note);
+    }
+    let q = &r.ratio_rig_to_floor;
+    s += &format!(
+        "{:<18} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2}\n",
+        "ratio rig/floor", q.p50, q.p99, q.p999, q.p9999, q.max
+    );
+    let l = &r.rig.loop_latency_us;
+    s += &format!(
+        "{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
+        "rig loop latency", l.p50, l.p99, l.p999, l.p9999, l.max
+    );
+    s += &format!(
+        "rig: {} cycles, {} deadline misses (miss rate {:.2e})\n",
+        r.rig.cycles, r.rig.deadline_misses, r.rig.miss_rate
+    );
+    for x in &r.rates {
+        s += &format!(
+            "rate {:>6} Hz: {} cycles, {} misses (rate {:.2e}), lateness p99 {:.1} µs, loop latency p99 {:.1} µs\n",
+            x.rate_hz, x.cycles, x.deadline_misses, x.miss_rate, x.wake_lateness_us.p99, x.loop_latency_us.p99
+        );
+    }
+    if !r.rates.is_empty() {
+        s += &format!("highest rate with miss rate < 1e-4: {:?}\n", r.highest_rate_below_1e4_misses);
+    }
+    s
+}
