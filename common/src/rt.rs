@@ -178,6 +178,29 @@ pub fn set_fifo(priority: u8) -> Result<(), String> {
     }
 }
 
+/// Back to SCHED_OTHER for the calling thread (report writing and plotting run there).
+pub fn set_normal() {
+    let p = libc::sched_param { sched_priority: 0 };
+    // SAFETY: valid sched_param for the calling thread.
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &p) };
+}
+
+/// Names of the settings in a [`crate::contract::rt_flags`] bit set.
+pub fn flag_names(flags: u32) -> Vec<&'static str> {
+    use crate::contract::rt_flags::*;
+    [
+        (SCHED_FIFO, "sched_fifo"),
+        (MLOCKALL, "mlockall"),
+        (AFFINITY, "cpu_affinity"),
+        (TIMER_SLACK, "timer_slack"),
+        (DMA_LATENCY, "cpu_dma_latency_0"),
+    ]
+    .into_iter()
+    .filter(|(b, _)| flags & b != 0)
+    .map(|(_, n)| n)
+    .collect()
+}
+
 /// Touches `bytes` of stack so the loop never takes a page fault growing it (with mlockall).
 #[inline(never)]
 pub fn prefault_stack(bytes: usize) {

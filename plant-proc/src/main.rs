@@ -289,7 +289,7 @@ fn run() -> Result<()> {
 
         // τ_k: at the deadline (real-time) or as soon as it arrives (lockstep)
         let (tau, rejected) = if lp.safe_stop {
-            drain_torque(&torque_sub, k, &mut lp);
+            drain_torque(&torque_sub);
             (None, false)
         } else if a.lockstep {
             let give_up = now_ns() + a.lockstep_timeout_ms * 1_000_000;
@@ -355,10 +355,11 @@ fn take_torque<D: DisturbanceSource>(
     found
 }
 
-/// Safe-stop: torques are no longer applied, but still drained (and late ones counted).
+/// Safe-stop: torques are no longer applied; drain them so the buffer stays empty. They are
+/// ignored by design, so they are neither late nor rejected.
 #[inline]
-fn drain_torque<D: DisturbanceSource>(sub: &ipc::Sub<Torque>, k: u64, lp: &mut Loop<D>) {
-    let _ = take_torque(sub, k, lp);
+fn drain_torque(sub: &ipc::Sub<Torque>) {
+    while ipc::receive(sub).is_some() {}
 }
 
 mod common_child {

@@ -346,6 +346,9 @@ pub fn run(a: Args) -> Outcome {
             a.scenario.display().to_string(),
             "--miss-policy".into(),
             "warn".into(),
+            // a measurement, not a pass/fail: no safe-stop, whatever the machine does
+            "--plant-watchdog-ticks".into(),
+            "1000000000".into(),
             "--no-plots".into(),
         ];
         if a.rt {

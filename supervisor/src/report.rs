@@ -216,12 +216,16 @@ pub struct RunReport {
     pub loss: Option<Loss>,
     /// The deadline policy's escalation to safe-stop, if it happened.
     pub escalation: Option<Escalation>,
+    /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
+    /// `plant_watchdog_ticks`), when the supervisor had not commanded it.
+    pub plant_watchdog_safe_stop_at_s: Option<f64>,
     /// Every scheduled disturbance and fault, with what the rig did about it.
     pub injections: Vec<InjectionReport>,
     /// Ticks at the start left out of the latency histograms.
     pub warmup_ticks_discarded: u64,
     pub allocations: Allocations,
-    pub rt_flags: (Option<u32>, Option<u32>),
+    /// Real-time settings the OS accepted, per process (empty without --rt or when refused).
+    pub rt_in_effect: RtInEffect,
     pub child_exit: (Option<String>, Option<String>),
     pub stale_runs_cleaned: Vec<String>,
     pub residue_after_cleanup: Vec<String>,
@@ -328,6 +332,16 @@ fn describe(
         ),
         Corrupt => format!("{rejected} torques rejected by the plant (never integrated), {misses} misses; {stop}"),
     }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RtInEffect {
+    pub requested: bool,
+    pub plant: Vec<&'static str>,
+    pub controller: Vec<&'static str>,
+    pub supervisor_monitor: String,
+    /// The profile asked for (priorities, CPUs).
+    pub profile: common::rt::RtConfig,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -462,6 +476,12 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     }
     let [lateness, loop_lat, compute, step] = hists;
     let clamp_events = ticks.iter().filter(|t| t.clamp).count() as u64;
+    // safe-stop the supervisor did not command: the plant's watchdog fired
+    let plant_safe_stop = if info.escalated.is_none() && info.loss.is_none() && !info.interrupted {
+        ticks.iter().find(|t| t.safe_stop).map(|t| t.t_s)
+    } else {
+        None
+    };
     let nonfinite = ticks.iter().filter(|t| t.nonfinite).count() as u64;
     let last = col.final_state.or(col.last_state).unwrap_or_default();
     let m = metrics::compute(&samples, &scn.controller.fpp_nftsmc.ppf(), clamp_events, last.saturated_total);
@@ -470,7 +490,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         ("interrupted", crate::exit::INTERRUPTED)
     } else if info.loss.is_some() {
         ("peer_lost", crate::exit::PEER_LOST)
-    } else if info.escalated.is_some() {
+    } else if info.escalated.is_some() || plant_safe_stop.is_some() {
+        // the supervisor escalated, or the plant's own watchdog had to stop the robot
         ("failed_deadline", crate::exit::DEADLINE_FAILED)
     } else if col.final_state.is_none() {
         ("incomplete", crate::exit::INTERNAL)
@@ -515,6 +536,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         pids: info.pids,
         loss: info.loss.clone(),
         escalation: info.escalated,
+        plant_watchdog_safe_stop_at_s: plant_safe_stop,
         injections: injection_reports(scn, info, col, &samples),
         warmup_ticks_discarded: warmup_ticks.min(n) as u64,
         allocations: Allocations {
@@ -523,7 +545,13 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             plant_loop_iceoryx2: info.status_plant.map(|s| s.loop_allocations_ipc),
             controller_loop_iceoryx2: info.status_controller.map(|s| s.loop_allocations_ipc),
         },
-        rt_flags: (info.status_plant.map(|s| s.rt_flags), info.status_controller.map(|s| s.rt_flags)),
+        rt_in_effect: RtInEffect {
+            requested: scn.rig.rt.enabled,
+            plant: info.status_plant.map(|s| common::rt::flag_names(s.rt_flags)).unwrap_or_default(),
+            controller: info.status_controller.map(|s| common::rt::flag_names(s.rt_flags)).unwrap_or_default(),
+            supervisor_monitor: info.rt_supervisor.clone().unwrap_or_else(|| "normal".to_string()),
+            profile: scn.rig.rt,
+        },
         child_exit: (info.exit_plant.clone(), info.exit_controller.clone()),
         stale_runs_cleaned: info.stale_runs_cleaned.clone(),
         residue_after_cleanup: info.residue.clone(),
@@ -596,6 +624,9 @@ pub fn text(r: &RunReport) -> String {
     s += &format!("  plant step µs:         {}\n", p(&t.plant_step_us));
     s += &crate::output::table(std::slice::from_ref(&r.control));
     s += &format!("  trace_sha256 {}\n", r.control.trace_sha256.as_deref().unwrap_or("(incomplete trace)"));
+    if let Some(t) = r.plant_watchdog_safe_stop_at_s {
+        s += &format!("  SAFE-STOP by the plant's watchdog at t = {t:.3} s (no valid torque for too long)\n");
+    }
     if let Some(l) = &r.loss {
         s +=
             &format!("  LOST {}: {} (detected {:.0} µs after its last state)\n", l.what, l.how, l.detection_latency_us);

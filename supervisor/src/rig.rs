@@ -48,6 +48,9 @@ pub struct Args {
     /// Consecutive misses after which safe-stop is commanded and the run fails (hold, zero).
     #[arg(long)]
     pub escalate_after: Option<u64>,
+    /// The plant's own watchdog: ticks without a valid torque before it safe-stops by itself.
+    #[arg(long)]
+    pub plant_watchdog_ticks: Option<u64>,
     /// A scheduled disturbance or fault, e.g. "at=5s kind=force px=20 for=0.5s",
     /// "at=1s kind=kill", "at=2s kind=stall for=50ms" (repeatable).
     #[arg(long = "inject")]
@@ -234,6 +237,9 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, Vec<report::TickTiming>, 
     }
     if let Some(n) = a.escalate_after {
         scn.rig.escalate_after = n;
+    }
+    if let Some(n) = a.plant_watchdog_ticks {
+        scn.rig.plant_watchdog_ticks = n;
     }
     if let Some(h) = a.step_us {
         scn.sim.step_s = h as f64 * 1e-6;
@@ -595,6 +601,10 @@ fn drive(
         }
     }
     progress.finish();
+    // the rest (stopping, reaping, the report, plots) is not real-time work
+    if scn.rig.rt.enabled {
+        common::rt::set_normal();
+    }
     // resume a stalled controller so it can exit, stop everything that still runs, and reap it
     for f in faults.iter_mut() {
         if f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none() {

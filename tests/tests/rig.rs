@@ -63,8 +63,11 @@ fn lockstep_equals_simulate_for_every_controller_and_scenario() {
 fn realtime_run_ends_with_a_complete_report() {
     let path = scenario("u-shape.toml");
     let id = run_id("rt");
-    // warn: a VM stall must not escalate this timing-agnostic test
-    let (code, rep, err) = run_rig(&id, &["--scenario", &path, "--duration", "2", "--miss-policy", "warn"]);
+    // a VM stall must not fail this timing-agnostic test: warn, and no plant watchdog
+    let (code, rep, err) = run_rig(
+        &id,
+        &["--scenario", &path, "--duration", "2", "--miss-policy", "warn", "--plant-watchdog-ticks", "1000000"],
+    );
     assert_eq!(code, 0, "{err}");
     let t = &rep["timing"];
     assert_eq!(t["mode"], "real-time");
@@ -234,6 +237,8 @@ fn stall_with_hold_and_large_n_is_ridden_out_and_recovered() {
             "hold",
             "--escalate-after",
             "1000000",
+            "--plant-watchdog-ticks",
+            "1000000",
             "--inject",
             "at=1.5s kind=stall for=50ms",
         ],
@@ -318,6 +323,7 @@ fn hlog_files_read_back_with_hdrhistogram_give_the_report_counts() {
     let dir = temp_dir("hlog");
     let out = supervisor()
         .args(["run", "--run-id", &id, "--json", "--no-plots", "--miss-policy", "warn", "--duration", "3"])
+        .args(["--plant-watchdog-ticks", "1000000"])
         .args(["--scenario", &scenario("u-shape.toml"), "--out"])
         .arg(&dir)
         .output()
@@ -441,4 +447,58 @@ fn bench_measures_floor_and_rig_side_by_side() {
         assert!(dir.join(file).exists(), "{file} missing");
     }
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A plant started by hand (the stand-in for a drive bridge) and `supervisor run --attach`.
+#[test]
+fn attach_connects_to_a_plant_started_by_hand() {
+    let id = run_id("attach");
+    let path = scenario("line.toml");
+    let mut plant = std::process::Command::new(bin_dir().join("plant-proc"))
+        .args(["--run-id", &id, "--scenario", &path, "--lockstep"])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (code, rep, err) = run_rig(&id, &["--scenario", &path, "--attach", "--lockstep"]);
+    if code != 0 {
+        // the supervisor gave up: the hand-started plant would wait for START for ever
+        let _ = plant.kill();
+    }
+    let st = plant.wait().unwrap();
+    assert_eq!(code, 0, "{err}");
+    assert!(st.success(), "plant-proc: {st}");
+    assert!(rep["pids"]["plant"].is_null(), "an attached plant is not the supervisor's child");
+    // the attached plant ran the same scenario: same trace as simulate
+    assert_eq!(rep["trace_sha256"], simulate(&path, "fpp-nftsmc", &[])["trace_sha256"]);
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+/// With `warn` the supervisor never escalates, but the plant still protects the robot: after
+/// `plant_watchdog_ticks` ticks without torque it safe-stops by itself, and the run fails.
+#[test]
+fn plant_watchdog_safe_stops_a_silent_controller_and_the_run_fails() {
+    let id = run_id("pwd");
+    let (code, rep, stderr) = run_rig(
+        &id,
+        &[
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--duration",
+            "3",
+            "--miss-policy",
+            "warn",
+            "--plant-watchdog-ticks",
+            "20",
+            "--inject",
+            "at=1s kind=drop for=0.2s",
+        ],
+    );
+    assert_eq!(code, 3, "{stderr}");
+    assert_eq!(rep["outcome"], "failed_deadline");
+    assert!(rep["escalation"].is_null(), "the supervisor must not have escalated under warn");
+    assert!(rep["plant_watchdog_safe_stop_at_s"].as_f64().unwrap() >= 1.0);
+    assert!(rep["injections"][0]["misses_in_window"].as_u64().unwrap() >= 20);
+    // torques ignored during safe-stop are not counted as late
+    assert!(rep["timing"]["deadline_misses"]["late_discarded"].as_u64().unwrap() < 100);
+    assert_clean(&id, &rep);
 }
