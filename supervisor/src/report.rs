@@ -30,6 +30,10 @@ pub struct Loss {
     /// Detection latency: from the last state the supervisor had received to the detection [µs].
     pub detection_latency_us: f64,
     pub safe_stop_commanded_ns: Option<u64>,
+    /// From detection to the safe-stop command [µs].
+    pub safe_stop_after_detection_us: Option<f64>,
+    /// For an injected kill: from the signal to the detection [µs].
+    pub detected_after_kill_us: Option<f64>,
     pub stale_nodes_cleaned: Vec<String>,
 }
 
@@ -239,14 +243,15 @@ pub struct RunReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct InjectionReport {
     pub spec: common::inject::Inject,
-    /// Deadline misses on ticks in [at, at + for + 0.1 s).
+    /// Deadline misses on ticks in the injection's window: [at, at + for + 0.1 s); one-shot
+    /// faults: the ticks they hit + 0.1 s; steps without a duration: 2 s.
     pub misses_in_window: u64,
     /// Torques the plant rejected in that window (corrupt values).
     pub rejected_in_window: u64,
     /// Peak position error ‖e‖ in that window and its tick time [m, s] (physical injections).
     pub peak_error_m: f64,
     pub peak_error_at_s: f64,
-    /// Simulation time at which the plant reported safe-stop, if it did after the injection.
+    /// Simulation time at which the plant reported safe-stop, if it did within the window.
     pub safe_stop_at_s: Option<f64>,
     /// Supervisor faults: when the signal was sent and (stall) when the controller was resumed [ns].
     pub applied_ns: Option<u64>,
@@ -261,7 +266,7 @@ fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &
         .iter()
         .enumerate()
         .map(|(index, spec)| {
-            let end = spec.for_s.map_or(f64::INFINITY, |d| spec.at_s + d) + 0.1;
+            let end = window_end_s(spec, h_s);
             let (k0, k1) = ((spec.at_s / h_s).floor() as usize, ((end / h_s).ceil() as usize).min(col.states.len()));
             let mut misses = 0;
             let mut rejected = 0;
@@ -273,15 +278,12 @@ fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &
                 if s.flags & state_flags::PREV_REJECTED != 0 {
                     rejected += 1;
                 }
-            }
-            for s in col.states.iter().skip(k0).flatten() {
-                if s.flags & state_flags::SAFE_STOP != 0 {
+                if safe_stop_at_s.is_none() && s.flags & state_flags::SAFE_STOP != 0 {
                     safe_stop_at_s = Some(s.t_s);
-                    break;
                 }
             }
             let (mut peak, mut peak_t) = (0.0f64, spec.at_s);
-            for smp in samples.iter().filter(|x| x.t_s >= spec.at_s && x.t_s < end.min(spec.at_s + 2.0)) {
+            for smp in samples.iter().filter(|x| x.t_s >= spec.at_s && x.t_s < end) {
                 let e = smp.error_m();
                 let n = (e[0] * e[0] + e[1] * e[1]).sqrt();
                 if n > peak {
@@ -303,6 +305,19 @@ fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &
             }
         })
         .collect()
+}
+
+/// End of the window in which an injection's effects are counted [s]: its duration plus 0.1 s;
+/// for one-shot faults the ticks they hit plus 0.1 s; for steps (no duration) 2 s of response.
+fn window_end_s(spec: &common::inject::Inject, h_s: f64) -> f64 {
+    use common::inject::InjectKind::*;
+    match (spec.kind, spec.for_s) {
+        (_, Some(d)) => spec.at_s + d + 0.1,
+        (Drop, None) => spec.at_s + spec.count as f64 * h_s + 0.1,
+        (Corrupt, None) => spec.at_s + h_s + 0.1,
+        (Kill, None) => spec.at_s + 0.1,
+        _ => spec.at_s + 2.0,
+    }
 }
 
 fn describe(
@@ -534,7 +549,17 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             ticks_per_s: if wall_s > 0.0 { n as f64 / wall_s } else { 0.0 },
         },
         pids: info.pids,
-        loss: info.loss.clone(),
+        loss: info.loss.clone().map(|mut l| {
+            l.safe_stop_after_detection_us =
+                l.safe_stop_commanded_ns.map(|t| t.saturating_sub(l.detected_ns) as f64 / 1000.0);
+            l.detected_after_kill_us = info
+                .faults
+                .iter()
+                .filter(|f| f.spec.kind == common::inject::InjectKind::Kill)
+                .find_map(|f| f.applied_ns)
+                .map(|t| l.detected_ns.saturating_sub(t) as f64 / 1000.0);
+            l
+        }),
         escalation: info.escalated,
         plant_watchdog_safe_stop_at_s: plant_safe_stop,
         injections: injection_reports(scn, info, col, &samples),

@@ -567,10 +567,11 @@ fn drive(
                     None => "controller node dead (iceoryx2)".to_string(),
                 };
                 let mut loss = Loss::new("controller", &how, now, col.last_torque_sent_ns);
-                loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                // protect the robot first; cleaning the dead node's resources takes milliseconds
                 ports.command(command_kind::SAFE_STOP, 0, 0);
                 safe_stop_sent_ns = Some(now_ns());
                 loss.safe_stop_commanded_ns = safe_stop_sent_ns;
+                loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
                 info.loss = Some(loss);
             } else {
                 let plant_exit = plant.as_mut().and_then(|p| p.poll());
