@@ -104,6 +104,22 @@ fn event(node: &IpcNode, name: &str) -> Result<Event, IpcError> {
 /// Exit code of plant-proc and controller-proc when their contract version differs from the rig's.
 pub const EXIT_CONTRACT_MISMATCH: u8 = 6;
 
+/// The documented exit code of plant-proc and controller-proc for an error: 2 bad
+/// configuration, 6 contract mismatch, 5 anything else (IPC, internal).
+pub fn child_exit_code(err: &(dyn std::error::Error + 'static)) -> u8 {
+    let mut e: Option<&(dyn std::error::Error + 'static)> = Some(err);
+    while let Some(x) = e {
+        if x.downcast_ref::<crate::ConfigError>().is_some() {
+            return 2;
+        }
+        if matches!(x.downcast_ref::<IpcError>(), Some(IpcError::ContractMismatch { .. })) {
+            return EXIT_CONTRACT_MISMATCH;
+        }
+        e = x.source();
+    }
+    5
+}
+
 /// The contract version the other processes of this run announce in their status, if any.
 pub fn peer_version(node: &IpcNode) -> Option<u32> {
     let mine = contract::spoken_version();

@@ -59,14 +59,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("controller-proc: error: {e:#}");
-            let code = if e.downcast_ref::<common::ConfigError>().is_some() {
-                2
-            } else if matches!(e.downcast_ref::<ipc::IpcError>(), Some(ipc::IpcError::ContractMismatch { .. })) {
-                ipc::EXIT_CONTRACT_MISMATCH
-            } else {
-                5
-            };
-            std::process::ExitCode::from(code)
+            std::process::ExitCode::from(ipc::child_exit_code(e.as_ref()))
         }
     }
 }

@@ -78,6 +78,23 @@ pub struct BurnArgs {
     pub seconds: f64,
 }
 
+/// A rig run's wake-up lateness and loop latency after the warm-up, and its (cycles, misses).
+fn rig_hists(ticks: &[crate::report::TickTiming], warmup: usize) -> (Histogram<u64>, Histogram<u64>, u64, u64) {
+    let (mut late, mut lp) = (hist(), hist());
+    let (mut n, mut m) = (0, 0);
+    for t in ticks.iter().filter(|t| t.k >= warmup) {
+        n += 1;
+        m += u64::from(t.missed);
+        if let Some(v) = t.lateness_ns {
+            late.saturating_record(v.max(1));
+        }
+        if let Some(v) = t.loop_ns {
+            lp.saturating_record(v.max(1));
+        }
+    }
+    (late, lp, n, m)
+}
+
 fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("bounds")
 }
@@ -398,19 +415,10 @@ pub fn run(a: Args) -> Outcome {
             "--out".into(),
             out.join(format!("rig-round-{r}")).display().to_string(),
         ]))?;
-        let (rep, ticks_t, _) = rig::execute(&ra)?;
-        let (mut hl, mut hp) = (hist(), hist());
-        for t in ticks_t.iter().filter(|t| t.k as u64 >= warmup) {
-            if let Some(v) = t.lateness_ns {
-                hl.saturating_record(v.max(1));
-            }
-            if let Some(v) = t.loop_ns {
-                hp.saturating_record(v.max(1));
-            }
-        }
-        cycles += ticks_t.iter().filter(|t| t.k as u64 >= warmup).count() as u64;
-        misses += ticks_t.iter().filter(|t| t.k as u64 >= warmup && t.missed).count() as u64;
-        let _ = rep;
+        let (_, ticks_t, _) = rig::execute(&ra)?;
+        let (hl, hp, n, m) = rig_hists(&ticks_t, warmup as usize);
+        cycles += n;
+        misses += m;
         rig_late.add(&hl).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
         rig_loop.add(&hp).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
         intervals.push(("rig_lateness", r, hl));
@@ -446,19 +454,7 @@ pub fn run(a: Args) -> Outcome {
         ]))?;
         let (rep, ticks_t, _) = rig::execute(&ra)?;
         let w = ((scn.rig.warmup_s * 1e6) / step_us as f64).round() as usize;
-        let (mut hl, mut hp) = (hist(), hist());
-        let mut m = 0;
-        let mut n = 0;
-        for t in ticks_t.iter().filter(|t| t.k >= w) {
-            n += 1;
-            m += u64::from(t.missed);
-            if let Some(v) = t.lateness_ns {
-                hl.saturating_record(v.max(1));
-            }
-            if let Some(v) = t.loop_ns {
-                hp.saturating_record(v.max(1));
-            }
-        }
+        let (hl, hp, n, m) = rig_hists(&ticks_t, w);
         rates.push(RateResult {
             rate_hz: hz,
             deadline_us: rep.timing.deadline_us,

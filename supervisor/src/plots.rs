@@ -277,58 +277,24 @@ pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::repo
     )
 }
 
-/// Latency against 1/(1−percentile) on a log axis (HdrHistogram's usual plot).
+/// The four tick latencies against 1/(1−percentile) on a log axis (HdrHistogram's usual plot).
 pub fn nines_chart(dir: &Path, ticks: &[crate::report::TickTiming]) -> Result<()> {
     let names = crate::report::TIMING_NAMES;
-    let mut curves = Vec::new();
-    let mut x_max: f64 = 10.0;
-    let mut y_max: f64 = 1.0;
-    for (m, name) in names.iter().enumerate() {
-        let mut v: Vec<f64> = ticks.iter().filter_map(|t| t.values()[m]).map(|x| x as f64 / 1000.0).collect();
-        if v.is_empty() {
-            continue;
+    let mut hists: Vec<crate::hist::Latency> = names.iter().map(|_| crate::hist::Latency::new()).collect();
+    for t in ticks {
+        for (h, v) in hists.iter_mut().zip(t.values()) {
+            if let Some(v) = v {
+                h.record_ns(v);
+            }
         }
-        v.sort_by(f64::total_cmp);
-        let n = v.len() as f64;
-        let mut pts = Vec::new();
-        let mut x = 0.0f64;
-        while x <= n.log10() {
-            let q = 1.0 - 10f64.powf(-x);
-            let idx = ((n - 1.0) * q).round() as usize;
-            pts.push((10f64.powf(x), v[idx]));
-            x += 0.05;
-        }
-        x_max = x_max.max(n);
-        y_max = y_max.max(*v.last().expect("non-empty"));
-        curves.push((*name, pts, PALETTE[m]));
     }
-    let path = dir.join("latency-nines.png");
-    let root = BitMapBackend::new(&path, (W, H)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption("latency by percentile (x: 1/(1−p); 10 = p90, 1000 = p99.9)", ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((1f64..x_max).log_scale(), (0.1f64..y_max * 1.5).log_scale())
-        .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc("1/(1−percentile)").y_desc("latency [µs]").draw().map_err(|e| anyhow!("{e}"))?;
-    for (name, pts, c) in curves {
-        chart
-            .draw_series(LineSeries::new(pts.into_iter().map(|(x, y)| (x, y.max(0.1))), c.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow!("{e}"))?;
-    Ok(())
+    let curves: Vec<(&str, &hdrhistogram::Histogram<u64>)> =
+        names.iter().copied().zip(hists.iter().map(|h| &h.h)).collect();
+    nines_from_histograms(
+        &dir.join("latency-nines.png"),
+        "latency by percentile (x: 1/(1−p); 10 = p90, 1000 = p99.9)",
+        &curves,
+    )
 }
 
 /// Several HdrHistograms on the "nines" axis (values in ns, drawn in µs).
