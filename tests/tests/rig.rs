@@ -504,3 +504,28 @@ fn plant_watchdog_safe_stops_a_silent_controller_and_the_run_fails() {
     assert!(rep["timing"]["deadline_misses"]["late_discarded"].as_u64().unwrap() < 100);
     assert_clean(&id, &rep);
 }
+
+/// Every data service admits one publisher: a second plant on a running rig's run id fails at
+/// once with a clear error instead of cross-talking, and the running rig is not disturbed.
+#[test]
+fn a_second_plant_on_the_same_run_fails_loudly() {
+    let id = run_id("dup");
+    let dir = temp_dir("dup");
+    // the first plant's publisher exists once the supervisor says the run started
+    let (child, _, err) = start_running(&id, &dir, &["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000"]);
+    let second = std::process::Command::new(bin_dir().join("plant-proc"))
+        .args(["--run-id", &id, "--scenario", &scenario("u-shape.toml")])
+        .output()
+        .unwrap();
+    // SAFETY: signalling our own child
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (code, rep, stderr) = finish(child, err);
+    assert_eq!(second.status.code(), Some(5), "second plant: {}", String::from_utf8_lossy(&second.stderr));
+    let msg = String::from_utf8_lossy(&second.stderr);
+    // its first publisher (status, then state) is refused by iceoryx2
+    assert!(msg.contains("ExceedsMaxSupportedPublishers") && msg.contains("another process of this run"), "{msg}");
+    assert_eq!(code, 130, "{stderr}");
+    assert_eq!(rep["trace_complete"], true, "the running rig lost samples");
+    assert_clean(&id, &rep);
+    let _ = std::fs::remove_dir_all(dir);
+}
