@@ -91,7 +91,7 @@ pub struct RigConfig {
     /// Timing histograms discard this first part of the run [s] (reported as discarded).
     pub warmup_s: f64,
     /// The real-time profile (`[rig.rt]`); `supervisor run --rt` enables it too.
-    pub rt: crate::rt::RtConfig,
+    pub rt: RtConfig,
 }
 
 impl Default for RigConfig {
@@ -104,7 +104,42 @@ impl Default for RigConfig {
             escalate_after: 5,
             plant_watchdog_ticks: 100,
             warmup_s: 1.0,
-            rt: crate::rt::RtConfig::default(),
+            rt: RtConfig::default(),
+        }
+    }
+}
+
+/// `[rig.rt]`: the real-time profile asked for. Plain data; each process maps it onto the
+/// contract's `rt::RtProfile`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RtConfig {
+    /// Use the real-time profile at all.
+    pub enabled: bool,
+    /// SCHED_FIFO priorities (1–99): plant loop > controller loop > supervisor monitor.
+    pub plant_priority: u8,
+    pub controller_priority: u8,
+    pub supervisor_priority: u8,
+    /// CPU for plant and controller (same CPU measured best on this machine kind); `None` = any.
+    pub plant_cpu: Option<usize>,
+    pub controller_cpu: Option<usize>,
+    /// Hold /dev/cpu_dma_latency at 0 for the run.
+    pub dma_latency_zero: bool,
+    /// PR_SET_TIMERSLACK in ns.
+    pub timer_slack_ns: u64,
+}
+
+impl Default for RtConfig {
+    fn default() -> Self {
+        RtConfig {
+            enabled: false,
+            plant_priority: 80,
+            controller_priority: 70,
+            supervisor_priority: 50,
+            plant_cpu: Some(1),
+            controller_cpu: Some(1),
+            dma_latency_zero: true,
+            timer_slack_ns: 1,
         }
     }
 }

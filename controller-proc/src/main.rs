@@ -9,14 +9,15 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use common::alloc_count::{allocations, CountingAlloc};
-use common::contract::{self, command_kind, phase, role, state_flags, Command, State, Torque};
-use common::control::{Controller, ControllerKind, Measurement};
+use common::control::{flags as cf, Controller, ControllerKind, Measurement};
 use common::inject::{Inject, InjectKind};
-use common::ipc::{self, Heartbeat, Services};
-use common::rt::{self, now_ns};
 use common::scenario::Scenario;
 use common::sim::build_controller;
+use contract::alloc_count::{allocations, CountingAlloc};
+use contract::ipc::{self, Heartbeat, Services};
+use contract::names::{service as s, COMMAND_BUFFER};
+use contract::rt::{self, now_ns};
+use contract::{command_kind, phase, role, state_flags, timing, torque_flags as tf, Command, State, Torque};
 use iceoryx2::prelude::*;
 use nalgebra::Vector2;
 use std::path::PathBuf;
@@ -59,7 +60,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("controller-proc: error: {e:#}");
-            std::process::ExitCode::from(ipc::child_exit_code(e.as_ref()))
+            std::process::ExitCode::from(ipc::child_exit_code::<common::ConfigError>(e.as_ref()))
         }
     }
 }
@@ -105,16 +106,48 @@ fn fault_effects(faults: &[Inject], hits: &mut [u64], t: f64) -> FaultEffects {
     fx
 }
 
+/// The controller's event bits as the contract's torque flags (the two crates do not know
+/// each other; this is the one place they meet).
+fn torque_flags(f: u32) -> u32 {
+    [
+        (cf::CLAMP_X, tf::CLAMP_X),
+        (cf::CLAMP_Y, tf::CLAMP_Y),
+        (cf::NONFINITE_INPUT, tf::NONFINITE_INPUT),
+        (cf::NONFINITE_INTERNAL, tf::NONFINITE_INTERNAL),
+    ]
+    .iter()
+    .filter(|(c, _)| f & c != 0)
+    .fold(0, |acc, (_, t)| acc | t)
+}
+
+/// The scenario's `[rig.rt]` table as the contract's profile.
+fn rt_profile(c: &common::scenario::RtConfig, enabled: bool) -> rt::RtProfile {
+    let common::scenario::RtConfig {
+        plant_priority,
+        controller_priority,
+        supervisor_priority,
+        plant_cpu,
+        controller_cpu,
+        dma_latency_zero,
+        timer_slack_ns,
+        ..
+    } = *c;
+    rt::RtProfile {
+        enabled,
+        plant_priority,
+        controller_priority,
+        supervisor_priority,
+        plant_cpu,
+        controller_cpu,
+        dma_latency_zero,
+        timer_slack_ns,
+    }
+}
+
 fn run() -> Result<()> {
     let a = Args::parse();
-    if a.supervised {
-        // SAFETY: plain prctl/getppid calls; SIGTERM is handled below.
-        unsafe {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            if libc::getppid() == 1 {
-                return Ok(());
-            }
-        }
+    if a.supervised && !rt::die_with_parent() {
+        return Ok(());
     }
     if let Some(v) = a.speak_contract_version {
         contract::speak_version_for_test(v);
@@ -132,27 +165,28 @@ fn run() -> Result<()> {
     let traj = scn.trajectory.build();
     let mut ctrl = build_controller(&scn, a.controller);
 
-    let node = ipc::node(&a.run_id, "controller")?;
+    let node = ipc::node(&a.run_id, contract::names::node_name::CONTROLLER)?;
     let svc = match Services::open(&node, "controller-proc") {
         Ok(s) => s,
         Err(e) => {
             // tell the supervisor why, in the one payload every version understands
-            if let Ok(st) = ipc::status_service(&node, contract::service::STATUS_CONTROLLER) {
-                if let Ok(mut hb) = Heartbeat::new(&st, role::CONTROLLER, "wmr/status/controller") {
+            if let Ok(st) = ipc::status_service(&node, s::STATUS_CONTROLLER) {
+                if let Ok(mut hb) = Heartbeat::new(&st, role::CONTROLLER, s::STATUS_CONTROLLER) {
                     hb.beat(phase::FAILED);
                 }
             }
             return Err(e.into());
         }
     };
-    let mut hb = Heartbeat::new(&svc.status_controller, role::CONTROLLER, "wmr/status/controller")?;
-    let torque_pub = ipc::publisher(&svc.torque, "wmr/torque")?;
-    let torque_notify = ipc::notifier(&svc.torque_event, "wmr/torque/event")?;
-    let state_sub = ipc::subscriber(&svc.state, 1, "wmr/state")?;
-    let state_listen = ipc::listener(&svc.state_event, "wmr/state/event")?;
-    let cmd_sub = ipc::subscriber(&svc.command, 16, "wmr/command")?;
+    let mut hb = Heartbeat::new(&svc.status_controller, role::CONTROLLER, s::STATUS_CONTROLLER)?;
+    let torque_pub = ipc::publisher(&svc.torque, s::TORQUE)?;
+    let torque_notify = ipc::notifier(&svc.torque_event, s::TORQUE_EVENT)?;
+    let state_sub = ipc::subscriber(&svc.state, 1, s::STATE)?;
+    let state_listen = ipc::listener(&svc.state_event, s::STATE_EVENT)?;
+    let cmd_sub = ipc::subscriber(&svc.command, COMMAND_BUFFER, s::COMMAND)?;
 
-    let rt_cfg = rt::RtConfig { enabled: a.rt || scn.rig.rt.enabled, ..scn.rig.rt };
+    // real-time set-up before READY: nothing of it may fall into the START lead
+    let rt_cfg = rt_profile(&scn.rig.rt, a.rt || scn.rig.rt.enabled);
     let applied = rt::apply(&rt_cfg, rt_cfg.controller_priority, rt_cfg.controller_cpu);
     for w in &applied.warnings {
         eprintln!("controller-proc: warning: {w}");
@@ -175,6 +209,7 @@ fn run() -> Result<()> {
     let mut answered: Option<u64> = None;
     let mut alloc0: Option<(u64, u64)> = None;
     let mut last_beat = now_ns();
+    let mut send_failures = 0u64;
     hb.beat(phase::READY);
     let mut finished = false;
     while !finished && !stop.load(Ordering::Relaxed) {
@@ -183,7 +218,7 @@ fn run() -> Result<()> {
         } else if a.wait == "listener" {
             ipc::wait(&state_listen, Duration::from_millis(50));
         } else {
-            let _ = common::alloc_count::ipc_scope(|| {
+            let _ = contract::alloc_count::ipc_scope(|| {
                 waitset.wait_and_process_once_with_timeout(
                     |id| {
                         if id.has_event_from(&guard) {
@@ -228,11 +263,14 @@ fn run() -> Result<()> {
                     t_receive_ns: t_receive,
                     t_send_ns: now_ns(),
                     sigma: [out.sigma.x, out.sigma.y],
-                    flags: out.flags,
+                    flags: torque_flags(out.flags),
                     controller_id: kind_id,
                 };
                 if !fx.drop {
-                    ipc::send(&torque_pub, tq);
+                    // a torque that cannot be sent is a miss at the plant, counted there
+                    if ipc::send(&torque_pub, tq).is_err() {
+                        send_failures += 1;
+                    }
                     ipc::notify(&torque_notify);
                 }
                 hb.status.last_seq = st.seq;
@@ -244,7 +282,7 @@ fn run() -> Result<()> {
             }
         }
         let now = now_ns();
-        if now - last_beat >= 100_000_000 {
+        if now - last_beat >= timing::HEARTBEAT_PERIOD_NS {
             last_beat = now;
             set_allocs(&mut hb, alloc0);
             hb.beat(if answered.is_some() { phase::RUNNING } else { phase::READY });
@@ -252,5 +290,8 @@ fn run() -> Result<()> {
     }
     set_allocs(&mut hb, alloc0);
     hb.beat(phase::DONE);
+    if send_failures > 0 {
+        eprintln!("controller-proc: warning: {send_failures} torques could not be sent");
+    }
     Ok(())
 }

@@ -9,8 +9,8 @@ use crate::exit::{self, Failure, Outcome, WithCode};
 use crate::rig;
 use anyhow::{anyhow, Context};
 use clap::Parser;
-use common::rt::{self, now_ns, sleep_until_ns, RtConfig};
 use common::scenario::Scenario;
+use contract::rt::{self, now_ns, sleep_until_ns};
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer, V2Serializer};
 use hdrhistogram::Histogram;
@@ -101,7 +101,7 @@ fn hist() -> Histogram<u64> {
 
 /// The floor loop: wake at t_0 + k·h on the absolute clock, record how late, nothing else.
 pub fn floor(a: FloorArgs) -> Outcome {
-    let cfg = RtConfig { enabled: a.rt, ..RtConfig::default() };
+    let cfg = rt::RtProfile { enabled: a.rt, ..rt::RtProfile::default() };
     let applied = rt::apply(&cfg, a.priority, a.cpu);
     for w in &applied.warnings {
         eprintln!("floor: warning: {w}");
@@ -124,9 +124,9 @@ pub fn floor(a: FloorArgs) -> Outcome {
 }
 
 pub fn burn(a: BurnArgs) -> Outcome {
-    let cfg = RtConfig { enabled: true, dma_latency_zero: false, ..RtConfig::default() };
+    let cfg = rt::RtProfile { enabled: true, dma_latency_zero: false, ..rt::RtProfile::default() };
     // affinity only: a burner at SCHED_FIFO would be throttled and distort the measurement
-    let _ = rt::apply(&RtConfig { enabled: false, ..cfg }, 0, None);
+    let _ = rt::apply(&rt::RtProfile { enabled: false, ..cfg }, 0, None);
     // SAFETY: plain sched_setaffinity on ourselves.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();

@@ -3,8 +3,8 @@
 //! exit path. A run's prefix is `wmr_<run id>_` (run ids have no `_`), so a prefix names exactly
 //! one run.
 
-use common::contract;
-use common::ipc;
+use contract::ipc;
+use contract::names as contract_names;
 use std::collections::BTreeSet;
 use std::fs;
 use std::path::Path;
@@ -38,7 +38,7 @@ const MIN_AGE_S: u64 = 10;
 
 /// Seconds since the newest of run `id`'s files in /dev/shm was modified.
 fn age_s(id: &str) -> u64 {
-    let prefix = contract::prefix(id);
+    let prefix = contract_names::prefix(id);
     let newest = fs::read_dir(SHM)
         .map(|rd| {
             rd.flatten()
@@ -56,7 +56,7 @@ fn age_s(id: &str) -> u64 {
 pub fn clean_dead_runs(except: &str) -> Vec<String> {
     let mut cleaned = Vec::new();
     for id in runs_with_files() {
-        if id == except || contract::validate_run_id(&id).is_err() || age_s(&id) < MIN_AGE_S {
+        if id == except || contract_names::validate_run_id(&id).is_err() || age_s(&id) < MIN_AGE_S {
             continue;
         }
         let all_dead = ipc::list_nodes(&id).map(|v| v.iter().all(|(_, dead)| *dead)).unwrap_or(false);
@@ -72,7 +72,7 @@ pub fn clean_dead_runs(except: &str) -> Vec<String> {
 /// Deletes every file of run `id` in /dev/shm and /tmp/iceoryx2 (call after all nodes are gone).
 /// Returns the number of files removed.
 pub fn remove_prefix_files(id: &str) -> usize {
-    let prefix = contract::prefix(id);
+    let prefix = contract_names::prefix(id);
     let mut n = 0;
     let mut rm_in = |dir: &Path| {
         if let Ok(rd) = fs::read_dir(dir) {
@@ -104,7 +104,7 @@ pub fn remove_prefix_files(id: &str) -> usize {
 
 /// Files of run `id` that still exist (for the report and the tests).
 pub fn residue(id: &str) -> Vec<String> {
-    let prefix = contract::prefix(id);
+    let prefix = contract_names::prefix(id);
     let mut out = Vec::new();
     let mut walk = |dir: &Path, depth: usize| {
         fn go(dir: &Path, depth: usize, prefix: &str, out: &mut Vec<String>) {

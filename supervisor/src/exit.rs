@@ -12,6 +12,9 @@ pub const DEADLINE_FAILED: u8 = 3;
 pub const PEER_LOST: u8 = 4;
 /// An internal error (IPC setup, I/O, a bug).
 pub const INTERNAL: u8 = 5;
+/// A peer broke the contract during the run (report.json `contract_violations` says how); the
+/// rig was safe-stopped and stopped, the report written, the shared memory cleaned.
+pub const CONTRACT_VIOLATION: u8 = 6;
 /// Stopped by SIGINT/SIGTERM; the report was still written.
 pub const INTERRUPTED: u8 = 130;
 
@@ -45,4 +48,4 @@ pub fn report(r: Outcome) -> ExitCode {
 }
 
 #[allow(dead_code)]
-pub const ALL: [u8; 6] = [OK, CONFIG, DEADLINE_FAILED, PEER_LOST, INTERNAL, INTERRUPTED];
+pub const ALL: [u8; 7] = [OK, CONFIG, DEADLINE_FAILED, PEER_LOST, INTERNAL, CONTRACT_VIOLATION, INTERRUPTED];

@@ -2,12 +2,15 @@
 //! `run` starts and watches the three-process rig.
 //!
 //! Exit codes (documented in README.md): 0 success, 2 bad configuration or usage,
-//! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 130 interrupted.
+//! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 6 a peer broke the
+//! contract, 130 interrupted.
 
 mod bench;
 mod cleanup;
+mod collect;
 mod exit;
 mod hist;
+mod monitor;
 mod output;
 mod plots;
 mod progress;
@@ -17,6 +20,7 @@ mod rig;
 mod show;
 mod simulate;
 mod sweep;
+mod violations;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -1,7 +1,7 @@
 //! Live progress of a run on a terminal (indicatif): elapsed, ticks, misses, live p99 of the
 //! wake-up lateness. Nothing at all when stderr is not a terminal.
 
-use crate::report::Collected;
+use crate::collect::Collected;
 use hdrhistogram::Histogram;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::cell::RefCell;
@@ -36,7 +36,7 @@ impl Progress {
         let mut l = self.lateness.borrow_mut();
         let (h, seen) = &mut *l;
         let upto = (last.seq as usize).min(col.states.len());
-        for s in col.states[*seen..upto].iter().flatten() {
+        for s in col.states.get(*seen..upto).unwrap_or_default().iter().flatten() {
             if s.t_nominal_ns > 0 {
                 let _ = h.record(s.t_wake_ns.saturating_sub(s.t_nominal_ns).max(1));
             }

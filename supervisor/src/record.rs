@@ -42,7 +42,7 @@ pub fn write_timing_csv(path: &Path, ticks: &[TickTiming]) -> Result<()> {
 pub fn write_histograms(dir: &Path, ticks: &[TickTiming], warmup: usize, info: &RunInfo) -> Result<()> {
     // wall-clock time of t_0, for the log's StartTime header
     let start = SystemTime::now()
-        - Duration::from_nanos(common::rt::now_ns().saturating_sub(info.t0_ns.max(1)).min(u64::MAX / 2));
+        - Duration::from_nanos(contract::rt::now_ns().saturating_sub(info.t0_ns.max(1)).min(u64::MAX / 2));
     for (m, name) in TIMING_NAMES.iter().enumerate() {
         let mut total = Latency::new();
         let mut interval = Latency::new();

@@ -2,14 +2,15 @@
 //! `simulate`, timing percentiles, deadline misses, what was lost and when, the pids, and what
 //! the processes allocated in their loops. Written as report.json with the trace CSV and plots.
 
+pub use crate::collect::Collected;
 use crate::hist::{Latency, Percentiles};
 use crate::output::ControlResult;
-use common::contract::{state_flags, State, Status, Torque};
 use common::control::ControllerKind;
 use common::metrics;
 use common::plant::wheel_to_body;
 use common::scenario::{MissPolicy, Scenario};
 use common::trace::{trace_sha256, Sample};
+use contract::{state_flags, Status};
 use serde::Serialize;
 use std::path::Path;
 
@@ -65,7 +66,7 @@ pub struct RunInfo {
     pub loss: Option<Loss>,
     pub interrupted: bool,
     pub escalated: Option<Escalation>,
-    pub faults: Vec<crate::rig::SupervisorFault>,
+    pub faults: Vec<crate::monitor::SupervisorFault>,
     pub stale_runs_cleaned: Vec<String>,
     pub residue: Vec<String>,
     pub exit_plant: Option<String>,
@@ -73,6 +74,8 @@ pub struct RunInfo {
     pub status_plant: Option<Status>,
     pub status_controller: Option<Status>,
     pub rt_supervisor: Option<String>,
+    /// Command sends that failed and were retried (STOP, SAFE_STOP, START).
+    pub command_send_retries: u64,
 }
 
 /// The deadline policy's escalation to safe-stop.
@@ -82,82 +85,6 @@ pub struct Escalation {
     pub at_s: f64,
     pub consecutive_misses: u64,
     pub commanded_ns: u64,
-}
-
-/// Every state and torque message the supervisor received, by tick.
-pub struct Collected {
-    pub states: Vec<Option<State>>,
-    pub torques: Vec<Option<Torque>>,
-    pub final_state: Option<State>,
-    pub last_state: Option<State>,
-    /// When the last state arrived here [ns].
-    pub last_state_ns: u64,
-    pub first_state_ns: u64,
-    /// t_publish of the newest state / t_send of the newest torque (the peers' own clocks are
-    /// CLOCK_MONOTONIC like ours, so detection latencies are exact).
-    pub last_state_published_ns: u64,
-    pub last_torque_sent_ns: u64,
-    /// Current run of consecutive misses, as the states report them.
-    pub miss_run: u64,
-    pub out_of_range: u64,
-}
-
-impl Collected {
-    pub fn new(ticks: u64) -> Self {
-        Collected {
-            states: vec![None; ticks as usize + 1],
-            torques: vec![None; ticks as usize],
-            final_state: None,
-            last_state: None,
-            last_state_ns: 0,
-            first_state_ns: 0,
-            last_state_published_ns: 0,
-            last_torque_sent_ns: 0,
-            miss_run: 0,
-            out_of_range: 0,
-        }
-    }
-
-    pub fn drain(&mut self, states: &common::ipc::Sub<State>, torques: &common::ipc::Sub<Torque>) {
-        while let Ok(Some(s)) = states.receive() {
-            let s: State = *s;
-            let now = common::rt::now_ns();
-            if self.first_state_ns == 0 {
-                self.first_state_ns = now;
-            }
-            self.last_state_ns = now;
-            self.last_state_published_ns = s.t_publish_ns;
-            self.last_state = Some(s);
-            if s.flags & state_flags::PREV_MISSED != 0 {
-                self.miss_run += 1;
-            } else if s.flags & state_flags::SAFE_STOP == 0 {
-                self.miss_run = 0;
-            }
-            match self.states.get_mut(s.seq as usize) {
-                Some(slot) => *slot = Some(s),
-                None => self.out_of_range += 1,
-            }
-            if s.flags & state_flags::FINAL != 0 {
-                self.final_state = Some(s);
-            }
-        }
-        while let Ok(Some(t)) = torques.receive() {
-            let t: Torque = *t;
-            self.last_torque_sent_ns = self.last_torque_sent_ns.max(t.t_send_ns);
-            match self.torques.get_mut(t.seq as usize) {
-                Some(slot) => *slot = Some(t),
-                None => self.out_of_range += 1,
-            }
-        }
-    }
-
-    /// Ticks integrated: those with a successor state.
-    pub fn cycles(&self) -> u64 {
-        match self.final_state {
-            Some(f) => f.seq,
-            None => self.states.iter().rposition(|s| s.is_some()).unwrap_or(0) as u64,
-        }
-    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -210,7 +137,7 @@ pub struct RunReport {
     #[serde(flatten)]
     pub control: ControlResult,
     pub run_id: String,
-    /// passed, interrupted, peer_lost.
+    /// passed, interrupted, contract_violation, peer_lost, failed_deadline, incomplete.
     pub outcome: &'static str,
     pub exit_code: u8,
     pub trace_complete: bool,
@@ -218,6 +145,12 @@ pub struct RunReport {
     pub timing: Timing,
     pub pids: Pids,
     pub loss: Option<Loss>,
+    /// Command sends that failed and were retried (0 on a healthy rig).
+    pub command_send_retries: u64,
+    /// Every class of contract violation a peer committed, with its first tick and an example.
+    pub contract_violations: Vec<crate::violations::ViolationReport>,
+    /// Messages received from the peers, used, and refused for breaking the contract.
+    pub messages: crate::violations::Messages,
     /// The deadline policy's escalation to safe-stop, if it happened.
     pub escalation: Option<Escalation>,
     /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
@@ -356,7 +289,7 @@ pub struct RtInEffect {
     pub controller: Vec<&'static str>,
     pub supervisor_monitor: String,
     /// The profile asked for (priorities, CPUs).
-    pub profile: common::rt::RtConfig,
+    pub profile: common::scenario::RtConfig,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -503,6 +436,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let wall_s = col.last_state_ns.saturating_sub(col.first_state_ns) as f64 / 1e9;
     let (outcome, code) = if info.interrupted {
         ("interrupted", crate::exit::INTERRUPTED)
+    } else if !col.violations.is_empty() {
+        ("contract_violation", crate::exit::CONTRACT_VIOLATION)
     } else if info.loss.is_some() {
         ("peer_lost", crate::exit::PEER_LOST)
     } else if info.escalated.is_some() || plant_safe_stop.is_some() {
@@ -560,6 +495,13 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
                 .map(|t| l.detected_ns.saturating_sub(t) as f64 / 1000.0);
             l
         }),
+        command_send_retries: info.command_send_retries,
+        contract_violations: crate::violations::reports(&col.violations),
+        messages: crate::violations::Messages {
+            states: col.state_tally,
+            torques: col.torque_tally,
+            statuses: col.status_tally,
+        },
         escalation: info.escalated,
         plant_watchdog_safe_stop_at_s: plant_safe_stop,
         injections: injection_reports(scn, info, col, &samples),
@@ -572,8 +514,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         },
         rt_in_effect: RtInEffect {
             requested: scn.rig.rt.enabled,
-            plant: info.status_plant.map(|s| common::rt::flag_names(s.rt_flags)).unwrap_or_default(),
-            controller: info.status_controller.map(|s| common::rt::flag_names(s.rt_flags)).unwrap_or_default(),
+            plant: info.status_plant.map(|s| contract::rt::flag_names(s.rt_flags)).unwrap_or_default(),
+            controller: info.status_controller.map(|s| contract::rt::flag_names(s.rt_flags)).unwrap_or_default(),
             supervisor_monitor: info.rt_supervisor.clone().unwrap_or_else(|| "normal".to_string()),
             profile: scn.rig.rt,
         },
@@ -581,7 +523,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         stale_runs_cleaned: info.stale_runs_cleaned.clone(),
         residue_after_cleanup: info.residue.clone(),
         miss_policy: info.miss_policy,
-        versions: Versions { wmr_hil: env!("CARGO_PKG_VERSION"), contract: common::contract::CONTRACT_VERSION },
+        versions: Versions { wmr_hil: env!("CARGO_PKG_VERSION"), contract: contract::CONTRACT_VERSION },
         scenario_file: info.scenario_file.clone(),
         scenario_resolved: scn.clone(),
     }
@@ -652,6 +594,7 @@ pub fn text(r: &RunReport) -> String {
     if let Some(t) = r.plant_watchdog_safe_stop_at_s {
         s += &format!("  SAFE-STOP by the plant's watchdog at t = {t:.3} s (no valid torque for too long)\n");
     }
+    s += &crate::violations::text(&r.contract_violations);
     if let Some(l) = &r.loss {
         s +=
             &format!("  LOST {}: {} (detected {:.0} µs after its last state)\n", l.what, l.how, l.detection_latency_us);

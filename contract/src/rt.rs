@@ -3,8 +3,6 @@
 //! affinity, timer slack, /dev/cpu_dma_latency). Each setting the OS refuses falls back with one
 //! warning line; [`RtApplied`] records what is in effect.
 
-use serde::{Deserialize, Serialize};
-
 /// CLOCK_MONOTONIC now [ns].
 #[inline]
 pub fn now_ns() -> u64 {
@@ -30,10 +28,10 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
-/// The `[rig.rt]` table / `--rt` profile of one process.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RtConfig {
+/// The real-time profile of the rig's processes. Plain data: a scenario's `[rig.rt]` table is
+/// mapped onto it by each process (the contract does not know the scenario format).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RtProfile {
     /// Use the real-time profile at all.
     pub enabled: bool,
     /// SCHED_FIFO priorities (1–99): plant loop > controller loop > supervisor monitor.
@@ -49,9 +47,9 @@ pub struct RtConfig {
     pub timer_slack_ns: u64,
 }
 
-impl Default for RtConfig {
+impl Default for RtProfile {
     fn default() -> Self {
-        RtConfig {
+        RtProfile {
             enabled: false,
             plant_priority: 80,
             controller_priority: 70,
@@ -65,7 +63,7 @@ impl Default for RtConfig {
 }
 
 /// What the OS accepted.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Default, PartialEq, Eq)]
 pub struct RtApplied {
     pub sched_fifo_priority: Option<u8>,
     pub mlockall: bool,
@@ -75,13 +73,12 @@ pub struct RtApplied {
     /// One line per refused setting.
     pub warnings: Vec<String>,
     /// Keeps /dev/cpu_dma_latency open: the kernel honours the request while the fd is open.
-    #[serde(skip)]
     dma_fd: Option<i32>,
 }
 
 impl RtApplied {
     pub fn flags(&self) -> u32 {
-        use crate::contract::rt_flags::*;
+        use crate::payload::rt_flags::*;
         let mut f = 0;
         if self.sched_fifo_priority.is_some() {
             f |= SCHED_FIFO;
@@ -117,7 +114,7 @@ fn errno_text() -> String {
 
 /// Applies the profile to the calling thread (priority, affinity, slack) and process (mlockall,
 /// DMA latency). `priority` and `cpu` are this process's. Never fails: refusals become warnings.
-pub fn apply(cfg: &RtConfig, priority: u8, cpu: Option<usize>) -> RtApplied {
+pub fn apply(cfg: &RtProfile, priority: u8, cpu: Option<usize>) -> RtApplied {
     let mut a = RtApplied::default();
     if !cfg.enabled {
         return a;
@@ -185,9 +182,9 @@ pub fn set_normal() {
     unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &p) };
 }
 
-/// Names of the settings in a [`crate::contract::rt_flags`] bit set.
+/// Names of the settings in a [`crate::payload::rt_flags`] bit set.
 pub fn flag_names(flags: u32) -> Vec<&'static str> {
-    use crate::contract::rt_flags::*;
+    use crate::payload::rt_flags::*;
     [
         (SCHED_FIFO, "sched_fifo"),
         (MLOCKALL, "mlockall"),
@@ -199,6 +196,16 @@ pub fn flag_names(flags: u32) -> Vec<&'static str> {
     .filter(|(b, _)| flags & b != 0)
     .map(|(_, n)| n)
     .collect()
+}
+
+/// For a process started by the supervisor: ask the kernel for SIGTERM when the parent dies,
+/// so no child outlives it. Returns false if the parent is already gone.
+pub fn die_with_parent() -> bool {
+    // SAFETY: plain prctl/getppid calls.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+        libc::getppid() != 1
+    }
 }
 
 /// Touches `bytes` of stack so the loop never takes a page fault growing it (with mlockall).
@@ -228,7 +235,7 @@ mod tests {
 
     #[test]
     fn disabled_profile_changes_nothing() {
-        let a = apply(&RtConfig::default(), 10, Some(0));
+        let a = apply(&RtProfile::default(), 10, Some(0));
         assert_eq!(a.flags(), 0);
         assert!(a.warnings.is_empty());
     }

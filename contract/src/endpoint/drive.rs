@@ -1,0 +1,55 @@
+//! What a drive implements to sit behind the plant endpoint: the read/write split of
+//! ros2_control's hardware interface. `read` gives the feedback of tick k, `write` applies the
+//! wheel torques over [t_k, t_{k+1}), `safe_stop` zeroes torque and brakes, `at_rest` says when
+//! the robot stands still. The endpoint owns every timing rule; a drive owns none.
+
+/// The feedback of one tick: the measurement the controller gets, and what the report shows.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Feedback {
+    /// Position of the tracking point T [m], its velocity [m/s] and the heading [rad]. A real
+    /// drive gives odometry here (which cannot see skid).
+    pub x_m: f64,
+    pub y_m: f64,
+    pub xdot_mps: f64,
+    pub ydot_mps: f64,
+    pub theta_rad: f64,
+    /// Longitudinal speed [m/s] and yaw rate [rad/s]: truth in a simulation, the best estimate
+    /// of a real drive.
+    pub u_mps: f64,
+    pub r_radps: f64,
+    /// Disturbances known to be active (vˢ, v̇ˢ, u̇_lˢ, u̇_rˢ, P_x, P_y, M_d); zeros if unknown.
+    pub disturbance: [f64; 7],
+}
+
+/// What the drive actually applied for one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Applied {
+    /// [τ_L, τ_R] at the wheels [N·m] (after the drive's own clamping).
+    pub wheel_nm: [f64; 2],
+    /// The drive limited the torque it was given.
+    pub saturated: bool,
+}
+
+/// A drive fault: the drive's own code (the low 16 bits reach `Status::detail`) and a name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DriveFault {
+    pub code: u16,
+    pub what: &'static str,
+}
+
+/// A plant's drive. Each call is on the tick path: no allocation, no blocking I/O, no panic.
+pub trait Drive {
+    /// For logs and reports.
+    fn name(&self) -> &str;
+    /// The feedback at t_k (tick `k`, time `t_s` = k·h). An `Err` is a drive fault: the
+    /// endpoint safe-stops, flags the state DRIVE_FAULT and keeps publishing the last feedback.
+    fn read(&mut self, k: u64, t_s: f64) -> Result<Feedback, DriveFault>;
+    /// Applies the wheel torques over [t_k, t_{k+1}).
+    fn write(&mut self, k: u64, t_s: f64, wheel_nm: [f64; 2]) -> Applied;
+    /// Safe-stop for tick k: zero drive torque, brake to rest. Called every tick while engaged.
+    fn safe_stop(&mut self, k: u64, t_s: f64) -> Applied;
+    /// The robot stands still.
+    fn at_rest(&self) -> bool;
+    /// Called once when the endpoint is done, on every path (a real drive disarms here).
+    fn shutdown(&mut self) {}
+}

@@ -1,0 +1,449 @@
+//! The plant endpoint: every plant-side rule of the contract in one state machine, over a
+//! [`Drive`] that reads feedback and applies torques. plant-proc is this endpoint plus the
+//! simulated WMR; a drive bridge is this endpoint plus a real drive.
+//!
+//! The rules it owns (docs/contract.md, "Timing: what a plant must do"): READY beats until START
+//! and its t_0; the t_k schedule on an absolute clock; state k at t_k; τ_k taken at t_k + D
+//! (lockstep: as soon as it arrives); late, invalid, missing, duplicated and out-of-order
+//! torques; the miss policy; its own watchdog; SAFE_STOP (commanded, watchdog, drive fault,
+//! contract violation) with braking to rest; STOP and the FINAL state; status heartbeats.
+//! Clock and transport are injected ([`io`]), so tests run it tick by tick on a virtual clock.
+
+pub mod drive;
+pub mod io;
+#[cfg(test)]
+mod tests;
+
+pub use drive::{Applied, Drive, DriveFault, Feedback};
+pub use io::{Clock, IpcPlantTransport, MonotonicClock, PlantTransport};
+
+use crate::check::{Broken, Example, TorqueChecker, Violation, ViolationLog};
+use crate::payload::{command_kind, detail, phase, state_flags, Command, State, Status, Torque};
+use crate::timing;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// What the plant does with a tick whose torque missed its deadline (or was rejected).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissPolicy {
+    /// Apply the last valid torque again (the supervisor only counts).
+    Warn,
+    /// Apply the last valid torque again.
+    Hold,
+    /// Apply zero torque.
+    Zero,
+}
+
+/// The endpoint's settings (from the scenario and the command line).
+#[derive(Debug, Clone, Copy)]
+pub struct PlantConfig {
+    /// Period h [ns].
+    pub h_ns: u64,
+    /// The same period in seconds, exactly as the controller side has it: t_s = k·h_s is
+    /// published in every state (the controller evaluates its reference there).
+    pub h_s: f64,
+    /// Deadline D after t_k [ns], 0 < D < h.
+    pub deadline_ns: u64,
+    /// Largest |τ| accepted [N·m]; a larger one is rejected like a NaN.
+    pub max_torque_nm: f64,
+    pub miss_policy: MissPolicy,
+    /// Consecutive ticks without a valid torque before the plant safe-stops by itself.
+    pub watchdog_ticks: u64,
+    /// No clock: wait for each torque before integrating.
+    pub lockstep: bool,
+    /// Lockstep: give up on one torque after this long [ns] and count a miss.
+    pub lockstep_timeout_ns: u64,
+}
+
+/// A START the endpoint accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Start {
+    pub t0_ns: u64,
+    pub ticks: u64,
+}
+
+/// Why safe-stop was engaged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafeStopCause {
+    Commanded,
+    Watchdog,
+    DriveFault(DriveFault),
+    PeerViolation(Violation),
+}
+
+/// What a run came to, for the process to print and exit on.
+#[derive(Debug, Clone, Copy)]
+pub struct Summary {
+    /// Ticks integrated (the seq of the final state).
+    pub ticks_run: u64,
+    pub stopped_early: bool,
+    pub safe_stop: Option<(u64, SafeStopCause)>,
+    pub misses: u64,
+    pub rejected: u64,
+    pub late: u64,
+    /// Torques and commands that broke the contract.
+    pub violations: ViolationLog,
+    /// States and statuses whose send failed.
+    pub send_failures: u64,
+    /// Heap allocations of our own / iceoryx2's inside the tick loop.
+    pub loop_allocations: (u64, u64),
+}
+
+/// The state machine. Build with [`PlantEndpoint::new`], then [`wait_start`](Self::wait_start)
+/// and [`run`](Self::run).
+pub struct PlantEndpoint<D: Drive, C: Clock, T: PlantTransport> {
+    pub cfg: PlantConfig,
+    pub drive: D,
+    pub clock: C,
+    pub transport: T,
+    status: Status,
+    state: State,
+    torques: TorqueChecker,
+    violations: ViolationLog,
+    feedback: Feedback,
+    last_good: [f64; 2],
+    miss_run: u64,
+    safe_stop: Option<(u64, SafeStopCause)>,
+    /// Flags for the next state, gathered while handling the current tick.
+    next_flags: u32,
+    send_failures: u64,
+    shut_down: bool,
+}
+
+impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
+    /// `status` carries role, pid, version and the real-time flags in effect (set up before
+    /// READY, never in the START lead).
+    pub fn new(cfg: PlantConfig, drive: D, clock: C, transport: T, status: Status) -> Self {
+        PlantEndpoint {
+            cfg,
+            drive,
+            clock,
+            transport,
+            status,
+            state: State::default(),
+            torques: TorqueChecker::new(0),
+            violations: ViolationLog::default(),
+            feedback: Feedback::default(),
+            last_good: [0.0, 0.0],
+            miss_run: 0,
+            safe_stop: None,
+            next_flags: 0,
+            send_failures: 0,
+            shut_down: false,
+        }
+    }
+
+    fn beat(&mut self, ph: u32) {
+        self.status.phase = ph;
+        self.status.beat += 1;
+        self.status.t_ns = self.clock.now_ns();
+        if !self.transport.send_status(&self.status) {
+            self.send_failures += 1;
+        }
+    }
+
+    fn violation(&mut self, v: Violation, tick: Option<u64>, example: Example) {
+        let mut b = Broken::default();
+        b.add(v);
+        let now = self.clock.now_ns();
+        self.violations.record(b, tick, now, example);
+    }
+
+    /// Announces READY every [`timing::READY_BEAT_NS`] until a valid START arrives (`Some`), or a
+    /// STOP or the stop flag ends it (`None`). A START with t_0 too far from now or N = 0 is
+    /// counted as a violation and ignored.
+    pub fn wait_start(&mut self, stop: &AtomicBool) -> Option<Start> {
+        loop {
+            self.beat(phase::READY);
+            if stop.load(Ordering::Relaxed) {
+                return None;
+            }
+            while let Some(c) = self.transport.recv_command() {
+                match c.kind {
+                    command_kind::START => {
+                        if let Some(s) = self.accept_start(&c) {
+                            return Some(s);
+                        }
+                    }
+                    command_kind::STOP => return None,
+                    command_kind::SAFE_STOP => {}
+                    _ => self.violation(Violation::CommandUnknownKind, None, Example::Command(c)),
+                }
+            }
+            let now = self.clock.now_ns();
+            self.clock.sleep_until_ns(now + timing::READY_BEAT_NS);
+        }
+    }
+
+    fn accept_start(&mut self, c: &Command) -> Option<Start> {
+        let now = self.clock.now_ns();
+        let ok_time = self.cfg.lockstep
+            || (c.t0_ns.saturating_add(self.cfg.h_ns) >= now
+                && c.t0_ns <= now.saturating_add(timing::START_MAX_LEAD_NS));
+        if c.ticks == 0 || !ok_time {
+            self.violation(Violation::CommandBadStart, None, Example::Command(*c));
+            return None;
+        }
+        Some(Start { t0_ns: c.t0_ns, ticks: c.ticks })
+    }
+
+    fn engage(&mut self, k: u64, cause: SafeStopCause) {
+        if self.safe_stop.is_none() {
+            self.safe_stop = Some((k, cause));
+            self.status.detail = match cause {
+                SafeStopCause::Commanded => detail::COMMANDED,
+                SafeStopCause::Watchdog => detail::WATCHDOG,
+                SafeStopCause::DriveFault(f) => detail::DRIVE_FAULT_BASE | u32::from(f.code),
+                SafeStopCause::PeerViolation(_) => detail::PEER_VIOLATION,
+            };
+        }
+    }
+
+    /// Runs ticks 0…N−1 and publishes the final state N (or the tick after a STOP). Never
+    /// panics on what a peer sends; returns what happened.
+    pub fn run(&mut self, start: Start, stop: &AtomicBool) -> Summary {
+        self.torques = TorqueChecker::new(start.ticks);
+        self.state = State::default();
+        let (own0, ipc0) = crate::alloc_count::allocations();
+        let beat_every = (timing::HEARTBEAT_PERIOD_NS / self.cfg.h_ns.max(1)).max(1);
+        let h_s = self.cfg.h_s;
+        self.beat(phase::RUNNING);
+        let mut k = 0u64;
+        let mut stopped_early = false;
+        loop {
+            let t_nom = if self.cfg.lockstep { 0 } else { start.t0_ns + k * self.cfg.h_ns };
+            if !self.cfg.lockstep {
+                self.clock.sleep_until_ns(t_nom);
+            }
+            let t_wake = self.clock.now_ns();
+            let mut stopped = stop.load(Ordering::Relaxed);
+            while let Some(c) = self.transport.recv_command() {
+                match c.kind {
+                    command_kind::STOP => stopped = true,
+                    command_kind::SAFE_STOP => self.engage(k, SafeStopCause::Commanded),
+                    command_kind::START => self.violation(Violation::CommandBadStart, Some(k), Example::Command(c)),
+                    _ => self.violation(Violation::CommandUnknownKind, Some(k), Example::Command(c)),
+                }
+            }
+            let t_s = k as f64 * h_s;
+            match self.drive.read(k, t_s) {
+                Ok(f) => self.feedback = f,
+                Err(fault) => {
+                    self.next_flags |= state_flags::DRIVE_FAULT;
+                    self.engage(k, SafeStopCause::DriveFault(fault));
+                }
+            }
+            self.fill_state(k, t_nom, t_wake, t_s);
+            let last = k >= start.ticks || stopped;
+            if last {
+                self.state.flags |= state_flags::FINAL;
+                if stopped && k < start.ticks {
+                    self.state.flags |= state_flags::STOPPED;
+                    stopped_early = true;
+                }
+            }
+            self.state.t_publish_ns = self.clock.now_ns();
+            if !self.transport.send_state(&self.state) {
+                // one retry at once; a state that cannot be sent is counted and reported
+                self.send_failures += 1;
+                if !self.transport.send_state(&self.state) {
+                    self.status.detail = detail::SEND_RETRIED;
+                }
+            }
+            if last {
+                break;
+            }
+            let (tau, rejected) = self.take_torque(k, t_nom);
+            self.integrate(k, t_s, tau, rejected);
+            if self.safe_stop.is_none() && self.miss_run >= self.cfg.watchdog_ticks {
+                // the controller is gone or hopeless: protect the robot without waiting for orders
+                self.engage(k, SafeStopCause::Watchdog);
+            }
+            k += 1;
+            if k.is_multiple_of(beat_every) {
+                self.status.last_seq = k;
+                let (own, ipc) = crate::alloc_count::allocations();
+                (self.status.loop_allocations, self.status.loop_allocations_ipc) = (own - own0, ipc - ipc0);
+                self.beat(if self.safe_stop.is_some() { phase::SAFE_STOP } else { phase::RUNNING });
+            }
+        }
+        self.status.last_seq = k;
+        let (own, ipc) = crate::alloc_count::allocations();
+        (self.status.loop_allocations, self.status.loop_allocations_ipc) = (own - own0, ipc - ipc0);
+        self.beat(phase::DONE);
+        self.shutdown();
+        Summary {
+            ticks_run: k,
+            stopped_early,
+            safe_stop: self.safe_stop,
+            misses: self.state.misses_total,
+            rejected: self.state.rejected_total,
+            late: self.state.late_total,
+            violations: self.violations,
+            send_failures: self.send_failures,
+            loop_allocations: (self.status.loop_allocations, self.status.loop_allocations_ipc),
+        }
+    }
+
+    /// Calls the drive's shutdown once (also on early exits, through Drop of the process).
+    pub fn shutdown(&mut self) {
+        if !self.shut_down {
+            self.shut_down = true;
+            self.drive.shutdown();
+        }
+    }
+
+    /// The status the endpoint sends (for a process that must report a failure itself).
+    pub fn status(&self) -> &Status {
+        &self.status
+    }
+
+    #[inline]
+    fn fill_state(&mut self, k: u64, t_nominal: u64, t_wake: u64, t_s: f64) {
+        let f = self.feedback;
+        let s = &mut self.state;
+        s.seq = k;
+        s.t_nominal_ns = t_nominal;
+        s.t_wake_ns = t_wake;
+        s.t_s = t_s;
+        s.x_m = f.x_m;
+        s.y_m = f.y_m;
+        s.xdot_mps = f.xdot_mps;
+        s.ydot_mps = f.ydot_mps;
+        s.theta_rad = f.theta_rad;
+        s.u_mps = f.u_mps;
+        s.r_radps = f.r_radps;
+        s.disturbance = f.disturbance;
+        s.flags = self.next_flags;
+        self.next_flags = 0;
+        if self.safe_stop.is_some() {
+            s.flags |= state_flags::SAFE_STOP;
+            if self.drive.at_rest() {
+                s.flags |= state_flags::AT_REST;
+            }
+        } else if self.drive.at_rest() {
+            s.flags |= state_flags::AT_REST;
+        }
+        // sticky: the report and the supervisor see what made the plant stop on every state
+        if let Some((_, cause)) = self.safe_stop {
+            match cause {
+                SafeStopCause::DriveFault(_) => s.flags |= state_flags::DRIVE_FAULT,
+                SafeStopCause::PeerViolation(_) => s.flags |= state_flags::PEER_VIOLATION,
+                _ => {}
+            }
+        }
+    }
+
+    /// τ_k: at the deadline (real-time) or as soon as it arrives (lockstep). Returns the torque
+    /// to apply (None: miss) and whether a τ_k arrived but was rejected.
+    fn take_torque(&mut self, k: u64, t_nom: u64) -> (Option<[f64; 2]>, bool) {
+        if self.safe_stop.is_some() {
+            // ignored by design while braking: neither late nor rejected, but still checked
+            while let Some(t) = self.transport.recv_torque() {
+                self.screen(&t, k);
+            }
+            return (None, false);
+        }
+        if self.cfg.lockstep {
+            let give_up = self.clock.now_ns().saturating_add(self.cfg.lockstep_timeout_ns);
+            loop {
+                if let Some(r) = self.drain_torques(k) {
+                    return r;
+                }
+                let now = self.clock.now_ns();
+                if now >= give_up || self.safe_stop.is_some() {
+                    return (None, false);
+                }
+                self.transport.wait_torque((give_up - now).min(20_000_000));
+            }
+        }
+        self.clock.sleep_until_ns(t_nom + self.cfg.deadline_ns);
+        self.drain_torques(k).unwrap_or((None, false))
+    }
+
+    /// Checks one torque against the contract; a violation safe-stops the plant. Returns true if
+    /// the torque may be used.
+    fn screen(&mut self, t: &Torque, k: u64) -> bool {
+        let now = self.clock.now_ns();
+        let b = self.torques.check(t, Some(k), now);
+        if b.is_empty() {
+            return true;
+        }
+        self.violations.record(b, Some(t.seq), now, Example::Torque(*t));
+        if let Some(v) = b.iter().next() {
+            self.engage(k, SafeStopCause::PeerViolation(v));
+        }
+        false
+    }
+
+    /// Takes every torque waiting. Some once τ_k was seen: valid → Some(τ), invalid → None with
+    /// rejected = true. Older seqs are late: discarded, never applied to a later step.
+    fn drain_torques(&mut self, k: u64) -> Option<(Option<[f64; 2]>, bool)> {
+        let mut found = None;
+        while let Some(t) = self.transport.recv_torque() {
+            if !self.screen(&t, k) {
+                continue;
+            }
+            if t.seq == k {
+                found = Some(if self.valid(&t) {
+                    (Some([t.tau_l_nm, t.tau_r_nm]), false)
+                } else {
+                    self.state.rejected_total += 1;
+                    (None, true)
+                });
+            } else {
+                self.state.late_total += 1;
+            }
+        }
+        if self.safe_stop.is_some() {
+            return Some((None, false));
+        }
+        found
+    }
+
+    #[inline]
+    fn valid(&self, t: &Torque) -> bool {
+        let m = self.cfg.max_torque_nm;
+        t.tau_l_nm.is_finite() && t.tau_r_nm.is_finite() && t.tau_l_nm.abs() <= m && t.tau_r_nm.abs() <= m
+    }
+
+    /// Applies tick k: the torque, or the miss policy, or the brake.
+    #[inline]
+    fn integrate(&mut self, k: u64, t_s: f64, tau: Option<[f64; 2]>, rejected: bool) {
+        let t_start = self.clock.now_ns();
+        let applied = if self.safe_stop.is_some() {
+            self.drive.safe_stop(k, t_s)
+        } else {
+            let wheel = match tau {
+                Some(w) => {
+                    self.miss_run = 0;
+                    self.last_good = w;
+                    w
+                }
+                None => {
+                    self.miss_run += 1;
+                    self.state.misses_total += 1;
+                    self.next_flags |= state_flags::PREV_MISSED;
+                    if rejected {
+                        self.next_flags |= state_flags::PREV_REJECTED;
+                    }
+                    match self.cfg.miss_policy {
+                        MissPolicy::Warn | MissPolicy::Hold => self.last_good,
+                        MissPolicy::Zero => [0.0, 0.0],
+                    }
+                }
+            };
+            self.drive.write(k, t_s, wheel)
+        };
+        if applied.saturated {
+            self.state.saturated_total += 1;
+        }
+        self.state.prev_applied_wheel_nm = applied.wheel_nm;
+        self.state.prev_step_ns = self.clock.now_ns().saturating_sub(t_start);
+    }
+}
+
+impl<D: Drive, C: Clock, T: PlantTransport> Drop for PlantEndpoint<D, C, T> {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}

@@ -1,0 +1,391 @@
+//! The endpoint driven tick by tick on a virtual clock: a scripted controller (torques with
+//! arrival times), a recording drive, no iceoryx2 and no sleeps.
+
+use super::*;
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+const H: u64 = 1_000_000;
+const D: u64 = 500_000;
+const T0: u64 = 1_000_000_000;
+
+#[derive(Default)]
+struct World {
+    now: u64,
+    torques: VecDeque<(u64, Torque)>,
+    commands: VecDeque<(u64, Command)>,
+    states: Vec<State>,
+    statuses: Vec<Status>,
+    fail_sends: u32,
+}
+type Shared = Rc<RefCell<World>>;
+
+struct VClock(Shared);
+impl Clock for VClock {
+    fn now_ns(&mut self) -> u64 {
+        self.0.borrow().now
+    }
+    fn sleep_until_ns(&mut self, t: u64) {
+        let mut w = self.0.borrow_mut();
+        w.now = w.now.max(t);
+    }
+}
+
+struct VTransport(Shared);
+impl PlantTransport for VTransport {
+    fn send_state(&mut self, s: &State) -> bool {
+        let mut w = self.0.borrow_mut();
+        if w.fail_sends > 0 {
+            w.fail_sends -= 1;
+            return false;
+        }
+        w.states.push(*s);
+        true
+    }
+    fn recv_torque(&mut self) -> Option<Torque> {
+        let mut w = self.0.borrow_mut();
+        match w.torques.front() {
+            Some(&(at, t)) if at <= w.now => {
+                w.torques.pop_front();
+                Some(t)
+            }
+            _ => None,
+        }
+    }
+    fn recv_command(&mut self) -> Option<Command> {
+        let mut w = self.0.borrow_mut();
+        match w.commands.front() {
+            Some(&(at, c)) if at <= w.now => {
+                w.commands.pop_front();
+                Some(c)
+            }
+            _ => None,
+        }
+    }
+    fn send_status(&mut self, s: &Status) -> bool {
+        self.0.borrow_mut().statuses.push(*s);
+        true
+    }
+    fn wait_torque(&mut self, timeout_ns: u64) {
+        let mut w = self.0.borrow_mut();
+        let next = w.torques.front().map_or(u64::MAX, |&(at, _)| at);
+        w.now = next.max(w.now).min(w.now + timeout_ns);
+    }
+}
+
+/// Records what it was asked to apply; rest when the last write was zero and braked.
+#[derive(Default)]
+struct RecDrive {
+    writes: Vec<(u64, [f64; 2])>,
+    brakes: Vec<u64>,
+    fail_read_at: Option<u64>,
+    shutdowns: u32,
+}
+struct SharedDrive(Rc<RefCell<RecDrive>>);
+impl Drive for SharedDrive {
+    fn name(&self) -> &str {
+        "recording"
+    }
+    fn read(&mut self, k: u64, _t: f64) -> Result<Feedback, DriveFault> {
+        if self.0.borrow().fail_read_at.is_some_and(|f| k >= f) {
+            return Err(DriveFault { code: 0x42, what: "encoder lost" });
+        }
+        Ok(Feedback { x_m: k as f64, ..Default::default() })
+    }
+    fn write(&mut self, k: u64, _t: f64, w: [f64; 2]) -> Applied {
+        self.0.borrow_mut().writes.push((k, w));
+        Applied { wheel_nm: w, saturated: false }
+    }
+    fn safe_stop(&mut self, k: u64, _t: f64) -> Applied {
+        self.0.borrow_mut().brakes.push(k);
+        Applied::default()
+    }
+    fn at_rest(&self) -> bool {
+        self.0.borrow().brakes.len() >= 3
+    }
+    fn shutdown(&mut self) {
+        self.0.borrow_mut().shutdowns += 1;
+    }
+}
+
+struct Rig {
+    world: Shared,
+    drive: Rc<RefCell<RecDrive>>,
+    ep: PlantEndpoint<SharedDrive, VClock, VTransport>,
+}
+
+fn cfg() -> PlantConfig {
+    PlantConfig {
+        h_ns: H,
+        h_s: 1e-3,
+        deadline_ns: D,
+        max_torque_nm: 100.0,
+        miss_policy: MissPolicy::Hold,
+        watchdog_ticks: 5,
+        lockstep: false,
+        lockstep_timeout_ns: 3 * H,
+    }
+}
+
+fn rig(c: PlantConfig) -> Rig {
+    let world: Shared = Rc::new(RefCell::new(World { now: T0 - 50_000_000, ..Default::default() }));
+    let drive = Rc::new(RefCell::new(RecDrive::default()));
+    let ep = PlantEndpoint::new(
+        c,
+        SharedDrive(drive.clone()),
+        VClock(world.clone()),
+        VTransport(world.clone()),
+        Status { role: crate::payload::role::PLANT, ..Default::default() },
+    );
+    Rig { world, drive, ep }
+}
+
+fn tq(k: u64, v: f64) -> Torque {
+    Torque {
+        seq: k,
+        tau_l_nm: v,
+        tau_r_nm: -v,
+        t_receive_ns: T0 + k * H + 10,
+        t_send_ns: T0 + k * H + 20,
+        ..Default::default()
+    }
+}
+
+/// A controller answering every tick `k` in `ticks` 100 µs after t_k with τ = (k, −k).
+fn answer(r: &Rig, ticks: impl Iterator<Item = u64>) {
+    let mut w = r.world.borrow_mut();
+    for k in ticks {
+        w.torques.push_back((T0 + k * H + 100_000, tq(k, k as f64)));
+    }
+}
+
+fn start(r: &mut Rig, n: u64) -> Summary {
+    r.world
+        .borrow_mut()
+        .commands
+        .push_front((0, Command { seq: 1, kind: command_kind::START, t0_ns: T0, ticks: n, ..Default::default() }));
+    let stop = AtomicBool::new(false);
+    let s = r.ep.wait_start(&stop).expect("START accepted");
+    r.ep.run(s, &stop)
+}
+
+fn states(r: &Rig) -> Vec<State> {
+    r.world.borrow().states.clone()
+}
+
+#[test]
+fn on_time_torques_are_applied_over_their_tick_and_echoed() {
+    let mut r = rig(cfg());
+    answer(&r, 0..10);
+    let s = start(&mut r, 10);
+    let st = states(&r);
+    assert_eq!(st.len(), 11);
+    for (k, x) in st.iter().enumerate() {
+        assert_eq!(x.seq, k as u64);
+        assert_eq!(x.t_nominal_ns, T0 + k as u64 * H, "state k at t_k");
+        assert!(x.t_wake_ns >= x.t_nominal_ns);
+        if k > 0 {
+            assert_eq!(x.prev_applied_wheel_nm, [(k - 1) as f64, -((k - 1) as f64)], "echo of τ_(k−1)");
+            assert_eq!(x.flags & state_flags::PREV_MISSED, 0);
+        }
+    }
+    assert_eq!(st[10].flags & state_flags::FINAL, state_flags::FINAL);
+    assert_eq!(s.misses, 0);
+    assert_eq!(r.drive.borrow().writes.len(), 10);
+    assert!(s.violations.is_empty());
+    assert_eq!(r.drive.borrow().shutdowns, 1);
+}
+
+#[test]
+fn a_late_torque_is_never_applied_and_the_miss_policy_holds() {
+    let mut r = rig(cfg());
+    answer(&r, 0..3);
+    // τ_3 arrives after t_3 + D: late; τ_4 on time
+    r.world.borrow_mut().torques.push_back((T0 + 3 * H + D + 1, tq(3, 99.0)));
+    answer(&r, 4..6);
+    let s = start(&mut r, 6);
+    let st = states(&r);
+    assert_eq!(st[4].flags & state_flags::PREV_MISSED, state_flags::PREV_MISSED);
+    assert_eq!(st[4].prev_applied_wheel_nm, [2.0, -2.0], "hold the last valid torque");
+    assert_eq!(st[5].prev_applied_wheel_nm, [4.0, -4.0], "τ_3 is never applied to tick 4");
+    assert!(r.drive.borrow().writes.iter().all(|(_, w)| w[0] != 99.0));
+    assert_eq!((s.misses, s.late), (1, 1));
+    assert_eq!(st[5].late_total, 1);
+}
+
+#[test]
+fn zero_policy_applies_zero_on_a_miss() {
+    let mut r = rig(PlantConfig { miss_policy: MissPolicy::Zero, ..cfg() });
+    answer(&r, 0..2);
+    answer(&r, 3..4);
+    start(&mut r, 4);
+    assert_eq!(states(&r)[3].prev_applied_wheel_nm, [0.0, 0.0]);
+}
+
+#[test]
+fn invalid_torques_are_rejected_as_misses() {
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e9] {
+        let mut r = rig(cfg());
+        answer(&r, 0..1);
+        r.world.borrow_mut().torques.push_back((T0 + H + 1000, tq(1, bad)));
+        answer(&r, 2..3);
+        let s = start(&mut r, 3);
+        let st = states(&r);
+        assert_eq!(st[2].flags & (state_flags::PREV_MISSED | state_flags::PREV_REJECTED), 3, "{bad}");
+        assert_eq!(st[2].prev_applied_wheel_nm, [0.0, -0.0]);
+        assert_eq!((s.rejected, s.misses), (1, 1));
+        assert!(s.violations.is_empty(), "a rejected value is not a contract violation");
+    }
+}
+
+#[test]
+fn duplicated_and_future_torques_are_violations_and_safe_stop() {
+    for (extra, class) in [(tq(1, 5.0), Violation::TorqueSeqDuplicate), (tq(7, 5.0), Violation::TorqueSeqAhead)] {
+        let mut r = rig(cfg());
+        answer(&r, 0..2);
+        r.world.borrow_mut().torques.push_back((T0 + H + 200_000, extra));
+        answer(&r, 2..6);
+        let s = start(&mut r, 6);
+        assert_eq!(s.violations.count(class), 1, "{}", class.name());
+        let st = states(&r);
+        assert!(st[2].flags & state_flags::SAFE_STOP != 0);
+        assert!(st[2].flags & state_flags::PEER_VIOLATION != 0);
+        assert!(matches!(s.safe_stop, Some((1, SafeStopCause::PeerViolation(_)))));
+        assert_eq!(r.ep.status().detail, detail::PEER_VIOLATION);
+    }
+}
+
+#[test]
+fn out_of_order_torque_is_a_violation() {
+    let mut r = rig(cfg());
+    answer(&r, 0..3);
+    // τ_1 again after τ_2: backwards
+    r.world.borrow_mut().torques.push_back((T0 + 3 * H + 100_000, tq(1, 5.0)));
+    answer(&r, 3..5);
+    let s = start(&mut r, 5);
+    assert_eq!(s.violations.count(Violation::TorqueSeqBackwards), 1);
+}
+
+#[test]
+fn missing_torques_trip_the_watchdog() {
+    let mut r = rig(cfg());
+    answer(&r, 0..2);
+    let s = start(&mut r, 20);
+    // ticks 2..6 missing: 5 misses (watchdog_ticks) then safe-stop from tick 6 on
+    assert_eq!(s.misses, 5);
+    assert!(matches!(s.safe_stop, Some((6, SafeStopCause::Watchdog))));
+    let st = states(&r);
+    assert!(st[7].flags & state_flags::SAFE_STOP != 0);
+    assert!(st.last().unwrap().flags & state_flags::AT_REST != 0);
+    assert_eq!(r.drive.borrow().brakes.first(), Some(&7));
+}
+
+#[test]
+fn safe_stop_command_brakes_and_stop_ends_the_run_early() {
+    let mut r = rig(cfg());
+    answer(&r, 0..10);
+    {
+        let mut w = r.world.borrow_mut();
+        w.commands.push_back((T0 + 3 * H + 1, Command { seq: 2, kind: command_kind::SAFE_STOP, ..Default::default() }));
+        w.commands.push_back((T0 + 7 * H + 1, Command { seq: 3, kind: command_kind::STOP, ..Default::default() }));
+    }
+    let s = start(&mut r, 10);
+    let st = states(&r);
+    assert_eq!(st.len(), 9, "STOP seen at t_8 ends the run with state 8");
+    let last = st.last().unwrap();
+    assert_eq!(last.seq, 8);
+    assert_eq!(last.flags & (state_flags::FINAL | state_flags::STOPPED), state_flags::FINAL | state_flags::STOPPED);
+    assert!(st[4].flags & state_flags::SAFE_STOP != 0);
+    assert_eq!(s.misses, 0, "torques ignored during safe-stop are not misses");
+    assert!(s.stopped_early);
+    assert_eq!(r.drive.borrow().brakes, vec![4, 5, 6, 7]);
+    assert_eq!(s.late, 0);
+}
+
+#[test]
+fn lockstep_waits_for_each_torque_and_counts_a_timeout_as_a_miss() {
+    let mut r = rig(PlantConfig { lockstep: true, ..cfg() });
+    {
+        let mut w = r.world.borrow_mut();
+        // τ_0, τ_1 at once; τ_2 never; τ_3 just after the wait for τ_2 gave up (3 ms)
+        // (each arrives after its state: a torque ahead of its state would be a violation)
+        let at = |k, v| Torque { t_receive_ns: 0, t_send_ns: 0, ..tq(k, v) };
+        let t_start = w.now;
+        w.torques.push_back((t_start, at(0, 0.0)));
+        w.torques.push_back((t_start + 1, at(1, 1.0)));
+        w.torques.push_back((t_start + 3 * H + 2, at(3, 3.0)));
+    }
+    let s = start(&mut r, 4);
+    let st = states(&r);
+    assert!(st.iter().all(|x| x.t_nominal_ns == 0));
+    assert_eq!(s.misses, 1, "τ_2 timed out");
+    assert!(s.violations.is_empty());
+    assert_eq!(st[3].flags & state_flags::PREV_MISSED, state_flags::PREV_MISSED);
+    assert_eq!(st[4].flags & state_flags::PREV_MISSED, 0, "τ_3 waited for and applied");
+    assert_eq!(st[4].prev_applied_wheel_nm, [3.0, -3.0]);
+}
+
+#[test]
+fn a_drive_whose_read_fails_safe_stops_with_its_code() {
+    let mut r = rig(cfg());
+    answer(&r, 0..10);
+    r.drive.borrow_mut().fail_read_at = Some(4);
+    let s = start(&mut r, 10);
+    let st = states(&r);
+    assert!(st[4].flags & state_flags::DRIVE_FAULT != 0 && st[4].flags & state_flags::SAFE_STOP != 0);
+    assert_eq!(st[4].x_m, 3.0, "the last good feedback is published");
+    assert!(matches!(s.safe_stop, Some((4, SafeStopCause::DriveFault(DriveFault { code: 0x42, .. })))));
+    assert_eq!(r.ep.status().detail, detail::DRIVE_FAULT_BASE | 0x42);
+    assert!(st.last().unwrap().flags & state_flags::DRIVE_FAULT != 0);
+}
+
+#[test]
+fn ready_is_beaten_until_start_and_a_bad_start_is_refused() {
+    let mut r = rig(cfg());
+    {
+        let mut w = r.world.borrow_mut();
+        let at = T0 - 30_000_000;
+        // t_0 two seconds ahead: refused; then N = 0: refused; then a good one
+        w.commands.push_back((
+            at,
+            Command { seq: 1, kind: command_kind::START, t0_ns: T0 + 2_000_000_000, ticks: 5, ..Default::default() },
+        ));
+        w.commands
+            .push_back((at, Command { seq: 2, kind: command_kind::START, t0_ns: T0, ticks: 0, ..Default::default() }));
+        w.commands.push_back((at, Command { seq: 3, kind: 77, ..Default::default() }));
+        w.commands.push_back((
+            at + 5_000_000,
+            Command { seq: 4, kind: command_kind::START, t0_ns: T0, ticks: 5, ..Default::default() },
+        ));
+    }
+    let stop = AtomicBool::new(false);
+    let s = r.ep.wait_start(&stop).expect("the good START");
+    assert_eq!(s, Start { t0_ns: T0, ticks: 5 });
+    let w = r.world.borrow();
+    let ready: Vec<_> = w.statuses.iter().filter(|x| x.phase == phase::READY).collect();
+    assert!(ready.len() >= 3, "READY beaten while waiting");
+    assert!(ready.windows(2).all(|p| p[1].t_ns - p[0].t_ns <= timing::READY_PERIOD_MAX_NS));
+    drop(w);
+    let v = r.ep.violations;
+    assert_eq!(v.count(Violation::CommandBadStart), 2);
+    assert_eq!(v.count(Violation::CommandUnknownKind), 1);
+}
+
+#[test]
+fn stop_before_start_ends_without_running() {
+    let mut r = rig(cfg());
+    r.world.borrow_mut().commands.push_back((0, Command { seq: 1, kind: command_kind::STOP, ..Default::default() }));
+    assert!(r.ep.wait_start(&AtomicBool::new(false)).is_none());
+    assert!(r.world.borrow().states.is_empty());
+}
+
+#[test]
+fn a_failed_state_send_is_retried_and_counted() {
+    let mut r = rig(cfg());
+    answer(&r, 0..3);
+    r.world.borrow_mut().fail_sends = 1;
+    let s = start(&mut r, 3);
+    assert_eq!(s.send_failures, 1);
+    assert_eq!(states(&r).len(), 4, "the retry delivered state 0");
+}

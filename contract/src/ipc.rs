@@ -1,0 +1,420 @@
+//! Opening the contract's iceoryx2 services with identical settings in every process, and
+//! keeping iceoryx2's errors typed (`#[source]`), so a contract-version mismatch is recognised by
+//! iceoryx2's own error variant (`IncompatibleTypes`) and reported with both versions. Signal
+//! handling of iceoryx2 is disabled on every node: the processes install their own handlers
+//! (ctrlc), which iceoryx2's would otherwise pre-empt.
+
+use crate::names::{self, service as s, BadRunId};
+use crate::payload::{self as p, Command, State, Status, Torque};
+use iceoryx2::node::{NodeCreationFailure, NodeListFailure, NodeView};
+use iceoryx2::port::listener::ListenerCreateError;
+use iceoryx2::port::notifier::NotifierCreateError;
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::port::{LoanError, SendError};
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError};
+use iceoryx2::service::port_factory::{event as ev, publish_subscribe as ps};
+use std::fmt::Debug;
+use thiserror::Error;
+
+pub type IpcNode = Node<ipc::Service>;
+pub type PubSub<T> = ps::PortFactory<ipc::Service, T, ()>;
+pub type Event = ev::PortFactory<ipc::Service>;
+pub type Pub<T> = iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>;
+pub type Sub<T> = iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>;
+pub type Notifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
+pub type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
+
+#[derive(Debug, Error)]
+pub enum IpcError {
+    #[error(
+        "contract mismatch on service `{service}`: this {who} speaks wmr contract v{ours}, the rig's other side speaks {theirs}; rebuild both from the same source"
+    )]
+    ContractMismatch {
+        service: &'static str,
+        who: String,
+        ours: u32,
+        theirs: String,
+        #[source]
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    #[error(transparent)]
+    RunId(#[from] BadRunId),
+    #[error("run id `{run_id}`: not a valid iceoryx2 file-name prefix")]
+    Prefix {
+        run_id: String,
+        #[source]
+        source: iceoryx2_bb_container::semantic_string::SemanticStringError,
+    },
+    #[error("node name `{name}` is not valid")]
+    NodeName {
+        name: String,
+        #[source]
+        source: iceoryx2_bb_container::semantic_string::SemanticStringError,
+    },
+    #[error("service name `{name}` is not valid")]
+    ServiceName {
+        name: String,
+        #[source]
+        source: iceoryx2::service::service_name::ServiceNameError,
+    },
+    #[error("iceoryx2: creating node `{name}` for run `{run_id}`")]
+    Node {
+        name: String,
+        run_id: String,
+        #[source]
+        source: NodeCreationFailure,
+    },
+    #[error("iceoryx2: opening service `{service}`")]
+    OpenPubSub {
+        service: &'static str,
+        #[source]
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    #[error("iceoryx2: opening event service `{service}`")]
+    OpenEvent {
+        service: &'static str,
+        #[source]
+        source: EventOpenOrCreateError,
+    },
+    #[error("iceoryx2: publisher on `{service}` (is another process of this run already publishing it?)")]
+    Publisher {
+        service: &'static str,
+        #[source]
+        source: PublisherCreateError,
+    },
+    #[error("iceoryx2: subscriber on `{service}`")]
+    Subscriber {
+        service: &'static str,
+        #[source]
+        source: SubscriberCreateError,
+    },
+    #[error("iceoryx2: notifier on `{service}`")]
+    Notifier {
+        service: &'static str,
+        #[source]
+        source: NotifierCreateError,
+    },
+    #[error("iceoryx2: listener on `{service}`")]
+    Listener {
+        service: &'static str,
+        #[source]
+        source: ListenerCreateError,
+    },
+    #[error("iceoryx2: listing the nodes of the run")]
+    ListNodes(#[source] NodeListFailure),
+}
+
+impl IpcError {
+    /// True for a contract-version mismatch (the processes exit with
+    /// [`EXIT_CONTRACT_MISMATCH`] on it).
+    pub fn is_contract_mismatch(&self) -> bool {
+        matches!(self, IpcError::ContractMismatch { .. })
+    }
+}
+
+/// Why a sample could not be sent.
+#[derive(Debug, Error)]
+pub enum SendFailure {
+    #[error("iceoryx2: loaning a sample")]
+    Loan(#[source] LoanError),
+    #[error("iceoryx2: sending a sample")]
+    Send(#[source] SendError),
+}
+
+/// The iceoryx2 config of a run (default config with the run's prefix).
+pub fn config(run_id: &str) -> Result<Config, IpcError> {
+    names::validate_run_id(run_id)?;
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(names::prefix(run_id).as_bytes())
+        .map_err(|source| IpcError::Prefix { run_id: run_id.to_string(), source })?;
+    Ok(cfg)
+}
+
+/// A node of the run `run_id`, named after its role, with iceoryx2 signal handling disabled.
+pub fn node(run_id: &str, name: &str) -> Result<IpcNode, IpcError> {
+    let cfg = config(run_id)?;
+    let node_name = NodeName::new(name).map_err(|source| IpcError::NodeName { name: name.to_string(), source })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|source| IpcError::Node { name: name.to_string(), run_id: run_id.to_string(), source })
+}
+
+fn service_name(name: &'static str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|source| IpcError::ServiceName { name: name.to_string(), source })
+}
+
+/// The contract's publish-subscribe settings; every process opens every service with exactly
+/// these (iceoryx2 refuses an opener whose requirements differ).
+fn pubsub_builder<T: Debug + ZeroCopySend + Copy>(
+    node: &IpcNode,
+    name: &'static str,
+    history: usize,
+) -> Result<iceoryx2::service::builder::publish_subscribe::Builder<T, (), ipc::Service>, IpcError> {
+    Ok(node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .history_size(history)
+        .subscriber_max_buffer_size(names::MONITOR_BUFFER)
+        .enable_safe_overflow(true)
+        .max_publishers(1)
+        .max_subscribers(8)
+        .max_nodes(8))
+}
+
+/// History of the status services: a late subscriber still gets the last status.
+pub const STATUS_HISTORY: usize = 1;
+
+/// Opens (or creates) a data service of the contract. One publisher only, so a second plant or
+/// controller on the same run fails loudly instead of cross-talking.
+fn pubsub<T: Debug + ZeroCopySend + Copy>(
+    node: &IpcNode,
+    name: &'static str,
+    history: usize,
+    who: &str,
+) -> Result<PubSub<T>, IpcError> {
+    match pubsub_builder::<T>(node, name, history)?.open_or_create() {
+        Ok(s) => Ok(s),
+        Err(
+            source @ PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleTypes,
+            ),
+        ) => Err(IpcError::ContractMismatch {
+            service: name,
+            who: who.to_string(),
+            ours: p::spoken_version(),
+            theirs: peer_version(node).map_or_else(|| "another version".to_string(), |v| format!("v{v}")),
+            source,
+        }),
+        Err(source) => Err(IpcError::OpenPubSub { service: name, source }),
+    }
+}
+
+fn event(node: &IpcNode, name: &'static str) -> Result<Event, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_nodes(8)
+        .max_notifiers(8)
+        .max_listeners(8)
+        .open_or_create()
+        .map_err(|source| IpcError::OpenEvent { service: name, source })
+}
+
+/// Exit code of plant-proc, controller-proc and bridges when their contract version differs
+/// from the rig's.
+pub const EXIT_CONTRACT_MISMATCH: u8 = 6;
+
+/// The documented exit code of a peer process for an error: 2 for a bad configuration (an
+/// error of type `C` anywhere in the chain), 6 for a contract mismatch, 5 for anything else.
+pub fn child_exit_code<C: std::error::Error + 'static>(err: &(dyn std::error::Error + 'static)) -> u8 {
+    let mut e: Option<&(dyn std::error::Error + 'static)> = Some(err);
+    while let Some(x) = e {
+        if x.downcast_ref::<C>().is_some() {
+            return 2;
+        }
+        if x.downcast_ref::<IpcError>().is_some_and(IpcError::is_contract_mismatch) {
+            return EXIT_CONTRACT_MISMATCH;
+        }
+        e = x.source();
+    }
+    5
+}
+
+/// The contract version the other processes of this run announce in their status, if any.
+pub fn peer_version(node: &IpcNode) -> Option<u32> {
+    let mine = p::spoken_version();
+    [s::STATUS_SUPERVISOR, s::STATUS_PLANT, s::STATUS_CONTROLLER]
+        .iter()
+        .filter_map(|n| {
+            let svc = pubsub_builder::<Status>(node, n, STATUS_HISTORY).ok()?.open().ok()?;
+            let sub = svc.subscriber_builder().create().ok()?;
+            // history reaches a new subscriber on the publisher's next send: peers beat every few
+            // ms while connecting, so 200 ms is plenty
+            let until = crate::rt::now_ns() + 200_000_000;
+            loop {
+                if let Ok(Some(s)) = sub.receive() {
+                    return Some(s.contract_version);
+                }
+                if crate::rt::now_ns() > until {
+                    return None;
+                }
+                crate::rt::sleep_until_ns(crate::rt::now_ns() + 1_000_000);
+            }
+        })
+        .find(|&v| v != mine)
+}
+
+/// Every service of the contract, opened from one node.
+pub struct Services {
+    pub state: PubSub<State>,
+    pub state_event: Event,
+    pub torque: PubSub<Torque>,
+    pub torque_event: Event,
+    pub command: PubSub<Command>,
+    pub command_event: Event,
+    pub status_plant: PubSub<Status>,
+    pub status_controller: PubSub<Status>,
+    pub status_supervisor: PubSub<Status>,
+}
+
+impl Services {
+    /// `who` names this process in errors ("plant-proc", "controller-proc", "supervisor").
+    pub fn open(node: &IpcNode, who: &str) -> Result<Services, IpcError> {
+        // status first: a peer that fails on a versioned service can still read our version
+        let status_plant = pubsub::<Status>(node, s::STATUS_PLANT, STATUS_HISTORY, who)?;
+        let status_controller = pubsub::<Status>(node, s::STATUS_CONTROLLER, STATUS_HISTORY, who)?;
+        let status_supervisor = pubsub::<Status>(node, s::STATUS_SUPERVISOR, STATUS_HISTORY, who)?;
+        Ok(Services {
+            state: pubsub(node, s::STATE, 0, who)?,
+            state_event: event(node, s::STATE_EVENT)?,
+            torque: pubsub(node, s::TORQUE, 0, who)?,
+            torque_event: event(node, s::TORQUE_EVENT)?,
+            command: pubsub(node, s::COMMAND, 0, who)?,
+            command_event: event(node, s::COMMAND_EVENT)?,
+            status_plant,
+            status_controller,
+            status_supervisor,
+        })
+    }
+}
+
+/// Publisher of a service, with a clear error.
+pub fn publisher<T: Debug + ZeroCopySend + Copy>(svc: &PubSub<T>, service: &'static str) -> Result<Pub<T>, IpcError> {
+    svc.publisher_builder().create().map_err(|source| IpcError::Publisher { service, source })
+}
+
+/// Subscriber with its own buffer size (1 = always the newest sample).
+pub fn subscriber<T: Debug + ZeroCopySend + Copy>(
+    svc: &PubSub<T>,
+    buffer: usize,
+    service: &'static str,
+) -> Result<Sub<T>, IpcError> {
+    svc.subscriber_builder().buffer_size(buffer).create().map_err(|source| IpcError::Subscriber { service, source })
+}
+
+pub fn notifier(svc: &Event, service: &'static str) -> Result<Notifier, IpcError> {
+    svc.notifier_builder().create().map_err(|source| IpcError::Notifier { service, source })
+}
+
+pub fn listener(svc: &Event, service: &'static str) -> Result<Listener, IpcError> {
+    svc.listener_builder().create().map_err(|source| IpcError::Listener { service, source })
+}
+
+/// Sends one sample. On the tick path: no allocation of ours; iceoryx2's loan makes one (measured
+/// and reported by the processes' counting allocators). The caller decides what a failure means.
+#[inline]
+pub fn send<T: Debug + ZeroCopySend + Copy>(p: &Pub<T>, v: T) -> Result<(), SendFailure> {
+    crate::alloc_count::ipc_scope(|| {
+        let s = p.loan_uninit().map_err(SendFailure::Loan)?;
+        s.write_payload(v).send().map(|_| ()).map_err(SendFailure::Send)
+    })
+}
+
+/// Takes the next sample, if any (copied out; the sample is released at once).
+#[inline]
+pub fn receive<T: Debug + ZeroCopySend + Copy>(s: &Sub<T>) -> Option<T> {
+    crate::alloc_count::ipc_scope(|| match s.receive() {
+        Ok(Some(x)) => Some(*x),
+        _ => None,
+    })
+}
+
+/// Notifies the listeners of an event service. A failed notify only delays a waiting peer until
+/// its wait times out; the sample itself was delivered, so it returns whether it worked.
+#[inline]
+pub fn notify(n: &Notifier) -> bool {
+    crate::alloc_count::ipc_scope(|| n.notify().is_ok())
+}
+
+/// Blocks on an event for at most `timeout`, then drains it.
+#[inline]
+pub fn wait(l: &Listener, timeout: core::time::Duration) {
+    crate::alloc_count::ipc_scope(|| {
+        let _ = l.timed_wait(|_| {}, timeout);
+    });
+}
+
+/// Status heartbeat of one process.
+pub struct Heartbeat {
+    publisher: Pub<Status>,
+    pub status: Status,
+    /// Heartbeats whose send failed (reported by the process at exit).
+    pub send_failures: u64,
+}
+
+impl Heartbeat {
+    pub fn new(svc: &PubSub<Status>, role: u32, service: &'static str) -> Result<Heartbeat, IpcError> {
+        Ok(Heartbeat {
+            publisher: publisher(svc, service)?,
+            status: Status {
+                role,
+                pid: std::process::id(),
+                contract_version: p::spoken_version(),
+                ..Default::default()
+            },
+            send_failures: 0,
+        })
+    }
+
+    /// Sends the status with `phase`; a failed send is counted (the next beat repeats it).
+    #[inline]
+    pub fn beat(&mut self, phase: u32) -> bool {
+        self.status.phase = phase;
+        self.status.beat += 1;
+        self.status.t_ns = crate::rt::now_ns();
+        let ok = send(&self.publisher, self.status).is_ok();
+        if !ok {
+            self.send_failures += 1;
+        }
+        ok
+    }
+}
+
+/// Opens the status service of `name` (for a process whose versioned services failed to open).
+pub fn status_service(node: &IpcNode, name: &'static str) -> Result<PubSub<Status>, IpcError> {
+    pubsub::<Status>(node, name, STATUS_HISTORY, "status")
+}
+
+/// Nodes of a run prefix, as (name, dead) pairs: `dead` only for nodes iceoryx2 positively
+/// knows to be dead; nodes alive, being created or inaccessible count as not dead.
+pub fn list_nodes(run_id: &str) -> Result<Vec<(String, bool)>, IpcError> {
+    let cfg = config(run_id)?;
+    let mut out = Vec::new();
+    Node::<ipc::Service>::list(&cfg, |st| {
+        match st {
+            NodeState::Alive(v) => {
+                out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), false))
+            }
+            NodeState::Dead(v) => {
+                out.push((v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(), true))
+            }
+            // being created, or not readable: never treat as dead
+            _ => out.push((String::from("?"), false)),
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(IpcError::ListNodes)?;
+    Ok(out)
+}
+
+/// Removes the stale resources of every dead node of a run prefix; returns the names cleaned.
+pub fn clean_dead_nodes(run_id: &str) -> Result<Vec<String>, IpcError> {
+    let cfg = config(run_id)?;
+    let mut cleaned = Vec::new();
+    Node::<ipc::Service>::list(&cfg, |st| {
+        if let NodeState::Dead(v) = st {
+            let name = v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default();
+            if v.try_remove_stale_resources().is_ok() {
+                cleaned.push(name);
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(IpcError::ListNodes)?;
+    Ok(cleaned)
+}
