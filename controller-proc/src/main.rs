@@ -210,6 +210,9 @@ fn run() -> Result<()> {
     let mut alloc0: Option<(u64, u64)> = None;
     let mut last_beat = now_ns();
     let mut send_failures = 0u64;
+    // N from START: bounds the states the controller believes
+    let mut ticks: Option<u64> = None;
+    let mut refused = 0u64;
     hb.beat(phase::READY);
     let mut finished = false;
     while !finished && !stop.load(Ordering::Relaxed) {
@@ -234,8 +237,14 @@ fn run() -> Result<()> {
         // newest state (buffer 1): answer it once
         if let Some(st) = ipc::receive::<State>(&state_sub) {
             let t_receive = now_ns();
-            if st.flags & state_flags::FINAL != 0 {
+            // the plant is a peer too: a FINAL at a tick the contract does not allow, or a state
+            // beyond N, is not believed (the supervisor reports it as a violation)
+            let stopped = st.flags & state_flags::STOPPED != 0;
+            let final_ok = ticks.is_none_or(|n| st.seq == n || (stopped && st.seq < n));
+            if st.flags & state_flags::FINAL != 0 && final_ok {
                 finished = true;
+            } else if st.flags & state_flags::FINAL != 0 || ticks.is_some_and(|n| st.seq >= n) {
+                refused += 1;
             } else if answered != Some(st.seq) {
                 if alloc0.is_none() {
                     alloc0 = Some(allocations());
@@ -277,6 +286,9 @@ fn run() -> Result<()> {
             }
         }
         while let Some(c) = ipc::receive::<Command>(&cmd_sub) {
+            if c.kind == command_kind::START && c.ticks > 0 {
+                ticks = Some(c.ticks);
+            }
             if c.kind == command_kind::STOP {
                 finished = true;
             }
@@ -290,6 +302,9 @@ fn run() -> Result<()> {
     }
     set_allocs(&mut hb, alloc0);
     hb.beat(phase::DONE);
+    if refused > 0 {
+        eprintln!("controller-proc: warning: {refused} states refused (FINAL at a wrong tick, or seq beyond N)");
+    }
     if send_failures > 0 {
         eprintln!("controller-proc: warning: {send_failures} torques could not be sent");
     }

@@ -113,3 +113,25 @@ pub fn assert_clean(run_id: &str, report: &serde_json::Value) {
         }
     }
 }
+
+/// `supervisor run ... --json` to completion; returns (exit code, report, stderr).
+pub fn run_rig(run_id: &str, args: &[&str]) -> (i32, serde_json::Value, String) {
+    let dir = temp_dir("rig");
+    let out = supervisor()
+        .args(["run", "--run-id", run_id, "--json", "--no-plots", "--out"])
+        .arg(&dir)
+        .args(args)
+        .output()
+        .expect("run supervisor");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let code = out.status.code().unwrap_or(-1);
+    let report = if out.stdout.is_empty() { serde_json::Value::Null } else { json_of(&out) };
+    if !report.is_null() {
+        // the report on stdout is the one in the run folder
+        let on_disk: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report.json")).unwrap();
+        assert_eq!(on_disk["trace_sha256"], report["trace_sha256"]);
+    }
+    let _ = std::fs::remove_dir_all(dir);
+    (code, report, stderr)
+}

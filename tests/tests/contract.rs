@@ -1,0 +1,52 @@
+//! The contract held against peers that break it: a plant started by hand with a hidden test
+//! mode that breaks one rule on purpose, attached to by the real supervisor. Every test checks
+//! the exit code, the report and that nothing is left running or in shared memory.
+
+use std::process::{Child, Stdio};
+use wmr_hil_tests::*;
+
+/// plant-proc started by hand (as a drive bridge would be), with extra arguments.
+fn plant(id: &str, scn: &str, extra: &[&str]) -> Child {
+    std::process::Command::new(bin_dir().join("plant-proc"))
+        .args(["--run-id", id, "--scenario", scn])
+        .args(extra)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn plant-proc")
+}
+
+/// Waits for a hand-started plant; kills it first if the supervisor gave up before START (the
+/// plant would otherwise wait for START for ever).
+fn reap(mut p: Child, supervisor_started_run: bool) -> std::process::ExitStatus {
+    if !supervisor_started_run {
+        let _ = p.kill();
+    }
+    p.wait().expect("wait plant-proc")
+}
+
+#[test]
+fn a_plant_sending_final_at_seq_1e12_fails_the_run_with_a_report_and_no_residue() {
+    let id = run_id("viol");
+    let scn = scenario("u-shape.toml");
+    let p = plant(&id, &scn, &["--test-misbehave", "final-seq1e12"]);
+    let (code, rep, err) = run_rig(&id, &["--scenario", &scn, "--attach", "--duration", "1"]);
+    let st = reap(p, !rep.is_null());
+    assert_eq!(code, 6, "exit code of a contract violation; stderr:\n{err}");
+    assert_eq!(rep["outcome"], "contract_violation");
+    let v = rep["contract_violations"].as_array().expect("contract_violations");
+    let classes: Vec<&str> = v.iter().map(|x| x["class"].as_str().unwrap()).collect();
+    assert!(classes.contains(&"state_seq_out_of_range"), "{classes:?}");
+    assert!(classes.contains(&"final_wrong_tick"), "{classes:?}");
+    let first = v.iter().find(|x| x["class"] == "state_seq_out_of_range").unwrap();
+    assert_eq!(first["first_tick"].as_u64(), Some(1_000_000_000_000));
+    assert!(first["example"].as_str().unwrap().contains("seq: 1000000000000"));
+    // the rig was brought down: the plant saw SAFE_STOP, then STOP, and ended on its own
+    assert!(st.success(), "plant-proc: {st}");
+    assert!(rep["timing"]["cycles"].as_u64().unwrap() < 1000, "stopped early");
+    let msgs = &rep["messages"]["states"];
+    assert_eq!(
+        msgs["received"].as_u64().unwrap(),
+        msgs["used"].as_u64().unwrap() + msgs["violating"].as_u64().unwrap()
+    );
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
