@@ -46,8 +46,8 @@ impl<T: PlantTransport> PlantTransport for Misbehaving<T> {
     fn recv_torque(&mut self) -> Option<Torque> {
         let mut t = self.inner.recv_torque()?;
         if self.mode == Mode::AcceptLate {
-            if self.swallow == Some(t.seq) {
-                self.swallow = None;
+            // the genuine torques a renumbered late one stands in for are dropped
+            while self.swallow.is_some_and(|s| t.seq <= s) {
                 t = self.inner.recv_torque()?;
             }
             if t.seq < self.last_seq {

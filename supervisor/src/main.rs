@@ -8,6 +8,7 @@
 mod bench;
 mod cleanup;
 mod collect;
+mod conform;
 mod exit;
 mod hist;
 mod monitor;
@@ -44,6 +45,8 @@ enum Cmd {
     Sweep(sweep::Args),
     /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
     Run(rig::Args),
+    /// Check a running plant (or drive bridge) against every rule of the contract.
+    Conform(conform::Args),
     /// Summarise a finished run folder and render its plots again.
     Report(show::Args),
     /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Run(a) => rig::run(a),
         Cmd::Report(a) => show::run(a),
+        Cmd::Conform(a) => conform::run(a),
         Cmd::Bench(a) => bench::run(a),
         Cmd::Floor(a) => bench::floor(a),
         Cmd::Burn(a) => bench::burn(a),
