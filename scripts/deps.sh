@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
-# headers (plotters draws its PNG text through them). Idempotent; needs root (or sudo) only when
+# headers (plotters draws its PNG text through them), and iceoryx2's Python binding. Idempotent; needs root (or sudo) only when
 # something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 need=()
@@ -13,5 +13,10 @@ if [ ${#need[@]} -gt 0 ]; then
   [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" </dev/null
+fi
+# iceoryx2's Python binding, for the Python example plant and its test
+if ! python3 -c "import iceoryx2" >/dev/null 2>&1; then
+  echo "deps: installing the iceoryx2 Python binding (pip install iceoryx2==0.10.0)"
+  python3 -m pip install --quiet "iceoryx2==0.10.0" </dev/null
 fi
 command -v cargo >/dev/null 2>&1 || { echo "deps: cargo not found: install the Rust toolchain (rustup)" >&2; exit 1; }
