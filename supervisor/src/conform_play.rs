@@ -23,6 +23,8 @@ struct Seen {
     late_flagged: Option<bool>,
     late_applied: bool,
     late_counted: Option<bool>,
+    /// `late_total` of state late_k+1: the late torque must raise it by the end of the run
+    late_base: Option<u64>,
     nan_rejected: Option<bool>,
     safe_sent_k: Option<u64>,
     safe_seen_k: Option<u64>,
@@ -178,12 +180,15 @@ impl Phase {
         }
         if k == late_k + 1 && !o.lockstep {
             o.late_flagged = Some(missed);
+            o.late_base = Some(st.late_total);
         }
-        if (k == late_k + 1 || k == late_k + 2) && st.prev_applied_wheel_nm == [late_value, late_value] {
+        // the late torque reaches the plant at the deadline of tick late_k+1 or later (a slow
+        // scheduler): it may never be applied to any tick after late_k
+        if k > late_k && st.prev_applied_wheel_nm == [late_value, late_value] {
             o.late_applied = true;
         }
-        if k == late_k + 2 {
-            o.late_counted = Some(prev.is_some_and(|p| st.late_total > p.late_total) || o.lockstep);
+        if st.flags & state_flags::FINAL != 0 {
+            o.late_counted = Some(o.lockstep || o.late_base.is_some_and(|b| st.late_total > b));
         }
         if k == nan_k + 1 {
             o.nan_rejected = Some(
