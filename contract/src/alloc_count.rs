@@ -10,9 +10,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 static OWN: AtomicU64 = AtomicU64::new(0);
 static IPC: AtomicU64 = AtomicU64::new(0);
+static AUX: AtomicU64 = AtomicU64::new(0);
 
 thread_local! {
     static IN_IPC: Cell<bool> = const { Cell::new(false) };
+    /// This thread is not a tick loop (a bridge's bus threads): its allocations are counted apart.
+    static AUX_THREAD: Cell<bool> = const { Cell::new(false) };
 }
 
 pub struct CountingAlloc;
@@ -20,7 +23,9 @@ pub struct CountingAlloc;
 #[inline]
 fn count() {
     // try_with: during thread teardown the thread-local may be gone; count as our own then
-    if IN_IPC.try_with(Cell::get).unwrap_or(false) {
+    if AUX_THREAD.try_with(Cell::get).unwrap_or(false) {
+        AUX.fetch_add(1, Ordering::Relaxed);
+    } else if IN_IPC.try_with(Cell::get).unwrap_or(false) {
         IPC.fetch_add(1, Ordering::Relaxed);
     } else {
         OWN.fetch_add(1, Ordering::Relaxed);
@@ -55,7 +60,19 @@ pub fn ipc_scope<R>(f: impl FnOnce() -> R) -> R {
     r
 }
 
-/// (our own, iceoryx2's) allocations so far in this process.
+/// Marks the calling thread as an auxiliary thread (I/O next to the tick loop, such as a drive
+/// bridge's CAN receive and send threads): its allocations go to [`aux_allocations`], not to
+/// the tick loop's count.
+pub fn mark_aux_thread() {
+    AUX_THREAD.with(|c| c.set(true));
+}
+
+/// Allocations made by auxiliary threads so far.
+pub fn aux_allocations() -> u64 {
+    AUX.load(Ordering::Relaxed)
+}
+
+/// (our own, iceoryx2's) allocations so far in this process, auxiliary threads left out.
 pub fn allocations() -> (u64, u64) {
     (OWN.load(Ordering::Relaxed), IPC.load(Ordering::Relaxed))
 }

@@ -130,6 +130,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         loss: None,
         interrupted: false,
         escalated: None,
+        drive_fault_at_s: None,
         faults: Vec::new(),
         stale_runs_cleaned: Vec::new(),
         residue: Vec::new(),

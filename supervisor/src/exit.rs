@@ -15,6 +15,9 @@ pub const INTERNAL: u8 = 5;
 /// A peer broke the contract during the run (report.json `contract_violations` says how); the
 /// rig was safe-stopped and stopped, the report written, the shared memory cleaned.
 pub const CONTRACT_VIOLATION: u8 = 6;
+/// The plant's drive reported a fault (a drive bridge: an axis error, a wrong axis state, an
+/// axis gone silent, a bus error); the plant safe-stopped, the report names the axis.
+pub const DRIVE_FAULT: u8 = 7;
 /// Stopped by SIGINT/SIGTERM; the report was still written.
 pub const INTERRUPTED: u8 = 130;
 
@@ -48,4 +51,5 @@ pub fn report(r: Outcome) -> ExitCode {
 }
 
 #[allow(dead_code)]
-pub const ALL: [u8; 7] = [OK, CONFIG, DEADLINE_FAILED, PEER_LOST, INTERNAL, CONTRACT_VIOLATION, INTERRUPTED];
+pub const ALL: [u8; 8] =
+    [OK, CONFIG, DEADLINE_FAILED, PEER_LOST, INTERNAL, CONTRACT_VIOLATION, DRIVE_FAULT, INTERRUPTED];

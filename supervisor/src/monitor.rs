@@ -273,6 +273,16 @@ pub fn drive(
             ports.command(command_kind::SAFE_STOP, 0, 0, retries);
             safe_stop_sent_ns = Some(now_ns());
         }
+        // the plant's drive failed (it safe-stopped by itself): stop the run the same way
+        if let Some(st) = col.last_state.filter(|s| s.flags & state_flags::DRIVE_FAULT != 0) {
+            if info.drive_fault_at_s.is_none() {
+                info.drive_fault_at_s = Some(st.t_s);
+                if safe_stop_sent_ns.is_none() {
+                    ports.command(command_kind::SAFE_STOP, 0, 0, retries);
+                    safe_stop_sent_ns = Some(now_ns());
+                }
+            }
+        }
         // scheduled rig faults, keyed to the plant's simulation time
         let t_sim = col.last_state.map_or(0.0, |s| s.t_s);
         for f in faults.iter_mut() {
@@ -357,12 +367,12 @@ pub fn drive(
             }
         }
         // a plant that says nothing for 2 s while running is lost too
-        if info.loss.is_none()
-            && col.last_state_ns > 0
-            && now > col.last_state_ns + timing::NO_STATE_LIMIT_NS
-            && !a.lockstep
-        {
-            info.loss = Some(Loss::new("plant", "no state for 2 s", now, col.last_state_published_ns));
+        // (measured from t_0 when the plant never published a state: a plant frozen right
+        // after START is lost too)
+        let last_state_ns = if col.last_state_ns > 0 { col.last_state_ns } else { t0 };
+        if info.loss.is_none() && now > last_state_ns + timing::NO_STATE_LIMIT_NS && !a.lockstep {
+            let how = if col.last_state_ns > 0 { "no state for 2 s" } else { "no state in the 2 s after START" };
+            info.loss = Some(Loss::new("plant", how, now, col.last_state_published_ns.max(t0)));
             ports.command(command_kind::STOP, 0, 0, retries);
             break;
         }

@@ -66,6 +66,8 @@ pub struct RunInfo {
     pub loss: Option<Loss>,
     pub interrupted: bool,
     pub escalated: Option<Escalation>,
+    /// Tick time of the first state flagged DRIVE_FAULT.
+    pub drive_fault_at_s: Option<f64>,
     pub faults: Vec<crate::monitor::SupervisorFault>,
     pub stale_runs_cleaned: Vec<String>,
     pub residue: Vec<String>,
@@ -76,6 +78,17 @@ pub struct RunInfo {
     pub rt_supervisor: Option<String>,
     /// Command sends that failed and were retried (STOP, SAFE_STOP, START).
     pub command_send_retries: u64,
+}
+
+/// A drive fault as the report shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct DriveFaultReport {
+    /// Tick time of the first state flagged DRIVE_FAULT [s].
+    pub at_s: f64,
+    /// The plant's `Status::detail` (0x1_0000 | the drive's code).
+    pub status_detail: u32,
+    /// Which axis, and what, in words.
+    pub what: String,
 }
 
 /// The deadline policy's escalation to safe-stop.
@@ -145,6 +158,8 @@ pub struct RunReport {
     pub timing: Timing,
     pub pids: Pids,
     pub loss: Option<Loss>,
+    /// A drive fault the plant reported (a drive bridge: which axis, what), and when.
+    pub drive_fault: Option<DriveFaultReport>,
     /// Command sends that failed and were retried (0 on a healthy rig).
     pub command_send_retries: u64,
     /// Every class of contract violation a peer committed, with its first tick and an example.
@@ -439,6 +454,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         ("interrupted", crate::exit::INTERRUPTED)
     } else if !col.violations.is_empty() {
         ("contract_violation", crate::exit::CONTRACT_VIOLATION)
+    } else if info.drive_fault_at_s.is_some() {
+        ("drive_fault", crate::exit::DRIVE_FAULT)
     } else if info.loss.is_some() {
         ("peer_lost", crate::exit::PEER_LOST)
     } else if info.escalated.is_some() || plant_safe_stop.is_some() {
@@ -495,6 +512,18 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
                 .find_map(|f| f.applied_ns)
                 .map(|t| l.detected_ns.saturating_sub(t) as f64 / 1000.0);
             l
+        }),
+        drive_fault: info.drive_fault_at_s.map(|at_s| {
+            let detail = info.status_plant.map_or(0, |s| s.detail);
+            DriveFaultReport {
+                at_s,
+                status_detail: detail,
+                what: if detail & contract::detail::DRIVE_FAULT_BASE != 0 {
+                    contract::endpoint::describe_fault((detail & 0xFFFF) as u16)
+                } else {
+                    "drive fault (the plant's status gave no code)".to_string()
+                },
+            }
         }),
         command_send_retries: info.command_send_retries,
         contract_violations: crate::violations::reports(&col.violations),
@@ -596,6 +625,9 @@ pub fn text(r: &RunReport) -> String {
         s += &format!("  SAFE-STOP by the plant's watchdog at t = {t:.3} s (no valid torque for too long)\n");
     }
     s += &crate::violations::text(&r.contract_violations);
+    if let Some(d) = &r.drive_fault {
+        s += &format!("  DRIVE FAULT at t = {:.3} s: {} (the plant safe-stopped)\n", d.at_s, d.what);
+    }
     if let Some(l) = &r.loss {
         s +=
             &format!("  LOST {}: {} (detected {:.0} µs after its last state)\n", l.what, l.how, l.detection_latency_us);

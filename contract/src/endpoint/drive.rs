@@ -30,6 +30,38 @@ pub struct Applied {
     pub saturated: bool,
 }
 
+/// Kinds of drive fault, in bits 6–9 of [`DriveFault::code`]: the code is
+/// `axis << 10 | kind << 6 | detail` (axis index 0–63, detail 0–63: for an axis error the index
+/// of its lowest set error bit, for a wrong state the state), so a supervisor that knows no
+/// drive can still say which axis failed and how ([`describe_fault`]).
+pub mod fault_kind {
+    pub const AXIS_ERROR: u16 = 1;
+    pub const AXIS_STATE: u16 = 2;
+    pub const FEEDBACK_SILENT: u16 = 3;
+    pub const HEARTBEAT_SILENT: u16 = 4;
+    pub const BUS_ERROR: u16 = 5;
+    pub const OTHER: u16 = 15;
+}
+
+/// The fault code of `kind` on `axis` with `detail` (see [`fault_kind`]).
+pub fn fault_code(axis: usize, kind: u16, detail: u32) -> u16 {
+    ((axis as u16 & 0x3F) << 10) | ((kind & 0xF) << 6) | (detail.min(63) as u16)
+}
+
+/// Words for a fault code.
+pub fn describe_fault(code: u16) -> String {
+    let (axis, kind, detail) = (code >> 10, (code >> 6) & 0xF, code & 0x3F);
+    let what = match kind {
+        fault_kind::AXIS_ERROR => format!("axis error (lowest error bit {detail}: 0x{:X})", 1u64 << detail),
+        fault_kind::AXIS_STATE => format!("axis left closed-loop control (state {detail})"),
+        fault_kind::FEEDBACK_SILENT => "feedback silent (encoder estimates timed out)".to_string(),
+        fault_kind::HEARTBEAT_SILENT => "heartbeat silent".to_string(),
+        fault_kind::BUS_ERROR => format!("bus error ({detail})"),
+        _ => format!("fault {detail}"),
+    };
+    format!("axis {axis}: {what}")
+}
+
 /// A drive fault: the drive's own code (the low 16 bits reach `Status::detail`) and a name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DriveFault {
@@ -50,6 +82,9 @@ pub trait Drive {
     fn safe_stop(&mut self, k: u64, t_s: f64) -> Applied;
     /// The robot stands still.
     fn at_rest(&self) -> bool;
+    /// Called with every READY beat while the endpoint waits for START: a real drive feeds its
+    /// own watchdog here (an ODrive disarms when no frame reaches it for `watchdog_timeout`).
+    fn keep_alive(&mut self) {}
     /// Called once when the endpoint is done, on every path (a real drive disarms here).
     fn shutdown(&mut self) {}
 }

@@ -14,7 +14,7 @@ pub mod io;
 #[cfg(test)]
 mod tests;
 
-pub use drive::{Applied, Drive, DriveFault, Feedback};
+pub use drive::{describe_fault, fault_code, fault_kind, Applied, Drive, DriveFault, Feedback};
 pub use io::{Clock, IpcPlantTransport, MonotonicClock, PlantTransport};
 
 use crate::check::{Broken, Example, TorqueChecker, Violation, ViolationLog};
@@ -154,6 +154,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     pub fn wait_start(&mut self, stop: &AtomicBool) -> Option<Start> {
         loop {
             self.beat(phase::READY);
+            self.drive.keep_alive();
             if stop.load(Ordering::Relaxed) {
                 return None;
             }

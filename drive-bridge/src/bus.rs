@@ -1,0 +1,305 @@
+//! The CAN buses: one transport per `[[bus]]` (SLCAN over a serial port, or SocketCAN), a
+//! receive thread and a send thread each. The tick thread never touches the port: it reads the
+//! latest feedback from atomics ([`AxisShared`]) and hands frames to the send thread through a
+//! bounded channel (`try_send`: a full channel is a counted bus error, never a wait).
+
+use crate::cansimple::{self, Frame, Msg};
+use crate::config::{BusConfig, Transport};
+use crate::slcan;
+use contract::rt::now_ns;
+use std::io::{Read, Write};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+use thiserror::Error;
+
+/// The latest feedback of one axis, written by the receive thread, read by the tick.
+#[derive(Debug, Default)]
+pub struct AxisShared {
+    /// f32 position [rev] << 32 | f32 velocity [rev/s], as bits.
+    pub encoder: AtomicU64,
+    /// When the last encoder estimate arrived [ns]; 0 = never.
+    pub encoder_ns: AtomicU64,
+    /// Axis error << 8 | axis state, from the last heartbeat.
+    pub heartbeat: AtomicU64,
+    pub heartbeat_ns: AtomicU64,
+}
+
+impl AxisShared {
+    pub fn encoder(&self) -> (f32, f32) {
+        let v = self.encoder.load(Relaxed);
+        (f32::from_bits((v >> 32) as u32), f32::from_bits(v as u32))
+    }
+    /// (axis error, axis state).
+    pub fn heartbeat(&self) -> (u32, u8) {
+        let v = self.heartbeat.load(Relaxed);
+        ((v >> 8) as u32, v as u8)
+    }
+}
+
+/// Counters of one bus (all monotonic).
+#[derive(Debug, Default)]
+pub struct BusCounters {
+    pub frames_rx: AtomicU64,
+    pub frames_tx: AtomicU64,
+    /// Lines the adapter sent that were no frame (garbage, extended ids, corrupted frames).
+    pub bad_lines: AtomicU64,
+    /// BEL: the adapter refused something.
+    pub adapter_errors: AtomicU64,
+    /// The send channel was full (the tick did not wait).
+    pub send_overflow: AtomicU64,
+    pub write_errors: AtomicU64,
+    pub read_errors: AtomicU64,
+}
+
+impl BusCounters {
+    /// Errors that make the bus unusable: write/read failures and a full send channel.
+    pub fn hard_errors(&self) -> u64 {
+        self.write_errors.load(Relaxed) + self.read_errors.load(Relaxed) + self.send_overflow.load(Relaxed)
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum BusError {
+    #[error("bus `{bus}`: opening serial device {device}")]
+    Serial {
+        bus: String,
+        device: String,
+        #[source]
+        source: serialport::Error,
+    },
+    #[error("bus `{bus}`: SocketCAN interface {device} (no such interface? this machine has no vcan module)")]
+    Socket {
+        bus: String,
+        device: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("bus `{bus}`: initialising the SLCAN adapter on {device}")]
+    Init {
+        bus: String,
+        device: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+enum Port {
+    Serial(Box<dyn serialport::SerialPort>),
+    Socket(Arc<socketcan::CanSocket>),
+}
+
+/// One open bus with its two threads.
+pub struct Bus {
+    pub name: String,
+    tx: Option<SyncSender<Frame>>,
+    pub counters: Arc<BusCounters>,
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+/// Frames the send channel holds: 8 ticks of 4 axes.
+const SEND_QUEUE: usize = 32;
+
+impl Bus {
+    /// Opens the transport of `cfg`; `axes` are (node id, shared feedback) of the axes on it.
+    pub fn open(cfg: &BusConfig, axes: Vec<(u8, Arc<AxisShared>)>) -> Result<Bus, BusError> {
+        let (reader, writer) = match cfg.transport {
+            Transport::Slcan => {
+                let mut p = serialport::new(&cfg.device, 115_200)
+                    .timeout(Duration::from_millis(5))
+                    .open()
+                    .map_err(|source| BusError::Serial { bus: cfg.name.clone(), device: cfg.device.clone(), source })?;
+                let code = slcan::bitrate_code(cfg.bitrate).unwrap_or(8);
+                let init = format!("C\rS{code}\rO\r");
+                p.write_all(init.as_bytes()).map_err(|source| BusError::Init {
+                    bus: cfg.name.clone(),
+                    device: cfg.device.clone(),
+                    source,
+                })?;
+                let r = p.try_clone().map_err(|source| BusError::Serial {
+                    bus: cfg.name.clone(),
+                    device: cfg.device.clone(),
+                    source,
+                })?;
+                (Port::Serial(r), Port::Serial(p))
+            }
+            Transport::Socketcan => {
+                use socketcan::Socket;
+                let s = socketcan::CanSocket::open(&cfg.device).map_err(|source| BusError::Socket {
+                    bus: cfg.name.clone(),
+                    device: cfg.device.clone(),
+                    source,
+                })?;
+                let _ = s.set_read_timeout(Duration::from_millis(5));
+                let s = Arc::new(s);
+                (Port::Socket(s.clone()), Port::Socket(s))
+            }
+        };
+        let counters = Arc::new(BusCounters::default());
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = sync_channel::<Frame>(SEND_QUEUE);
+        let (c1, s1) = (counters.clone(), stop.clone());
+        let t_rx = std::thread::Builder::new()
+            .name(format!("can-rx-{}", cfg.name))
+            .spawn(move || {
+                contract::alloc_count::mark_aux_thread();
+                receive(reader, axes, c1, s1)
+            })
+            .expect("spawning the receive thread");
+        let c2 = counters.clone();
+        let t_tx = std::thread::Builder::new()
+            .name(format!("can-tx-{}", cfg.name))
+            .spawn(move || {
+                contract::alloc_count::mark_aux_thread();
+                transmit(writer, rx, c2)
+            })
+            .expect("spawning the send thread");
+        Ok(Bus { name: cfg.name.clone(), tx: Some(tx), counters, stop, threads: vec![t_rx, t_tx] })
+    }
+
+    /// Hands a frame to the send thread without waiting; false (and counted) if the queue is full.
+    #[inline]
+    pub fn try_send(&self, f: Frame) -> bool {
+        match self.tx.as_ref().map(|t| t.try_send(f)) {
+            Some(Ok(())) => true,
+            Some(Err(TrySendError::Full(_))) | Some(Err(TrySendError::Disconnected(_))) | None => {
+                self.counters.send_overflow.fetch_add(1, Relaxed);
+                false
+            }
+        }
+    }
+
+    /// Off the tick path (start-up, shutdown): waits for room in the queue.
+    pub fn send(&self, f: Frame) {
+        if let Some(t) = &self.tx {
+            let _ = t.send(f);
+        }
+    }
+
+    /// Flushes the send queue and stops both threads.
+    pub fn close(&mut self) {
+        self.tx = None; // the send thread drains what is queued, then ends
+        self.stop.store(true, Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Bus {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+fn deliver(f: &Frame, axes: &[(u8, Arc<AxisShared>)]) {
+    let now = now_ns();
+    match cansimple::decode(f) {
+        Msg::Encoder { node, pos_rev, vel_revps } => {
+            if let Some((_, a)) = axes.iter().find(|(n, _)| *n == node) {
+                a.encoder.store((u64::from(pos_rev.to_bits()) << 32) | u64::from(vel_revps.to_bits()), Relaxed);
+                a.encoder_ns.store(now, Relaxed);
+            }
+        }
+        Msg::Heartbeat { node, axis_error, state } => {
+            if let Some((_, a)) = axes.iter().find(|(n, _)| *n == node) {
+                a.heartbeat.store((u64::from(axis_error) << 8) | u64::from(state), Relaxed);
+                a.heartbeat_ns.store(now, Relaxed);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn receive(port: Port, axes: Vec<(u8, Arc<AxisShared>)>, c: Arc<BusCounters>, stop: Arc<AtomicBool>) {
+    match port {
+        Port::Serial(mut p) => {
+            let mut split = slcan::Splitter::default();
+            let mut buf = [0u8; 512];
+            while !stop.load(Relaxed) {
+                match p.read(&mut buf) {
+                    Ok(0) => {}
+                    Ok(n) => split.feed(&buf[..n], |l| match l {
+                        slcan::Line::Frame(f) => {
+                            c.frames_rx.fetch_add(1, Relaxed);
+                            deliver(&f, &axes);
+                        }
+                        slcan::Line::Ack => {}
+                        slcan::Line::Error => {
+                            c.adapter_errors.fetch_add(1, Relaxed);
+                        }
+                        slcan::Line::Bad => {
+                            c.bad_lines.fetch_add(1, Relaxed);
+                        }
+                    }),
+                    Err(e)
+                        if e.kind() == std::io::ErrorKind::TimedOut || e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(_) => {
+                        c.read_errors.fetch_add(1, Relaxed);
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                }
+            }
+        }
+        Port::Socket(s) => {
+            use socketcan::{EmbeddedFrame, Id, Socket};
+            while !stop.load(Relaxed) {
+                match s.read_frame() {
+                    Ok(f) => match f.id() {
+                        Id::Standard(id) => {
+                            c.frames_rx.fetch_add(1, Relaxed);
+                            deliver(&Frame::new(id.as_raw(), f.data()), &axes);
+                        }
+                        Id::Extended(_) => {
+                            c.bad_lines.fetch_add(1, Relaxed);
+                        }
+                    },
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::WouldBlock
+                                | std::io::ErrorKind::TimedOut
+                                | std::io::ErrorKind::Interrupted
+                        ) => {}
+                    Err(_) => {
+                        c.read_errors.fetch_add(1, Relaxed);
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn transmit(port: Port, rx: Receiver<Frame>, c: Arc<BusCounters>) {
+    let mut out = [0u8; 22];
+    match port {
+        Port::Serial(mut p) => {
+            while let Ok(f) = rx.recv() {
+                let n = slcan::encode(&f, &mut out);
+                if p.write_all(&out[..n]).is_ok() {
+                    c.frames_tx.fetch_add(1, Relaxed);
+                } else {
+                    c.write_errors.fetch_add(1, Relaxed);
+                }
+            }
+            let _ = p.write_all(b"C\r");
+        }
+        Port::Socket(s) => {
+            use socketcan::{EmbeddedFrame, Socket, StandardId};
+            while let Ok(f) = rx.recv() {
+                let ok = StandardId::new(f.id)
+                    .and_then(|id| socketcan::CanFrame::new(id, &f.data[..usize::from(f.len)]))
+                    .is_some_and(|frame| s.write_frame(&frame).is_ok());
+                if ok {
+                    c.frames_tx.fetch_add(1, Relaxed);
+                } else {
+                    c.write_errors.fetch_add(1, Relaxed);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,271 @@
+//! The bridge's config file (BRIDGE.toml): drive constants, CAN buses, one axis per wheel.
+//! Unknown keys are errors; every error names the file, the key and the allowed range. The bus
+//! load the config implies is computed here, and a config over 80 % on any bus is refused.
+
+use common::error::{Checker, ConfigError};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveConfig {
+    /// Motor turns per wheel turn (SPEC Table 2: n).
+    pub gear_ratio: f64,
+    /// Motor-side torque clamp before sending [N·m].
+    pub motor_torque_limit_nm: f64,
+    /// An axis whose encoder estimates are silent this long is a fault [ms].
+    pub feedback_timeout_ms: u64,
+    /// Every axis in CLOSED_LOOP_CONTROL without error by then, or the bridge refuses to start [ms].
+    pub startup_timeout_ms: u64,
+    /// The drives' `encoder_rate_ms` (set on the ODrive; used for the bus load) [ms].
+    #[serde(default = "one")]
+    pub encoder_rate_ms: u64,
+    /// The drives' `heartbeat_rate_ms` [ms].
+    #[serde(default = "hundred")]
+    pub heartbeat_rate_ms: u64,
+    /// A heartbeat silent this long is a fault [ms] (default 3 heartbeat periods).
+    #[serde(default)]
+    pub heartbeat_timeout_ms: Option<u64>,
+    /// Safe-stop braking: deceleration asked of the wheels [m/s²] (contract: at most 2).
+    #[serde(default = "two")]
+    pub brake_decel_mps2: f64,
+    /// Wheel speed under which the robot counts as at rest [m/s].
+    #[serde(default = "rest")]
+    pub at_rest_mps: f64,
+}
+
+fn one() -> u64 {
+    1
+}
+fn hundred() -> u64 {
+    100
+}
+fn two() -> f64 {
+    2.0
+}
+fn rest() -> f64 {
+    0.005
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transport {
+    Slcan,
+    Socketcan,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    pub name: String,
+    pub transport: Transport,
+    /// slcan: the serial device; socketcan: the interface name (can0).
+    pub device: String,
+    pub bitrate: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    Left,
+    Right,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisConfig {
+    pub bus: String,
+    pub node_id: u8,
+    pub side: Side,
+    /// +1 or −1: positive motor torque drives the wheel forward.
+    pub direction: i8,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeConfig {
+    pub drive: DriveConfig,
+    pub bus: Vec<BusConfig>,
+    pub axis: Vec<AxisConfig>,
+}
+
+/// Frames per second and load of one bus.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BusLoad {
+    pub bus: String,
+    pub axes: usize,
+    pub frames_per_s: f64,
+    pub bits_per_s: f64,
+    /// Share of the bitrate, worst-case stuffing.
+    pub load: f64,
+}
+
+/// Largest bus load the bridge accepts.
+pub const MAX_BUS_LOAD: f64 = 0.8;
+
+impl BridgeConfig {
+    pub fn load(path: &Path) -> Result<BridgeConfig, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: file.clone(), source })?;
+        let c: BridgeConfig =
+            toml::from_str(&text).map_err(|e| ConfigError::Parse { file: file.clone(), message: e.to_string() })?;
+        c.validate(&file)?;
+        Ok(c)
+    }
+
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        let d = Checker { file, prefix: "drive" };
+        d.positive("gear_ratio", self.drive.gear_ratio)?;
+        d.positive("motor_torque_limit_nm", self.drive.motor_torque_limit_nm)?;
+        d.rule(
+            "feedback_timeout_ms",
+            (1..=1000).contains(&self.drive.feedback_timeout_ms),
+            self.drive.feedback_timeout_ms,
+            "1 ≤ value ≤ 1000",
+        )?;
+        d.rule(
+            "startup_timeout_ms",
+            (1..=60_000).contains(&self.drive.startup_timeout_ms),
+            self.drive.startup_timeout_ms,
+            "1 ≤ value ≤ 60000",
+        )?;
+        d.rule(
+            "encoder_rate_ms",
+            (1..=100).contains(&self.drive.encoder_rate_ms),
+            self.drive.encoder_rate_ms,
+            "1 ≤ value ≤ 100",
+        )?;
+        d.rule(
+            "heartbeat_rate_ms",
+            (1..=1000).contains(&self.drive.heartbeat_rate_ms),
+            self.drive.heartbeat_rate_ms,
+            "1 ≤ value ≤ 1000",
+        )?;
+        d.open("brake_decel_mps2", self.drive.brake_decel_mps2, 0.0, contract::timing::BRAKE_DECEL_MPS2 + 1e-12)?;
+        d.positive("at_rest_mps", self.drive.at_rest_mps)?;
+        let b = Checker { file, prefix: "bus" };
+        b.rule("name", !self.bus.is_empty(), "(none)", "at least one [[bus]]")?;
+        for (i, bus) in self.bus.iter().enumerate() {
+            let key = format!("{i}.bitrate");
+            let ok = match bus.transport {
+                Transport::Slcan => crate::slcan::bitrate_code(bus.bitrate).is_some(),
+                Transport::Socketcan => (10_000..=1_000_000).contains(&bus.bitrate),
+            };
+            b.rule(
+                &key,
+                ok,
+                bus.bitrate,
+                "an SLCAN rate: 10000, 20000, 50000, 100000, 125000, 250000, 500000, 800000 or 1000000",
+            )?;
+            b.rule(
+                &format!("{i}.name"),
+                self.bus.iter().filter(|o| o.name == bus.name).count() == 1,
+                &bus.name,
+                "unique bus names",
+            )?;
+            b.rule(&format!("{i}.device"), !bus.device.is_empty(), "\"\"", "a device path or interface name")?;
+        }
+        let a = Checker { file, prefix: "axis" };
+        for (i, ax) in self.axis.iter().enumerate() {
+            a.rule(&format!("{i}.bus"), self.bus.iter().any(|b| b.name == ax.bus), &ax.bus, "the name of a [[bus]]")?;
+            a.rule(&format!("{i}.node_id"), ax.node_id <= 63, ax.node_id, "0 ≤ value ≤ 63")?;
+            a.rule(&format!("{i}.direction"), ax.direction == 1 || ax.direction == -1, ax.direction, "+1 or -1")?;
+            let dup = self.axis.iter().filter(|o| o.bus == ax.bus && o.node_id == ax.node_id).count() > 1;
+            a.rule(&format!("{i}.node_id"), !dup, ax.node_id, "unique per bus")?;
+        }
+        for side in [Side::Left, Side::Right] {
+            let n = self.axis.iter().filter(|x| x.side == side).count();
+            a.rule("side", n > 0, format!("no {side:?} axis"), "at least one axis per side")?;
+        }
+        Ok(())
+    }
+
+    /// Axes on each bus at a control period of `h_s`: 1 torque frame per axis and tick, the
+    /// encoder estimates and heartbeats at their rates.
+    pub fn bus_loads(&self, h_s: f64) -> Vec<BusLoad> {
+        self.bus
+            .iter()
+            .map(|b| {
+                let axes = self.axis.iter().filter(|a| a.bus == b.name).count();
+                let per_axis_fps = [
+                    (1.0 / h_s, crate::cansimple::frame_bits(4)),
+                    (1000.0 / self.drive.encoder_rate_ms as f64, crate::cansimple::frame_bits(8)),
+                    (1000.0 / self.drive.heartbeat_rate_ms as f64, crate::cansimple::frame_bits(8)),
+                ];
+                let fps: f64 = per_axis_fps.iter().map(|(f, _)| f).sum::<f64>() * axes as f64;
+                let bits: f64 = per_axis_fps.iter().map(|(f, b)| f * f64::from(*b)).sum::<f64>() * axes as f64;
+                BusLoad {
+                    bus: b.name.clone(),
+                    axes,
+                    frames_per_s: fps,
+                    bits_per_s: bits,
+                    load: bits / f64::from(b.bitrate),
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(axes_per_bus: &[(&str, u8, Side)], buses: &[&str]) -> BridgeConfig {
+        BridgeConfig {
+            drive: DriveConfig {
+                gear_ratio: 10.0,
+                motor_torque_limit_nm: 1.0,
+                feedback_timeout_ms: 5,
+                startup_timeout_ms: 2000,
+                encoder_rate_ms: 1,
+                heartbeat_rate_ms: 100,
+                heartbeat_timeout_ms: None,
+                brake_decel_mps2: 2.0,
+                at_rest_mps: 0.005,
+            },
+            bus: buses
+                .iter()
+                .map(|n| BusConfig {
+                    name: n.to_string(),
+                    transport: Transport::Slcan,
+                    device: "/dev/x".into(),
+                    bitrate: 1_000_000,
+                })
+                .collect(),
+            axis: axes_per_bus
+                .iter()
+                .map(|(b, n, s)| AxisConfig { bus: b.to_string(), node_id: *n, side: *s, direction: 1 })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn four_axes_on_one_bus_at_1khz_exceed_it_two_buses_do_not() {
+        use Side::*;
+        let one = cfg(&[("a", 0, Left), ("a", 1, Left), ("a", 2, Right), ("a", 3, Right)], &["a"]);
+        let l = one.bus_loads(1e-3);
+        // 4 × (1000 torque + 1000 encoder + 10 heartbeat) frames/s
+        assert!((l[0].frames_per_s - 8040.0).abs() < 1e-6);
+        assert!(l[0].load > 1.0, "{l:?}");
+        let two = cfg(&[("l", 0, Left), ("l", 1, Left), ("r", 2, Right), ("r", 3, Right)], &["l", "r"]);
+        for b in two.bus_loads(1e-3) {
+            assert!(b.load < MAX_BUS_LOAD, "{b:?}");
+            assert!((b.frames_per_s - 4020.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn bad_values_name_their_key() {
+        let mut c = cfg(&[("a", 0, Side::Left), ("a", 1, Side::Right)], &["a"]);
+        c.axis[1].direction = 2;
+        let e = c.validate("b.toml").unwrap_err().to_string();
+        assert!(e.contains("b.toml") && e.contains("axis.1.direction"), "{e}");
+        let mut c = cfg(&[("a", 0, Side::Left), ("a", 0, Side::Right)], &["a"]);
+        assert!(c.validate("b.toml").unwrap_err().to_string().contains("unique per bus"));
+        c.axis[1].node_id = 1;
+        c.bus[0].bitrate = 12345;
+        assert!(c.validate("b.toml").unwrap_err().to_string().contains("bus.0.bitrate"));
+        let c = cfg(&[("a", 0, Side::Left)], &["a"]);
+        assert!(c.validate("b.toml").unwrap_err().to_string().contains("Right"));
+    }
+}

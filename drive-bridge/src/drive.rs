@@ -1,0 +1,254 @@
+//! The ODrive drive behind the plant endpoint. `read` checks every axis (heartbeat error and
+//! state, feedback and heartbeat age, bus errors) and runs the odometry; `write` splits each
+//! side's wheel torque over that side's axes, divides by the gear ratio, applies the direction,
+//! clamps, and queues one Set_Input_Torque per axis; `safe_stop` brakes to rest within the
+//! contract's limit and then sets IDLE, or, on a drive fault, sends Estop at once.
+//! No call blocks: frames go through the bus send queues, feedback comes from atomics.
+
+use crate::bus::{AxisShared, Bus};
+use crate::cansimple::{self, axis_state};
+use crate::config::{BridgeConfig, Side};
+use crate::odometry::{Geometry, Odometry};
+use contract::endpoint::{fault_code, fault_kind, Applied, Drive, DriveFault, Feedback};
+use contract::rt::now_ns;
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::Arc;
+
+/// One axis as the tick sees it.
+pub struct Axis {
+    pub bus: usize,
+    pub node: u8,
+    pub side: Side,
+    pub direction: f64,
+    pub shared: Arc<AxisShared>,
+    last_pos_rev: f64,
+}
+
+pub struct OdriveDrive {
+    pub buses: Vec<Bus>,
+    pub axes: Vec<Axis>,
+    odo: Odometry,
+    motor_limit_nm: f64,
+    feedback_timeout_ns: u64,
+    heartbeat_timeout_ns: u64,
+    /// Braking torque per axis, motor side [N·m], and the speed below which it ramps down.
+    brake_motor_nm: f64,
+    at_rest_mps: f64,
+    n_side: [f64; 2],
+    bus_errors0: Vec<u64>,
+    fault: Option<DriveFault>,
+    estop_sent: bool,
+    idle_sent: bool,
+    keep_alive_beats: u64,
+}
+
+fn side_index(s: Side) -> usize {
+    match s {
+        Side::Left => 0,
+        Side::Right => 1,
+    }
+}
+
+impl OdriveDrive {
+    /// `mass_kg` sizes the braking torque (deceleration × mass over the wheels).
+    pub fn new(
+        cfg: &BridgeConfig,
+        buses: Vec<Bus>,
+        axes: Vec<Axis>,
+        geo: Geometry,
+        t_pose: [f64; 3],
+        mass_kg: f64,
+    ) -> Self {
+        let n_side = [Side::Left, Side::Right].map(|s| axes.iter().filter(|a| a.side == s).count().max(1) as f64);
+        let n_axes = axes.len().max(1) as f64;
+        let brake_wheel_nm = mass_kg * cfg.drive.brake_decel_mps2 * geo.wheel_radius_m / n_axes;
+        let d = &cfg.drive;
+        let bus_errors0 = buses.iter().map(|b| b.counters.hard_errors()).collect();
+        OdriveDrive {
+            buses,
+            axes,
+            odo: Odometry::new(geo, t_pose),
+            motor_limit_nm: d.motor_torque_limit_nm,
+            feedback_timeout_ns: d.feedback_timeout_ms * 1_000_000,
+            heartbeat_timeout_ns: d.heartbeat_timeout_ms.unwrap_or(3 * d.heartbeat_rate_ms) * 1_000_000,
+            brake_motor_nm: (brake_wheel_nm / geo.gear_ratio).min(d.motor_torque_limit_nm),
+            at_rest_mps: d.at_rest_mps,
+            n_side,
+            bus_errors0,
+            fault: None,
+            estop_sent: false,
+            idle_sent: false,
+            keep_alive_beats: 0,
+        }
+    }
+
+    /// Positions now become the odometry's zero (call right before the run).
+    pub fn zero_odometry(&mut self) {
+        for a in &mut self.axes {
+            a.last_pos_rev = f64::from(a.shared.encoder().0);
+        }
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<DriveFault> {
+        self.fault
+    }
+
+    fn check(&self, now: u64) -> Option<DriveFault> {
+        for (i, a) in self.axes.iter().enumerate() {
+            let (err, state) = a.shared.heartbeat();
+            if err != 0 {
+                return Some(DriveFault {
+                    code: fault_code(i, fault_kind::AXIS_ERROR, err.trailing_zeros()),
+                    what: cansimple::axis_error::name(err),
+                });
+            }
+            if state != axis_state::CLOSED_LOOP_CONTROL && !self.idle_sent {
+                return Some(DriveFault {
+                    code: fault_code(i, fault_kind::AXIS_STATE, u32::from(state)),
+                    what: axis_state::name(state),
+                });
+            }
+            if now.saturating_sub(a.shared.encoder_ns.load(Relaxed)) > self.feedback_timeout_ns {
+                return Some(DriveFault {
+                    code: fault_code(i, fault_kind::FEEDBACK_SILENT, 0),
+                    what: "encoder estimates silent",
+                });
+            }
+            if now.saturating_sub(a.shared.heartbeat_ns.load(Relaxed)) > self.heartbeat_timeout_ns {
+                return Some(DriveFault {
+                    code: fault_code(i, fault_kind::HEARTBEAT_SILENT, 0),
+                    what: "heartbeat silent",
+                });
+            }
+        }
+        for (i, b) in self.buses.iter().enumerate() {
+            if b.counters.hard_errors() > self.bus_errors0[i] {
+                return Some(DriveFault { code: fault_code(i, fault_kind::BUS_ERROR, i as u32), what: "bus error" });
+            }
+        }
+        None
+    }
+
+    fn wheel_speed(&self, a: &Axis) -> f64 {
+        self.odo.geo.wheel_mps(f64::from(a.shared.encoder().1), a.direction)
+    }
+
+    fn send_all(&self, f: impl Fn(u8) -> cansimple::Frame) {
+        for a in &self.axes {
+            self.buses[a.bus].try_send(f(a.node));
+        }
+    }
+}
+
+impl Drive for OdriveDrive {
+    fn name(&self) -> &str {
+        "ODrive (CAN Simple)"
+    }
+
+    fn read(&mut self, _k: u64, _t_s: f64) -> Result<Feedback, DriveFault> {
+        if self.fault.is_none() {
+            self.fault = self.check(now_ns());
+        }
+        if let Some(f) = self.fault {
+            return Err(f);
+        }
+        let (mut ds, mut v) = ([0.0f64; 2], [0.0f64; 2]);
+        for i in 0..self.axes.len() {
+            let (pos, vel) = self.axes[i].shared.encoder();
+            let a = &self.axes[i];
+            let s = side_index(a.side);
+            let dpos = f64::from(pos) - a.last_pos_rev;
+            ds[s] += self.odo.geo.wheel_mps(dpos, a.direction) / self.n_side[s];
+            v[s] += self.odo.geo.wheel_mps(f64::from(vel), a.direction) / self.n_side[s];
+            self.axes[i].last_pos_rev = f64::from(pos);
+        }
+        let p = self.odo.update(ds[0], ds[1], v[0], v[1]);
+        Ok(Feedback {
+            x_m: p.x_m,
+            y_m: p.y_m,
+            xdot_mps: p.xdot_mps,
+            ydot_mps: p.ydot_mps,
+            theta_rad: p.theta_rad,
+            u_mps: p.u_mps,
+            r_radps: p.r_radps,
+            disturbance: [0.0; 7],
+        })
+    }
+
+    fn write(&mut self, _k: u64, _t_s: f64, wheel_nm: [f64; 2]) -> Applied {
+        let mut applied = Applied::default();
+        let gear = self.odo.geo.gear_ratio;
+        for a in &self.axes {
+            let s = side_index(a.side);
+            let want = wheel_nm[s] / self.n_side[s] / gear * a.direction;
+            let motor = want.clamp(-self.motor_limit_nm, self.motor_limit_nm);
+            applied.saturated |= motor != want;
+            let sent = motor as f32;
+            self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
+            // what the drive was told, back at the wheel
+            applied.wheel_nm[s] += f64::from(sent) * gear * a.direction;
+        }
+        applied
+    }
+
+    fn safe_stop(&mut self, _k: u64, _t_s: f64) -> Applied {
+        if self.fault.is_some() {
+            // a drive fault: no braking we can trust; every axis to Estop (→ IDLE) at once
+            if !self.estop_sent {
+                self.estop_sent = true;
+                self.idle_sent = true;
+                self.send_all(cansimple::estop);
+            }
+            return Applied::default();
+        }
+        if self.at_rest() {
+            if !self.idle_sent {
+                self.send_all(|n| cansimple::set_input_torque(n, 0.0));
+                self.send_all(|n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE)));
+                self.idle_sent = true;
+            }
+            return Applied::default();
+        }
+        // brake: torque against each wheel's motion, ramped down over the last 0.05 m/s
+        let mut applied = Applied::default();
+        let gear = self.odo.geo.gear_ratio;
+        for a in &self.axes {
+            let v = self.wheel_speed(a);
+            let motor = -(self.brake_motor_nm * (v / 0.05).clamp(-1.0, 1.0)) * a.direction;
+            let sent = motor as f32;
+            self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
+            applied.wheel_nm[side_index(a.side)] += f64::from(sent) * gear * a.direction;
+        }
+        applied
+    }
+
+    fn at_rest(&self) -> bool {
+        self.axes.iter().all(|a| self.wheel_speed(a).abs() < self.at_rest_mps)
+    }
+
+    fn keep_alive(&mut self) {
+        // feed each axis's watchdog every 10 ms while READY (a beat is every 2 ms)
+        self.keep_alive_beats += 1;
+        if self.keep_alive_beats % 5 == 1 {
+            self.send_all(|n| cansimple::set_input_torque(n, 0.0));
+        }
+    }
+
+    fn shutdown(&mut self) {
+        // on every exit: every axis to IDLE, and the queues flushed before the ports close
+        for a in &self.axes {
+            self.buses[a.bus].send(cansimple::set_input_torque(a.node, 0.0));
+            self.buses[a.bus].send(cansimple::set_axis_state(a.node, u32::from(axis_state::IDLE)));
+        }
+        for b in &mut self.buses {
+            b.close();
+        }
+    }
+}
+
+impl Axis {
+    pub fn new(bus: usize, node: u8, side: Side, direction: i8, shared: Arc<AxisShared>) -> Axis {
+        Axis { bus, node, side, direction: f64::from(direction), shared, last_pos_rev: 0.0 }
+    }
+}

@@ -1,0 +1,216 @@
+//! drive-bridge: the contract's plant endpoint with ODrive axes behind it, over CAN Simple.
+//!
+//!     drive-bridge --run-id ID --scenario FILE --config BRIDGE.toml [--rt]
+//!
+//! The scenario gives geometry, period, deadline and miss policy; its initial pose is the
+//! odometry's origin. Start-up (closed-loop torque control on every axis) happens before READY.
+//!
+//! Exit codes: 0 run done, 2 bad configuration (including a bus load over 80 %), 3 start-up
+//! refused (an axis did not reach CLOSED_LOOP_CONTROL without error), 5 bus, IPC or internal
+//! error, 6 contract-version mismatch.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use common::scenario::{MissPolicy, Scenario};
+use contract::alloc_count::CountingAlloc;
+use contract::endpoint::{self, describe_fault, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint};
+use contract::ipc::{self, Services};
+use contract::{role, rt, Status};
+use drive_bridge::bus::{AxisShared, Bus};
+use drive_bridge::config::{BridgeConfig, MAX_BUS_LOAD};
+use drive_bridge::drive::{Axis, OdriveDrive};
+use drive_bridge::odometry::Geometry;
+use drive_bridge::startup::{self, StartupRefused};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+#[derive(Parser)]
+#[command(
+    name = "drive-bridge",
+    version,
+    about = "wmr-hil drive bridge: ODrive axes over CAN Simple as the rig's plant"
+)]
+struct Args {
+    #[arg(long)]
+    run_id: String,
+    #[arg(long)]
+    scenario: PathBuf,
+    #[arg(long)]
+    config: PathBuf,
+    /// Apply the scenario's real-time profile ([rig.rt]) to the tick thread.
+    #[arg(long)]
+    rt: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("drive-bridge: error: {e:#}");
+            let code = if e.chain().any(|c| c.downcast_ref::<StartupRefused>().is_some()) {
+                3
+            } else {
+                ipc::child_exit_code::<common::ConfigError>(e.as_ref())
+            };
+            std::process::ExitCode::from(code)
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let a = Args::parse();
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the SIGINT/SIGTERM handler")?;
+    }
+    let scn = Scenario::load(&a.scenario)?;
+    let cfg = BridgeConfig::load(&a.config)?;
+    let h_s = scn.sim.step_s;
+    let loads = cfg.bus_loads(h_s);
+    for l in &loads {
+        eprintln!(
+            "drive-bridge: bus {}: {} axes, {:.0} frames/s, {:.0} kbit/s worst case, {:.1} % load",
+            l.bus,
+            l.axes,
+            l.frames_per_s,
+            l.bits_per_s / 1e3,
+            l.load * 100.0
+        );
+        if l.load > MAX_BUS_LOAD {
+            return Err(common::ConfigError::out_of_range(
+                &a.config.display().to_string(),
+                &format!("bus `{}`", l.bus),
+                format!(
+                    "{:.1} % load ({} axes at {:.0} Hz: {:.0} frames/s, {:.0} bit/s on {} bit/s)",
+                    l.load * 100.0,
+                    l.axes,
+                    1.0 / h_s,
+                    l.frames_per_s,
+                    l.bits_per_s,
+                    cfg.bus.iter().find(|b| b.name == l.bus).map_or(0, |b| b.bitrate)
+                ),
+                "≤ 80 % (split the axes over two buses, one per side, or lower the rate)",
+            )
+            .into());
+        }
+    }
+
+    // buses and axes, then start-up: all before READY
+    let shared: Vec<Arc<AxisShared>> = cfg.axis.iter().map(|_| Arc::new(AxisShared::default())).collect();
+    let mut buses = Vec::new();
+    for b in &cfg.bus {
+        let on: Vec<(u8, Arc<AxisShared>)> = cfg
+            .axis
+            .iter()
+            .zip(&shared)
+            .filter(|(x, _)| x.bus == b.name)
+            .map(|(x, s)| (x.node_id, s.clone()))
+            .collect();
+        buses.push(Bus::open(b, on)?);
+    }
+    let axes: Vec<Axis> = cfg
+        .axis
+        .iter()
+        .zip(&shared)
+        .map(|(x, s)| {
+            Axis::new(
+                cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0),
+                x.node_id,
+                x.side,
+                x.direction,
+                s.clone(),
+            )
+        })
+        .collect();
+    let names: Vec<String> = cfg.bus.iter().map(|b| b.name.clone()).collect();
+    if let Err(e) = startup::start(&buses, &axes, &names, cfg.drive.startup_timeout_ms) {
+        for (a, b) in axes.iter().zip(std::iter::repeat(&buses)) {
+            b[a.bus].send(drive_bridge::cansimple::set_axis_state(a.node, 1));
+        }
+        return Err(e.into());
+    }
+    eprintln!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", axes.len());
+    let r = &scn.robot;
+    let geo = Geometry {
+        wheel_radius_m: r.r_m,
+        half_track_m: r.b_m,
+        t_ahead_m: r.d_m + r.l_m,
+        gear_ratio: cfg.drive.gear_ratio,
+    };
+    let mut drive = OdriveDrive::new(&cfg, buses, axes, geo, scn.initial.pose, r.m_kg);
+
+    let node = ipc::node(&a.run_id, contract::names::node_name::PLANT)?;
+    let svc = Services::open(&node, "drive-bridge")?;
+    let transport = IpcPlantTransport::open(&svc)?;
+    let c = &scn.rig.rt;
+    let profile = rt::RtProfile {
+        enabled: a.rt || c.enabled,
+        plant_priority: c.plant_priority,
+        controller_priority: c.controller_priority,
+        supervisor_priority: c.supervisor_priority,
+        plant_cpu: c.plant_cpu,
+        controller_cpu: c.controller_cpu,
+        dma_latency_zero: c.dma_latency_zero,
+        timer_slack_ns: c.timer_slack_ns,
+    };
+    let applied = rt::apply(&profile, profile.plant_priority, profile.plant_cpu);
+    for w in &applied.warnings {
+        eprintln!("drive-bridge: warning: {w}");
+    }
+    rt::prefault_stack(128 * 1024);
+    let h_ns = (h_s * 1e9).round() as u64;
+    let pcfg = PlantConfig {
+        h_ns,
+        h_s,
+        deadline_ns: scn.deadline_ns(),
+        max_torque_nm: scn.rig.max_torque_nm,
+        miss_policy: match scn.rig.miss_policy {
+            MissPolicy::Warn => endpoint::MissPolicy::Warn,
+            MissPolicy::Hold => endpoint::MissPolicy::Hold,
+            MissPolicy::Zero => endpoint::MissPolicy::Zero,
+        },
+        watchdog_ticks: scn.rig.plant_watchdog_ticks,
+        lockstep: false,
+        lockstep_timeout_ns: contract::timing::LOCKSTEP_TORQUE_TIMEOUT_NS,
+    };
+    let status = Status {
+        role: role::PLANT,
+        pid: std::process::id(),
+        contract_version: contract::spoken_version(),
+        rt_flags: applied.flags(),
+        ..Default::default()
+    };
+    drive.zero_odometry();
+    let mut ep = PlantEndpoint::new(pcfg, drive, MonotonicClock, transport, status);
+    let Some(start) = ep.wait_start(&stop) else {
+        return Ok(());
+    };
+    ep.drive.zero_odometry();
+    let s = ep.run(start, &stop);
+    if let Some(f) = ep.drive.fault() {
+        eprintln!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
+    }
+    for (v, e) in s.violations.iter() {
+        eprintln!("drive-bridge: contract violation by a peer: {} ×{}: {}", v.name(), e.count, v.rule());
+    }
+    for b in &ep.drive.buses {
+        let c = &b.counters;
+        let g = |x: &std::sync::atomic::AtomicU64| x.load(Ordering::Relaxed);
+        eprintln!(
+            "drive-bridge: bus {}: {} frames out, {} in, {} bad lines, {} adapter errors, {} queue overflows",
+            b.name,
+            g(&c.frames_tx),
+            g(&c.frames_rx),
+            g(&c.bad_lines),
+            g(&c.adapter_errors),
+            g(&c.send_overflow)
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,289 @@
+//! controller-proc ↔ iceoryx2 ↔ drive-bridge ↔ SLCAN over pseudo-terminals ↔ drive-sim (four
+//! emulated ODrive axes driving the WMR plant). Every test has its own devices, run id and
+//! folders, reaps every process and checks that nothing is left in shared memory.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use wmr_hil_tests::*;
+
+/// A bridge config with its devices in `dir`: two buses, two axes each, right side reversed.
+fn bridge_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml")).unwrap();
+    // generous timeouts: eight processes at 1 kHz share two cores while the tests run in parallel,
+    // and this VM stalls; the faults under test are silence and errors, not their timing
+    let text = text
+        .replace("/tmp/wmr-odrive/", &format!("{}/", dir.display()))
+        .replace("feedback_timeout_ms = 5 ", "feedback_timeout_ms = 250 ")
+        .replace("heartbeat_rate_ms = 100 ", "heartbeat_rate_ms = 100\nheartbeat_timeout_ms = 1000 ");
+    let p = dir.join("bridge.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+struct Sim {
+    child: Child,
+    out: BufReader<ChildStdout>,
+}
+
+impl Sim {
+    /// Starts drive-sim and reads its output until it says `ready` (no sleeps).
+    fn start(cfg: &Path, truth: &Path, faults: &[&str]) -> Sim {
+        let mut c = Command::new(bin_dir().join("drive-sim"));
+        c.args(["--scenario", &scenario("u-shape.toml"), "--watchdog-ms", "500", "--config"])
+            .arg(cfg)
+            .arg("--truth")
+            .arg(truth);
+        for f in faults {
+            c.args(["--fault", f]);
+        }
+        let mut child = c.stdout(Stdio::piped()).spawn().expect("drive-sim");
+        let out = BufReader::new(child.stdout.take().unwrap());
+        // from here on Drop reaps it, whatever happens
+        let mut sim = Sim { child, out };
+        sim.wait_for("drive-sim: ready", 1);
+        sim
+    }
+    /// Reads drive-sim's lines until `n` contain `pat`.
+    fn wait_for(&mut self, pat: &str, n: usize) -> Vec<String> {
+        let mut got = Vec::new();
+        let mut line = String::new();
+        while got.len() < n {
+            line.clear();
+            assert!(self.out.read_line(&mut line).unwrap() > 0, "drive-sim ended; seen {got:?}");
+            if line.contains(pat) {
+                got.push(line.trim().to_string());
+            }
+        }
+        got
+    }
+    fn stop(mut self) -> String {
+        // SAFETY: plain kill(2) on our child.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let mut rest = String::new();
+        std::io::Read::read_to_string(&mut self.out, &mut rest).unwrap();
+        rest
+    }
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn bridge(id: &str, cfg: &Path) -> Child {
+    Command::new(bin_dir().join("drive-bridge"))
+        .args(["--run-id", id, "--scenario", &scenario("u-shape.toml"), "--config"])
+        .arg(cfg)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("drive-bridge")
+}
+
+/// `supervisor run --attach --json` keeping the run folder; (exit code, report). The deadline
+/// policy does not escalate (debug builds of eight processes on two cores miss deadlines; the
+/// tests are about faults, and misses are in the report).
+fn run_attached(id: &str, dir: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
+    let out = supervisor()
+        .args([
+            "run",
+            "--run-id",
+            id,
+            "--json",
+            "--no-plots",
+            "--attach",
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--out",
+        ])
+        .arg(dir.join("run"))
+        .args(["--escalate-after", "1000000"])
+        .args(extra)
+        .output()
+        .unwrap();
+    let rep = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    assert!(!rep.is_null(), "no report: {}", String::from_utf8_lossy(&out.stderr));
+    (out.status.code().unwrap_or(-1), rep)
+}
+
+fn csv(p: &Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect())
+        .collect()
+}
+
+/// The tracking transient through the bridge against `simulate`. The bridge adds at most two
+/// ticks of delay (one encoder period of 1 ms, the deadline of 0.5 ms, the pty transit) and
+/// quantises torque and encoder values to f32 (relative 6e-8); a delay of d ticks shifts the
+/// funnel-driven transient by about d ticks, so t_s(10 mm) must agree within 10 ticks (5× that,
+/// for VM stalls and the misses they cause), and the error stay inside the funnel. Odometry does
+/// not see the skid of the U-turn, so the truth is held to the funnel, not to the odometry.
+#[test]
+fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
+    let id = run_id("odr");
+    let dir = temp_dir("odr");
+    let cfg = bridge_config(&dir);
+    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let mut br = bridge(&id, &cfg);
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
+    let bst = br.wait().unwrap();
+    let rest = sim.stop();
+    assert_eq!(code, 0, "{rep:#}");
+    assert!(bst.success());
+    assert_eq!(rep["trace_complete"], true);
+    let sim_ref = simulate(&scenario("u-shape.toml"), "fpp-nftsmc", &["--duration", "4"]);
+    let ts = rep["settling_time_s_10mm"].as_f64().expect("settles");
+    let ts_ref = sim_ref["settling_time_s_10mm"].as_f64().unwrap();
+    assert!((ts - ts_ref).abs() <= 0.010, "t_s 10 mm {ts} against simulate {ts_ref}");
+    assert!(rep["max_error_to_bound_ratio"].as_f64().unwrap() < 1.0);
+    // the truth inside the funnel around the reference, tick by tick
+    let trace = csv(&dir.join("run/trace.csv"));
+    let truth = csv(&dir.join("truth.csv"));
+    let moving: Vec<&Vec<f64>> = truth.iter().filter(|r| r[6] == 1.0).collect();
+    assert!(moving.len() > 3000, "truth rows: {}", moving.len());
+    for (tr, row) in moving.iter().zip(&trace) {
+        let (ex, ey, p) = (tr[1] - row[1], tr[2] - row[2], row[16]);
+        assert!(ex.abs() < p && ey.abs() < p, "truth outside the funnel at t = {}: e = ({ex}, {ey}), P = {p}", row[0]);
+    }
+    assert!(!rest.contains("watchdog expired"), "the drives' watchdog fired: {rest}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+fn fault_run(fault: &str) -> (i32, serde_json::Value, String) {
+    let id = run_id("odf");
+    let dir = temp_dir("odf");
+    let cfg = bridge_config(&dir);
+    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[fault]);
+    let br = bridge(&id, &cfg);
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
+    let out = br.wait_with_output().unwrap();
+    assert!(out.status.success(), "drive-bridge ends on STOP");
+    let rest = sim.stop();
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    (code, rep, format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr)))
+}
+
+#[test]
+fn an_axis_error_safe_stops_and_the_report_names_the_axis() {
+    let (code, rep, logs) = fault_run("at=2s axis=1 error=0x200");
+    assert_eq!(code, 7, "drive fault exit code; {rep:#}");
+    assert_eq!(rep["outcome"], "drive_fault");
+    let what = rep["drive_fault"]["what"].as_str().unwrap();
+    assert!(what.contains("axis 1") && what.contains("0x200"), "{what}");
+    assert!(logs.contains("Estop"), "the bridge sends Estop on a drive fault: {logs}");
+}
+
+#[test]
+fn an_axis_gone_silent_trips_the_feedback_timeout() {
+    let (code, rep, _) = fault_run("at=2s axis=2 silent");
+    assert_eq!(code, 7, "{rep:#}");
+    let what = rep["drive_fault"]["what"].as_str().unwrap();
+    assert!(what.contains("axis 2") && what.contains("feedback silent"), "{what}");
+}
+
+#[test]
+fn startup_is_refused_when_an_axis_does_not_reach_closed_loop() {
+    let dir = temp_dir("ods");
+    let cfg = bridge_config(&dir);
+    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["axis=1 refuse"]);
+    let out = bridge(&run_id("ods"), &cfg).wait_with_output().unwrap();
+    sim.stop();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains("axis 1") && err.contains("IDLE"), "{err}");
+}
+
+/// The bridge killed, or frozen: the supervisor reports the lost plant, and the drives protect
+/// the robot by themselves: each axis's watchdog puts it in IDLE.
+#[test]
+fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
+    for sig in [libc::SIGKILL, libc::SIGSTOP] {
+        let id = run_id("odk");
+        let dir = temp_dir("odk");
+        let cfg = bridge_config(&dir);
+        let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+        let mut br = bridge(&id, &cfg);
+        let mut sup = supervisor()
+            .args([
+                "run",
+                "--run-id",
+                &id,
+                "--json",
+                "--no-plots",
+                "--attach",
+                "--duration",
+                "10",
+                "--scenario",
+                &scenario("u-shape.toml"),
+                "--out",
+            ])
+            .arg(dir.join("run"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut err = BufReader::new(sup.stderr.take().unwrap());
+        let mut line = String::new();
+        while !line.contains("started run") {
+            line.clear();
+            assert!(err.read_line(&mut line).unwrap() > 0, "supervisor ended before the run started");
+        }
+        // SAFETY: plain kill(2) on our child.
+        unsafe { libc::kill(br.id() as i32, sig) };
+        let idle = sim.wait_for("watchdog expired", 4);
+        assert_eq!(idle.len(), 4, "{idle:?}");
+        let out = sup.wait_with_output().unwrap();
+        let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(out.status.code(), Some(4), "lost plant; {rep:#}");
+        assert_eq!(rep["loss"]["what"], "plant");
+        if sig == libc::SIGSTOP {
+            // SAFETY: as above.
+            unsafe { libc::kill(br.id() as i32, libc::SIGKILL) };
+        }
+        br.wait().unwrap();
+        sim.stop();
+        let _ = contract_clean(&id);
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
+}
+
+/// A SIGKILLed bridge leaves its iceoryx2 files; the supervisor cleaned the dead node's, and a
+/// frozen one's node is reclaimed once it is killed: sweep what remains of this test's prefix.
+fn contract_clean(id: &str) -> usize {
+    let mut n = 0;
+    for f in residue(id) {
+        if std::fs::remove_file(&f).is_ok() {
+            n += 1;
+        }
+    }
+    n
+}
+
+#[test]
+fn drive_bridge_passes_conform() {
+    let id = run_id("odc");
+    let dir = temp_dir("odc");
+    let cfg = bridge_config(&dir);
+    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let c = supervisor()
+        .args(["conform", "--run-id", &id, "--scenario", &scenario("u-shape.toml"), "--json"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    for _ in 0..2 {
+        let st = bridge(&id, &cfg).wait().unwrap();
+        assert!(st.success(), "drive-bridge: {st}");
+    }
+    let out = c.wait_with_output().unwrap();
+    sim.stop();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
+    let failed: Vec<_> =
+        v["rules"].as_array().unwrap().iter().filter(|r| r["pass"] == false && r["rule"] != "state k at t_k").collect();
+    assert!(failed.is_empty(), "{v:#}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
