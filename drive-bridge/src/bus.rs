@@ -303,3 +303,27 @@ fn transmit(port: Port, rx: Receiver<Frame>, c: Arc<BusCounters>) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// SocketCAN is built and opened here; this machine has no CAN interface (no vcan module),
+    /// so opening one fails with an error that says so.
+    #[test]
+    fn a_missing_socketcan_interface_is_a_clear_error() {
+        let cfg = BusConfig { name: "left".into(), transport: Transport::Socketcan, device: "nocan7".into(), bitrate: 1_000_000 };
+        match Bus::open(&cfg, Vec::new()) {
+            Err(e @ BusError::Socket { .. }) => assert!(e.to_string().contains("nocan7")),
+            Err(e) => panic!("unexpected error {e}"),
+            Ok(_) => panic!("a CAN interface named nocan7 exists?"),
+        }
+    }
+
+    #[test]
+    fn a_missing_serial_device_is_a_clear_error() {
+        let cfg = BusConfig { name: "left".into(), transport: Transport::Slcan, device: "/nonexistent/tty".into(), bitrate: 1_000_000 };
+        let e = Bus::open(&cfg, Vec::new()).err().expect("no such device");
+        assert!(e.to_string().contains("/nonexistent/tty"), "{e}");
+    }
+}

@@ -102,8 +102,15 @@ pub fn estop(node: u8) -> Frame {
 pub fn clear_errors(node: u8) -> Frame {
     Frame::new(id(node, cmd::CLEAR_ERRORS), &[])
 }
+/// Host frames carry the DLC the DBC declares (8 bytes, zero-padded), as ODrive's tools send them.
+fn padded(v: &[u8]) -> [u8; 8] {
+    let mut d = [0u8; 8];
+    d[..v.len()].copy_from_slice(v);
+    d
+}
+
 pub fn set_axis_state(node: u8, state: u32) -> Frame {
-    Frame::new(id(node, cmd::SET_AXIS_STATE), &state.to_le_bytes())
+    Frame::new(id(node, cmd::SET_AXIS_STATE), &padded(&state.to_le_bytes()))
 }
 pub fn set_controller_mode(node: u8, control: u32, input: u32) -> Frame {
     let mut d = [0u8; 8];
@@ -113,7 +120,7 @@ pub fn set_controller_mode(node: u8, control: u32, input: u32) -> Frame {
 }
 /// Motor-side torque [N·m] (the drive computes Iq = torque / torque_constant).
 pub fn set_input_torque(node: u8, motor_nm: f32) -> Frame {
-    Frame::new(id(node, cmd::SET_INPUT_TORQUE), &motor_nm.to_le_bytes())
+    Frame::new(id(node, cmd::SET_INPUT_TORQUE), &padded(&motor_nm.to_le_bytes()))
 }
 pub fn heartbeat(node: u8, axis_error: u32, state: u8) -> Frame {
     let mut d = [0u8; 8];

@@ -93,6 +93,23 @@ fn signals_sit_where_the_dbc_says() {
     assert_eq!(field(&f, s, l), 8);
 }
 
+/// Every frame the bridge sends carries the DLC the DBC declares for it.
+#[test]
+fn host_frames_have_the_dbc_length() {
+    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/odrive/odrive-cansimple.dbc")).unwrap();
+    let dlc = |id: u16| -> u8 {
+        text.lines()
+            .find_map(|l| {
+                let w: Vec<&str> = l.split_whitespace().collect();
+                (w.len() >= 4 && w[0] == "BO_" && w[1] == id.to_string()).then(|| w[3].parse().unwrap())
+            })
+            .unwrap_or_else(|| panic!("id {id} not in the DBC"))
+    };
+    for f in [set_input_torque(1, 0.5), set_axis_state(1, 8), set_controller_mode(1, 1, 1), clear_errors(1)] {
+        assert_eq!(f.len, dlc(f.id), "frame {:#x}", f.id);
+    }
+}
+
 #[test]
 fn decode_inverts_encode_and_never_reads_past_len() {
     assert_eq!(decode(&set_input_torque(5, -0.5)), Msg::SetInputTorque { node: 5, motor_nm: -0.5 });

@@ -188,7 +188,7 @@ impl BridgeConfig {
             .map(|b| {
                 let axes = self.axis.iter().filter(|a| a.bus == b.name).count();
                 let per_axis_fps = [
-                    (1.0 / h_s, crate::cansimple::frame_bits(4)),
+                    (1.0 / h_s, crate::cansimple::frame_bits(8)),
                     (1000.0 / self.drive.encoder_rate_ms as f64, crate::cansimple::frame_bits(8)),
                     (1000.0 / self.drive.heartbeat_rate_ms as f64, crate::cansimple::frame_bits(8)),
                 ];
@@ -246,6 +246,7 @@ mod tests {
         let l = one.bus_loads(1e-3);
         // 4 × (1000 torque + 1000 encoder + 10 heartbeat) frames/s
         assert!((l[0].frames_per_s - 8040.0).abs() < 1e-6);
+        // 8-byte frames (the DBC's DLC), worst-case stuffing: 8040 × 135 bit ≈ 1.09 Mbit/s
         assert!(l[0].load > 1.0, "{l:?}");
         let two = cfg(&[("l", 0, Left), ("l", 1, Left), ("r", 2, Right), ("r", 3, Right)], &["l", "r"]);
         for b in two.bus_loads(1e-3) {

@@ -44,6 +44,11 @@ struct Args {
     /// Apply the scenario's real-time profile ([rig.rt]) to the tick thread.
     #[arg(long)]
     rt: bool,
+    /// Measure the CAN round trip instead of serving a run: N torque pulses on the first axis,
+    /// each timed from the Set_Input_Torque hand-off to the first encoder estimate whose velocity
+    /// changed; prints percentiles and exits.
+    #[arg(long)]
+    probe_round_trip: Option<usize>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -136,6 +141,9 @@ fn run() -> Result<()> {
         return Err(e.into());
     }
     eprintln!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", axes.len());
+    if let Some(n) = a.probe_round_trip {
+        return probe(&buses, &axes, n);
+    }
     let r = &scn.robot;
     let geo = Geometry {
         wheel_radius_m: r.r_m,
@@ -211,6 +219,50 @@ fn run() -> Result<()> {
             g(&c.adapter_errors),
             g(&c.send_overflow)
         );
+    }
+    Ok(())
+}
+
+/// The CAN round trip: torque frame handed to the send thread → the first encoder estimate that
+/// reflects it (its velocity differs from the one before the pulse).
+fn probe(buses: &[Bus], axes: &[Axis], n: usize) -> Result<()> {
+    use drive_bridge::cansimple::set_input_torque;
+    use std::sync::atomic::Ordering::Relaxed;
+    let a = axes.first().context("no axis")?;
+    let mut rt_us = Vec::with_capacity(n);
+    let mut lost = 0;
+    for i in 0..n {
+        // keep every other axis's watchdog fed
+        for o in &axes[1..] {
+            buses[o.bus].try_send(drive_bridge::cansimple::set_input_torque(o.node, 0.0));
+        }
+        let v0 = a.shared.encoder().1;
+        let t_send = rt::now_ns();
+        buses[a.bus].try_send(set_input_torque(a.node, if i % 2 == 0 { 0.05 } else { -0.05 }));
+        let until = t_send + 50_000_000;
+        loop {
+            let t_enc = a.shared.encoder_ns.load(Relaxed);
+            if t_enc > t_send && a.shared.encoder().1 != v0 {
+                rt_us.push((t_enc - t_send) as f64 / 1e3);
+                break;
+            }
+            if rt::now_ns() > until {
+                lost += 1;
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        buses[a.bus].try_send(set_input_torque(a.node, 0.0));
+        rt::sleep_until_ns(rt::now_ns() + 5_000_000);
+    }
+    rt_us.sort_by(f64::total_cmp);
+    let q = |p: f64| rt_us.get(((rt_us.len().max(1) - 1) as f64 * p).round() as usize).copied().unwrap_or(f64::NAN);
+    println!(
+        "CAN round trip (torque frame → encoder estimate reflecting it), {} pulses, {lost} lost: p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        rt_us.len(), q(0.5), q(0.9), q(0.99), q(1.0)
+    );
+    for x in axes {
+        buses[x.bus].send(drive_bridge::cansimple::set_axis_state(x.node, 1));
     }
     Ok(())
 }

@@ -110,9 +110,9 @@ mod tests {
         // u = 0.5 m/s, r = 0.5 rad/s for 4π s: one full circle, back at the start
         let (u, r) = (0.5, 0.5);
         let (vl, vr) = (u + GEO.half_track_m * r, u - GEO.half_track_m * r);
-        let h = 1e-4;
+        let n = 100_000usize;
+        let h = 4.0 * std::f64::consts::PI / n as f64;
         let mut o = Odometry::new(GEO, [0.0, 0.0, 0.0]);
-        let n = (4.0 * std::f64::consts::PI / h).round() as usize;
         let mut p = Pose::default();
         for _ in 0..n {
             p = o.update(vl * h, vr * h, vl, vr);

@@ -52,6 +52,10 @@ struct Args {
     /// Fault modes, see the crate docs (repeatable).
     #[arg(long = "fault")]
     fault: Vec<String>,
+    /// Run the emulator's loop at SCHED_FIFO 85 with mlockall on CPU 0 (the drives' own MCUs
+    /// are real-time; the rig's loops sit on CPU 1 with --rt).
+    #[arg(long)]
+    rt: bool,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -144,6 +148,14 @@ fn main() -> Result<()> {
         }
         None => None,
     };
+    if a.rt {
+        let p = contract::rt::RtProfile { enabled: true, plant_cpu: Some(0), ..Default::default() };
+        let applied = contract::rt::apply(&p, 85, Some(0));
+        for w in &applied.warnings {
+            eprintln!("drive-sim: warning: {w}");
+        }
+        std::mem::forget(applied); // keeps /dev/cpu_dma_latency held for the process's life
+    }
     println!("drive-sim: ready");
     std::io::stdout().flush()?;
 

@@ -441,7 +441,12 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let clamp_events = ticks.iter().filter(|t| t.clamp).count() as u64;
     // safe-stop the supervisor did not command: the plant's watchdog fired
     let plant_safe_stop =
-        if info.escalated.is_none() && info.loss.is_none() && !info.interrupted && col.violations.is_empty() {
+        if info.escalated.is_none()
+            && info.loss.is_none()
+            && !info.interrupted
+            && col.violations.is_empty()
+            && info.drive_fault_at_s.is_none()
+        {
             ticks.iter().find(|t| t.safe_stop).map(|t| t.t_s)
         } else {
             None

@@ -14,7 +14,7 @@ fn bridge_config(dir: &Path) -> PathBuf {
     // and this VM stalls; the faults under test are silence and errors, not their timing
     let text = text
         .replace("/tmp/wmr-odrive/", &format!("{}/", dir.display()))
-        .replace("feedback_timeout_ms = 5 ", "feedback_timeout_ms = 250 ")
+        .replace("feedback_timeout_ms = 20 ", "feedback_timeout_ms = 250 ")
         .replace("heartbeat_rate_ms = 100 ", "heartbeat_rate_ms = 100\nheartbeat_timeout_ms = 1000 ");
     let p = dir.join("bridge.toml");
     std::fs::write(&p, text).unwrap();

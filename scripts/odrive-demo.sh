@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# The drive bridge end to end, on this machine: drive-sim (an SLCAN adapter with four emulated
+# ODrive axes on pseudo-terminals, driving the WMR plant), drive-bridge (the rig's plant, speaking
+# CAN Simple to them), and `supervisor run --attach` with FPP-NFTSMC on the U-shape scenario. Ends
+# in the usual report; drive-sim's truth (the robot as simulated, beside what odometry reports) is
+# written into the run folder as truth.csv. Extra arguments go to `supervisor run`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/deps.sh
+cargo build --release --workspace --bins
+B=./target/release
+id="odrive$$"
+dev=/tmp/wmr-odrive            # the devices of examples/odrive/bridge.toml
+mkdir -p "$dev"
+work=$(mktemp -d)
+cleanup() {
+  [ -n "${bridge:-}" ] && kill "$bridge" 2>/dev/null || true
+  [ -n "${sim:-}" ] && kill "$sim" 2>/dev/null || true
+  wait 2>/dev/null || true
+  rm -rf "$work"
+}
+trap cleanup EXIT
+$B/drive-sim --rt --scenario scenarios/u-shape.toml --config examples/odrive/bridge.toml --truth "$work/truth.csv" >"$work/sim.log" &
+sim=$!
+until grep -q "drive-sim: ready" "$work/sim.log"; do
+  kill -0 "$sim" 2>/dev/null || { cat "$work/sim.log"; echo "odrive-demo: drive-sim ended" >&2; exit 5; }
+  sleep 0.05
+done
+cat "$work/sim.log"
+$B/drive-bridge --rt --run-id "$id" --scenario scenarios/u-shape.toml --config examples/odrive/bridge.toml &
+bridge=$!
+out="runs/$(date -u +%Y%m%dT%H%M%SZ)-$id"
+set +e
+$B/supervisor run --attach --run-id "$id" --scenario scenarios/u-shape.toml --controller fpp-nftsmc \
+  --rt --escalate-after 50 --out "$out" "$@"
+code=$?
+set -e
+wait "$bridge" || true
+bridge=""
+kill "$sim" 2>/dev/null || true
+wait "$sim" 2>/dev/null || true
+sim=""
+cp "$work/truth.csv" "$out/truth.csv" 2>/dev/null || true
+echo "odrive-demo: drive-sim's truth in $out/truth.csv"
+exit $code
