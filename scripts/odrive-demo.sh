@@ -29,13 +29,17 @@ done
 cat "$work/sim.log"
 $B/drive-bridge --rt --run-id "$id" --scenario scenarios/u-shape.toml --config examples/odrive/bridge.toml &
 bridge=$!
-out="runs/$(date -u +%Y%m%dT%H%M%SZ)-$id"
+out="${WMR_RUN_DIR:-runs/$(date -u +%Y%m%dT%H%M%SZ)-$id}"   # WMR_RUN_DIR=DIR to choose it
 set +e
 $B/supervisor run --attach --run-id "$id" --scenario scenarios/u-shape.toml --controller fpp-nftsmc \
   --rt --escalate-after 50 --out "$out" "$@"
 code=$?
 set -e
-wait "$bridge" || true
+# the bridge ends on the supervisor's STOP; one that never saw START (the supervisor failed
+# before it) is told to end
+for _ in $(seq 30); do kill -0 "$bridge" 2>/dev/null || break; sleep 0.1; done
+kill "$bridge" 2>/dev/null || true
+wait "$bridge" 2>/dev/null || true
 bridge=""
 kill "$sim" 2>/dev/null || true
 wait "$sim" 2>/dev/null || true
