@@ -312,7 +312,12 @@ mod tests {
     /// so opening one fails with an error that says so.
     #[test]
     fn a_missing_socketcan_interface_is_a_clear_error() {
-        let cfg = BusConfig { name: "left".into(), transport: Transport::Socketcan, device: "nocan7".into(), bitrate: 1_000_000 };
+        let cfg = BusConfig {
+            name: "left".into(),
+            transport: Transport::Socketcan,
+            device: "nocan7".into(),
+            bitrate: 1_000_000,
+        };
         match Bus::open(&cfg, Vec::new()) {
             Err(e @ BusError::Socket { .. }) => assert!(e.to_string().contains("nocan7")),
             Err(e) => panic!("unexpected error {e}"),
@@ -322,7 +327,12 @@ mod tests {
 
     #[test]
     fn a_missing_serial_device_is_a_clear_error() {
-        let cfg = BusConfig { name: "left".into(), transport: Transport::Slcan, device: "/nonexistent/tty".into(), bitrate: 1_000_000 };
+        let cfg = BusConfig {
+            name: "left".into(),
+            transport: Transport::Slcan,
+            device: "/nonexistent/tty".into(),
+            bitrate: 1_000_000,
+        };
         let e = Bus::open(&cfg, Vec::new()).err().expect("no such device");
         assert!(e.to_string().contains("/nonexistent/tty"), "{e}");
     }

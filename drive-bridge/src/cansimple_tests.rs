@@ -96,7 +96,10 @@ fn signals_sit_where_the_dbc_says() {
 /// Every frame the bridge sends carries the DLC the DBC declares for it.
 #[test]
 fn host_frames_have_the_dbc_length() {
-    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/odrive/odrive-cansimple.dbc")).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/odrive/odrive-cansimple.dbc"),
+    )
+    .unwrap();
     let dlc = |id: u16| -> u8 {
         text.lines()
             .find_map(|l| {

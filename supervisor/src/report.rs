@@ -440,17 +440,16 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let [lateness, loop_lat, compute, step] = hists;
     let clamp_events = ticks.iter().filter(|t| t.clamp).count() as u64;
     // safe-stop the supervisor did not command: the plant's watchdog fired
-    let plant_safe_stop =
-        if info.escalated.is_none()
-            && info.loss.is_none()
-            && !info.interrupted
-            && col.violations.is_empty()
-            && info.drive_fault_at_s.is_none()
-        {
-            ticks.iter().find(|t| t.safe_stop).map(|t| t.t_s)
-        } else {
-            None
-        };
+    let plant_safe_stop = if info.escalated.is_none()
+        && info.loss.is_none()
+        && !info.interrupted
+        && col.violations.is_empty()
+        && info.drive_fault_at_s.is_none()
+    {
+        ticks.iter().find(|t| t.safe_stop).map(|t| t.t_s)
+    } else {
+        None
+    };
     let nonfinite = ticks.iter().filter(|t| t.nonfinite).count() as u64;
     let last = col.final_state.or(col.last_state).unwrap_or_default();
     let m = metrics::compute(&samples, &scn.controller.fpp_nftsmc.ppf(), clamp_events, last.saturated_total);

@@ -287,3 +287,37 @@ fn drive_bridge_passes_conform() {
     assert!(failed.is_empty(), "{v:#}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
+
+/// Corrupted and dropped frames on the adapter's line are counted and ridden out: the run
+/// passes and the bridge reports the bad lines it skipped.
+#[test]
+fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
+    let id = run_id("odx");
+    let dir = temp_dir("odx");
+    let cfg = bridge_config(&dir);
+    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["corrupt-every=97", "drop-every=89"]);
+    let br = bridge(&id, &cfg);
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+    let out = br.wait_with_output().unwrap();
+    sim.stop();
+    assert_eq!(code, 0, "{rep:#}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let bad: u64 = err.lines().filter_map(|l| l.split(" in, ").nth(1)?.split(" ").next()?.parse::<u64>().ok()).sum();
+    assert!(bad > 0, "no bad line counted: {err}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+/// Four axes on one 1 Mbit/s bus at 1 kHz are more than it carries: refused with the numbers.
+#[test]
+fn a_bus_load_over_80_percent_is_refused_with_the_numbers() {
+    let dir = temp_dir("odl");
+    let text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml"))
+        .unwrap()
+        .replace("bus = \"right\"", "bus = \"left\"");
+    let cfg = dir.join("one-bus.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let out = bridge(&run_id("odl"), &cfg).wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("bus `left`") && err.contains("108.5 %") && err.contains("8040 frames/s"), "{err}");
+}
