@@ -100,8 +100,10 @@ pub struct Bus {
     threads: Vec<JoinHandle<()>>,
 }
 
-/// Frames the send channel holds: 8 ticks of 4 axes.
-const SEND_QUEUE: usize = 32;
+/// Frames the send channel holds: 64 ticks of 4 axes. A scheduler stall of the send thread
+/// (this VM stalls for tens of ms) is ridden out, at the price of late frames; only a queue that
+/// stays full is a bus fault.
+const SEND_QUEUE: usize = 256;
 
 impl Bus {
     /// Opens the transport of `cfg`; `axes` are (node id, shared feedback) of the axes on it.

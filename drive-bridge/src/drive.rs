@@ -124,7 +124,9 @@ impl OdriveDrive {
         }
         for (i, b) in self.buses.iter().enumerate() {
             if b.counters.hard_errors() > self.bus_errors0[i] {
-                return Some(DriveFault { code: fault_code(i, fault_kind::BUS_ERROR, i as u32), what: "bus error" });
+                // named by the first axis on that bus; the detail is the bus index
+                let axis = self.axes.iter().position(|a| a.bus == i).unwrap_or(0);
+                return Some(DriveFault { code: fault_code(axis, fault_kind::BUS_ERROR, i as u32), what: "bus error" });
             }
         }
         None

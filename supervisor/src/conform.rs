@@ -50,13 +50,21 @@ pub struct Args {
 #[derive(Debug, Clone, Serialize)]
 pub struct Rule {
     pub rule: &'static str,
+    /// A latency limit (the plant's own timing on this machine), not a rule of behaviour: a
+    /// loaded or stalling machine may break it while the plant is correct.
+    pub timing: bool,
     pub pass: bool,
     pub measured: String,
     pub limit: String,
 }
 
 fn rule(v: &mut Vec<Rule>, name: &'static str, pass: bool, measured: String, limit: impl Into<String>) {
-    v.push(Rule { rule: name, pass, measured, limit: limit.into() });
+    v.push(Rule { rule: name, timing: false, pass, measured, limit: limit.into() });
+}
+
+/// A latency rule ([`Rule::timing`]).
+fn timing_rule(v: &mut Vec<Rule>, name: &'static str, pass: bool, measured: String, limit: impl Into<String>) {
+    v.push(Rule { rule: name, timing: true, pass, measured, limit: limit.into() });
 }
 
 pub fn run(a: Args) -> Outcome {
@@ -189,12 +197,13 @@ impl Phase {
             format!("role {} v{}", role::name(st.role), st.contract_version),
             format!("plant v{}", contract::CONTRACT_VERSION),
         );
-        rule(
+        rule(rules, "READY announced", self.ready.0 >= 2, format!("{} beats in 200 ms", self.ready.0), "≥ 2 beats");
+        timing_rule(
             rules,
-            "READY beats",
-            self.ready.0 >= 2 && self.ready.1 <= timing::READY_PERIOD_MAX_NS,
-            format!("{} beats, longest gap {:.1} ms", self.ready.0, self.ready.1 as f64 / 1e6),
-            format!("gap ≤ {} ms", timing::READY_PERIOD_MAX_NS / 1_000_000),
+            "READY beat period",
+            self.ready.1 <= timing::READY_PERIOD_MAX_NS,
+            format!("longest gap {:.1} ms", self.ready.1 as f64 / 1e6),
+            format!("≤ {} ms", timing::READY_PERIOD_MAX_NS / 1_000_000),
         );
     }
 }

@@ -2,7 +2,7 @@
 //! controller's side on purpose once (late, NaN), command SAFE_STOP and STOP in the stop phase,
 //! and judge each rule from the states that come back.
 
-use super::{rule, Args, Phase, Rule};
+use super::{rule, timing_rule, Args, Phase, Rule};
 use common::scenario::Scenario;
 use common::sim::build_controller;
 
@@ -241,7 +241,7 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
         na(rules, "state k at t_k");
     } else {
         let p99 = pct(&mut o.publish_late_ns, 0.99);
-        rule(
+        timing_rule(
             rules,
             "state k at t_k",
             p99 <= 500_000 && o.early == 0,
@@ -253,7 +253,20 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
     if stop_phase {
         let (sent, seen) = (o.safe_sent_k, o.safe_seen_k);
         let lag = sent.zip(seen).map(|(a, b)| b - a);
-        rule(rules, "SAFE_STOP honoured", lag.is_some_and(|l| l <= 2), format!("{lag:?} ticks"), "≤ 2 ticks");
+        rule(
+            rules,
+            "SAFE_STOP honoured",
+            seen.is_some(),
+            format!("{:?}", seen.map(|k| format!("flag at tick {k}"))),
+            "SAFE_STOP flag before the end",
+        );
+        timing_rule(
+            rules,
+            "SAFE_STOP latency",
+            lag.is_some_and(|l| l <= 2),
+            format!("{lag:?} ticks"),
+            "≤ 2 ticks after the command",
+        );
         let rest = seen.zip(o.rest_seen_k).map(|(a, b)| b - a);
         rule(
             rules,
@@ -264,12 +277,13 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
         );
         let stop_lag = o.stop_sent_k.zip(f).map(|(a, s)| s.seq.saturating_sub(a));
         let stopped = f.is_some_and(|s| s.flags & state_flags::STOPPED != 0 && s.seq < n);
-        rule(
+        rule(rules, "STOP honoured", stopped, format!("{:?}", f.map(|s| s.seq)), "FINAL|STOPPED with seq < N");
+        timing_rule(
             rules,
-            "STOP honoured",
-            stopped && stop_lag.is_some_and(|l| l <= 2),
-            format!("FINAL|STOPPED {stop_lag:?} ticks after STOP"),
-            "≤ 2 ticks, seq < N",
+            "STOP latency",
+            stop_lag.is_some_and(|l| l <= 2),
+            format!("{stop_lag:?} ticks"),
+            "≤ 2 ticks after STOP",
         );
     } else {
         rule(

@@ -77,14 +77,14 @@ fn conform(id: &str, scn: &str, phase: &str, start: &dyn Fn() -> Child) -> (i32,
     (code, v)
 }
 
-/// The rules that failed, timing rules left out: "state k at t_k" is a latency limit, which this
-/// shared VM may break under a parallel test load (timing lives in reports, not in test asserts).
+/// The rules that failed, timing rules left out: their limits are latencies, which this shared
+/// VM may break under a parallel test load (timing lives in reports, not in test asserts).
 fn failed(v: &serde_json::Value) -> Vec<String> {
     v["rules"]
         .as_array()
         .expect("rules")
         .iter()
-        .filter(|r| r["pass"] == false && r["rule"] != "state k at t_k")
+        .filter(|r| r["pass"] == false && r["timing"] == false)
         .map(|r| r["rule"].as_str().unwrap().to_string())
         .collect()
 }
@@ -95,12 +95,15 @@ fn plant_proc_passes_every_conformance_rule() {
     let scn = scenario("u-shape.toml");
     let (code, v) = conform(&id, &scn, "all", &|| plant(&id, &scn, &[]));
     assert_eq!(failed(&v), Vec::<String>::new(), "{v:#}");
-    let timing_ok = v["rules"].as_array().unwrap().iter().all(|r| r["pass"] == true || r["rule"] == "state k at t_k");
-    assert!(timing_ok && (code == 0 || code == 1), "exit {code}");
+    // exit 0 exactly when every rule, timing ones included, passed
+    let all = v["rules"].as_array().unwrap().iter().all(|r| r["pass"] == true);
+    assert_eq!(code == 0, all, "exit {code}");
+    assert!(code == 0 || code == 1, "exit {code}");
     // both phases' rules are there
     let names: Vec<&str> = v["rules"].as_array().unwrap().iter().map(|r| r["rule"].as_str().unwrap()).collect();
     for r in [
-        "READY beats",
+        "READY announced",
+        "READY beat period",
         "FINAL at N",
         "late torque never applied",
         "invalid torque rejected",

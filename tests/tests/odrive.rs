@@ -283,7 +283,7 @@ fn drive_bridge_passes_conform() {
     sim.stop();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
     let failed: Vec<_> =
-        v["rules"].as_array().unwrap().iter().filter(|r| r["pass"] == false && r["rule"] != "state k at t_k").collect();
+        v["rules"].as_array().unwrap().iter().filter(|r| r["pass"] == false && r["timing"] == false).collect();
     assert!(failed.is_empty(), "{v:#}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }

@@ -56,7 +56,9 @@ pub fn describe_fault(code: u16) -> String {
         fault_kind::AXIS_STATE => format!("axis left closed-loop control (state {detail})"),
         fault_kind::FEEDBACK_SILENT => "feedback silent (encoder estimates timed out)".to_string(),
         fault_kind::HEARTBEAT_SILENT => "heartbeat silent".to_string(),
-        fault_kind::BUS_ERROR => format!("bus error ({detail})"),
+        fault_kind::BUS_ERROR => {
+            format!("bus error on its bus (bus {detail}: a read or write failed, or the send queue stayed full)")
+        }
         _ => format!("fault {detail}"),
     };
     format!("axis {axis}: {what}")

@@ -389,3 +389,16 @@ fn a_failed_state_send_is_retried_and_counted() {
     assert_eq!(s.send_failures, 1);
     assert_eq!(states(&r).len(), 4, "the retry delivered state 0");
 }
+
+#[test]
+fn a_fault_code_says_which_axis_and_what() {
+    let c = fault_code(3, fault_kind::AXIS_ERROR, 0x200u32.trailing_zeros());
+    assert_eq!(c >> 10, 3);
+    let d = describe_fault(c);
+    assert!(d.starts_with("axis 3:") && d.contains("0x200"), "{d}");
+    assert!(describe_fault(fault_code(2, fault_kind::FEEDBACK_SILENT, 0)).contains("axis 2: feedback silent"));
+    assert!(describe_fault(fault_code(1, fault_kind::AXIS_STATE, 1)).contains("state 1"));
+    // out-of-range parts are masked, never spill into the neighbour field
+    assert_eq!(fault_code(64 + 5, 1, 999) >> 10, 5);
+    assert_eq!(fault_code(0, 1, 999) & 0x3F, 63);
+}
