@@ -323,8 +323,9 @@ pub fn drive(
             && col.controller.last_beat_ns > 0
             && now > col.controller.last_beat_ns + timing::HEARTBEAT_SILENCE_NS;
         // a child that exits at the end of the run has already published (or received) the final
-        // state: drain before calling anything a loss
-        if ctrl.poll().is_some() || plant.as_mut().is_some_and(|p| p.poll().is_some()) {
+        // state: drain before calling anything a loss. Its node may vanish (iceoryx2 then lists
+        // it as dead) a moment before the process is reaped, so a dead node drains first too.
+        if node_dead.is_some() || ctrl.poll().is_some() || plant.as_mut().is_some_and(|p| p.poll().is_some()) {
             col.drain(&ports.state_sub, &ports.torque_sub);
             if col.final_state.is_some() {
                 break;

@@ -471,7 +471,7 @@ fn plant_watchdog_safe_stops_a_silent_controller_and_the_run_fails() {
             "at=1s kind=drop for=0.2s",
         ],
     );
-    assert_eq!(code, 3, "{stderr}");
+    assert_eq!(code, 3, "{stderr}\nloss: {}", rep["loss"]);
     assert_eq!(rep["outcome"], "failed_deadline");
     assert!(rep["escalation"].is_null(), "the supervisor must not have escalated under warn");
     // the drop guarantees the watchdog fires by 1 s + 20 ticks; a VM stall of 20 ms may fire it
