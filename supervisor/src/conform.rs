@@ -101,10 +101,11 @@ pub fn run(a: Args) -> Outcome {
         println!("{}", serde_json::json!({ "run_id": a.run_id, "pass": ok, "rules": rules }));
     } else {
         for r in &rules {
+            let name = if r.timing { format!("{} (timing)", r.rule) } else { r.rule.to_string() };
             println!(
-                "{} {:<28} measured {:<28} limit {}",
+                "{} {:<40} measured {:<40} limit {}",
                 if r.pass { "PASS" } else { "FAIL" },
-                r.rule,
+                name,
                 r.measured,
                 r.limit
             );
