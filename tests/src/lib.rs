@@ -135,3 +135,16 @@ pub fn run_rig(run_id: &str, args: &[&str]) -> (i32, serde_json::Value, String) 
     let _ = std::fs::remove_dir_all(dir);
     (code, report, stderr)
 }
+
+/// The rules a `supervisor conform --json` output failed, timing rules left out: their limits are
+/// latencies, which this shared VM may break under a parallel test load (timing lives in the
+/// reports, not in test asserts).
+pub fn conform_failures(v: &serde_json::Value) -> Vec<String> {
+    v["rules"]
+        .as_array()
+        .expect("conform JSON has rules")
+        .iter()
+        .filter(|r| r["pass"] == false && r["timing"] == false)
+        .map(|r| r["rule"].as_str().unwrap_or("?").to_string())
+        .collect()
+}

@@ -77,24 +77,12 @@ fn conform(id: &str, scn: &str, phase: &str, start: &dyn Fn() -> Child) -> (i32,
     (code, v)
 }
 
-/// The rules that failed, timing rules left out: their limits are latencies, which this shared
-/// VM may break under a parallel test load (timing lives in reports, not in test asserts).
-fn failed(v: &serde_json::Value) -> Vec<String> {
-    v["rules"]
-        .as_array()
-        .expect("rules")
-        .iter()
-        .filter(|r| r["pass"] == false && r["timing"] == false)
-        .map(|r| r["rule"].as_str().unwrap().to_string())
-        .collect()
-}
-
 #[test]
 fn plant_proc_passes_every_conformance_rule() {
     let id = run_id("conf");
     let scn = scenario("u-shape.toml");
     let (code, v) = conform(&id, &scn, "all", &|| plant(&id, &scn, &[]));
-    assert_eq!(failed(&v), Vec::<String>::new(), "{v:#}");
+    assert_eq!(conform_failures(&v), Vec::<String>::new(), "{v:#}");
     // exit 0 exactly when every rule, timing ones included, passed
     let all = v["rules"].as_array().unwrap().iter().all(|r| r["pass"] == true);
     assert_eq!(code == 0, all, "exit {code}");
@@ -121,7 +109,7 @@ fn a_plant_that_misreports_what_it_applied_fails_exactly_the_echo_rule() {
     let id = run_id("confe");
     let scn = scenario("u-shape.toml");
     let (code, v) = conform(&id, &scn, "run", &|| plant(&id, &scn, &["--test-misbehave", "echo-wrong"]));
-    assert_eq!(failed(&v), vec!["prev_applied echoes the torque".to_string()], "{v:#}");
+    assert_eq!(conform_failures(&v), vec!["prev_applied echoes the torque".to_string()], "{v:#}");
     assert_eq!(code, 1, "exit 1: a rule failed");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
@@ -131,7 +119,7 @@ fn a_plant_that_applies_a_late_torque_fails_the_late_rule() {
     let id = run_id("confl");
     let scn = scenario("u-shape.toml");
     let (code, v) = conform(&id, &scn, "run", &|| plant(&id, &scn, &["--test-misbehave", "accept-late"]));
-    let f = failed(&v);
+    let f = conform_failures(&v);
     // applying τ_k over tick k+1 also means tick k+1 does not echo what was sent for it
     assert!(f.contains(&"late torque never applied".to_string()), "{v:#}");
     assert!(f.iter().all(|r| r == "late torque never applied" || r == "prev_applied echoes the torque"), "{f:?}");

@@ -282,9 +282,7 @@ fn drive_bridge_passes_conform() {
     let out = c.wait_with_output().unwrap();
     sim.stop();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
-    let failed: Vec<_> =
-        v["rules"].as_array().unwrap().iter().filter(|r| r["pass"] == false && r["timing"] == false).collect();
-    assert!(failed.is_empty(), "{v:#}");
+    assert!(conform_failures(&v).is_empty(), "{v:#}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
 

@@ -34,10 +34,7 @@ fn the_python_plant_passes_conform() {
     }
     let out = c.wait_with_output().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
-    // timing rules are latency limits: reported, not asserted (this VM stalls)
-    let failed: Vec<_> =
-        v["rules"].as_array().unwrap().iter().filter(|r| r["pass"] == false && r["timing"] == false).collect();
-    assert!(failed.is_empty(), "{v:#}");
+    assert!(conform_failures(&v).is_empty(), "{v:#}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
 
