@@ -1,7 +1,8 @@
 //! The CAN buses: one transport per `[[bus]]` (SLCAN over a serial port, or SocketCAN), a
 //! receive thread and a send thread each. The tick thread never touches the port: it reads the
 //! latest feedback from atomics ([`AxisShared`]) and hands frames to the send thread through a
-//! bounded channel (`try_send`: a full channel is a counted bus error, never a wait).
+//! wait-free single-producer ring (`rtrb`; a full ring is a counted bus error, never a wait), then
+//! unparks it (a futex wake, no lock).
 
 use crate::cansimple::{self, Frame, Msg};
 use crate::config::{BusConfig, Transport};
@@ -9,9 +10,8 @@ use crate::slcan;
 use contract::rt::now_ns;
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
-use std::thread::JoinHandle;
+use std::thread::{JoinHandle, Thread};
 use std::time::Duration;
 use thiserror::Error;
 
@@ -94,7 +94,8 @@ enum Port {
 /// One open bus with its two threads.
 pub struct Bus {
     pub name: String,
-    tx: Option<SyncSender<Frame>>,
+    tx: Option<rtrb::Producer<Frame>>,
+    tx_thread: Thread,
     pub counters: Arc<BusCounters>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
@@ -142,7 +143,7 @@ impl Bus {
         };
         let counters = Arc::new(BusCounters::default());
         let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = sync_channel::<Frame>(SEND_QUEUE);
+        let (tx, rx) = rtrb::RingBuffer::<Frame>::new(SEND_QUEUE);
         let (c1, s1) = (counters.clone(), stop.clone());
         let t_rx = std::thread::Builder::new()
             .name(format!("can-rx-{}", cfg.name))
@@ -159,15 +160,19 @@ impl Bus {
                 transmit(writer, rx, c2)
             })
             .expect("spawning the send thread");
-        Ok(Bus { name: cfg.name.clone(), tx: Some(tx), counters, stop, threads: vec![t_rx, t_tx] })
+        let tx_thread = t_tx.thread().clone();
+        Ok(Bus { name: cfg.name.clone(), tx: Some(tx), tx_thread, counters, stop, threads: vec![t_rx, t_tx] })
     }
 
     /// Hands a frame to the send thread without waiting; false (and counted) if the queue is full.
     #[inline]
-    pub fn try_send(&self, f: Frame) -> bool {
-        match self.tx.as_ref().map(|t| t.try_send(f)) {
-            Some(Ok(())) => true,
-            Some(Err(TrySendError::Full(_))) | Some(Err(TrySendError::Disconnected(_))) | None => {
+    pub fn try_send(&mut self, f: Frame) -> bool {
+        match self.tx.as_mut().map(|t| t.push(f)) {
+            Some(Ok(())) => {
+                self.tx_thread.unpark();
+                true
+            }
+            _ => {
                 self.counters.send_overflow.fetch_add(1, Relaxed);
                 false
             }
@@ -175,15 +180,21 @@ impl Bus {
     }
 
     /// Off the tick path (start-up, shutdown): waits for room in the queue.
-    pub fn send(&self, f: Frame) {
-        if let Some(t) = &self.tx {
-            let _ = t.send(f);
+    pub fn send(&mut self, f: Frame) {
+        while let Some(t) = self.tx.as_mut() {
+            if t.push(f).is_ok() {
+                self.tx_thread.unpark();
+                return;
+            }
+            self.tx_thread.unpark();
+            std::thread::sleep(Duration::from_micros(200));
         }
     }
 
     /// Flushes the send queue and stops both threads.
     pub fn close(&mut self) {
         self.tx = None; // the send thread drains what is queued, then ends
+        self.tx_thread.unpark();
         self.stop.store(true, Relaxed);
         for t in self.threads.drain(..) {
             let _ = t.join();
@@ -276,11 +287,26 @@ fn receive(port: Port, axes: Vec<(u8, Arc<AxisShared>)>, c: Arc<BusCounters>, st
     }
 }
 
-fn transmit(port: Port, rx: Receiver<Frame>, c: Arc<BusCounters>) {
+/// The next frame to send; parks until one is queued. None once the producer is gone and the
+/// ring is drained.
+fn next_frame(rx: &mut rtrb::Consumer<Frame>) -> Option<Frame> {
+    loop {
+        if let Ok(f) = rx.pop() {
+            return Some(f);
+        }
+        if rx.is_abandoned() {
+            return None;
+        }
+        // woken by the producer's unpark; the timeout only bounds a missed wake-up
+        std::thread::park_timeout(Duration::from_millis(5));
+    }
+}
+
+fn transmit(port: Port, mut rx: rtrb::Consumer<Frame>, c: Arc<BusCounters>) {
     let mut out = [0u8; 22];
     match port {
         Port::Serial(mut p) => {
-            while let Ok(f) = rx.recv() {
+            while let Some(f) = next_frame(&mut rx) {
                 let n = slcan::encode(&f, &mut out);
                 if p.write_all(&out[..n]).is_ok() {
                     c.frames_tx.fetch_add(1, Relaxed);
@@ -292,7 +318,7 @@ fn transmit(port: Port, rx: Receiver<Frame>, c: Arc<BusCounters>) {
         }
         Port::Socket(s) => {
             use socketcan::{EmbeddedFrame, Socket, StandardId};
-            while let Ok(f) = rx.recv() {
+            while let Some(f) = next_frame(&mut rx) {
                 let ok = StandardId::new(f.id)
                     .and_then(|id| socketcan::CanFrame::new(id, &f.data[..usize::from(f.len)]))
                     .is_some_and(|frame| s.write_frame(&frame).is_ok());

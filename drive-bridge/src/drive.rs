@@ -136,7 +136,7 @@ impl OdriveDrive {
         self.odo.geo.wheel_mps(f64::from(a.shared.encoder().1), a.direction)
     }
 
-    fn send_all(&self, f: impl Fn(u8) -> cansimple::Frame) {
+    fn send_all(&mut self, f: impl Fn(u8) -> cansimple::Frame) {
         for a in &self.axes {
             self.buses[a.bus].try_send(f(a.node));
         }
@@ -215,8 +215,9 @@ impl Drive for OdriveDrive {
         // brake: torque against each wheel's motion, ramped down over the last 0.05 m/s
         let mut applied = Applied::default();
         let gear = self.odo.geo.gear_ratio;
+        let geo = self.odo.geo;
         for a in &self.axes {
-            let v = self.wheel_speed(a);
+            let v = geo.wheel_mps(f64::from(a.shared.encoder().1), a.direction);
             let motor = -(self.brake_motor_nm * (v / 0.05).clamp(-1.0, 1.0)) * a.direction;
             let sent = motor as f32;
             self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));

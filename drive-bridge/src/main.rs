@@ -134,15 +134,15 @@ fn run() -> Result<()> {
         })
         .collect();
     let names: Vec<String> = cfg.bus.iter().map(|b| b.name.clone()).collect();
-    if let Err(e) = startup::start(&buses, &axes, &names, cfg.drive.startup_timeout_ms) {
-        for (a, b) in axes.iter().zip(std::iter::repeat(&buses)) {
-            b[a.bus].send(drive_bridge::cansimple::set_axis_state(a.node, 1));
+    if let Err(e) = startup::start(&mut buses, &axes, &names, cfg.drive.startup_timeout_ms) {
+        for a in &axes {
+            buses[a.bus].send(drive_bridge::cansimple::set_axis_state(a.node, 1));
         }
         return Err(e.into());
     }
     eprintln!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", axes.len());
     if let Some(n) = a.probe_round_trip {
-        return probe(&buses, &axes, n);
+        return probe(&mut buses, &axes, n);
     }
     let r = &scn.robot;
     let geo = Geometry {
@@ -225,7 +225,7 @@ fn run() -> Result<()> {
 
 /// The CAN round trip: torque frame handed to the send thread → the first encoder estimate that
 /// reflects it (its velocity differs from the one before the pulse).
-fn probe(buses: &[Bus], axes: &[Axis], n: usize) -> Result<()> {
+fn probe(buses: &mut [Bus], axes: &[Axis], n: usize) -> Result<()> {
     use drive_bridge::cansimple::set_input_torque;
     use std::sync::atomic::Ordering::Relaxed;
     let a = axes.first().context("no axis")?;

@@ -19,9 +19,9 @@ pub struct StartupRefused {
 }
 
 /// Brings every axis to closed-loop torque control, or says why not.
-pub fn start(buses: &[Bus], axes: &[Axis], bus_names: &[String], timeout_ms: u64) -> Result<(), StartupRefused> {
+pub fn start(buses: &mut [Bus], axes: &[Axis], bus_names: &[String], timeout_ms: u64) -> Result<(), StartupRefused> {
     for a in axes {
-        let b = &buses[a.bus];
+        let b = &mut buses[a.bus];
         b.send(cansimple::clear_errors(a.node));
         b.send(cansimple::set_controller_mode(
             a.node,

@@ -7,6 +7,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 use wmr_hil_tests::*;
 
+/// The tests of this file run one at a time: each starts four to five processes that run at
+/// 1 kHz (drive-sim, drive-bridge, supervisor, controller-proc), and eight of those at once on two
+/// cores are a load no real rig sees. A panic in one test must not stop the others: poison is
+/// ignored.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// A bridge config with its devices in `dir`: two buses, two axes each, right side reversed.
 fn bridge_config(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml")).unwrap();
@@ -125,6 +134,7 @@ fn csv(p: &Path) -> Vec<Vec<f64>> {
 /// not see the skid of the U-turn, so the truth is held to the funnel, not to the odometry.
 #[test]
 fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
+    let _serial = one_at_a_time();
     let id = run_id("odr");
     let dir = temp_dir("odr");
     let cfg = bridge_config(&dir);
@@ -170,6 +180,7 @@ fn fault_run(fault: &str) -> (i32, serde_json::Value, String) {
 
 #[test]
 fn an_axis_error_safe_stops_and_the_report_names_the_axis() {
+    let _serial = one_at_a_time();
     let (code, rep, logs) = fault_run("at=2s axis=1 error=0x200");
     assert_eq!(code, 7, "drive fault exit code; {rep:#}");
     assert_eq!(rep["outcome"], "drive_fault");
@@ -180,6 +191,7 @@ fn an_axis_error_safe_stops_and_the_report_names_the_axis() {
 
 #[test]
 fn an_axis_gone_silent_trips_the_feedback_timeout() {
+    let _serial = one_at_a_time();
     let (code, rep, _) = fault_run("at=2s axis=2 silent");
     assert_eq!(code, 7, "{rep:#}");
     let what = rep["drive_fault"]["what"].as_str().unwrap();
@@ -188,6 +200,7 @@ fn an_axis_gone_silent_trips_the_feedback_timeout() {
 
 #[test]
 fn startup_is_refused_when_an_axis_does_not_reach_closed_loop() {
+    let _serial = one_at_a_time();
     let dir = temp_dir("ods");
     let cfg = bridge_config(&dir);
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["axis=1 refuse"]);
@@ -202,6 +215,7 @@ fn startup_is_refused_when_an_axis_does_not_reach_closed_loop() {
 /// the robot by themselves: each axis's watchdog puts it in IDLE.
 #[test]
 fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
+    let _serial = one_at_a_time();
     for sig in [libc::SIGKILL, libc::SIGSTOP] {
         let id = run_id("odk");
         let dir = temp_dir("odk");
@@ -266,6 +280,7 @@ fn contract_clean(id: &str) -> usize {
 
 #[test]
 fn drive_bridge_passes_conform() {
+    let _serial = one_at_a_time();
     let id = run_id("odc");
     let dir = temp_dir("odc");
     let cfg = bridge_config(&dir);
@@ -290,6 +305,7 @@ fn drive_bridge_passes_conform() {
 /// passes and the bridge reports the bad lines it skipped.
 #[test]
 fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
+    let _serial = one_at_a_time();
     let id = run_id("odx");
     let dir = temp_dir("odx");
     let cfg = bridge_config(&dir);
@@ -308,6 +324,7 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
 /// Four axes on one 1 Mbit/s bus at 1 kHz are more than it carries: refused with the numbers.
 #[test]
 fn a_bus_load_over_80_percent_is_refused_with_the_numbers() {
+    let _serial = one_at_a_time();
     let dir = temp_dir("odl");
     let text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml"))
         .unwrap()
