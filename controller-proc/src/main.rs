@@ -46,6 +46,10 @@ struct Args {
     /// throttled by the kernel and starves the plant).
     #[arg(long)]
     busy_poll: bool,
+    /// Poll for the next state this long [µs, 0–1000] after each answer before blocking on the
+    /// state event (bounded; normal priority only, refused with the real-time profile).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
+    spin_us: u64,
     #[arg(long)]
     rt: bool,
     #[arg(long)]
@@ -159,9 +163,10 @@ fn run() -> Result<()> {
             .context("installing the SIGINT/SIGTERM handler")?;
     }
     let scn = Scenario::load(&a.scenario)?;
-    if a.busy_poll && (a.rt || scn.rig.rt.enabled) {
-        bail!("--busy-poll is refused with the real-time profile: a busy loop at SCHED_FIFO is throttled and starves the plant");
+    if (a.busy_poll || a.spin_us > 0) && (a.rt || scn.rig.rt.enabled) {
+        bail!("--busy-poll and --spin-us are refused with the real-time profile: a busy loop at SCHED_FIFO is throttled and starves the plant");
     }
+    let spin_ns = a.spin_us * 1000;
     let traj = scn.trajectory.build();
     let mut ctrl = build_controller(&scn, a.controller);
 
@@ -215,9 +220,13 @@ fn run() -> Result<()> {
     let mut refused = 0u64;
     hb.beat(phase::READY);
     let mut finished = false;
+    // until when to poll instead of blocking (the spin budget runs from the last answer)
+    let mut spin_until = 0u64;
     while !finished && !stop.load(Ordering::Relaxed) {
-        if a.busy_poll {
-            // opt-in, normal priority only (refused with --rt above)
+        if a.busy_poll || (spin_ns > 0 && now_ns() < spin_until) {
+            // opt-in, normal priority only (refused with --rt above); the plant's notify stays
+            // pending while we poll, so the first fallback wait returns at once
+            core::hint::spin_loop();
         } else if a.wait == "listener" {
             ipc::wait(&state_listen, Duration::from_millis(50));
         } else {
@@ -283,6 +292,7 @@ fn run() -> Result<()> {
                     ipc::notify(&torque_notify);
                 }
                 hb.status.last_seq = st.seq;
+                spin_until = now_ns().saturating_add(spin_ns);
             }
         }
         while let Some(c) = ipc::receive::<Command>(&cmd_sub) {

@@ -186,6 +186,7 @@ fn run() -> Result<()> {
         watchdog_ticks: scn.rig.plant_watchdog_ticks,
         lockstep: false,
         lockstep_timeout_ns: contract::timing::LOCKSTEP_TORQUE_TIMEOUT_NS,
+        spin_ns: 0,
     };
     let status = Status {
         role: role::PLANT,

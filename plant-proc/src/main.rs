@@ -51,6 +51,10 @@ struct Args {
     /// Lockstep only: how long to wait for one torque before counting a miss [ms].
     #[arg(long, default_value_t = contract::timing::LOCKSTEP_TORQUE_TIMEOUT_NS / 1_000_000)]
     lockstep_timeout_ms: u64,
+    /// Lockstep only: poll for each torque this long [µs, 0–1000] before blocking on the
+    /// torque event. Normal priority only: refused with the real-time profile.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
+    spin_us: u64,
     /// Apply the real-time profile of the scenario's [rig.rt] table.
     #[arg(long)]
     rt: bool,
@@ -120,6 +124,9 @@ fn run() -> Result<()> {
     if deadline_ns == 0 || deadline_ns >= h_ns {
         bail!("deadline {} µs must be between 1 µs and the step {} µs", deadline_ns / 1000, h_ns / 1000);
     }
+    if a.spin_us > 0 && (a.rt || scn.rig.rt.enabled) {
+        bail!("--spin-us is refused with the real-time profile: a spinning loop at SCHED_FIFO starves its peer");
+    }
     let cfg = PlantConfig {
         h_ns,
         h_s,
@@ -133,6 +140,7 @@ fn run() -> Result<()> {
         watchdog_ticks: a.watchdog_ticks.unwrap_or(scn.rig.plant_watchdog_ticks),
         lockstep: a.lockstep,
         lockstep_timeout_ns: a.lockstep_timeout_ms * 1_000_000,
+        spin_ns: a.spin_us * 1000,
     };
     let injections = scn.physical_injections();
     let drive = sim_drive::SimDrive {

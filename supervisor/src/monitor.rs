@@ -112,11 +112,17 @@ pub fn drive(
     let mut plant = if a.attach {
         None
     } else {
-        let extra = if a.lockstep { vec!["--lockstep".to_string()] } else { Vec::new() };
+        let mut extra = if a.lockstep { vec!["--lockstep".to_string()] } else { Vec::new() };
+        if a.lockstep && a.spin_us > 0 {
+            extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
+        }
         Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
     };
     let mut extra =
         vec!["--controller".to_string(), a.controller.name().to_string(), "--wait".into(), a.controller_wait.clone()];
+    if a.spin_us > 0 {
+        extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
+    }
     if let Some(v) = a.controller_contract_version {
         extra.push("--speak-contract-version".into());
         extra.push(v.to_string());

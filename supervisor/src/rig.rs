@@ -77,6 +77,11 @@ pub struct Args {
     /// How controller-proc blocks for state: listener (default) or waitset.
     #[arg(long, default_value = "listener", value_parser = ["listener", "waitset"])]
     pub controller_wait: String,
+    /// Bounded spin [µs, 0–1000]: controller-proc (and, in lockstep, plant-proc) poll this long
+    /// for the next message before blocking on its event. Saves the two cross-CPU wake-ups of
+    /// a tick; normal priority only (refused with --rt).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
+    pub spin_us: u64,
     /// Test hook: start controller-proc speaking another contract version.
     #[arg(long, hide = true)]
     pub controller_contract_version: Option<u32>,
@@ -217,6 +222,14 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, Vec<report::TickTiming>, 
         scn.rig.rt.enabled = true;
     }
     scn.validate("command line").code(exit::CONFIG)?;
+    if a.spin_us > 0 && scn.rig.rt.enabled {
+        return Err(anyhow!(
+            "--spin-us {} with the real-time profile ({}): a spinning loop at SCHED_FIFO starves its peer; use one or the other",
+            a.spin_us,
+            if a.rt { "--rt" } else { "rig.rt.enabled in the scenario" }
+        ))
+        .code(exit::CONFIG);
+    }
     let ticks = scn.ticks();
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
     std::fs::create_dir_all(&out_dir)

@@ -37,6 +37,33 @@ fn lockstep_equals_simulate_for_every_controller_and_scenario() {
     }
 }
 
+/// The bounded spin wait (lockstep throughput) changes how the processes wait, never what
+/// they compute: the same trace_sha256 as `simulate`; refused with the real-time profile.
+#[test]
+fn lockstep_with_spin_wait_equals_simulate_and_spin_is_refused_at_rt() {
+    let path = scenario("u-shape.toml");
+    for ctrl in ["fpp-nftsmc", "nftsmc"] {
+        let expected = simulate(&path, ctrl, &["--duration", "3"]);
+        let id = run_id("spin");
+        let (code, rep, err) = run_rig(
+            &id,
+            &["--scenario", &path, "--controller", ctrl, "--lockstep", "--duration", "3", "--spin-us", "30"],
+        );
+        assert_eq!(code, 0, "{ctrl}: {err}");
+        assert_eq!(rep["trace_sha256"], expected["trace_sha256"], "{ctrl}: spin lockstep differs from simulate");
+        assert_eq!(rep["allocations"]["plant_loop"], 0);
+        assert_eq!(rep["allocations"]["controller_loop"], 0);
+        assert_clean(&id, &rep);
+    }
+    let id = run_id("spinrt");
+    let (code, _, err) = run_rig(&id, &["--scenario", &path, "--lockstep", "--spin-us", "30", "--rt"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--spin-us") && err.contains("SCHED_FIFO"), "{err}");
+    let (code, _, err) = run_rig(&id, &["--scenario", &path, "--lockstep", "--spin-us", "5000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("0..=1000") || err.contains("1000"), "{err}");
+}
+
 #[test]
 fn realtime_run_ends_with_a_complete_report() {
     let path = scenario("u-shape.toml");

@@ -52,6 +52,11 @@ pub struct PlantConfig {
     pub lockstep: bool,
     /// Lockstep: give up on one torque after this long [ns] and count a miss.
     pub lockstep_timeout_ns: u64,
+    /// Lockstep: poll for τ_k this long [ns] before blocking on the torque event (0: block at
+    /// once). A bounded spin saves the two cross-CPU wake-ups of a tick; it is for normal
+    /// priority only (at SCHED_FIFO a spinning loop starves its peer), which the processes
+    /// enforce.
+    pub spin_ns: u64,
 }
 
 /// A START the endpoint accepted.
@@ -345,7 +350,9 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             return (None, false);
         }
         if self.cfg.lockstep {
-            let give_up = self.clock.now_ns().saturating_add(self.cfg.lockstep_timeout_ns);
+            let t_begin = self.clock.now_ns();
+            let give_up = t_begin.saturating_add(self.cfg.lockstep_timeout_ns);
+            let spin_until = t_begin.saturating_add(self.cfg.spin_ns).min(give_up);
             loop {
                 if let Some(r) = self.drain_torques(k) {
                     return r;
@@ -353,6 +360,12 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 let now = self.clock.now_ns();
                 if now >= give_up || self.safe_stop.is_some() {
                     return (None, false);
+                }
+                if now < spin_until {
+                    // the controller's notify costs it one atomic while we spin: its event
+                    // stays pending, so a later fallback wait returns at once and re-checks
+                    core::hint::spin_loop();
+                    continue;
                 }
                 self.transport.wait_torque((give_up - now).min(20_000_000));
             }

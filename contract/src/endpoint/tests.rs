@@ -18,13 +18,18 @@ struct World {
     states: Vec<State>,
     statuses: Vec<Status>,
     fail_sends: u32,
+    /// Virtual time each clock read takes (a spinning loop must see time pass).
+    ns_per_read: u64,
+    torque_waits: u32,
 }
 type Shared = Rc<RefCell<World>>;
 
 struct VClock(Shared);
 impl Clock for VClock {
     fn now_ns(&mut self) -> u64 {
-        self.0.borrow().now
+        let mut w = self.0.borrow_mut();
+        w.now += w.ns_per_read;
+        w.now
     }
     fn sleep_until_ns(&mut self, t: u64) {
         let mut w = self.0.borrow_mut();
@@ -69,6 +74,7 @@ impl PlantTransport for VTransport {
     }
     fn wait_torque(&mut self, timeout_ns: u64) {
         let mut w = self.0.borrow_mut();
+        w.torque_waits += 1;
         let next = w.torques.front().map_or(u64::MAX, |&(at, _)| at);
         w.now = next.max(w.now).min(w.now + timeout_ns);
     }
@@ -125,6 +131,7 @@ fn cfg() -> PlantConfig {
         watchdog_ticks: 5,
         lockstep: false,
         lockstep_timeout_ns: 3 * H,
+        spin_ns: 0,
     }
 }
 
@@ -324,6 +331,35 @@ fn lockstep_waits_for_each_torque_and_counts_a_timeout_as_a_miss() {
     assert_eq!(st[3].flags & state_flags::PREV_MISSED, state_flags::PREV_MISSED);
     assert_eq!(st[4].flags & state_flags::PREV_MISSED, 0, "τ_3 waited for and applied");
     assert_eq!(st[4].prev_applied_wheel_nm, [3.0, -3.0]);
+}
+
+#[test]
+fn lockstep_spin_takes_a_torque_inside_its_budget_and_falls_back_to_the_event_wait() {
+    const SPIN: u64 = 50_000;
+    let mut r = rig(PlantConfig { lockstep: true, spin_ns: SPIN, ..cfg() });
+    let t_start = {
+        let mut w = r.world.borrow_mut();
+        w.ns_per_read = 100;
+        w.now
+    };
+    // τ_0 20 µs after the run begins (inside the spin), τ_1 far beyond it (the fallback wait)
+    let at = |k, v| Torque { t_receive_ns: 0, t_send_ns: 0, ..tq(k, v) };
+    {
+        let mut w = r.world.borrow_mut();
+        w.torques.push_back((t_start + 20_000, at(0, 1.0)));
+        w.torques.push_back((t_start + 2 * H, at(1, 2.0)));
+    }
+    let s = start(&mut r, 2);
+    let st = states(&r);
+    assert_eq!(s.misses, 0);
+    assert_eq!(st[1].prev_applied_wheel_nm, [1.0, -1.0]);
+    assert_eq!(st[2].prev_applied_wheel_nm, [2.0, -2.0]);
+    assert_eq!(r.world.borrow().torque_waits, 1, "τ_0 taken by the spin, τ_1 (after it) by one event wait");
+    // the spin never outlasts the lockstep timeout: a torque that never comes is a miss
+    let mut r = rig(PlantConfig { lockstep: true, spin_ns: 10 * H, ..cfg() });
+    r.world.borrow_mut().ns_per_read = 1_000;
+    let s = start(&mut r, 1);
+    assert_eq!(s.misses, 1);
 }
 
 #[test]
