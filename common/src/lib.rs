@@ -18,6 +18,7 @@ pub mod plant;
 pub mod ppf;
 pub mod scenario;
 pub mod sim;
+pub mod tabulate;
 pub mod trace;
 pub mod trajectory;
 

@@ -1,7 +1,6 @@
 //! Control metrics of a run, computed from its trace with exactly the definitions of the
 //! control-core issue (e = position error of T, τ = [τ_u, τ_r], samples at the controller period).
 
-use crate::ppf::Ppf;
 use crate::trace::Sample;
 use serde::{Deserialize, Serialize};
 
@@ -36,45 +35,182 @@ pub fn settling_time(samples: &[Sample], band_m: f64) -> Option<f64> {
     samples.get(first_of_tail).map(|s| s.t_s)
 }
 
-pub fn compute(samples: &[Sample], ppf: &Ppf, clamp_events: u64, saturation_events: u64) -> Metrics {
-    let norm2 = |s: &Sample| {
-        let e = s.error_m();
-        e[0] * e[0] + e[1] * e[1]
-    };
-    let (sum2, n1) = samples.iter().filter(|s| s.t_s >= 1.0).fold((0.0, 0u64), |(a, n), s| (a + norm2(s), n + 1));
-    let max3 = samples.iter().filter(|s| s.t_s >= 3.0).map(|s| norm2(s).sqrt()).fold(0.0, f64::max);
-    let ratio = samples
-        .iter()
-        .map(|s| {
-            let e = s.error_m();
-            e[0].abs().max(e[1].abs()) / ppf.eval(s.t_s).p
-        })
-        .fold(0.0, f64::max);
-    let tv = samples
-        .windows(2)
-        .filter(|w| w[0].t_s >= 1.0)
-        .map(|w| (w[1].tau_body_nm[0] - w[0].tau_body_nm[0]).abs() + (w[1].tau_body_nm[1] - w[0].tau_body_nm[1]).abs())
-        .sum();
-    let peak = samples.iter().map(|s| s.tau_body_nm[0].abs().max(s.tau_body_nm[1].abs())).fold(0.0, f64::max);
-    Metrics {
-        settling_time_s_10mm: settling_time(samples, 0.01),
-        settling_time_s_2mm: settling_time(samples, 0.002),
-        rms_error_m_after_1s: if n1 > 0 { (sum2 / n1 as f64).sqrt() } else { f64::NAN },
-        max_error_m_after_3s: max3,
-        max_error_to_bound_ratio: ratio,
-        torque_total_variation_after_1s: tv,
-        peak_torque_nm: peak,
-        clamp_events,
-        saturation_events,
+/// Settling of one band, as a fold: the time of the first sample after the last one outside.
+#[derive(Debug, Clone, Copy)]
+struct Settle {
+    band_m: f64,
+    /// The next sample inside the band starts the candidate tail.
+    after_exit: bool,
+    candidate: Option<f64>,
+}
+
+impl Settle {
+    fn new(band_m: f64) -> Self {
+        Settle { band_m, after_exit: true, candidate: None }
     }
+    #[inline]
+    fn push(&mut self, t_s: f64, e_inf: f64) {
+        if e_inf >= self.band_m || e_inf.is_nan() {
+            self.after_exit = true;
+            self.candidate = None;
+        } else if self.after_exit {
+            self.after_exit = false;
+            self.candidate = Some(t_s);
+        }
+    }
+}
+
+/// The metrics as a fold over the samples in order, so a run never has to be held in memory
+/// (the sweep, a streamed rig run). [`compute`] is this fold over a slice: both agree bit for
+/// bit. The funnel ratio uses each sample's recorded P(t) (`p_m`).
+#[derive(Debug, Clone)]
+pub struct Online {
+    sum2: f64,
+    n1: u64,
+    max3: f64,
+    ratio: f64,
+    tv: f64,
+    peak: f64,
+    prev: Option<(f64, [f64; 2])>,
+    settle_10mm: Settle,
+    settle_2mm: Settle,
+}
+
+impl Default for Online {
+    fn default() -> Self {
+        Online {
+            sum2: 0.0,
+            n1: 0,
+            max3: 0.0,
+            ratio: 0.0,
+            // the neutral element `Iterator::sum` starts from, so an empty sum matches it too
+            tv: -0.0,
+            peak: 0.0,
+            prev: None,
+            settle_10mm: Settle::new(0.01),
+            settle_2mm: Settle::new(0.002),
+        }
+    }
+}
+
+impl Online {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    #[inline]
+    pub fn push(&mut self, s: &Sample) {
+        let e = s.error_m();
+        let norm2 = e[0] * e[0] + e[1] * e[1];
+        let e_inf = e[0].abs().max(e[1].abs());
+        if s.t_s >= 1.0 {
+            self.sum2 += norm2;
+            self.n1 += 1;
+        }
+        if s.t_s >= 3.0 {
+            self.max3 = self.max3.max(norm2.sqrt());
+        }
+        self.ratio = self.ratio.max(e_inf / s.p_m);
+        if let Some((t_prev, tau_prev)) = self.prev {
+            if t_prev >= 1.0 {
+                self.tv += (s.tau_body_nm[0] - tau_prev[0]).abs() + (s.tau_body_nm[1] - tau_prev[1]).abs();
+            }
+        }
+        self.prev = Some((s.t_s, s.tau_body_nm));
+        self.peak = self.peak.max(s.tau_body_nm[0].abs().max(s.tau_body_nm[1].abs()));
+        self.settle_10mm.push(s.t_s, e_inf);
+        self.settle_2mm.push(s.t_s, e_inf);
+    }
+
+    pub fn finish(&self, clamp_events: u64, saturation_events: u64) -> Metrics {
+        Metrics {
+            settling_time_s_10mm: self.settle_10mm.candidate,
+            settling_time_s_2mm: self.settle_2mm.candidate,
+            rms_error_m_after_1s: if self.n1 > 0 { (self.sum2 / self.n1 as f64).sqrt() } else { f64::NAN },
+            max_error_m_after_3s: self.max3,
+            max_error_to_bound_ratio: self.ratio,
+            torque_total_variation_after_1s: self.tv,
+            peak_torque_nm: self.peak,
+            clamp_events,
+            saturation_events,
+        }
+    }
+}
+
+/// The metrics of a whole trace (the fold of [`Online`] over it).
+pub fn compute(samples: &[Sample], clamp_events: u64, saturation_events: u64) -> Metrics {
+    let mut m = Online::new();
+    samples.iter().for_each(|s| m.push(s));
+    m.finish(clamp_events, saturation_events)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    use proptest::prelude::*;
+
     fn sample(t: f64, ex: f64, tau: f64) -> Sample {
-        Sample { t_s: t, z: [ex, 0.0, 0.0, 0.0, 0.0], tau_body_nm: [tau, 0.0], ..Default::default() }
+        Sample { t_s: t, z: [ex, 0.0, 0.0, 0.0, 0.0], tau_body_nm: [tau, 0.0], p_m: 0.5, ..Default::default() }
+    }
+
+    /// The batch definitions, written out over the whole slice as the control-core issue states
+    /// them: the reference the fold must equal bit for bit.
+    fn batch(samples: &[Sample]) -> Metrics {
+        let norm2 = |s: &Sample| {
+            let e = s.error_m();
+            e[0] * e[0] + e[1] * e[1]
+        };
+        let (sum2, n1) = samples.iter().filter(|s| s.t_s >= 1.0).fold((0.0, 0u64), |(a, n), s| (a + norm2(s), n + 1));
+        let max3 = samples.iter().filter(|s| s.t_s >= 3.0).map(|s| norm2(s).sqrt()).fold(0.0, f64::max);
+        let ratio = samples
+            .iter()
+            .map(|s| {
+                let e = s.error_m();
+                e[0].abs().max(e[1].abs()) / s.p_m
+            })
+            .fold(0.0, f64::max);
+        let tv = samples
+            .windows(2)
+            .filter(|w| w[0].t_s >= 1.0)
+            .map(|w| {
+                (w[1].tau_body_nm[0] - w[0].tau_body_nm[0]).abs() + (w[1].tau_body_nm[1] - w[0].tau_body_nm[1]).abs()
+            })
+            .sum();
+        let peak = samples.iter().map(|s| s.tau_body_nm[0].abs().max(s.tau_body_nm[1].abs())).fold(0.0, f64::max);
+        Metrics {
+            settling_time_s_10mm: settling_time(samples, 0.01),
+            settling_time_s_2mm: settling_time(samples, 0.002),
+            rms_error_m_after_1s: if n1 > 0 { (sum2 / n1 as f64).sqrt() } else { f64::NAN },
+            max_error_m_after_3s: max3,
+            max_error_to_bound_ratio: ratio,
+            torque_total_variation_after_1s: tv,
+            peak_torque_nm: peak,
+            clamp_events: 3,
+            saturation_events: 4,
+        }
+    }
+
+    proptest! {
+        /// Random traces (errors around both bands, NaNs included): the fold equals the batch
+        /// definitions bit for bit.
+        #[test]
+        fn the_fold_equals_the_batch_definitions(
+            rows in proptest::collection::vec((0.0f64..0.03, -0.03f64..0.03, -5.0f64..5.0, 0.01f64..0.5, 0u8..20), 0..300),
+            dt in 0.001f64..0.05,
+        ) {
+            let samples: Vec<Sample> = rows.iter().enumerate().map(|(k, &(ex, ey, tau, p, nan))| Sample {
+                t_s: k as f64 * dt,
+                z: [if nan == 0 { f64::NAN } else { ex }, ey, 0.0, 0.0, 0.0],
+                tau_body_nm: [tau, -0.5 * tau],
+                p_m: p,
+                ..Default::default()
+            }).collect();
+            let a = compute(&samples, 3, 4);
+            let b = batch(&samples);
+            // Debug text compares NaN with NaN and keeps the sign of zero
+            prop_assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        }
     }
 
     #[test]
@@ -95,9 +231,8 @@ mod tests {
 
     #[test]
     fn total_variation_and_peak() {
-        let ppf = Ppf { p0_m: 0.5, p_inf_m: 0.01, lambda_per_s: 1.5 };
         let s = [sample(0.5, 0.0, 9.0), sample(1.0, 0.0, 1.0), sample(1.5, 0.0, -1.0), sample(2.0, 0.0, 2.0)];
-        let m = compute(&s, &ppf, 0, 0);
+        let m = compute(&s, 0, 0);
         assert_eq!(m.torque_total_variation_after_1s, 2.0 + 3.0);
         assert_eq!(m.peak_torque_nm, 9.0);
     }

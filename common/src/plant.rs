@@ -40,7 +40,19 @@ impl DisturbanceSource for crate::disturbance::Disturbance {
 /// ż of SPEC §1.1–1.2 for body torques τ = [τ_u, τ_r].
 #[inline]
 pub fn body_derivative(p: &RobotParams, d: &Derived, z: &State5, tau: Vector2<f64>, inp: &BodyInputs) -> State5 {
-    let (s, c) = z[2].sin_cos();
+    body_derivative_sc(p, d, z, z[2].sin_cos(), tau, inp)
+}
+
+/// [`body_derivative`] with (sin θ, cos θ) of z given.
+#[inline]
+fn body_derivative_sc(
+    p: &RobotParams,
+    d: &Derived,
+    z: &State5,
+    (s, c): (f64, f64),
+    tau: Vector2<f64>,
+    inp: &BodyInputs,
+) -> State5 {
     let (u, r) = (z[3], z[4]);
     let r2 = p.r_m * p.r_m;
     let delta_u = (r2 * inp.px + p.m_kg * r2 * r * inp.vs - d.ie * (inp.dul_s + inp.dur_s)) / d.omega_u;
@@ -84,6 +96,9 @@ pub struct Plant {
     derived: Derived,
     z: State5,
     substeps: u32,
+    /// (θ bits, sin θ, cos θ) of the last measurement: the step's first RK4 stage is at the
+    /// same θ, so it reuses them (the same call on the same float: bit-identical).
+    trig: std::cell::Cell<(u64, f64, f64)>,
 }
 
 impl Plant {
@@ -94,6 +109,7 @@ impl Plant {
             derived: params.derived(),
             z: State5::new(pose[0], pose[1], pose[2], 0.0, 0.0),
             substeps: substeps.max(1),
+            trig: std::cell::Cell::new((f64::NAN.to_bits(), f64::NAN, f64::NAN)),
         }
     }
 
@@ -115,7 +131,7 @@ impl Plant {
     /// skid, and θ.
     pub fn measure(&self, skid_now_mps: f64) -> Measurement {
         let z = &self.z;
-        let (s, c) = z[2].sin_cos();
+        let (s, c) = self.sin_cos(z[2]);
         let (u, r) = (z[3], z[4]);
         Measurement {
             pos: Vector2::new(z[0], z[1]),
@@ -125,6 +141,17 @@ impl Plant {
             ),
             theta: z[2],
         }
+    }
+
+    #[inline]
+    fn sin_cos(&self, theta: f64) -> (f64, f64) {
+        let (bits, s, c) = self.trig.get();
+        if bits == theta.to_bits() {
+            return (s, c);
+        }
+        let (s, c) = theta.sin_cos();
+        self.trig.set((theta.to_bits(), s, c));
+        (s, c)
     }
 
     /// Saturates the wheel torques at the robot's per-wheel limit, if it has one.
@@ -152,7 +179,7 @@ impl Plant {
             let t = t0_s + f64::from(i) * hs;
             let inp_m = dist.inputs(t + 0.5 * hs);
             let inp_b = dist.inputs(t + hs);
-            let k1 = body_derivative(p, d, &z, tau, &inp_a);
+            let k1 = body_derivative_sc(p, d, &z, self.sin_cos(z[2]), tau, &inp_a);
             let k2 = body_derivative(p, d, &(z + k1 * (0.5 * hs)), tau, &inp_m);
             let k3 = body_derivative(p, d, &(z + k2 * (0.5 * hs)), tau, &inp_m);
             let k4 = body_derivative(p, d, &(z + k3 * hs), tau, &inp_b);

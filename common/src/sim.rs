@@ -8,7 +8,9 @@ use crate::metrics::{self, Metrics};
 use crate::nominal::NominalModel;
 use crate::plant::{tick_time, wheel_to_body, DisturbanceSource, Plant};
 use crate::scenario::Scenario;
+use crate::tabulate::Table;
 use crate::trace::{trace_sha256, Sample};
+use crate::trajectory::Reference;
 
 /// Event counts of a run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -45,13 +47,8 @@ pub struct SimRun {
 }
 
 impl SimRun {
-    pub fn metrics(&self, scn: &Scenario) -> Metrics {
-        metrics::compute(
-            &self.samples,
-            &scn.controller.fpp_nftsmc.ppf(),
-            self.counters.clamp_events,
-            self.counters.saturation_events,
-        )
+    pub fn metrics(&self) -> Metrics {
+        metrics::compute(&self.samples, self.counters.clamp_events, self.counters.saturation_events)
     }
 
     pub fn trace_sha256(&self) -> String {
@@ -92,25 +89,61 @@ pub fn simulate_with<D: DisturbanceSource>(
     dist: &D,
     injections: &[Inject],
 ) -> SimRun {
+    let mut samples = Vec::with_capacity(scn.ticks() as usize);
+    let traj = scn.trajectory.build();
+    let (final_state, counters) =
+        simulate_into(scn, kind, pose, dist, injections, |_, t| traj.eval(t), |s| samples.push(*s));
+    SimRun { controller: kind, initial: pose, samples, final_state, counters }
+}
+
+/// The metrics of a simulation, folded as it runs: nothing per tick is kept (the sweep), with
+/// the disturbance and the reference from `table` (recorded for `scn`). Equal, bit for bit, to
+/// `simulate_with(..).metrics()`.
+pub fn simulate_metrics<D: DisturbanceSource>(
+    scn: &Scenario,
+    kind: ControllerKind,
+    pose: [f64; 3],
+    table: &Table,
+    dist: &D,
+    injections: &[Inject],
+) -> (Metrics, Counters) {
+    let mut m = metrics::Online::new();
+    let replay = table.replay(dist);
+    let traj = scn.trajectory.build();
+    let reference = |k: u64, t: f64| table.reference(k, t).unwrap_or_else(|| traj.eval(t));
+    let (_, c) = simulate_into(scn, kind, pose, &replay, injections, reference, |s| m.push(s));
+    (m.finish(c.clamp_events, c.saturation_events), c)
+}
+
+/// The simulation loop: the reference of tick k at t from `reference`, every sample to `sink`
+/// in order. Returns the final plant state and
+/// the event counts.
+pub fn simulate_into<D: DisturbanceSource>(
+    scn: &Scenario,
+    kind: ControllerKind,
+    pose: [f64; 3],
+    dist: &D,
+    injections: &[Inject],
+    reference: impl Fn(u64, f64) -> Reference,
+    mut sink: impl FnMut(&Sample),
+) -> ([f64; 5], Counters) {
     let h = scn.sim.step_s;
     let n = scn.ticks();
-    let traj = scn.trajectory.build();
     let ppf = scn.controller.fpp_nftsmc.ppf();
     let mut plant = Plant::new(scn.robot, pose, scn.sim.plant_substeps);
     let mut ctrl = build_controller(scn, kind);
     let mut counters = Counters::default();
-    let mut samples = Vec::with_capacity(n as usize);
     for k in 0..n {
         let t = tick_time(k, h);
         apply_payload(&mut plant, &scn.robot, injections, t);
         let meas = plant.measure(dist.skid_mps(t));
-        let r = traj.eval(t);
+        let r = reference(k, t);
         let out = ctrl.step(t, &meas, &r);
         let z = plant.state();
         let info = plant.step(t, h, out.wheel_torques_nm(), dist);
         counters.count(out.flags, info.saturated);
         let body = wheel_to_body(info.applied_wheel_nm);
-        samples.push(Sample {
+        sink(&Sample {
             t_s: t,
             xd_m: [r.pos.x, r.pos.y],
             z: z.into(),
@@ -120,5 +153,5 @@ pub fn simulate_with<D: DisturbanceSource>(
             p_m: ppf.eval(t).p,
         });
     }
-    SimRun { controller: kind, initial: pose, samples, final_state: plant.state().into(), counters }
+    (plant.state().into(), counters)
 }

@@ -89,7 +89,7 @@ fn simulate_reproduces_the_spec_section_9_table() {
     for (pose, ctrl, rms, max3, ts10, ts2, ratio, tv, peak) in TABLE {
         let kind: ControllerKind = ctrl.parse().expect("controller name");
         let run = simulate(&scn, kind, [pose[0], pose[1], 0.0]);
-        let m = run.metrics(&scn);
+        let m = run.metrics();
         let x0 = pose[0];
         for (name, ours, spec) in [("ts10", m.settling_time_s_10mm, ts10), ("ts2", m.settling_time_s_2mm, ts2)] {
             match ours {
@@ -116,7 +116,7 @@ fn reading_b_matches_spec() {
     (g.beta1, g.beta2, g.gamma) = (0.6, 30.0, 0.2);
     let mut fails = Vec::new();
     for (x0, ts10, peak) in [(1.1, 0.30, "1.6"), (1.4, 0.89, "10.7")] {
-        let m = simulate(&scn, ControllerKind::FppNftsmc, [x0, x0, 0.0]).metrics(&scn);
+        let m = simulate(&scn, ControllerKind::FppNftsmc, [x0, x0, 0.0]).metrics();
         match m.settling_time_s_10mm {
             Some(t) if (t - ts10).abs() <= 0.005 => {}
             other => fails.push(format!("B ({x0}) ts10: ours {other:?}, SPEC {ts10}")),
@@ -140,7 +140,7 @@ fn parameter_mismatch_matches_spec() {
         scn.nominal.m_kg = Some(m_kg);
         scn.nominal.iz_kgm2 = Some(iz);
         scn.nominal.im_kgm2 = Some(im);
-        let m = simulate(&scn, ControllerKind::FppNftsmc, [1.1, 1.1, 0.0]).metrics(&scn);
+        let m = simulate(&scn, ControllerKind::FppNftsmc, [1.1, 1.1, 0.0]).metrics();
         let ts = m.settling_time_s_10mm.expect("settles");
         assert!((ts - 0.414).abs() <= 0.005, "mismatch m={m_kg}: t_s {ts} against 0.414");
         assert!(m.max_error_m_after_3s <= 3e-5, "mismatch m={m_kg}: max‖e‖ {:.2e}", m.max_error_m_after_3s);

@@ -43,6 +43,8 @@ enum Cmd {
     Simulate(simulate::Args),
     /// Monte-Carlo over initial poses: the distribution of settling times per controller.
     Sweep(sweep::Args),
+    /// Combine the JSON shards of `sweep --shard I/N` into the table a single sweep gives.
+    SweepMerge(sweep::MergeArgs),
     /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
     Run(rig::Args),
     /// Check a running plant (or drive bridge) against every rule of the contract.
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
     let r = match cli.cmd {
         Cmd::Simulate(a) => simulate::run(a),
         Cmd::Sweep(a) => sweep::run(a),
+        Cmd::SweepMerge(a) => sweep::merge(a),
         Cmd::Run(a) => rig::run(a),
         Cmd::Report(a) => show::run(a),
         Cmd::Conform(a) => conform::run(a),

@@ -452,7 +452,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     };
     let nonfinite = ticks.iter().filter(|t| t.nonfinite).count() as u64;
     let last = col.final_state.or(col.last_state).unwrap_or_default();
-    let m = metrics::compute(&samples, &scn.controller.fpp_nftsmc.ppf(), clamp_events, last.saturated_total);
+    let m = metrics::compute(&samples, clamp_events, last.saturated_total);
     let wall_s = col.last_state_ns.saturating_sub(col.first_state_ns) as f64 / 1e9;
     let (outcome, code) = if info.interrupted {
         ("interrupted", crate::exit::INTERRUPTED)

@@ -104,7 +104,7 @@ pub fn result_of(scn: &Scenario, run: &SimRun) -> ControlResult {
         controller: run.controller,
         scenario: scn.name.clone(),
         initial: run.initial,
-        metrics: run.metrics(scn),
+        metrics: run.metrics(),
         nonfinite_events: run.counters.nonfinite_events,
         final_state: run.final_state,
         trace_sha256: Some(run.trace_sha256()),

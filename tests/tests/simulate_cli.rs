@@ -194,3 +194,53 @@ fn scenario_doc_embeds_the_shipped_scenarios() {
         assert!(doc.contains(&text), "docs/scenario-format.md does not contain the current {f}");
     }
 }
+
+/// A sweep split into shards and merged gives the very table of the single run (JSON equal),
+/// and a merge with a shard missing or given twice is refused with exit 2 naming it.
+#[test]
+fn sweep_shards_merge_into_the_single_run_table() {
+    let dir = temp_dir("sweep-shards");
+    let common_args = |cmd: &mut std::process::Command| {
+        cmd.args(["sweep", "--scenario", &scenario("u-shape.toml"), "--samples", "11", "--seed", "3"]).args([
+            "--box",
+            "x=0.4..1.6,y=0.6..1.4",
+            "--duration",
+            "2",
+        ]);
+    };
+    let mut single = supervisor();
+    common_args(&mut single);
+    let single = single.arg("--json").output().unwrap();
+    assert!(single.status.success(), "{}", String::from_utf8_lossy(&single.stderr));
+    let mut files = Vec::new();
+    for i in 0..3 {
+        let mut cmd = supervisor();
+        common_args(&mut cmd);
+        let out = cmd.args(["--shard", &format!("{i}/3")]).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let f = dir.join(format!("shard{i}.json"));
+        std::fs::write(&f, &out.stdout).unwrap();
+        files.push(f.display().to_string());
+    }
+    let merged = supervisor().arg("sweep-merge").args(&files).arg("--json").output().unwrap();
+    assert!(merged.status.success(), "{}", String::from_utf8_lossy(&merged.stderr));
+    let (a, b) = (json_of(&single), json_of(&merged));
+    assert_eq!(a, b, "merged shards differ from the single run");
+    assert!(
+        a["outside_ppf_domain"].as_array().unwrap().len() + a["inside_ppf_domain"].as_u64().unwrap() as usize == 11
+    );
+    // the text table prints poses as numbers
+    let mut text = supervisor();
+    common_args(&mut text);
+    let text = String::from_utf8(text.output().unwrap().stdout).unwrap();
+    assert!(!text.contains("Some("), "{text}");
+    for (args, what) in
+        [(vec![&files[0], &files[2]], "shard 1/3 is missing"), (vec![&files[0], &files[0], &files[1]], "given twice")]
+    {
+        let out = supervisor().arg("sweep-merge").args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(what), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
