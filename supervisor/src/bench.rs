@@ -5,14 +5,14 @@
 //! share of periods late by more than D, the rig's loop latency, the ratios rig/floor, and with
 //! `--rates` the miss rate per loop rate. Writes bench.json, bench.hlog and bench-nines.png.
 
+use crate::bench_floor::{cyclictest, hist, read_hist, run_floor};
 use crate::exit::{self, Failure, Outcome, WithCode};
 use crate::rig;
 use anyhow::{anyhow, Context};
 use clap::Parser;
 use common::scenario::Scenario;
-use contract::rt::{self, now_ns, sleep_until_ns};
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
-use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer, V2Serializer};
+use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -49,35 +49,6 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Hidden: the bare periodic loop (the floor).
-#[derive(clap::Args)]
-pub struct FloorArgs {
-    #[arg(long)]
-    pub ticks: u64,
-    #[arg(long)]
-    pub period_ns: u64,
-    #[arg(long)]
-    pub warmup_ticks: u64,
-    #[arg(long)]
-    pub rt: bool,
-    #[arg(long)]
-    pub priority: u8,
-    #[arg(long)]
-    pub cpu: Option<usize>,
-    /// Where to write the lateness histogram (V2 serialised).
-    #[arg(long)]
-    pub out: PathBuf,
-}
-
-/// Hidden: burn one CPU.
-#[derive(clap::Args)]
-pub struct BurnArgs {
-    #[arg(long)]
-    pub cpu: usize,
-    #[arg(long)]
-    pub seconds: f64,
-}
-
 /// A rig run's wake-up lateness and loop latency after the warm-up, and its (cycles, misses).
 fn rig_hists(ticks: &[crate::report::TickTiming], warmup: usize) -> (Histogram<u64>, Histogram<u64>, u64, u64) {
     let (mut late, mut lp) = (hist(), hist());
@@ -93,55 +64,6 @@ fn rig_hists(ticks: &[crate::report::TickTiming], warmup: usize) -> (Histogram<u
         }
     }
     (late, lp, n, m)
-}
-
-fn hist() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("bounds")
-}
-
-/// The floor loop: wake at t_0 + k·h on the absolute clock, record how late, nothing else.
-pub fn floor(a: FloorArgs) -> Outcome {
-    let cfg = rt::RtProfile { enabled: a.rt, ..rt::RtProfile::default() };
-    let applied = rt::apply(&cfg, a.priority, a.cpu);
-    for w in &applied.warnings {
-        eprintln!("floor: warning: {w}");
-    }
-    rt::prefault_stack(128 * 1024);
-    let mut h = hist();
-    let t0 = now_ns() + 2_000_000;
-    for k in 0..a.ticks {
-        let t = t0 + k * a.period_ns;
-        sleep_until_ns(t);
-        let late = now_ns().saturating_sub(t);
-        if k >= a.warmup_ticks {
-            h.saturating_record(late.max(1));
-        }
-    }
-    let mut buf = Vec::new();
-    V2Serializer::new().serialize(&h, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
-    std::fs::write(&a.out, buf).with_context(|| format!("writing {}", a.out.display())).code(exit::INTERNAL)?;
-    Ok(exit::OK)
-}
-
-pub fn burn(a: BurnArgs) -> Outcome {
-    let cfg = rt::RtProfile { enabled: true, dma_latency_zero: false, ..rt::RtProfile::default() };
-    // affinity only: a burner at SCHED_FIFO would be throttled and distort the measurement
-    let _ = rt::apply(&rt::RtProfile { enabled: false, ..cfg }, 0, None);
-    // SAFETY: plain sched_setaffinity on ourselves.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(a.cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-    let until = now_ns() + (a.seconds * 1e9) as u64;
-    let mut x = 1u64;
-    while now_ns() < until {
-        for _ in 0..10_000 {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
-        }
-        std::hint::black_box(x);
-    }
-    Ok(exit::OK)
 }
 
 /// Percentiles of a side [µs].
@@ -214,6 +136,21 @@ pub struct RateResult {
     pub miss_rate: f64,
     pub wake_lateness_us: Pct,
     pub loop_latency_us: Pct,
+    /// The bare loop at the same rate and settings, in the same rounds: its share of periods
+    /// whose wake-up was later than the same D.
+    pub floor_late_over_deadline_share: f64,
+    pub floor_wake_lateness_us: Pct,
+    /// miss_rate / floor share (what the rig adds over the machine at this rate).
+    pub ratio_rig_to_floor: f64,
+}
+
+/// The IPC floor: a bare ping-pong with the rig's settings and wait mechanism.
+#[derive(Debug, Clone, Serialize)]
+pub struct PingPong {
+    /// Ping published → ping received by the other process.
+    pub one_way_latency_us: Pct,
+    /// The rig's loop latency (state published → torque sent) / the one-way latency.
+    pub ratio_rig_loop_to_one_way: Ratios,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -239,6 +176,7 @@ pub struct BenchReport {
     pub cyclictest_note: String,
     /// rig / floor wake-up lateness per percentile.
     pub ratio_rig_to_floor: Ratios,
+    pub pingpong: PingPong,
     pub rates: Vec<RateResult>,
     /// The highest rate whose miss rate stayed below 1e-4.
     pub highest_rate_below_1e4_misses: Option<u32>,
@@ -269,47 +207,65 @@ fn rig_args(list: &[String]) -> Result<rig::Args, Failure> {
     RunOnly::try_parse_from(v).map(|r| r.args).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)
 }
 
-/// cyclictest with the floor's period, priority and CPU; its `-h` histogram (1 µs buckets)
-/// becomes an HdrHistogram. None when it is not installed.
-fn cyclictest(loops: u64, period_us: u64, prio: u8, cpu: Option<usize>, rt_on: bool) -> Option<Histogram<u64>> {
-    let mut cmd = Command::new("cyclictest");
-    cmd.args(["-q", "-m", "-i", &period_us.to_string(), "-l", &loops.to_string(), "-h", "20000"]);
-    if rt_on {
-        cmd.args(["-p", &prio.to_string()]);
+/// One --rates rate, summed over the rounds.
+struct RateAcc {
+    deadline_ns: u64,
+    cycles: u64,
+    misses: u64,
+    late: Histogram<u64>,
+    lp: Histogram<u64>,
+    floor: Histogram<u64>,
+}
+
+impl Default for RateAcc {
+    fn default() -> Self {
+        RateAcc { deadline_ns: 0, cycles: 0, misses: 0, late: hist(), lp: hist(), floor: hist() }
     }
-    if let Some(c) = cpu {
-        cmd.args(["-a", &c.to_string()]);
-    }
-    let out = cmd.stdin(Stdio::null()).stderr(Stdio::null()).output().ok()?;
-    if !out.status.success() {
-        return None;
-    }
-    let text = String::from_utf8_lossy(&out.stdout);
-    let mut h = hist();
-    let mut max_us = 0u64;
-    for l in text.lines() {
-        if let Some(rest) = l.strip_prefix("# Max Latencies:") {
-            max_us = rest.split_whitespace().filter_map(|x| x.parse().ok()).max().unwrap_or(0);
-        } else if let Some(rest) = l.strip_prefix("# Histogram Overflows:") {
-            let n: u64 = rest.split_whitespace().filter_map(|x| x.parse::<u64>().ok()).sum();
-            if n > 0 {
-                let _ = h.record_n(20_000_000, n);
-            }
-        } else if !l.starts_with('#') {
-            let mut it = l.split_whitespace();
-            if let (Some(b), Some(c)) = (it.next(), it.next()) {
-                if let (Ok(b), Ok(c)) = (b.parse::<u64>(), c.parse::<u64>()) {
-                    if c > 0 {
-                        let _ = h.record_n((b * 1000).max(1), c);
-                    }
-                }
+}
+
+/// One round of the ping-pong: the ponger with the controller's settings, the pinger with the
+/// plant's; returns the one-way latency histogram. Its shared memory is removed after.
+#[allow(clippy::too_many_arguments)]
+fn pingpong(
+    exe: &Path,
+    dir: &Path,
+    round: u32,
+    ticks: u64,
+    period_ns: u64,
+    warmup: u64,
+    rt_on: bool,
+    cfg: &common::scenario::RtConfig,
+) -> anyhow::Result<Histogram<u64>> {
+    let id = format!("benchpp-{}-{round}", std::process::id());
+    let f = dir.join(format!("pingpong-{round}.hist"));
+    let side = |role: &str, prio: u8, cpu: Option<usize>| {
+        let mut c = Command::new(exe);
+        c.args(["pingpong", "--role", role, "--run-id", &id, "--ticks", &(ticks + warmup).to_string()]);
+        c.args(["--period-ns", &period_ns.to_string(), "--warmup-ticks", &warmup.to_string()]);
+        c.args(["--priority", &prio.to_string()]);
+        if rt_on {
+            c.arg("--rt");
+            if let Some(n) = cpu {
+                c.args(["--cpu", &n.to_string()]);
             }
         }
+        c.stdin(Stdio::null());
+        c
+    };
+    let mut pong = rig::ChildProc {
+        name: "pong",
+        child: side("pong", cfg.controller_priority, cfg.controller_cpu).spawn().context("starting the ponger")?,
+        exit: None,
+    };
+    let st =
+        side("ping", cfg.plant_priority, cfg.plant_cpu).arg("--out").arg(&f).status().context("running the pinger");
+    pong.finish(3000);
+    crate::cleanup::remove_prefix_files(&id);
+    let st = st?;
+    if !st.success() {
+        return Err(anyhow!("ping-pong failed: {st}"));
     }
-    if max_us > 0 {
-        let _ = h.record(max_us * 1000);
-    }
-    Some(h)
+    read_hist(&f)
 }
 
 pub fn run(a: Args) -> Outcome {
@@ -335,7 +291,9 @@ pub fn run(a: Args) -> Outcome {
         Some(_) => 1,
     };
     let mut burner = if a.load {
-        let total = 2.0 * a.seconds + 30.0 * f64::from(a.rounds) + a.rates.len() as f64 * (per_round + 10.0);
+        let total = 3.0 * a.seconds
+            + 30.0 * f64::from(a.rounds)
+            + a.rates.len() as f64 * (2.0 * a.rate_seconds.unwrap_or(a.seconds) + 10.0 * f64::from(a.rounds));
         Some(rig::ChildProc {
             name: "burn",
             child: Command::new(&exe)
@@ -354,6 +312,12 @@ pub fn run(a: Args) -> Outcome {
     let mut rig_late = hist();
     let mut rig_loop = hist();
     let mut cyc_h: Option<Histogram<u64>> = None;
+    let mut pp_h = hist();
+    if a.rates.contains(&0) || a.rates.iter().any(|&hz| hz > 1_000_000) {
+        return Err(anyhow!("--rates: each rate must be 1..=1000000 Hz")).code(exit::CONFIG);
+    }
+    let rate_secs = a.rate_seconds.unwrap_or(a.seconds);
+    let mut rate_acc: Vec<RateAcc> = a.rates.iter().map(|_| RateAcc::default()).collect();
     let mut cyc_note = String::new();
     let (mut cycles, mut misses) = (0u64, 0u64);
     let mut intervals: Vec<(&'static str, u32, Histogram<u64>)> = Vec::new();
@@ -383,27 +347,9 @@ pub fn run(a: Args) -> Outcome {
             break;
         }
         // (a) the floor, as its own process
-        let f = out.join(format!("floor-{r}.hist"));
-        let mut fc = Command::new(&exe);
-        fc.args(["floor", "--ticks", &(ticks + warmup).to_string(), "--period-ns", &h_ns.to_string()]);
-        fc.args(["--warmup-ticks", &warmup.to_string(), "--priority", &cfg.plant_priority.to_string(), "--out"])
-            .arg(&f);
-        if a.rt {
-            fc.arg("--rt");
-            if let Some(c) = cfg.plant_cpu {
-                fc.args(["--cpu", &c.to_string()]);
-            }
-        }
-        let st = fc.status().context("running the floor loop").code(exit::INTERNAL)?;
-        if !st.success() {
-            return Err(anyhow!("floor loop failed: {st}")).code(exit::INTERNAL);
-        }
-        let bytes = std::fs::read(&f).code(exit::INTERNAL)?;
-        let h: Histogram<u64> = Deserializer::new()
-            .deserialize(&mut bytes.as_slice())
-            .map_err(|e| anyhow!("{e:?}"))
+        let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
+        let h = run_floor(&exe, &out, &r.to_string(), ticks, h_ns, warmup, a.rt, cfg.plant_priority, loop_cpu)
             .code(exit::INTERNAL)?;
-        let _ = std::fs::remove_file(&f);
         floor_h.add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
         intervals.push(("floor_lateness", r, h));
 
@@ -434,43 +380,74 @@ pub fn run(a: Args) -> Outcome {
                 cyc_note = "cyclictest not found: install it with `apt-get install rt-tests` for a third column".into()
             }
         }
+
+        // (d) the IPC floor: ping-pong with the plant's and the controller's settings
+        let h = pingpong(&exe, &out, r, ticks, h_ns, warmup, a.rt, &cfg).code(exit::INTERNAL)?;
+        pp_h.add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        intervals.push(("pingpong_one_way", r, h));
+
+        // (e) each --rates rate: the floor, then the rig, at that rate
+        for (i, &hz) in a.rates.iter().enumerate() {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                break;
+            }
+            let step_ns = 1_000_000_000 / u64::from(hz);
+            let step_us = step_ns / 1000;
+            let w = ((scn.rig.warmup_s * 1e9) / step_ns as f64).round() as u64;
+            let n = ((rate_secs / f64::from(a.rounds)) * 1e9 / step_ns as f64).round() as u64;
+            let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
+            let tag = format!("{hz}-{r}");
+            let fh =
+                run_floor(&exe, &out, &tag, n, step_ns, w, a.rt, cfg.plant_priority, loop_cpu).code(exit::INTERNAL)?;
+            let ra = rig_args(&base_args(&[
+                "--duration".into(),
+                (n as f64 * step_ns as f64 / 1e9 + scn.rig.warmup_s).to_string(),
+                "--step-us".into(),
+                step_us.to_string(),
+                "--out".into(),
+                out.join(format!("rig-rate-{hz}-round-{r}")).display().to_string(),
+            ]))?;
+            let (rep, ticks_t, _) = rig::execute(&ra)?;
+            let (hl, hp, nc, m) = rig_hists(&ticks_t, w as usize);
+            let acc = &mut rate_acc[i];
+            acc.deadline_ns = (rep.timing.deadline_us * 1000.0).round() as u64;
+            acc.cycles += nc;
+            acc.misses += m;
+            acc.late.add(&hl).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+            acc.lp.add(&hp).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+            acc.floor.add(&fh).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        }
     }
 
-    // --rates: the rig at each loop rate
-    let mut rates = Vec::new();
-    for &hz in &a.rates {
-        if hz == 0 || stop.load(std::sync::atomic::Ordering::Relaxed) {
-            continue;
-        }
-        let step_us = (1e6 / f64::from(hz)).round() as u64;
-        let secs = a.rate_seconds.unwrap_or(per_round) + scn.rig.warmup_s;
-        let ra = rig_args(&base_args(&[
-            "--duration".into(),
-            secs.to_string(),
-            "--step-us".into(),
-            step_us.to_string(),
-            "--out".into(),
-            out.join(format!("rig-rate-{hz}")).display().to_string(),
-        ]))?;
-        let (rep, ticks_t, _) = rig::execute(&ra)?;
-        let w = ((scn.rig.warmup_s * 1e6) / step_us as f64).round() as usize;
-        let (hl, hp, n, m) = rig_hists(&ticks_t, w);
-        rates.push(RateResult {
-            rate_hz: hz,
-            deadline_us: rep.timing.deadline_us,
-            cycles: n,
-            deadline_misses: m,
-            miss_rate: if n > 0 { m as f64 / n as f64 } else { f64::NAN },
-            wake_lateness_us: pct(&hl),
-            loop_latency_us: pct(&hp),
-        });
-    }
+    let rates: Vec<RateResult> = a
+        .rates
+        .iter()
+        .zip(&rate_acc)
+        .map(|(&hz, acc)| {
+            let miss_rate = if acc.cycles > 0 { acc.misses as f64 / acc.cycles as f64 } else { f64::NAN };
+            let floor_share = share_above(&acc.floor, acc.deadline_ns);
+            RateResult {
+                rate_hz: hz,
+                deadline_us: acc.deadline_ns as f64 / 1000.0,
+                cycles: acc.cycles,
+                deadline_misses: acc.misses,
+                miss_rate,
+                wake_lateness_us: pct(&acc.late),
+                loop_latency_us: pct(&acc.lp),
+                floor_late_over_deadline_share: floor_share,
+                floor_wake_lateness_us: pct(&acc.floor),
+                ratio_rig_to_floor: if floor_share > 0.0 { miss_rate / floor_share } else { f64::NAN },
+            }
+        })
+        .collect();
     if let Some(b) = burner.as_mut() {
         let _ = b.child.kill();
         b.finish(1000);
     }
     let fl = pct(&floor_h);
     let rl = pct(&rig_late);
+    let pp = pct(&pp_h);
+    let lp = pct(&rig_loop);
     let ratio = |x: f64, y: f64| if y > 0.0 { x / y } else { f64::NAN };
     let rep = BenchReport {
         machine: machine(),
@@ -483,7 +460,7 @@ pub fn run(a: Args) -> Outcome {
         floor: Side { wake_lateness_us: fl, late_over_deadline_share: share_above(&floor_h, d_ns) },
         rig: RigSide {
             side: Side { wake_lateness_us: rl, late_over_deadline_share: share_above(&rig_late, d_ns) },
-            loop_latency_us: pct(&rig_loop),
+            loop_latency_us: lp,
             cycles,
             deadline_misses: misses,
             miss_rate: if cycles > 0 { misses as f64 / cycles as f64 } else { f64::NAN },
@@ -498,6 +475,16 @@ pub fn run(a: Args) -> Outcome {
             p999: ratio(rl.p999, fl.p999),
             p9999: ratio(rl.p9999, fl.p9999),
             max: ratio(rl.max, fl.max),
+        },
+        pingpong: PingPong {
+            one_way_latency_us: pp,
+            ratio_rig_loop_to_one_way: Ratios {
+                p50: ratio(lp.p50, pp.p50),
+                p99: ratio(lp.p99, pp.p99),
+                p999: ratio(lp.p999, pp.p999),
+                p9999: ratio(lp.p9999, pp.p9999),
+                max: ratio(lp.max, pp.max),
+            },
         },
         highest_rate_below_1e4_misses: rates.iter().filter(|r| r.miss_rate < 1e-4).map(|r| r.rate_hz).max(),
         rates,
@@ -579,14 +566,37 @@ fn text(r: &BenchReport) -> String {
         "{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
         "rig loop latency", l.p50, l.p99, l.p999, l.p9999, l.max
     );
+    let p = &r.pingpong.one_way_latency_us;
+    s += &format!(
+        "{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
+        "ping-pong one-way", p.p50, p.p99, p.p999, p.p9999, p.max
+    );
+    let q = &r.pingpong.ratio_rig_loop_to_one_way;
+    s += &format!(
+        "{:<18} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2}\n",
+        "ratio loop/one-way", q.p50, q.p99, q.p999, q.p9999, q.max
+    );
     s += &format!(
         "rig: {} cycles, {} deadline misses (miss rate {:.2e})\n",
         r.rig.cycles, r.rig.deadline_misses, r.rig.miss_rate
     );
+    if !r.rates.is_empty() {
+        s += &format!(
+            "{:>8} {:>7} {:>10} {:>10} {:>12} {:>10} {:>14} {:>14}\n",
+            "rate Hz", "D µs", "cycles", "misses", "rig miss", "floor >D", "rig/floor", "floor p99 µs"
+        );
+    }
     for x in &r.rates {
         s += &format!(
-            "rate {:>6} Hz: {} cycles, {} misses (rate {:.2e}), lateness p99 {:.1} µs, loop latency p99 {:.1} µs\n",
-            x.rate_hz, x.cycles, x.deadline_misses, x.miss_rate, x.wake_lateness_us.p99, x.loop_latency_us.p99
+            "{:>8} {:>7.0} {:>10} {:>10} {:>12.2e} {:>10.2e} {:>14.2} {:>14.1}\n",
+            x.rate_hz,
+            x.deadline_us,
+            x.cycles,
+            x.deadline_misses,
+            x.miss_rate,
+            x.floor_late_over_deadline_share,
+            x.ratio_rig_to_floor,
+            x.floor_wake_lateness_us.p99
         );
     }
     if !r.rates.is_empty() {

@@ -6,6 +6,7 @@
 //! contract, 130 interrupted.
 
 mod bench;
+mod bench_floor;
 mod cleanup;
 mod collect;
 mod conform;
@@ -13,6 +14,7 @@ mod exit;
 mod hist;
 mod monitor;
 mod output;
+mod pingpong;
 mod plots;
 mod progress;
 mod record;
@@ -55,10 +57,13 @@ enum Cmd {
     Bench(bench::Args),
     /// (internal) the bare periodic loop of `bench`.
     #[command(hide = true)]
-    Floor(bench::FloorArgs),
+    Floor(bench_floor::FloorArgs),
+    /// (internal) one side of the ping-pong of `bench`.
+    #[command(hide = true)]
+    Pingpong(pingpong::PingPongArgs),
     /// (internal) burn one CPU for `bench --load`.
     #[command(hide = true)]
-    Burn(bench::BurnArgs),
+    Burn(bench_floor::BurnArgs),
 }
 
 fn main() -> ExitCode {
@@ -75,8 +80,9 @@ fn main() -> ExitCode {
         Cmd::Report(a) => show::run(a),
         Cmd::Conform(a) => conform::run(a),
         Cmd::Bench(a) => bench::run(a),
-        Cmd::Floor(a) => bench::floor(a),
-        Cmd::Burn(a) => bench::burn(a),
+        Cmd::Floor(a) => bench_floor::floor(a),
+        Cmd::Burn(a) => bench_floor::burn(a),
+        Cmd::Pingpong(a) => pingpong::run(a),
     };
     exit::report(r)
 }

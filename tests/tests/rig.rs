@@ -431,7 +431,8 @@ fn controller_of_another_contract_version_is_refused_clearly() {
 fn bench_measures_floor_and_rig_side_by_side() {
     let dir = temp_dir("bench");
     let out = supervisor()
-        .args(["bench", "--scenario", &scenario("u-shape.toml"), "--seconds", "1", "--rounds", "1", "--json", "--out"])
+        .args(["bench", "--scenario", &scenario("u-shape.toml"), "--seconds", "1", "--rounds", "1", "--json"])
+        .args(["--rates", "1000,2000", "--rate-seconds", "0.5", "--out"])
         .arg(&dir)
         .output()
         .unwrap();
@@ -447,6 +448,27 @@ fn bench_measures_floor_and_rig_side_by_side() {
     }
     for share in [&r["floor"]["late_over_deadline_share"], &r["rig"]["late_over_deadline_share"]] {
         assert!((0.0..=1.0).contains(&share.as_f64().unwrap()));
+    }
+    // the ping-pong floor ran, and the loop-latency ratios are over its one-way latency
+    let (pp, lp) = (&r["pingpong"]["one_way_latency_us"], &r["rig"]["loop_latency_us"]);
+    assert!(pp["count"].as_u64().unwrap() > 0);
+    for p in ["p50", "p99", "p999"] {
+        let want = lp[p].as_f64().unwrap() / pp[p].as_f64().unwrap();
+        let got = r["pingpong"]["ratio_rig_loop_to_one_way"][p].as_f64().unwrap();
+        assert!((want - got).abs() <= 1e-9 * want.abs().max(1.0), "loop/one-way {p}: {got} != {want}");
+    }
+    // each rate: the rig's miss rate beside the floor's share late by more than the same D
+    let rates = r["rates"].as_array().unwrap();
+    assert_eq!(rates.len(), 2);
+    for (x, hz) in rates.iter().zip([1000u64, 2000]) {
+        assert_eq!(x["rate_hz"], hz);
+        assert_eq!(x["deadline_us"].as_f64().unwrap(), 1e6 / hz as f64 / 2.0, "D = h/2 at {hz} Hz");
+        assert!(x["floor_wake_lateness_us"]["count"].as_u64().unwrap() > 0 && x["cycles"].as_u64().unwrap() > 0);
+        let (m, f) = (x["miss_rate"].as_f64().unwrap(), x["floor_late_over_deadline_share"].as_f64().unwrap());
+        assert!((0.0..=1.0).contains(&f) && (0.0..=1.0).contains(&m));
+        if f > 0.0 {
+            assert!((x["ratio_rig_to_floor"].as_f64().unwrap() - m / f).abs() <= 1e-9 * (m / f).max(1.0));
+        }
     }
     for file in ["bench.json", "bench.hlog", "bench-nines.png"] {
         assert!(dir.join(file).exists(), "{file} missing");
