@@ -66,4 +66,10 @@ impl<T: PlantTransport> PlantTransport for Misbehaving<T> {
     fn wait_torque(&mut self, timeout_ns: u64) {
         self.inner.wait_torque(timeout_ns)
     }
+    fn arm_deadline(&mut self, t_ns: u64) {
+        self.inner.arm_deadline(t_ns)
+    }
+    fn wait_torque_until(&mut self, t_ns: u64) {
+        self.inner.wait_torque_until(t_ns)
+    }
 }

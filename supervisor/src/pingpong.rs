@@ -44,6 +44,10 @@ pub struct PingPongArgs {
     pub priority: u8,
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Ping: after each ping sleep to half the period (as the plant sleeps to its deadline)
+    /// instead of blocking on the pong's event.
+    #[arg(long)]
+    pub sleep_to_deadline: bool,
     /// Ping: where to write the one-way latency histogram (V2 serialised).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -134,6 +138,9 @@ pub fn run(a: PingPongArgs) -> Outcome {
         ipc::notify(&p.tx_event);
         // the pong of this ping, within one period (a late one is counted at its own seq)
         let until = t0 + (k + 1) * a.period_ns;
+        if a.sleep_to_deadline {
+            sleep_until_ns(t0 + k * a.period_ns + a.period_ns / 2);
+        }
         loop {
             if let Some(m) = ipc::receive(&p.rx) {
                 if m.seq == k {
@@ -150,6 +157,13 @@ pub fn run(a: PingPongArgs) -> Outcome {
             ipc::wait(&p.rx_event, Duration::from_nanos(until - now));
         }
     }
+    eprintln!(
+        "pingpong: {} pongs, one-way p50 {:.1} µs p99 {:.1} µs p99.9 {:.1} µs",
+        one_way.len(),
+        one_way.value_at_quantile(0.5) as f64 / 1e3,
+        one_way.value_at_quantile(0.99) as f64 / 1e3,
+        one_way.value_at_quantile(0.999) as f64 / 1e3
+    );
     let out = a.out.ok_or_else(|| anyhow!("ping needs --out")).code(exit::CONFIG)?;
     let mut buf = Vec::new();
     V2Serializer::new().serialize(&one_way, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;

@@ -3,8 +3,8 @@
 //! simulated WMR; a drive bridge is this endpoint plus a real drive.
 //!
 //! The rules it owns (docs/contract.md, "Timing: what a plant must do"): READY beats until START
-//! and its t_0; the t_k schedule on an absolute clock; state k at t_k; τ_k taken at t_k + D
-//! (lockstep: as soon as it arrives); late, invalid, missing, duplicated and out-of-order
+//! and its t_0; the t_k schedule on an absolute clock; state k at t_k; τ_k taken as soon as it
+//! arrives, at the latest at t_k + D (lockstep: however long it takes); late, invalid, missing, duplicated and out-of-order
 //! torques; the miss policy; its own watchdog; SAFE_STOP (commanded, watchdog, drive fault,
 //! contract violation) with braking to rest; STOP and the FINAL state; status heartbeats.
 //! Clock and transport are injected ([`io`]), so tests run it tick by tick on a virtual clock.
@@ -218,6 +218,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         loop {
             let t_nom = if self.cfg.lockstep { 0 } else { start.t0_ns + k * self.cfg.h_ns };
             if !self.cfg.lockstep {
+                self.transport.arm_deadline(t_nom + self.cfg.deadline_ns);
                 self.clock.sleep_until_ns(t_nom);
             }
             let t_wake = self.clock.now_ns();
@@ -370,8 +371,18 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 self.transport.wait_torque((give_up - now).min(20_000_000));
             }
         }
-        self.clock.sleep_until_ns(t_nom + self.cfg.deadline_ns);
-        self.drain_torques(k).unwrap_or((None, false))
+        // τ_k is taken as soon as it arrives, at the latest at t_k + D: the plant wakes once, on
+        // the torque event, not again at the deadline
+        let deadline = t_nom + self.cfg.deadline_ns;
+        loop {
+            if let Some(r) = self.drain_torques(k) {
+                return r;
+            }
+            if self.clock.now_ns() >= deadline {
+                return (None, false);
+            }
+            self.transport.wait_torque_until(deadline);
+        }
     }
 
     /// Checks one torque against the contract; a violation safe-stops the plant. Returns true if

@@ -72,6 +72,12 @@ impl PlantTransport for VTransport {
         self.0.borrow_mut().statuses.push(*s);
         true
     }
+    fn arm_deadline(&mut self, _t_ns: u64) {}
+    fn wait_torque_until(&mut self, t_ns: u64) {
+        let mut w = self.0.borrow_mut();
+        let next = w.torques.front().map_or(u64::MAX, |&(at, _)| at);
+        w.now = next.min(t_ns).max(w.now);
+    }
     fn wait_torque(&mut self, timeout_ns: u64) {
         let mut w = self.0.borrow_mut();
         w.torque_waits += 1;
@@ -246,6 +252,28 @@ fn invalid_torques_are_rejected_as_misses() {
     }
 }
 
+/// Real-time: τ_k is taken (and the step integrated) as soon as it arrives, not at t_k + D; a
+/// τ_k arriving after t_k + D is a miss, and is discarded as late at the next tick.
+#[test]
+fn a_torque_is_taken_on_arrival_and_the_deadline_still_bounds_it() {
+    let mut r = rig(cfg());
+    {
+        let mut w = r.world.borrow_mut();
+        w.torques.push_back((T0 + 30_000, tq(0, 1.0)));
+        w.torques.push_back((T0 + H + D + 1, tq(1, 2.0)));
+        w.torques.push_back((T0 + 2 * H + 10_000, tq(2, 3.0)));
+    }
+    let s = start(&mut r, 3);
+    let st = states(&r);
+    assert_eq!(s.misses, 1);
+    assert_eq!(s.late, 1, "τ_1 came after t_1 + D");
+    assert_eq!(st[1].prev_applied_wheel_nm, [1.0, -1.0]);
+    assert_eq!(st[2].flags & state_flags::PREV_MISSED, state_flags::PREV_MISSED);
+    assert_eq!(st[2].prev_applied_wheel_nm, [1.0, -1.0], "hold: τ_0 again");
+    assert_eq!(st[3].prev_applied_wheel_nm, [3.0, -3.0]);
+    assert!(r.drive.borrow().writes.iter().any(|&(k, w)| k == 0 && w == [1.0, -1.0]));
+}
+
 #[test]
 fn duplicated_and_future_torques_are_violations_and_safe_stop() {
     for (extra, class) in [(tq(1, 5.0), Violation::TorqueSeqDuplicate), (tq(7, 5.0), Violation::TorqueSeqAhead)] {
@@ -256,9 +284,12 @@ fn duplicated_and_future_torques_are_violations_and_safe_stop() {
         let s = start(&mut r, 6);
         assert_eq!(s.violations.count(class), 1, "{}", class.name());
         let st = states(&r);
-        assert!(st[2].flags & state_flags::SAFE_STOP != 0);
-        assert!(st[2].flags & state_flags::PEER_VIOLATION != 0);
-        assert!(matches!(s.safe_stop, Some((1, SafeStopCause::PeerViolation(_)))));
+        // τ_1 was taken on arrival (t_1 + 100 µs); the extra torque after it is screened at
+        // the next tick's drain, which safe-stops there
+        assert_eq!(st[2].flags & state_flags::SAFE_STOP, 0);
+        assert!(st[3].flags & state_flags::SAFE_STOP != 0);
+        assert!(st[3].flags & state_flags::PEER_VIOLATION != 0);
+        assert!(matches!(s.safe_stop, Some((2, SafeStopCause::PeerViolation(_)))));
         assert_eq!(r.ep.status().detail, detail::PEER_VIOLATION);
     }
 }
