@@ -10,9 +10,9 @@ use hdrhistogram::Histogram;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-/// Hidden: the bare periodic loop (the floor).
+/// The settings every periodic floor process takes (the floor loop, each side of the ping-pong).
 #[derive(clap::Args)]
-pub struct FloorArgs {
+pub struct LoopArgs {
     #[arg(long)]
     pub ticks: u64,
     #[arg(long)]
@@ -25,6 +25,26 @@ pub struct FloorArgs {
     pub priority: u8,
     #[arg(long)]
     pub cpu: Option<usize>,
+}
+
+impl LoopArgs {
+    /// The real-time set-up of this process (warnings printed as `who: warning: ...`).
+    pub fn apply_rt(&self, who: &str) -> rt::RtApplied {
+        let cfg = rt::RtProfile { enabled: self.rt, ..rt::RtProfile::default() };
+        let applied = rt::apply(&cfg, self.priority, self.cpu);
+        for w in &applied.warnings {
+            eprintln!("{who}: warning: {w}");
+        }
+        rt::prefault_stack(128 * 1024);
+        applied
+    }
+}
+
+/// Hidden: the bare periodic loop (the floor).
+#[derive(clap::Args)]
+pub struct FloorArgs {
+    #[command(flatten)]
+    pub l: LoopArgs,
     /// Where to write the lateness histogram (V2 serialised).
     #[arg(long)]
     pub out: PathBuf,
@@ -45,12 +65,9 @@ pub fn hist() -> Histogram<u64> {
 
 /// The floor loop: wake at t_0 + k·h on the absolute clock, record how late, nothing else.
 pub fn floor(a: FloorArgs) -> Outcome {
-    let cfg = rt::RtProfile { enabled: a.rt, ..rt::RtProfile::default() };
-    let applied = rt::apply(&cfg, a.priority, a.cpu);
-    for w in &applied.warnings {
-        eprintln!("floor: warning: {w}");
-    }
-    rt::prefault_stack(128 * 1024);
+    let _rt = a.l.apply_rt("floor");
+    let a_out = &a.out;
+    let a = &a.l;
     let mut h = hist();
     let t0 = now_ns() + 2_000_000;
     for k in 0..a.ticks {
@@ -63,7 +80,7 @@ pub fn floor(a: FloorArgs) -> Outcome {
     }
     let mut buf = Vec::new();
     V2Serializer::new().serialize(&h, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
-    std::fs::write(&a.out, buf).with_context(|| format!("writing {}", a.out.display())).code(exit::INTERNAL)?;
+    std::fs::write(a_out, buf).with_context(|| format!("writing {}", a_out.display())).code(exit::INTERNAL)?;
     Ok(exit::OK)
 }
 

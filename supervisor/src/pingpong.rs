@@ -8,7 +8,7 @@
 use crate::exit::{self, Outcome, WithCode};
 use anyhow::{anyhow, Context};
 use contract::ipc;
-use contract::rt::{self, now_ns, sleep_until_ns};
+use contract::rt::{now_ns, sleep_until_ns};
 use hdrhistogram::serialization::{Serializer, V2Serializer};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -32,18 +32,8 @@ pub struct PingPongArgs {
     pub role: String,
     #[arg(long)]
     pub run_id: String,
-    #[arg(long)]
-    pub ticks: u64,
-    #[arg(long)]
-    pub period_ns: u64,
-    #[arg(long)]
-    pub warmup_ticks: u64,
-    #[arg(long)]
-    pub rt: bool,
-    #[arg(long)]
-    pub priority: u8,
-    #[arg(long)]
-    pub cpu: Option<usize>,
+    #[command(flatten)]
+    pub l: crate::bench_floor::LoopArgs,
     /// Ping: after each ping sleep to half the period (as the plant sleeps to its deadline)
     /// instead of blocking on the pong's event.
     #[arg(long)]
@@ -97,12 +87,7 @@ pub fn run(a: PingPongArgs) -> Outcome {
     let ping = a.role == "ping";
     let node = ipc::node(&a.run_id, if ping { "ping" } else { "pong" }).code(exit::INTERNAL)?;
     let p = ports(&node, ping).code(exit::INTERNAL)?;
-    let cfg = rt::RtProfile { enabled: a.rt, ..rt::RtProfile::default() };
-    let applied = rt::apply(&cfg, a.priority, a.cpu);
-    for w in &applied.warnings {
-        eprintln!("pingpong: warning: {w}");
-    }
-    rt::prefault_stack(128 * 1024);
+    let _rt = a.l.apply_rt("pingpong");
     if !ping {
         // answer every ping until the last one (or until the pinger is gone for 2 s)
         let mut last_seen = now_ns();
@@ -113,7 +98,7 @@ pub fn run(a: PingPongArgs) -> Outcome {
                 last_seen = t;
                 let _ = ipc::send(&p.tx, Ping { seq: m.seq, t_send_ns: now_ns(), t_recv_ns: t });
                 ipc::notify(&p.tx_event);
-                if m.seq + 1 >= a.ticks {
+                if m.seq + 1 >= a.l.ticks {
                     return Ok(exit::OK);
                 }
             } else if now_ns() > last_seen + 2_000_000_000 {
@@ -131,20 +116,20 @@ pub fn run(a: PingPongArgs) -> Outcome {
     }
     let mut one_way = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("bounds");
     let t0 = now_ns() + 20_000_000;
-    for k in 0..a.ticks {
-        sleep_until_ns(t0 + k * a.period_ns);
+    for k in 0..a.l.ticks {
+        sleep_until_ns(t0 + k * a.l.period_ns);
         let t_send = now_ns();
         let _ = ipc::send(&p.tx, Ping { seq: k, t_send_ns: t_send, t_recv_ns: 0 });
         ipc::notify(&p.tx_event);
         // the pong of this ping, within one period (a late one is counted at its own seq)
-        let until = t0 + (k + 1) * a.period_ns;
+        let until = t0 + (k + 1) * a.l.period_ns;
         if a.sleep_to_deadline {
-            sleep_until_ns(t0 + k * a.period_ns + a.period_ns / 2);
+            sleep_until_ns(t0 + k * a.l.period_ns + a.l.period_ns / 2);
         }
         loop {
             if let Some(m) = ipc::receive(&p.rx) {
                 if m.seq == k {
-                    if k >= a.warmup_ticks {
+                    if k >= a.l.warmup_ticks {
                         one_way.saturating_record(m.t_recv_ns.saturating_sub(t_send).max(1));
                     }
                     break;
