@@ -66,6 +66,8 @@ pub struct Collected {
     pub status_tally: Tally,
     pub plant: Seen,
     pub controller: Seen,
+    /// The recording's tap: every message used is handed on (never blocks).
+    pub tap: Option<crate::recording::Tap>,
     state_check: StateChecker,
     torque_check: TorqueChecker,
     plant_check: StatusChecker,
@@ -92,6 +94,7 @@ impl Collected {
             status_tally: Tally::default(),
             plant,
             controller,
+            tap: None,
             state_check: StateChecker::new(shape),
             torque_check: TorqueChecker::new(shape.ticks),
             plant_check: StatusChecker::new(contract::role::PLANT, version),
@@ -125,6 +128,9 @@ impl Collected {
         if s.flags & state_flags::FINAL != 0 {
             self.final_state = Some(s);
         }
+        if let Some(t) = &self.tap {
+            t.send(crate::recording::Rec::State(s, now_ns));
+        }
         true
     }
 
@@ -139,6 +145,9 @@ impl Collected {
             self.last_torque_sent_ns = self.last_torque_sent_ns.max(t.t_send_ns);
             if let Some(slot) = self.torques.get_mut(t.seq as usize) {
                 *slot = Some(t);
+            }
+            if let Some(tap) = &self.tap {
+                tap.send(crate::recording::Rec::Torque(t, now_ns));
             }
         }
         used
@@ -157,6 +166,9 @@ impl Collected {
         self.status_tally.count(used);
         if used {
             seen.note(s, now_ns);
+            if let Some(t) = &self.tap {
+                t.send(crate::recording::Rec::Status { plant, status: s, seen_ns: now_ns });
+            }
         }
         used
     }

@@ -140,6 +140,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         status_controller: None,
         rt_supervisor: None,
         command_send_retries: 0,
+        recording: None,
     }
 }
 

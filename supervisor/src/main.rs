@@ -18,11 +18,13 @@ mod pingpong;
 mod plots;
 mod progress;
 mod record;
+mod recording;
 mod report;
 mod rig;
 mod show;
 mod simulate;
 mod sweep;
+mod ticks;
 mod violations;
 
 use clap::{Parser, Subcommand};

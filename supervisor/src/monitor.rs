@@ -229,6 +229,18 @@ pub fn drive(
         });
     }
 
+    // run.mcap, written while the run goes, started before START (in lockstep the first states
+    // follow START at once) (a recording that cannot start never stops the run)
+    let recorder = resolved.parent().and_then(|dir| {
+        let clock = crate::recording::RunClock { lockstep: a.lockstep, h_ns: info.h_ns };
+        match crate::recording::Recorder::start(&crate::recording::path_in(dir), scn, clock) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                eprintln!("supervisor: warning: no run.mcap for this run: {e:#}");
+                None
+            }
+        }
+    });
     // Start on a common t_0 a little ahead, so both peers see START before the first tick.
     let t0 = now_ns() + timing::START_LEAD_NS;
     info.t0_ns = t0;
@@ -254,6 +266,13 @@ pub fn drive(
     let shape =
         RunShape { ticks, h_ns: info.h_ns, t0_ns: (!a.lockstep).then_some(t0), max_torque_nm: scn.rig.max_torque_nm };
     let mut col = Collected::new(shape, seen_plant, seen_ctrl);
+    col.tap = recorder.as_ref().map(|r| r.tap.clone());
+    let event = |col: &Collected, kind: &'static str, detail: &str| {
+        if let Some(t) = &col.tap {
+            t.event(now_ns(), kind, detail);
+        }
+    };
+    event(&col, "start", &format!("{ticks} ticks, t0 {t0} ns"));
     let mut next = now_ns();
     let mut stop_sent = false;
     let mut safe_stop_sent_ns: Option<u64> = None;
@@ -273,16 +292,19 @@ pub fn drive(
             info.interrupted = true;
             ports.command(command_kind::STOP, 0, 0, retries);
             stop_sent = true;
+            event(&col, "interrupted", "STOP sent");
         }
         // a peer broke the contract: bring the rig down as for a lost peer
         if !col.violations.is_empty() && safe_stop_sent_ns.is_none() {
             ports.command(command_kind::SAFE_STOP, 0, 0, retries);
             safe_stop_sent_ns = Some(now_ns());
+            event(&col, "contract_violation", "SAFE_STOP commanded");
         }
         // the plant's drive failed (it safe-stopped by itself): stop the run the same way
         if let Some(st) = col.last_state.filter(|s| s.flags & state_flags::DRIVE_FAULT != 0) {
             if info.drive_fault_at_s.is_none() {
                 info.drive_fault_at_s = Some(st.t_s);
+                event(&col, "drive_fault", &format!("at t = {:.3} s", st.t_s));
                 if safe_stop_sent_ns.is_none() {
                     ports.command(command_kind::SAFE_STOP, 0, 0, retries);
                     safe_stop_sent_ns = Some(now_ns());
@@ -295,11 +317,14 @@ pub fn drive(
             if f.applied_ns.is_none() && t_sim >= f.spec.at_s && ctrl.exit.is_none() {
                 f.applied_ns = Some(now);
                 signal(ctrl.pid(), if f.spec.kind == InjectKind::Kill { libc::SIGKILL } else { libc::SIGSTOP });
+                let kind = if f.spec.kind == InjectKind::Kill { "kill" } else { "stall" };
+                event(&col, kind, &format!("controller at t = {t_sim:.3} s"));
             }
             if let (Some(at), None, InjectKind::Stall) = (f.applied_ns, f.resumed_ns, f.spec.kind) {
                 if now >= at + (f.spec.for_s.unwrap_or(0.0) * 1e9) as u64 {
                     f.resumed_ns = Some(now);
                     signal(ctrl.pid(), libc::SIGCONT);
+                    event(&col, "resume", "controller SIGCONT");
                 }
             }
         }
@@ -309,6 +334,7 @@ pub fn drive(
             safe_stop_sent_ns = Some(now);
             info.escalated =
                 Some(report::Escalation { at_s: t_sim, consecutive_misses: col.miss_run, commanded_ns: now });
+            event(&col, "escalated", &format!("{} misses in a row: SAFE_STOP", col.miss_run));
         }
         // watchdog: a child that exited, a node iceoryx2 sees dead, or a silent heartbeat
         let mut node_dead: Option<&'static str> = None;
@@ -351,6 +377,7 @@ pub fn drive(
                 safe_stop_sent_ns = Some(now_ns());
                 loss.safe_stop_commanded_ns = safe_stop_sent_ns;
                 loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                event(&col, "peer_lost", &how);
                 info.loss = Some(loss);
             } else {
                 let plant_exit = plant.as_mut().and_then(|p| p.poll());
@@ -359,6 +386,7 @@ pub fn drive(
                         .map_or("plant node dead (iceoryx2)".to_string(), |st| format!("plant-proc exited: {st}"));
                     let mut loss = Loss::new("plant", &how, now, col.last_state_published_ns);
                     loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
+                    event(&col, "peer_lost", &how);
                     info.loss = Some(loss);
                     ports.command(command_kind::STOP, 0, 0, retries);
                     break;
@@ -380,6 +408,7 @@ pub fn drive(
         if info.loss.is_none() && now > last_state_ns + timing::NO_STATE_LIMIT_NS && !a.lockstep {
             let how = if col.last_state_ns > 0 { "no state for 2 s" } else { "no state in the 2 s after START" };
             info.loss = Some(Loss::new("plant", how, now, col.last_state_published_ns.max(t0)));
+            event(&col, "peer_lost", how);
             ports.command(command_kind::STOP, 0, 0, retries);
             break;
         }
@@ -411,6 +440,8 @@ pub fn drive(
     info.command_send_retries = *retries;
     info.status_plant = col.plant.status;
     info.status_controller = col.controller.status;
+    col.tap = None;
+    info.recording = recorder.map(|r| r.finish());
     hb.beat(phase::DONE);
     Ok(col)
 }

@@ -5,6 +5,7 @@
 pub use crate::collect::Collected;
 use crate::hist::{Latency, Percentiles};
 use crate::output::ControlResult;
+pub use crate::ticks::{tick_timing, TickTiming};
 use common::control::ControllerKind;
 use common::metrics;
 use common::plant::wheel_to_body;
@@ -78,6 +79,8 @@ pub struct RunInfo {
     pub rt_supervisor: Option<String>,
     /// Command sends that failed and were retried (STOP, SAFE_STOP, START).
     pub command_send_retries: u64,
+    /// What `run.mcap` holds (None if the recording could not start; the reason is on stderr).
+    pub recording: Option<crate::recording::RecordingSummary>,
 }
 
 /// A drive fault as the report shows it.
@@ -166,6 +169,8 @@ pub struct RunReport {
     pub contract_violations: Vec<crate::violations::ViolationReport>,
     /// Messages received from the peers, used, and refused for breaking the contract.
     pub messages: crate::violations::Messages,
+    /// `run.mcap`: its size, messages per channel and records dropped (0 in a healthy run).
+    pub recording: Option<crate::recording::RecordingSummary>,
     /// The deadline policy's escalation to safe-stop, if it happened.
     pub escalation: Option<Escalation>,
     /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
@@ -313,33 +318,6 @@ pub struct Versions {
     pub contract: u32,
 }
 
-/// Timing of one tick, from state k, torque k and state k+1.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct TickTiming {
-    pub k: usize,
-    pub t_s: f64,
-    /// t_wake − t_nominal (real-time mode only).
-    pub lateness_ns: Option<u64>,
-    /// t_send of τ_k − t_publish of state k.
-    pub loop_ns: Option<u64>,
-    /// t_send − t_receive in the controller.
-    pub compute_ns: Option<u64>,
-    /// The plant's integration of tick k.
-    pub step_ns: Option<u64>,
-    pub missed: bool,
-    pub rejected: bool,
-    pub safe_stop: bool,
-    pub clamp: bool,
-    pub nonfinite: bool,
-}
-
-/// The four latencies, in the order of [`TIMING_NAMES`].
-impl TickTiming {
-    pub fn values(&self) -> [Option<u64>; 4] {
-        [self.lateness_ns, self.loop_ns, self.compute_ns, self.step_ns]
-    }
-}
-
 /// Names of the four latencies: report keys, `.hlog` tags and file names.
 pub const TIMING_NAMES: [&str; 4] = ["wake_lateness", "loop_latency", "controller_compute", "plant_step"];
 
@@ -348,35 +326,13 @@ pub fn warmup_ticks(scn: &Scenario, info: &RunInfo) -> usize {
 }
 
 pub fn tick_timings(info: &RunInfo, col: &Collected) -> Vec<TickTiming> {
-    use common::control::flags as cf;
     let n = col.cycles() as usize;
-    let mut out = Vec::with_capacity(n);
-    for k in 0..n {
-        let s = col.states[k];
-        let next = col.states.get(k + 1).copied().flatten();
-        let tq = col.torques[k];
-        let mut t = TickTiming { k, t_s: k as f64 * info.h_ns as f64 / 1e9, ..Default::default() };
-        if let Some(s) = s {
-            t.t_s = s.t_s;
-            if !info.lockstep && s.t_nominal_ns > 0 {
-                t.lateness_ns = Some(s.t_wake_ns.saturating_sub(s.t_nominal_ns));
-            }
-            t.loop_ns = tq.map(|q| q.t_send_ns.saturating_sub(s.t_publish_ns));
-        }
-        if let Some(q) = tq {
-            t.compute_ns = Some(q.t_send_ns.saturating_sub(q.t_receive_ns));
-            t.clamp = q.flags & (cf::CLAMP_X | cf::CLAMP_Y) != 0;
-            t.nonfinite = q.flags & (cf::NONFINITE_INPUT | cf::NONFINITE_INTERNAL) != 0;
-        }
-        if let Some(nx) = next {
-            t.step_ns = Some(nx.prev_step_ns);
-            t.missed = nx.flags & state_flags::PREV_MISSED != 0;
-            t.rejected = nx.flags & state_flags::PREV_REJECTED != 0;
-            t.safe_stop = nx.flags & state_flags::SAFE_STOP != 0;
-        }
-        out.push(t);
-    }
-    out
+    (0..n)
+        .map(|k| {
+            let next = col.states.get(k + 1).copied().flatten();
+            tick_timing(k, info.lockstep, info.h_ns, col.states[k], col.torques[k], next)
+        })
+        .collect()
 }
 
 /// The trace the rig produced: sample k is state k's z and the torque the plant integrated over
@@ -536,6 +492,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             torques: col.torque_tally,
             statuses: col.status_tally,
         },
+        recording: info.recording.clone(),
         escalation: info.escalated,
         plant_watchdog_safe_stop_at_s: plant_safe_stop,
         injections: injection_reports(scn, info, col, &samples),

@@ -267,6 +267,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, Vec<report::TickTiming>, 
         status_controller: None,
         rt_supervisor: None,
         command_send_retries: 0,
+        recording: None,
     };
 
     let result = {
