@@ -320,6 +320,61 @@ pub fn robot_params_at(base: &RobotParams, injections: &[Inject], t: f64) -> Rob
     p
 }
 
+/// What the scheduled controller faults do to the torque answering a state at time t.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+pub struct FaultEffects {
+    pub drop: bool,
+    pub delay_us: f64,
+    pub corrupt: Option<f64>,
+}
+
+/// The controller-side faults of a scenario (delay, drop, corrupt) and how often each acted:
+/// controller-proc carries them out, and `supervisor replay` replays them the same way.
+#[derive(Debug, Clone, Default)]
+pub struct ControllerFaults {
+    faults: Vec<Inject>,
+    hits: Vec<u64>,
+}
+
+impl ControllerFaults {
+    pub fn of(inject: &[Inject]) -> Self {
+        let faults: Vec<Inject> = inject.iter().copied().filter(|i| i.kind.in_controller()).collect();
+        ControllerFaults { hits: vec![0; faults.len()], faults }
+    }
+
+    /// Whether a drop would swallow the answer to the state at t (without counting a hit).
+    pub fn would_drop(&self, t: f64) -> bool {
+        self.faults.iter().zip(&self.hits).any(|(f, &n)| {
+            f.kind == InjectKind::Drop && if f.count > 0 { t >= f.at_s && n < f.count } else { f.active(t) }
+        })
+    }
+
+    /// The effects on the torque answering the state of simulation time t. Faults are keyed to
+    /// that time, so they hit the same ticks in every run; a drop with a count and a one-shot
+    /// corrupt count their hits.
+    pub fn effects(&mut self, t: f64) -> FaultEffects {
+        let mut fx = FaultEffects::default();
+        for (f, n) in self.faults.iter().zip(self.hits.iter_mut()) {
+            let act = match (f.kind, f.for_s) {
+                (InjectKind::Drop, _) if f.count > 0 => t >= f.at_s && *n < f.count,
+                (InjectKind::Corrupt, None) => t >= f.at_s && *n == 0,
+                _ => f.active(t),
+            };
+            if !act {
+                continue;
+            }
+            *n += 1;
+            match f.kind {
+                InjectKind::Drop => fx.drop = true,
+                InjectKind::Delay => fx.delay_us = fx.delay_us.max(f.us),
+                InjectKind::Corrupt => fx.corrupt = Some(f.value),
+                _ => {}
+            }
+        }
+        fx
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,7 +10,7 @@
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use common::control::{flags as cf, Controller, ControllerKind, Measurement};
-use common::inject::{Inject, InjectKind};
+use common::inject::ControllerFaults;
 use common::scenario::Scenario;
 use common::sim::build_controller;
 use contract::alloc_count::{allocations, CountingAlloc};
@@ -76,38 +76,6 @@ fn set_allocs(hb: &mut Heartbeat, since: Option<(u64, u64)>) {
         hb.status.loop_allocations = own - own0;
         hb.status.loop_allocations_ipc = ipc_n - ipc0;
     }
-}
-
-/// What the scheduled controller faults do to the torque answering a state at time t.
-#[derive(Default)]
-struct FaultEffects {
-    drop: bool,
-    delay_us: f64,
-    corrupt: Option<f64>,
-}
-
-/// Faults are keyed to the state's simulation time, so they hit the same ticks in every run.
-/// `hits` counts per fault how often it acted (drop with a count, one-shot corrupt).
-fn fault_effects(faults: &[Inject], hits: &mut [u64], t: f64) -> FaultEffects {
-    let mut fx = FaultEffects::default();
-    for (f, n) in faults.iter().zip(hits.iter_mut()) {
-        let act = match (f.kind, f.for_s) {
-            (InjectKind::Drop, _) if f.count > 0 => t >= f.at_s && *n < f.count,
-            (InjectKind::Corrupt, None) => t >= f.at_s && *n == 0,
-            _ => f.active(t),
-        };
-        if !act {
-            continue;
-        }
-        *n += 1;
-        match f.kind {
-            InjectKind::Drop => fx.drop = true,
-            InjectKind::Delay => fx.delay_us = fx.delay_us.max(f.us),
-            InjectKind::Corrupt => fx.corrupt = Some(f.value),
-            _ => {}
-        }
-    }
-    fx
 }
 
 /// The controller's event bits as the contract's torque flags (the two crates do not know
@@ -209,8 +177,7 @@ fn run() -> Result<()> {
 
     let kind_id = a.controller.id();
     // faults this process carries out itself (the supervisor does stall and kill)
-    let faults: Vec<Inject> = scn.inject.iter().copied().filter(|i| i.kind.in_controller()).collect();
-    let mut fault_hits = vec![0u64; faults.len()];
+    let mut faults = ControllerFaults::of(&scn.inject);
     let mut answered: Option<u64> = None;
     let mut alloc0: Option<(u64, u64)> = None;
     let mut last_beat = now_ns();
@@ -267,7 +234,7 @@ fn run() -> Result<()> {
                 let r = traj.eval(st.t_s);
                 let out = ctrl.step(st.t_s, &m, &r);
                 let mut w = out.wheel_torques_nm();
-                let fx = fault_effects(&faults, &mut fault_hits, st.t_s);
+                let fx = faults.effects(st.t_s);
                 if let Some(v) = fx.corrupt {
                     w = [v, v];
                 }

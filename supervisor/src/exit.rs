@@ -4,6 +4,8 @@ use std::process::ExitCode;
 
 /// The run passed (or the command succeeded).
 pub const OK: u8 = 0;
+/// `replay` (and `conform`): the comparison ran and found differences (a rule failed).
+pub const REPLAY_DIFFERS: u8 = 1;
 /// Bad configuration or command line: the message names the file, key and allowed range.
 pub const CONFIG: u8 = 2;
 /// The run ended as failed by the deadline policy (escalation to safe-stop).

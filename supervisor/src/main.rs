@@ -19,6 +19,7 @@ mod plots;
 mod progress;
 mod record;
 mod recording;
+mod replay;
 mod report;
 mod rig;
 mod show;
@@ -51,6 +52,8 @@ enum Cmd {
     SweepMerge(sweep::MergeArgs),
     /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
     Run(rig::Args),
+    /// Feed a run's recorded states through a controller and compare its torques tick by tick.
+    Replay(replay::Args),
     /// Check a running plant (or drive bridge) against every rule of the contract.
     Conform(conform::Args),
     /// Summarise a finished run folder and render its plots again.
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => rig::run(a),
         Cmd::Report(a) => show::run(a),
         Cmd::Conform(a) => conform::run(a),
+        Cmd::Replay(a) => replay::run(a),
         Cmd::Bench(a) => bench::run(a),
         Cmd::Floor(a) => bench_floor::floor(a),
         Cmd::Burn(a) => bench_floor::burn(a),

@@ -1,0 +1,258 @@
+//! `supervisor replay RUN_DIR`: the recorded state stream of a run (its `run.mcap`) fed through a
+//! controller in-process, and its torques compared with the recorded ones, tick by tick.
+//!
+//! The controller steps on exactly the states it stepped on in the run: those answered by a
+//! recorded torque, and those whose answer a scheduled drop fault swallowed. States it never
+//! saw (a missed tick whose state was overwritten before the controller ran) are skipped, as
+//! they were. The scenario's controller faults (corrupt, drop) are replayed with the same
+//! schedule. Same controller and gains: identical, bit for bit. Another controller (`--controller`)
+//! or other gains (`--set controller.fpp_nftsmc.beta1=40`): the differences.
+
+use crate::exit::{self, Outcome, WithCode};
+use crate::simulate::parse_kind;
+use anyhow::{anyhow, Context};
+use common::control::{Controller, ControllerKind, Measurement};
+use common::inject::ControllerFaults;
+use common::scenario::Scenario;
+use common::sim::build_controller;
+use nalgebra::Vector2;
+use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A run folder (with run.mcap, report.json and scenario.resolved.toml).
+    pub run_dir: PathBuf,
+    /// Replay through this controller instead of the run's.
+    #[arg(long, value_parser = parse_kind)]
+    pub controller: Option<ControllerKind>,
+    /// Change a scenario value before replaying, e.g. controller.fpp_nftsmc.beta1=40 (repeatable).
+    #[arg(long = "set")]
+    pub set: Vec<String>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The recorded state as the controller took it.
+#[derive(Debug, Clone, Copy)]
+struct RecState {
+    seq: u64,
+    t_s: f64,
+    x_m: f64,
+    y_m: f64,
+    xdot_mps: f64,
+    ydot_mps: f64,
+    theta_rad: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReport {
+    pub run_dir: String,
+    pub recorded_controller: ControllerKind,
+    pub replayed_controller: ControllerKind,
+    pub overrides: Vec<String>,
+    pub states: u64,
+    pub ticks_compared: u64,
+    pub identical_ticks: u64,
+    /// Every compared torque equal to the bit.
+    pub identical: bool,
+    /// The first tick whose replayed torque differs (None: none).
+    pub first_divergent_tick: Option<u64>,
+    /// max over the compared ticks of max(|Δτ_L|, |Δτ_R|), finite pairs only [N·m].
+    pub max_abs_delta_nm: f64,
+    pub max_abs_delta_tick: Option<u64>,
+    /// States the controller never stepped on in the run (no torque, no drop): skipped.
+    pub states_skipped: u64,
+    /// Torques whose state is not in the recording.
+    pub torques_without_state: u64,
+    /// replay.csv: k, t_s, recorded and replayed wheel torques.
+    pub csv: String,
+}
+
+/// A field of a decoded message, as f64 / u64.
+fn f(m: &DynamicMessage, name: &str) -> f64 {
+    m.get_field_by_name(name).and_then(|v| v.as_f64()).unwrap_or(f64::NAN)
+}
+fn u(m: &DynamicMessage, name: &str) -> u64 {
+    m.get_field_by_name(name).and_then(|v| v.as_u64()).unwrap_or(0)
+}
+
+/// The recorded states (by seq) and torques (τ_L, τ_R by seq) of a run.mcap.
+#[allow(clippy::type_complexity)]
+fn read_recording(path: &Path) -> anyhow::Result<(BTreeMap<u64, RecState>, BTreeMap<u64, [f64; 2]>)> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut descs: BTreeMap<u16, MessageDescriptor> = BTreeMap::new();
+    let mut states = BTreeMap::new();
+    let mut torques = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).with_context(|| format!("{}: not an MCAP file", path.display()))? {
+        let m = m.with_context(|| format!("{}: unreadable message", path.display()))?;
+        let topic = m.channel.topic.as_str();
+        if topic != "/wmr/state" && topic != "/wmr/torque" {
+            continue;
+        }
+        let schema = m.channel.schema.as_ref().ok_or_else(|| anyhow!("{topic}: no schema"))?;
+        let desc = match descs.entry(schema.id) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let pool = DescriptorPool::decode(schema.data.as_ref()).with_context(|| format!("{topic}: schema"))?;
+                e.insert(pool.get_message_by_name(&schema.name).ok_or_else(|| anyhow!("{topic}: no {}", schema.name))?)
+            }
+        };
+        let msg = DynamicMessage::decode(desc.clone(), m.data.as_ref())
+            .with_context(|| format!("{topic}: message does not decode"))?;
+        debug_assert!(msg.descriptor().name().ends_with("Msg"));
+        let seq = u(&msg, "seq");
+        if topic == "/wmr/state" {
+            let s = RecState {
+                seq,
+                t_s: f(&msg, "t_s"),
+                x_m: f(&msg, "x_m"),
+                y_m: f(&msg, "y_m"),
+                xdot_mps: f(&msg, "xdot_mps"),
+                ydot_mps: f(&msg, "ydot_mps"),
+                theta_rad: f(&msg, "theta_rad"),
+            };
+            states.insert(seq, s);
+        } else {
+            torques.insert(seq, [f(&msg, "tau_l_nm"), f(&msg, "tau_r_nm")]);
+        }
+    }
+    Ok((states, torques))
+}
+
+/// The run's scenario with `--set KEY=VALUE` applied (a bad key or value names itself).
+fn scenario_with(dir: &Path, set: &[String]) -> Result<Scenario, crate::exit::Failure> {
+    let file = dir.join("scenario.resolved.toml");
+    let text =
+        std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display())).code(exit::CONFIG)?;
+    let mut v: toml::Value = toml::from_str(&text).with_context(|| format!("{}", file.display())).code(exit::CONFIG)?;
+    for kv in set {
+        let (key, val) =
+            kv.split_once('=').ok_or_else(|| anyhow!("--set `{kv}`: expected KEY=VALUE")).code(exit::CONFIG)?;
+        let new: toml::Value = toml::from_str::<toml::Table>(&format!("v = {val}"))
+            .map(|t| t["v"].clone())
+            .or_else(|_| Ok::<_, toml::de::Error>(toml::Value::String(val.to_string())))
+            .code(exit::CONFIG)?;
+        let mut cur = &mut v;
+        let parts: Vec<&str> = key.split('.').collect();
+        for (i, p) in parts.iter().enumerate() {
+            let t = cur
+                .as_table_mut()
+                .ok_or_else(|| anyhow!("--set {key}: `{p}` is not inside a table"))
+                .code(exit::CONFIG)?;
+            if i + 1 == parts.len() {
+                if !t.contains_key(*p) {
+                    return Err(anyhow!("--set {key}: no key `{p}` in the run's scenario")).code(exit::CONFIG);
+                }
+                t.insert(p.to_string(), new.clone());
+                break;
+            }
+            cur = t.get_mut(*p).ok_or_else(|| anyhow!("--set {key}: no table `{p}`")).code(exit::CONFIG)?;
+        }
+    }
+    let text = toml::to_string(&v).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+    Scenario::from_toml(&text, "--set").code(exit::CONFIG)
+}
+
+pub fn run(a: Args) -> Outcome {
+    let scn = scenario_with(&a.run_dir, &a.set)?;
+    let rep_path = a.run_dir.join("report.json");
+    let rep: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&rep_path)
+            .with_context(|| format!("reading {}", rep_path.display()))
+            .code(exit::CONFIG)?,
+    )
+    .with_context(|| format!("{}", rep_path.display()))
+    .code(exit::CONFIG)?;
+    let recorded = rep["controller"]
+        .as_str()
+        .and_then(|s| parse_kind(s).ok())
+        .ok_or_else(|| anyhow!("{}: no controller named", rep_path.display()))
+        .code(exit::CONFIG)?;
+    let kind = a.controller.unwrap_or(recorded);
+    let (states, torques) = read_recording(&a.run_dir.join("run.mcap")).code(exit::CONFIG)?;
+    let traj = scn.trajectory.build();
+    let mut ctrl = build_controller(&scn, kind);
+    let mut faults = ControllerFaults::of(&scn.inject);
+    let ticks = scn.ticks();
+    let csv_path = a.run_dir.join("replay.csv");
+    let mut csv = String::from("k,t_s,tau_l_recorded_nm,tau_r_recorded_nm,tau_l_replayed_nm,tau_r_replayed_nm\n");
+    let mut r = ReplayReport {
+        run_dir: a.run_dir.display().to_string(),
+        recorded_controller: recorded,
+        replayed_controller: kind,
+        overrides: a.set.clone(),
+        states: states.len() as u64,
+        ticks_compared: 0,
+        identical_ticks: 0,
+        identical: true,
+        first_divergent_tick: None,
+        max_abs_delta_nm: 0.0,
+        max_abs_delta_tick: None,
+        states_skipped: 0,
+        torques_without_state: torques.keys().filter(|k| !states.contains_key(k)).count() as u64,
+        csv: csv_path.display().to_string(),
+    };
+    for s in states.values().filter(|s| s.seq < ticks) {
+        let recorded_tau = torques.get(&s.seq).copied();
+        // the run's controller stepped on this state if it answered it or a drop swallowed it;
+        // the fault schedule advances only on states the controller took, as it did
+        let fx = (recorded_tau.is_some() || faults.would_drop(s.t_s)).then(|| faults.effects(s.t_s));
+        let Some(fx) = fx else {
+            r.states_skipped += 1;
+            continue;
+        };
+        let m = Measurement {
+            pos: Vector2::new(s.x_m, s.y_m),
+            vel: Vector2::new(s.xdot_mps, s.ydot_mps),
+            theta: s.theta_rad,
+        };
+        let out = ctrl.step(s.t_s, &m, &traj.eval(s.t_s));
+        let mut w = out.wheel_torques_nm();
+        if let Some(v) = fx.corrupt {
+            w = [v, v];
+        }
+        let Some(rec) = recorded_tau else { continue };
+        r.ticks_compared += 1;
+        let same = w[0].to_bits() == rec[0].to_bits() && w[1].to_bits() == rec[1].to_bits();
+        if same {
+            r.identical_ticks += 1;
+        } else {
+            r.identical = false;
+            r.first_divergent_tick.get_or_insert(s.seq);
+        }
+        // over finite pairs (a corrupt NaN torque differs in bits, not in size)
+        let d = (w[0] - rec[0]).abs().max((w[1] - rec[1]).abs());
+        if d > r.max_abs_delta_nm {
+            r.max_abs_delta_nm = d;
+            r.max_abs_delta_tick = Some(s.seq);
+        }
+        csv += &format!("{},{},{},{},{},{}\n", s.seq, s.t_s, rec[0], rec[1], w[0], w[1]);
+    }
+    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display())).code(exit::INTERNAL)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r).code(exit::INTERNAL)?);
+    } else {
+        println!(
+            "replay of {} ({} recorded) through {}{}: {} ticks compared, {} identical{}",
+            r.run_dir,
+            recorded.name(),
+            kind.name(),
+            if a.set.is_empty() { String::new() } else { format!(" with {}", a.set.join(" ")) },
+            r.ticks_compared,
+            r.identical_ticks,
+            match r.first_divergent_tick {
+                None => " (bit for bit)".to_string(),
+                Some(k) => format!(
+                    "; first divergent tick {k}, max |Δτ| {:.3e} N·m at tick {}",
+                    r.max_abs_delta_nm,
+                    r.max_abs_delta_tick.unwrap_or(0)
+                ),
+            }
+        );
+        println!("per tick: {}", r.csv);
+    }
+    Ok(if r.identical { exit::OK } else { exit::REPLAY_DIFFERS })
+}
