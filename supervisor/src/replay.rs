@@ -65,6 +65,10 @@ pub struct ReplayReport {
     pub max_abs_delta_tick: Option<u64>,
     /// States the controller never stepped on in the run (no torque, no drop): skipped.
     pub states_skipped: u64,
+    /// States without a torque that a scheduled drop could have swallowed: replayed as
+    /// dropped. If the run's controller also missed a state inside a drop window (a stall), the
+    /// recording cannot tell the two apart and the replay may diverge from that tick on.
+    pub states_assumed_dropped: u64,
     /// Torques whose state is not in the recording.
     pub torques_without_state: u64,
     /// replay.csv: k, t_s, recorded and replayed wheel torques.
@@ -192,6 +196,7 @@ pub fn run(a: Args) -> Outcome {
         max_abs_delta_nm: 0.0,
         max_abs_delta_tick: None,
         states_skipped: 0,
+        states_assumed_dropped: 0,
         torques_without_state: torques.keys().filter(|k| !states.contains_key(k)).count() as u64,
         csv: csv_path.display().to_string(),
     };
@@ -199,7 +204,9 @@ pub fn run(a: Args) -> Outcome {
         let recorded_tau = torques.get(&s.seq).copied();
         // the run's controller stepped on this state if it answered it or a drop swallowed it;
         // the fault schedule advances only on states the controller took, as it did
-        let fx = (recorded_tau.is_some() || faults.would_drop(s.t_s)).then(|| faults.effects(s.t_s));
+        let dropped = recorded_tau.is_none() && faults.would_drop(s.t_s);
+        r.states_assumed_dropped += u64::from(dropped);
+        let fx = (recorded_tau.is_some() || dropped).then(|| faults.effects(s.t_s));
         let Some(fx) = fx else {
             r.states_skipped += 1;
             continue;

@@ -645,25 +645,17 @@ fn run_mcap_reads_back_with_every_channel_and_one_state_per_cycle() {
 }
 
 /// `replay` feeds a run's recorded states through the controller in-process: the same controller
-/// and gains give the recorded torques bit for bit, in lockstep and in real time (with its
-/// missed ticks and a drop and a corrupt fault replayed as they happened); another controller
-/// or other gains give a report of the differences (exit 1); a bad --set key exits 2.
+/// and gains give the recorded torques bit for bit, in lockstep (with a drop fault: no state is
+/// ever skipped there, so the drop is unambiguous) and in real time (with its missed ticks and a
+/// corrupt fault replayed as they happened); another controller or other gains give a report of
+/// the differences (exit 1); a bad --set key exits 2.
 #[test]
 fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
     let path = scenario("u-shape.toml");
     for (tag, extra) in [
-        ("lockstep", vec!["--lockstep"]),
-        (
-            "realtime",
-            vec![
-                "--miss-policy",
-                "warn",
-                "--inject",
-                "at=0.5s kind=drop count=3",
-                "--inject",
-                "at=1s kind=corrupt value=nan",
-            ],
-        ),
+        // one drop: the lockstep plant waits its 5 s timeout for the swallowed torque
+        ("lockstep", vec!["--lockstep", "--inject", "at=0.5s kind=drop count=1"]),
+        ("realtime", vec!["--miss-policy", "warn", "--inject", "at=1s kind=corrupt value=nan"]),
     ] {
         let dir = temp_dir("replay");
         let id = run_id("replay");
@@ -681,6 +673,9 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
         assert_eq!(same.status.code(), Some(0), "{tag}: {}", String::from_utf8_lossy(&same.stderr));
         let r = json_of(&same);
         assert_eq!(r["identical"], true, "{tag}");
+        if tag == "lockstep" {
+            assert_eq!(r["states_assumed_dropped"], 1, "the drop was replayed");
+        }
         let torques = rep["messages"]["torques"]["used"].as_u64().unwrap();
         assert_eq!(r["ticks_compared"].as_u64().unwrap(), torques, "{tag}: every recorded torque compared");
         assert!(torques > 0);
