@@ -5,7 +5,7 @@
 //! share of periods late by more than D, the rig's loop latency, the ratios rig/floor, and with
 //! `--rates` the miss rate per loop rate. Writes bench.json, bench.hlog and bench-nines.png.
 
-use crate::bench_floor::{cyclictest, hist, read_hist, run_floor};
+use crate::bench_floor::{cyclictest, hist, run_floor};
 use crate::exit::{self, Failure, Outcome, WithCode};
 use crate::rig;
 use anyhow::{anyhow, Context};
@@ -223,51 +223,6 @@ impl Default for RateAcc {
     }
 }
 
-/// One round of the ping-pong: the ponger with the controller's settings, the pinger with the
-/// plant's; returns the one-way latency histogram. Its shared memory is removed after.
-#[allow(clippy::too_many_arguments)]
-fn pingpong(
-    exe: &Path,
-    dir: &Path,
-    round: u32,
-    ticks: u64,
-    period_ns: u64,
-    warmup: u64,
-    rt_on: bool,
-    cfg: &common::scenario::RtConfig,
-) -> anyhow::Result<Histogram<u64>> {
-    let id = format!("benchpp-{}-{round}", std::process::id());
-    let f = dir.join(format!("pingpong-{round}.hist"));
-    let side = |role: &str, prio: u8, cpu: Option<usize>| {
-        let mut c = Command::new(exe);
-        c.args(["pingpong", "--role", role, "--run-id", &id, "--ticks", &(ticks + warmup).to_string()]);
-        c.args(["--period-ns", &period_ns.to_string(), "--warmup-ticks", &warmup.to_string()]);
-        c.args(["--priority", &prio.to_string()]);
-        if rt_on {
-            c.arg("--rt");
-            if let Some(n) = cpu {
-                c.args(["--cpu", &n.to_string()]);
-            }
-        }
-        c.stdin(Stdio::null());
-        c
-    };
-    let mut pong = rig::ChildProc {
-        name: "pong",
-        child: side("pong", cfg.controller_priority, cfg.controller_cpu).spawn().context("starting the ponger")?,
-        exit: None,
-    };
-    let st =
-        side("ping", cfg.plant_priority, cfg.plant_cpu).arg("--out").arg(&f).status().context("running the pinger");
-    pong.finish(3000);
-    crate::cleanup::remove_prefix_files(&id);
-    let st = st?;
-    if !st.success() {
-        return Err(anyhow!("ping-pong failed: {st}"));
-    }
-    read_hist(&f)
-}
-
 pub fn run(a: Args) -> Outcome {
     let scn = Scenario::load(&a.scenario).code(exit::CONFIG)?;
     if !(a.seconds > 0.0 && a.rounds >= 1) {
@@ -382,7 +337,7 @@ pub fn run(a: Args) -> Outcome {
         }
 
         // (d) the IPC floor: ping-pong with the plant's and the controller's settings
-        let h = pingpong(&exe, &out, r, ticks, h_ns, warmup, a.rt, &cfg).code(exit::INTERNAL)?;
+        let h = crate::pingpong::round(&exe, &out, r, ticks, h_ns, warmup, a.rt, &cfg).code(exit::INTERNAL)?;
         pp_h.add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
         intervals.push(("pingpong_one_way", r, h));
 

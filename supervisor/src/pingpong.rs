@@ -12,7 +12,8 @@ use contract::rt::{now_ns, sleep_until_ns};
 use hdrhistogram::serialization::{Serializer, V2Serializer};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 /// One ping or pong: when it was sent, and (pong) when the ping arrived.
@@ -154,4 +155,49 @@ pub fn run(a: PingPongArgs) -> Outcome {
     V2Serializer::new().serialize(&one_way, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
     std::fs::write(&out, buf).with_context(|| format!("writing {}", out.display())).code(exit::INTERNAL)?;
     Ok(exit::OK)
+}
+
+/// One round of the ping-pong: the ponger with the controller's settings, the pinger with the
+/// plant's; returns the one-way latency histogram. Its shared memory is removed after.
+#[allow(clippy::too_many_arguments)]
+pub fn round(
+    exe: &Path,
+    dir: &Path,
+    round: u32,
+    ticks: u64,
+    period_ns: u64,
+    warmup: u64,
+    rt_on: bool,
+    cfg: &common::scenario::RtConfig,
+) -> anyhow::Result<Histogram<u64>> {
+    let id = format!("benchpp-{}-{round}", std::process::id());
+    let f = dir.join(format!("pingpong-{round}.hist"));
+    let side = |role: &str, prio: u8, cpu: Option<usize>| {
+        let mut c = Command::new(exe);
+        c.args(["pingpong", "--role", role, "--run-id", &id, "--ticks", &(ticks + warmup).to_string()]);
+        c.args(["--period-ns", &period_ns.to_string(), "--warmup-ticks", &warmup.to_string()]);
+        c.args(["--priority", &prio.to_string()]);
+        if rt_on {
+            c.arg("--rt");
+            if let Some(n) = cpu {
+                c.args(["--cpu", &n.to_string()]);
+            }
+        }
+        c.stdin(Stdio::null());
+        c
+    };
+    let mut pong = crate::rig::ChildProc {
+        name: "pong",
+        child: side("pong", cfg.controller_priority, cfg.controller_cpu).spawn().context("starting the ponger")?,
+        exit: None,
+    };
+    let st =
+        side("ping", cfg.plant_priority, cfg.plant_cpu).arg("--out").arg(&f).status().context("running the pinger");
+    pong.finish(3000);
+    crate::cleanup::remove_prefix_files(&id);
+    let st = st?;
+    if !st.success() {
+        return Err(anyhow!("ping-pong failed: {st}"));
+    }
+    crate::bench_floor::read_hist(&f)
 }

@@ -1,0 +1,141 @@
+//! The recording of a run (`run.mcap`) read back with independent readers, and `replay` of a
+//! recorded run through the controller. Each test has its own run id and checks that nothing of
+//! its run is left behind.
+
+use wmr_hil_tests::*;
+
+/// `run.mcap` of a lockstep run, read back with the `mcap` crate: every channel there, one state
+/// per state published (0…N), one torque and one timing record per tick, log times monotonic
+/// per channel, every schema a protobuf descriptor set that decodes every one of its messages.
+#[test]
+fn run_mcap_reads_back_with_every_channel_and_one_state_per_cycle() {
+    let dir = temp_dir("mcap");
+    let id = run_id("mcap");
+    let path = scenario("u-shape.toml");
+    let out = supervisor()
+        .args(["run", "--run-id", &id, "--json", "--no-plots", "--lockstep", "--duration", "2", "--out"])
+        .arg(&dir)
+        .args(["--scenario", &path])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rep = json_of(&out);
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap in the run folder");
+    let mut count: std::collections::BTreeMap<String, u64> = Default::default();
+    let mut last: std::collections::BTreeMap<String, u64> = Default::default();
+    let mut pools: std::collections::BTreeMap<u16, prost_reflect::MessageDescriptor> = Default::default();
+    for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let m = m.expect("a readable message");
+        let topic = m.channel.topic.clone();
+        let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+        assert_eq!(schema.encoding, "protobuf", "{topic}");
+        let desc = pools.entry(schema.id).or_insert_with(|| {
+            let pool = prost_reflect::DescriptorPool::decode(schema.data.as_ref()).expect("a FileDescriptorSet");
+            pool.get_message_by_name(&schema.name).unwrap_or_else(|| panic!("{} in its own schema", schema.name))
+        });
+        prost_reflect::DynamicMessage::decode(desc.clone(), m.data.as_ref())
+            .unwrap_or_else(|e| panic!("{topic}: message does not decode: {e}"));
+        let prev = last.insert(topic.clone(), m.log_time).unwrap_or(0);
+        assert!(m.log_time >= prev, "{topic}: log time went back");
+        *count.entry(topic).or_default() += 1;
+    }
+    let cycles = rep["timing"]["cycles"].as_u64().expect("cycles");
+    assert_eq!(count["/wmr/state"], cycles + 1, "states 0…N");
+    assert_eq!(count["/wmr/torque"], cycles);
+    assert_eq!(count["/wmr/timing"], cycles);
+    for t in ["/wmr/tracking", "/wmr/pose", "/wmr/reference/pose"] {
+        assert_eq!(count[t], cycles + 1, "{t}");
+    }
+    for t in ["/wmr/status/plant", "/wmr/paths", "/wmr/events"] {
+        assert!(count.get(t).is_some_and(|&n| n > 0), "{t} empty");
+    }
+    // the report says what the file holds
+    for (t, n) in &count {
+        assert_eq!(rep["recording"]["messages"][t].as_u64(), Some(*n), "{t}");
+    }
+    assert_eq!(rep["recording"]["dropped"], 0);
+    let schemas: Vec<String> = {
+        let s = mcap::read::Summary::read(&bytes).unwrap().expect("a summary");
+        s.channels.values().map(|c| c.schema.as_ref().unwrap().name.clone()).collect()
+    };
+    assert!(schemas.iter().any(|s| s == "foxglove.PoseInFrame") && schemas.iter().any(|s| s == "foxglove.SceneUpdate"));
+    // the shipped Foxglove layout plots only topics and fields this file has
+    let layout: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/foxglove-layout.json")).unwrap(),
+    )
+    .unwrap();
+    let by_topic: std::collections::BTreeMap<String, prost_reflect::MessageDescriptor> = {
+        let summary = mcap::read::Summary::read(&bytes).unwrap().unwrap();
+        summary.channels.values().map(|c| (c.topic.clone(), pools[&c.schema.as_ref().unwrap().id].clone())).collect()
+    };
+    let mut checked = 0;
+    for (panel, cfg) in layout["configById"].as_object().unwrap() {
+        for p in cfg["paths"].as_array().into_iter().flatten() {
+            let v = p["value"].as_str().unwrap();
+            let (topic, field) = v.split_once('.').unwrap();
+            let d = by_topic.get(topic).unwrap_or_else(|| panic!("{panel}: no channel {topic}"));
+            assert!(d.get_field_by_name(field).is_some(), "{panel}: {topic} has no field {field}");
+            checked += 1;
+        }
+        for t in cfg["topics"]
+            .as_object()
+            .into_iter()
+            .flat_map(|o| o.keys())
+            .chain(cfg["topicToRender"].as_str().map(String::from).as_ref())
+        {
+            assert!(by_topic.contains_key(t.as_str()), "{panel}: no channel {t}");
+        }
+    }
+    assert!(checked >= 10, "the layout's plots name {checked} fields");
+    assert_clean(&id, &rep);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// `replay` feeds a run's recorded states through the controller in-process: the same controller
+/// and gains give the recorded torques bit for bit, in lockstep (with a drop fault: no state is
+/// ever skipped there, so the drop is unambiguous) and in real time (with its missed ticks and a
+/// corrupt fault replayed as they happened); another controller or other gains give a report of
+/// the differences (exit 1); a bad --set key exits 2.
+#[test]
+fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
+    let path = scenario("u-shape.toml");
+    for (tag, extra) in [
+        // one drop: the lockstep plant waits its 5 s timeout for the swallowed torque
+        ("lockstep", vec!["--lockstep", "--inject", "at=0.5s kind=drop count=1"]),
+        ("realtime", vec!["--miss-policy", "warn", "--inject", "at=1s kind=corrupt value=nan"]),
+    ] {
+        let dir = temp_dir("replay");
+        let id = run_id("replay");
+        let out = supervisor()
+            .args(["run", "--run-id", &id, "--json", "--no-plots", "--duration", "2", "--scenario", &path, "--out"])
+            .arg(&dir)
+            .args(&extra)
+            .output()
+            .unwrap();
+        let rep = json_of(&out);
+        assert!(rep["timing"]["cycles"].as_u64().unwrap() > 0, "{tag}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_clean(&id, &rep);
+        let replay = |args: &[&str]| supervisor().arg("replay").arg(&dir).arg("--json").args(args).output().unwrap();
+        let same = replay(&[]);
+        assert_eq!(same.status.code(), Some(0), "{tag}: {}", String::from_utf8_lossy(&same.stderr));
+        let r = json_of(&same);
+        assert_eq!(r["identical"], true, "{tag}");
+        if tag == "lockstep" {
+            assert_eq!(r["states_assumed_dropped"], 1, "the drop was replayed");
+        }
+        let torques = rep["messages"]["torques"]["used"].as_u64().unwrap();
+        assert_eq!(r["ticks_compared"].as_u64().unwrap(), torques, "{tag}: every recorded torque compared");
+        assert!(torques > 0);
+        for other in [vec!["--controller", "smc"], vec!["--set", "controller.fpp_nftsmc.beta1=40"]] {
+            let o = replay(&other);
+            assert_eq!(o.status.code(), Some(1), "{tag} {other:?}: {}", String::from_utf8_lossy(&o.stderr));
+            let r = json_of(&o);
+            assert_eq!(r["identical"], false);
+            assert!(r["first_divergent_tick"].as_u64().is_some() && r["max_abs_delta_nm"].as_f64().unwrap() > 0.0);
+        }
+        let bad = replay(&["--set", "controller.fpp_nftsmc.nope=1"]);
+        assert_eq!(bad.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&bad.stderr).contains("nope"));
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
