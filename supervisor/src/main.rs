@@ -51,7 +51,7 @@ enum Cmd {
     /// Combine the JSON shards of `sweep --shard I/N` into the table a single sweep gives.
     SweepMerge(sweep::MergeArgs),
     /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
-    Run(rig::Args),
+    Run(Box<rig::Args>),
     /// Feed a run's recorded states through a controller and compare its torques tick by tick.
     Replay(replay::Args),
     /// Check a running plant (or drive bridge) against every rule of the contract.
@@ -81,7 +81,7 @@ fn main() -> ExitCode {
         Cmd::Simulate(a) => simulate::run(a),
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::SweepMerge(a) => sweep::merge(a),
-        Cmd::Run(a) => rig::run(a),
+        Cmd::Run(a) => rig::run(*a),
         Cmd::Report(a) => show::run(a),
         Cmd::Conform(a) => conform::run(a),
         Cmd::Replay(a) => replay::run(a),

@@ -233,7 +233,7 @@ pub fn drive(
     // follow START at once) (a recording that cannot start never stops the run)
     let recorder = resolved.parent().and_then(|dir| {
         let clock = crate::recording::RunClock { lockstep: a.lockstep, h_ns: info.h_ns };
-        match crate::recording::Recorder::start(&crate::recording::path_in(dir), scn, clock) {
+        match crate::recording::Recorder::start(&crate::recording::path_in(dir), scn, clock, a.live) {
             Ok(r) => Some(r),
             Err(e) => {
                 eprintln!("supervisor: warning: no run.mcap for this run: {e:#}");

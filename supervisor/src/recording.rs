@@ -8,6 +8,10 @@
 //! and Foxglove's well-known schemas for the 3D panel (`foxglove.PoseInFrame` for the robot and
 //! the reference, `foxglove.SceneUpdate` for the reference and driven paths).
 //!
+//! With `supervisor run --live [ADDR:PORT]` the same channels are served while the run goes
+//! over the Foxglove WebSocket protocol (the SDK's server, on runtime threads this normal-priority
+//! thread starts; a slow client loses messages, it never slows the recorder).
+//!
 //! Log times: every message is logged at the CLOCK_MONOTONIC time of its own source (a state at
 //! its `t_publish_ns`, a torque at its `t_send_ns`, a status and an event when the supervisor
 //! saw it), shifted once per run by (CLOCK_REALTIME − CLOCK_MONOTONIC) measured when the
@@ -96,8 +100,14 @@ pub struct RunClock {
 }
 
 impl Recorder {
-    /// Starts recording to `path` (which must not exist).
-    pub fn start(path: &Path, scn: &Scenario, clock: RunClock) -> anyhow::Result<Recorder> {
+    /// Starts recording to `path` (which must not exist), and with `live` serves the same
+    /// channels over the Foxglove WebSocket protocol on that address.
+    pub fn start(
+        path: &Path,
+        scn: &Scenario,
+        clock: RunClock,
+        live: Option<std::net::SocketAddr>,
+    ) -> anyhow::Result<Recorder> {
         let (tx, rx) = sync_channel(TAP_CAPACITY);
         let dropped = Arc::new(AtomicU64::new(0));
         let ctx = Context::new();
@@ -112,8 +122,30 @@ impl Recorder {
         let handle = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
-                // normal priority whatever the monitor runs at (a thread inherits its creator's)
+                // normal priority whatever the monitor runs at (a thread inherits its creator's,
+                // and so do the WebSocket server's runtime threads this thread starts)
                 contract::rt::set_normal();
+                let server = live.and_then(|addr| {
+                    match ctx
+                        .websocket_server()
+                        .name("wmr-hil")
+                        .bind(addr.ip().to_string(), addr.port())
+                        .start_blocking()
+                    {
+                        Ok(h) => {
+                            eprintln!(
+                                "supervisor: live view on ws://{}:{} (Foxglove: Open connection → Foxglove WebSocket)",
+                                addr.ip(),
+                                h.port()
+                            );
+                            Some(h)
+                        }
+                        Err(e) => {
+                            eprintln!("supervisor: warning: no live view on {addr}: {e}");
+                            None
+                        }
+                    }
+                });
                 let mut w = Writer::new(&ctx, traj, ppf, clock);
                 w.reference_path(duration_s, t_start_ns);
                 for r in rx {
@@ -122,6 +154,9 @@ impl Recorder {
                 w.flush_timing(u64::MAX);
                 let messages = w.counts();
                 drop(w);
+                if let Some(h) = server {
+                    h.stop().wait_blocking();
+                }
                 writer.close().map_err(|e| anyhow::anyhow!("closing the MCAP file: {e}"))?;
                 let bytes = std::fs::metadata(&path_buf).map(|m| m.len()).unwrap_or(0);
                 Ok(RecordingSummary {

@@ -77,6 +77,10 @@ pub struct Args {
     /// How controller-proc blocks for state: listener (default) or waitset.
     #[arg(long, default_value = "listener", value_parser = ["listener", "waitset"])]
     pub controller_wait: String,
+    /// Serve the run live over the Foxglove WebSocket protocol (default 127.0.0.1:8765; port 0
+    /// picks a free one, printed on stderr). The same channels as run.mcap.
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_name = "ADDR:PORT")]
+    pub live: Option<std::net::SocketAddr>,
     /// Bounded spin [µs, 0–1000]: controller-proc (and, in lockstep, plant-proc) poll this long
     /// for the next message before blocking on its event. Saves the two cross-CPU wake-ups of
     /// a tick; normal priority only (refused with --rt).

@@ -139,3 +139,90 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
         let _ = std::fs::remove_dir_all(dir);
     }
 }
+
+/// `run --live 127.0.0.1:0` serves the run over the Foxglove WebSocket protocol while it goes: a
+/// client that subscribes to `/wmr/state` receives state messages during the run, and the run
+/// ends normally with its report.
+#[test]
+fn live_view_serves_state_messages_to_a_websocket_client_during_the_run() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = temp_dir("live");
+    let id = run_id("live");
+    let mut child = supervisor()
+        .args(["run", "--run-id", &id, "--json", "--no-plots", "--duration", "4", "--live", "127.0.0.1:0"])
+        // a measurement of nothing: a VM stall must not fail the run by the deadline policy
+        .args(["--miss-policy", "warn", "--out"])
+        .arg(&dir)
+        .args(["--scenario", &scenario("u-shape.toml")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut url = None;
+    let mut seen = String::new();
+    for _ in 0..50 {
+        let mut line = String::new();
+        if err.read_line(&mut line).unwrap_or(0) == 0 {
+            break;
+        }
+        seen += &line;
+        if let Some(rest) = line.split("live view on ").nth(1) {
+            url = rest.split_whitespace().next().map(String::from);
+            break;
+        }
+    }
+    // keep draining stderr, or the supervisor would block on a full pipe
+    let drain = std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = std::io::Read::read_to_string(&mut err, &mut rest);
+        rest
+    });
+    let url = url.unwrap_or_else(|| panic!("no live view address on stderr: {seen}"));
+    use tungstenite::client::IntoClientRequest;
+    let mut req = url.as_str().into_client_request().unwrap();
+    req.headers_mut().insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, _) = tungstenite::connect(req).expect("WebSocket connect");
+    if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_mut() {
+        // a guard against a hung test, not a timing assertion
+        s.set_read_timeout(Some(std::time::Duration::from_secs(20))).unwrap();
+    }
+    let mut state_channel = None;
+    let mut received = 0;
+    while received < 10 {
+        match ws.read().expect("a message from the live view") {
+            tungstenite::Message::Text(t) => {
+                let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+                if v["op"] == "advertise" && state_channel.is_none() {
+                    for c in v["channels"].as_array().unwrap() {
+                        if c["topic"] == "/wmr/state" {
+                            state_channel = c["id"].as_u64();
+                        }
+                    }
+                    if let Some(cid) = state_channel {
+                        let sub =
+                            serde_json::json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": cid}]});
+                        ws.send(tungstenite::Message::Text(sub.to_string().into())).unwrap();
+                    }
+                }
+            }
+            // opcode 1 = message data, then the subscription id (u32 LE)
+            tungstenite::Message::Binary(b)
+                if b.first() == Some(&1) && b.len() > 13 && b[1..5] == 1u32.to_le_bytes() =>
+            {
+                received += 1;
+            }
+            _ => {}
+        }
+    }
+    let _ = ws.close(None);
+    while ws.read().is_ok() {}
+    let out = child.wait_with_output().unwrap();
+    let rest = drain.join().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{seen}{rest}");
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(rep["outcome"], "passed");
+    assert_clean(&id, &rep);
+    let _ = std::fs::remove_dir_all(dir);
+}
