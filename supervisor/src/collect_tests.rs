@@ -190,7 +190,7 @@ proptest! {
         if violating > 0 {
             prop_assert_eq!(rep.exit_code, crate::exit::CONTRACT_VIOLATION);
         }
-        let _ = report::text(&rep);
+        let _ = crate::present::text(&rep);
     }
 }
 

@@ -16,6 +16,7 @@ mod monitor;
 mod output;
 mod pingpong;
 mod plots;
+mod present;
 mod progress;
 mod record;
 mod recording;

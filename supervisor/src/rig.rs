@@ -193,7 +193,7 @@ pub fn run(a: Args) -> Outcome {
     if json {
         println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
     } else {
-        print!("{}", report::text(&rep));
+        print!("{}", crate::present::text(&rep));
         println!("run folder: {}", out_dir.display());
     }
     Ok(rep.exit_code)
