@@ -48,6 +48,10 @@ pub struct FloorArgs {
     /// Where to write the lateness histogram (V2 serialised).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also print, as one JSON line, the periods woken later than this [ns], in all and per
+    /// minute (`scripts/soak.sh` sets it to the rig's D).
+    #[arg(long)]
+    pub deadline_ns: Option<u64>,
 }
 
 /// Hidden: burn one CPU.
@@ -67,8 +71,13 @@ pub fn hist() -> Histogram<u64> {
 pub fn floor(a: FloorArgs) -> Outcome {
     let _rt = a.l.apply_rt("floor");
     let a_out = &a.out;
+    let a_deadline = a.deadline_ns;
     let a = &a.l;
     let mut h = hist();
+    let deadline = a_deadline.unwrap_or(u64::MAX);
+    // sized before the loop: one counter per minute of the run
+    let per_min_ticks = (60_000_000_000 / a.period_ns.max(1)).max(1);
+    let mut late_per_minute = vec![0u64; (a.ticks / per_min_ticks + 1) as usize];
     let t0 = now_ns() + 2_000_000;
     for k in 0..a.ticks {
         let t = t0 + k * a.period_ns;
@@ -76,7 +85,25 @@ pub fn floor(a: FloorArgs) -> Outcome {
         let late = now_ns().saturating_sub(t);
         if k >= a.warmup_ticks {
             h.saturating_record(late.max(1));
+            if late > deadline {
+                if let Some(c) = late_per_minute.get_mut((k / per_min_ticks) as usize) {
+                    *c += 1;
+                }
+            }
         }
+    }
+    if a_deadline.is_some() {
+        let late: u64 = late_per_minute.iter().sum();
+        let n = a.ticks.saturating_sub(a.warmup_ticks).max(1);
+        println!(
+            "{}",
+            serde_json::json!({
+                "ticks": n,
+                "late_over_deadline": late,
+                "share": late as f64 / n as f64,
+                "late_per_minute": late_per_minute,
+            })
+        );
     }
     let mut buf = Vec::new();
     V2Serializer::new().serialize(&h, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
