@@ -50,7 +50,7 @@ pub struct Args {
 }
 
 /// A rig run's wake-up lateness and loop latency after the warm-up, and its (cycles, misses).
-fn rig_hists(ticks: &[crate::report::TickTiming], warmup: usize) -> (Histogram<u64>, Histogram<u64>, u64, u64) {
+fn rig_hists(ticks: &[crate::ticks::TickTiming], warmup: usize) -> (Histogram<u64>, Histogram<u64>, u64, u64) {
     let (mut late, mut lp) = (hist(), hist());
     let (mut n, mut m) = (0, 0);
     for t in ticks.iter().filter(|t| t.k >= warmup) {

@@ -13,6 +13,9 @@ use contract::{ipc, state_flags, State, Status, Torque};
 pub struct Seen {
     pub status: Option<Status>,
     pub last_beat_ns: u64,
+    /// The first drive-fault detail the peer's statuses carried (kept even if a later status,
+    /// or the lack of a final one, would lose it).
+    pub drive_fault_detail: Option<u32>,
 }
 
 impl Seen {
@@ -21,6 +24,9 @@ impl Seen {
     pub fn note(&mut self, s: Status, now_ns: u64) {
         if self.status.is_none_or(|o| o.beat != s.beat) {
             self.last_beat_ns = now_ns;
+        }
+        if s.detail & contract::detail::DRIVE_FAULT_BASE != 0 && self.drive_fault_detail.is_none() {
+            self.drive_fault_detail = Some(s.detail);
         }
         self.status = Some(s);
     }

@@ -141,6 +141,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         rt_supervisor: None,
         command_send_retries: 0,
         recording: None,
+        plant_fault_detail: None,
     }
 }
 

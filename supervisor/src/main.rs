@@ -12,6 +12,7 @@ mod collect;
 mod conform;
 mod exit;
 mod hist;
+mod launch;
 mod monitor;
 mod output;
 mod pingpong;

@@ -5,10 +5,11 @@
 
 use crate::collect::{Collected, Seen};
 use crate::exit::{self, Failure, WithCode};
+use crate::launch::{bin_path, Args, ChildProc};
+use crate::report::SupervisorFault;
 use crate::report::{self, Loss, RunInfo};
-use crate::rig::{bin_path, Args, ChildProc};
 use anyhow::{anyhow, Context};
-use common::inject::{Inject, InjectKind};
+use common::inject::InjectKind;
 use common::scenario::MissPolicy;
 use contract::check::RunShape;
 use contract::ipc::{self, Heartbeat, Services};
@@ -56,16 +57,6 @@ fn drain_seen(sub: &ipc::Sub<Status>, seen: &mut Seen) {
     while let Some(st) = ipc::receive(sub) {
         seen.note(st, now_ns());
     }
-}
-
-/// A fault the supervisor itself carries out (stall, kill), and what became of it.
-#[derive(Debug, Clone, Copy)]
-pub struct SupervisorFault {
-    /// Index of the entry in the scenario's `inject` list.
-    pub index: usize,
-    pub spec: Inject,
-    pub applied_ns: Option<u64>,
-    pub resumed_ns: Option<u64>,
 }
 
 fn signal(pid: u32, sig: i32) {
@@ -439,6 +430,7 @@ pub fn drive(
     info.exit_controller = ctrl.exit.map(|s| s.to_string());
     info.command_send_retries = *retries;
     info.status_plant = col.plant.status;
+    info.plant_fault_detail = col.plant.drive_fault_detail;
     info.status_controller = col.controller.status;
     col.tap = None;
     info.recording = recorder.map(|r| r.finish());

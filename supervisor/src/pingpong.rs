@@ -186,7 +186,7 @@ pub fn round(
         c.stdin(Stdio::null());
         c
     };
-    let mut pong = crate::rig::ChildProc {
+    let mut pong = crate::launch::ChildProc {
         name: "pong",
         child: side("pong", cfg.controller_priority, cfg.controller_cpu).spawn().context("starting the ponger")?,
         exit: None,

@@ -243,7 +243,7 @@ pub struct RunPlotInfo<'a> {
 
 /// All plots of a rig run: the controller plots, the latency distribution on the "nines" axis,
 /// wake-up lateness over time and misses per second, injections marked on the time axes.
-pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::report::TickTiming]) -> Result<()> {
+pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::ticks::TickTiming]) -> Result<()> {
     let m = &p.markers;
     controller_plots_marked(dir, p.controller, s, m)?;
     nines_chart(dir, ticks)?;
@@ -278,8 +278,8 @@ pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::repo
 }
 
 /// The four tick latencies against 1/(1−percentile) on a log axis (HdrHistogram's usual plot).
-pub fn nines_chart(dir: &Path, ticks: &[crate::report::TickTiming]) -> Result<()> {
-    let names = crate::report::TIMING_NAMES;
+pub fn nines_chart(dir: &Path, ticks: &[crate::ticks::TickTiming]) -> Result<()> {
+    let names = crate::ticks::TIMING_NAMES;
     let mut hists: Vec<crate::hist::Latency> = names.iter().map(|_| crate::hist::Latency::new()).collect();
     for t in ticks {
         for (h, v) in hists.iter_mut().zip(t.values()) {

@@ -4,7 +4,8 @@
 //! HdrHistogram's `outputPercentileDistribution`, values in µs); and `timing.csv`, one row per tick.
 
 use crate::hist::Latency;
-use crate::report::{RunInfo, TickTiming, TIMING_NAMES};
+use crate::report::RunInfo;
+use crate::ticks::{TickTiming, TIMING_NAMES};
 use anyhow::{anyhow, Context, Result};
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::V2DeflateSerializer;
@@ -100,4 +101,36 @@ pub fn hgrm(h: &Histogram<u64>, scale: f64) -> String {
     s += &format!("#[Max     = {:>12.3}, Total count    = {:>12}]\n", h.max() as f64 / scale, h.len());
     s += &format!("#[Buckets = {:>12}, SubBuckets     = {:>12}]\n", h.buckets(), h.distinct_values());
     s
+}
+
+/// The run folder: report.json, trace.csv, timing.csv, the histograms and (with `plots`) the PNGs.
+pub fn write_folder(
+    dir: &Path,
+    scn: &common::scenario::Scenario,
+    info: &RunInfo,
+    rep: &crate::report::RunReport,
+    col: &crate::collect::Collected,
+    plots: bool,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(rep)?)?;
+    let (samples, _) = crate::report::trace(scn, col);
+    crate::simulate::write_csv(&dir.join("trace.csv"), &samples)?;
+    let ticks = crate::report::tick_timings(info, col);
+    write_timing_csv(&dir.join("timing.csv"), &ticks)?;
+    write_histograms(dir, &ticks, crate::report::warmup_ticks(scn, info), info)?;
+    if plots && !samples.is_empty() {
+        let info = crate::plots::RunPlotInfo {
+            controller: rep.control.controller.name(),
+            markers: rep
+                .injections
+                .iter()
+                .map(|i| (i.spec.at_s, format!("{:?}", i.spec.kind).to_lowercase()))
+                .collect(),
+            misses_per_second: &rep.timing.deadline_misses.per_second,
+            deadline_us: rep.timing.deadline_us,
+        };
+        crate::plots::run_plots(dir, &info, &samples, &ticks)?;
+    }
+    Ok(())
 }

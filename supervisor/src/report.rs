@@ -13,7 +13,6 @@ use common::scenario::{MissPolicy, Scenario};
 use common::trace::{trace_sha256, Sample};
 use contract::{state_flags, Status};
 use serde::Serialize;
-use std::path::Path;
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Pids {
@@ -69,13 +68,15 @@ pub struct RunInfo {
     pub escalated: Option<Escalation>,
     /// Tick time of the first state flagged DRIVE_FAULT.
     pub drive_fault_at_s: Option<f64>,
-    pub faults: Vec<crate::monitor::SupervisorFault>,
+    pub faults: Vec<SupervisorFault>,
     pub stale_runs_cleaned: Vec<String>,
     pub residue: Vec<String>,
     pub exit_plant: Option<String>,
     pub exit_controller: Option<String>,
     pub status_plant: Option<Status>,
     pub status_controller: Option<Status>,
+    /// The plant's first drive-fault detail seen in the run.
+    pub plant_fault_detail: Option<u32>,
     pub rt_supervisor: Option<String>,
     /// Command sends that failed and were retried (STOP, SAFE_STOP, START).
     pub command_send_retries: u64,
@@ -318,9 +319,6 @@ pub struct Versions {
     pub contract: u32,
 }
 
-/// Names of the four latencies: report keys, `.hlog` tags and file names.
-pub const TIMING_NAMES: [&str; 4] = ["wake_lateness", "loop_latency", "controller_compute", "plant_step"];
-
 pub fn warmup_ticks(scn: &Scenario, info: &RunInfo) -> usize {
     ((scn.rig.warmup_s * 1e9) / info.h_ns as f64).round() as usize
 }
@@ -474,7 +472,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             l
         }),
         drive_fault: info.drive_fault_at_s.map(|at_s| {
-            let detail = info.status_plant.map_or(0, |s| s.detail);
+            let detail = info.plant_fault_detail.unwrap_or_else(|| info.status_plant.map_or(0, |s| s.detail));
             DriveFaultReport {
                 at_s,
                 status_detail: detail,
@@ -520,33 +518,12 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     }
 }
 
-pub fn write_folder(
-    dir: &Path,
-    scn: &Scenario,
-    info: &RunInfo,
-    rep: &RunReport,
-    col: &Collected,
-    plots: bool,
-) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(rep)?)?;
-    let (samples, _) = trace(scn, col);
-    crate::simulate::write_csv(&dir.join("trace.csv"), &samples)?;
-    let ticks = tick_timings(info, col);
-    crate::record::write_timing_csv(&dir.join("timing.csv"), &ticks)?;
-    crate::record::write_histograms(dir, &ticks, warmup_ticks(scn, info), info)?;
-    if plots && !samples.is_empty() {
-        let info = crate::plots::RunPlotInfo {
-            controller: rep.control.controller.name(),
-            markers: rep
-                .injections
-                .iter()
-                .map(|i| (i.spec.at_s, format!("{:?}", i.spec.kind).to_lowercase()))
-                .collect(),
-            misses_per_second: &rep.timing.deadline_misses.per_second,
-            deadline_us: rep.timing.deadline_us,
-        };
-        crate::plots::run_plots(dir, &info, &samples, &ticks)?;
-    }
-    Ok(())
+/// A fault the supervisor itself carries out (stall, kill), and what became of it.
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorFault {
+    /// Index of the entry in the scenario's `inject` list.
+    pub index: usize,
+    pub spec: common::inject::Inject,
+    pub applied_ns: Option<u64>,
+    pub resumed_ns: Option<u64>,
 }

@@ -2,7 +2,7 @@
 //! again from the files in it (report.json, trace.csv, timing.csv) — no rig needed.
 
 use crate::exit::{self, Outcome, WithCode};
-use crate::report::TickTiming;
+use crate::ticks::TickTiming;
 use anyhow::{anyhow, Context, Result};
 use common::trace::Sample;
 use serde_json::Value;

@@ -62,3 +62,6 @@ pub fn tick_timing(
     }
     t
 }
+
+/// Names of the four latencies: report keys, `.hlog` tags and file names.
+pub const TIMING_NAMES: [&str; 4] = ["wake_lateness", "loop_latency", "controller_compute", "plant_step"];

@@ -252,7 +252,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             if !self.transport.send_state(&self.state) {
                 // one retry at once; a state that cannot be sent is counted and reported
                 self.send_failures += 1;
-                if !self.transport.send_state(&self.state) {
+                // a safe-stop's cause (a drive's fault code) outranks the note of a failed send
+                if !self.transport.send_state(&self.state) && self.safe_stop.is_none() {
                     self.status.detail = detail::SEND_RETRIED;
                 }
             }
