@@ -10,12 +10,20 @@
 # Prints the supervisor's RSS at 10 % and at 100 % of the run (VmRSS; VmHWM is the peak so far), the
 # rig's deadline misses per minute beside the floor's periods late by more than D per minute, and
 # both shares. Leaves the run folder and soak.json in runs/soak-<UTC time>/.
+#
+# WMR_BIN_DIR=DIR soaks the supervisor, plant-proc and controller-proc already in DIR (a copy of a
+# release build), so the tree can be rebuilt while an hour-long soak runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECS=${1:-3600}
 case "$SECS" in ''|*[!0-9]*) echo "soak.sh: SECONDS must be a whole number, got '$SECS'" >&2; exit 2;; esac
-cargo build --release --workspace --bins >/dev/null
-S=./target/release/supervisor
+if [ -n "${WMR_BIN_DIR:-}" ]; then
+  S=$WMR_BIN_DIR/supervisor
+  [ -x "$S" ] || { echo "soak.sh: no supervisor in WMR_BIN_DIR=$WMR_BIN_DIR" >&2; exit 2; }
+else
+  cargo build --release --workspace --bins >/dev/null
+  S=./target/release/supervisor
+fi
 OUT=runs/soak-$(date -u +%Y%m%dT%H%M%SZ)
 mkdir -p "$OUT"
 D_NS=500000

@@ -50,20 +50,8 @@ pub struct Args {
 }
 
 /// A rig run's wake-up lateness and loop latency after the warm-up, and its (cycles, misses).
-fn rig_hists(ticks: &[crate::ticks::TickTiming], warmup: usize) -> (Histogram<u64>, Histogram<u64>, u64, u64) {
-    let (mut late, mut lp) = (hist(), hist());
-    let (mut n, mut m) = (0, 0);
-    for t in ticks.iter().filter(|t| t.k >= warmup) {
-        n += 1;
-        m += u64::from(t.missed);
-        if let Some(v) = t.lateness_ns {
-            late.saturating_record(v.max(1));
-        }
-        if let Some(v) = t.loop_ns {
-            lp.saturating_record(v.max(1));
-        }
-    }
-    (late, lp, n, m)
+fn rig_hists(an: &crate::analyse::Analysis) -> (Histogram<u64>, Histogram<u64>, u64, u64) {
+    (an.hists[0].h.clone(), an.hists[1].h.clone(), an.warm_ticks, an.warm_misses)
 }
 
 /// Percentiles of a side [µs].
@@ -316,8 +304,8 @@ pub fn run(a: Args) -> Outcome {
             "--out".into(),
             out.join(format!("rig-round-{r}")).display().to_string(),
         ]))?;
-        let (_, ticks_t, _) = rig::execute(&ra)?;
-        let (hl, hp, n, m) = rig_hists(&ticks_t, warmup as usize);
+        let (_, an, _) = rig::execute(&ra)?;
+        let (hl, hp, n, m) = rig_hists(&an);
         cycles += n;
         misses += m;
         rig_late.add(&hl).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
@@ -362,8 +350,8 @@ pub fn run(a: Args) -> Outcome {
                 "--out".into(),
                 out.join(format!("rig-rate-{hz}-round-{r}")).display().to_string(),
             ]))?;
-            let (rep, ticks_t, _) = rig::execute(&ra)?;
-            let (hl, hp, nc, m) = rig_hists(&ticks_t, w as usize);
+            let (rep, an, _) = rig::execute(&ra)?;
+            let (hl, hp, nc, m) = rig_hists(&an);
             let acc = &mut rate_acc[i];
             acc.deadline_ns = (rep.timing.deadline_us * 1000.0).round() as u64;
             acc.cycles += nc;

@@ -3,10 +3,17 @@
 //! before it is used, and one that breaks a rule is counted as a contract violation, with its
 //! first tick and a copy as the example, and never used. Nothing a peer sends indexes, sizes or
 //! allocates anything here: slots are sized from the scenario, and a seq is only used after the
-//! checks bound it to [0, N].
+//! checks bound it to [0, N]. Nothing is kept per tick for the whole run: each accepted state
+//! and torque goes through the tick join into the online analysis ([`crate::analyse`]).
 
+use crate::analyse::Analysis;
+use crate::join::TickJoin;
 use contract::check::{Example, RunShape, StateChecker, StatusChecker, TorqueChecker, ViolationLog};
 use contract::{ipc, state_flags, State, Status, Torque};
+
+/// Tick k is joined once state k + this many has arrived: torque k, drained after the states,
+/// may come after state k+1, and one later than this is far past any deadline.
+pub const JOIN_LAG: u64 = 256;
 
 /// Latest status of a peer, and when its heartbeat last changed.
 #[derive(Default, Clone, Copy)]
@@ -51,10 +58,11 @@ impl Tally {
     }
 }
 
-/// Every state and torque the supervisor accepted, by tick, and what it refused.
+/// What the supervisor accepted and refused, and the online analysis of the accepted.
 pub struct Collected {
-    pub states: Vec<Option<State>>,
-    pub torques: Vec<Option<Torque>>,
+    /// State k, torque k and state k+1 joined, tick by tick, into `analysis`.
+    pub join: TickJoin,
+    pub analysis: Analysis,
     pub final_state: Option<State>,
     pub last_state: Option<State>,
     /// When the last state arrived here [ns].
@@ -81,12 +89,12 @@ pub struct Collected {
 }
 
 impl Collected {
-    /// Slots for ticks 0…N (sized by the scenario, never by a peer).
-    pub fn new(shape: RunShape, plant: Seen, controller: Seen) -> Self {
+    /// Sized by the scenario (the analysis) and a fixed join window, never by a peer.
+    pub fn new(shape: RunShape, plant: Seen, controller: Seen, analysis: Analysis) -> Self {
         let version = contract::spoken_version();
         Collected {
-            states: vec![None; shape.ticks as usize + 1],
-            torques: vec![None; shape.ticks as usize],
+            join: TickJoin::new(JOIN_LAG),
+            analysis,
             final_state: None,
             last_state: None,
             last_state_ns: 0,
@@ -127,10 +135,9 @@ impl Collected {
         } else if s.flags & state_flags::SAFE_STOP == 0 {
             self.miss_run = 0;
         }
-        // the checks bound seq to [0, N]; `get_mut` keeps even a checker bug from indexing out
-        if let Some(slot) = self.states.get_mut(s.seq as usize) {
-            *slot = Some(s);
-        }
+        // the checks bound seq to [0, N]; the join indexes only its own ring
+        let analysis = &mut self.analysis;
+        self.join.push_state(s, |j| analysis.tick(j));
         if s.flags & state_flags::FINAL != 0 {
             self.final_state = Some(s);
         }
@@ -149,9 +156,7 @@ impl Collected {
         self.torque_tally.count(used);
         if used {
             self.last_torque_sent_ns = self.last_torque_sent_ns.max(t.t_send_ns);
-            if let Some(slot) = self.torques.get_mut(t.seq as usize) {
-                *slot = Some(t);
-            }
+            self.join.push_torque(t);
             if let Some(tap) = &self.tap {
                 tap.send(crate::recording::Rec::Torque(t, now_ns));
             }
@@ -203,8 +208,15 @@ impl Collected {
     pub fn cycles(&self) -> u64 {
         match self.final_state {
             Some(f) => f.seq,
-            None => self.states.iter().rposition(|s| s.is_some()).unwrap_or(0) as u64,
+            None => self.join.newest_state().unwrap_or(0),
         }
+    }
+
+    /// The end of the run: joins the ticks still held and closes the analysis (idempotent).
+    pub fn finish(&mut self) {
+        let analysis = &mut self.analysis;
+        self.join.finish(|j| analysis.tick(j));
+        self.analysis.finish();
     }
 }
 

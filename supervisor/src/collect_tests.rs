@@ -115,6 +115,11 @@ fn scenario() -> common::scenario::Scenario {
     s
 }
 
+fn collected(scn: &common::scenario::Scenario) -> Collected {
+    let an = crate::analyse::Analysis::new(scn, false, H, 0);
+    Collected::new(shape(), Seen::default(), Seen::default(), an)
+}
+
 fn info(scn: &common::scenario::Scenario) -> RunInfo {
     RunInfo {
         run_id: "prop".into(),
@@ -154,7 +159,7 @@ proptest! {
         now_offset in 0u64..10_000_000_000,
     ) {
         let scn = scenario();
-        let mut col = Collected::new(shape(), Seen::default(), Seen::default());
+        let mut col = collected(&scn);
         let now = T0 + now_offset;
         let (mut st, mut tq, mut stat_used, mut stat_seen) = (0u64, 0u64, 0u64, 0u64);
         for m in &msgs {
@@ -176,14 +181,17 @@ proptest! {
         prop_assert_eq!(col.status_tally.used, stat_used);
         let violating = col.state_tally.violating + col.torque_tally.violating + col.status_tally.violating;
         prop_assert_eq!(col.violations.messages, violating);
-        // only checked states are kept: every stored one is finite and within [0, N]
-        for (k, s) in col.states.iter().enumerate() {
-            if let Some(s) = s {
-                prop_assert_eq!(s.seq as usize, k);
-                prop_assert!(s.x_m.is_finite() && s.t_s.is_finite());
-            }
+        col.finish();
+        // only checked states reach the analysis: every sample is finite and within [0, N)
+        prop_assert!(col.analysis.has_rows());
+        for smp in &col.analysis.series.samples {
+            prop_assert!(smp.z[0].is_finite() && smp.t_s.is_finite());
+        }
+        for (i, t) in col.analysis.series.ticks.iter().enumerate() {
+            prop_assert_eq!(t.k, i);
         }
         prop_assert!(col.cycles() <= N);
+        prop_assert_eq!(col.analysis.ticks, col.cycles());
         // the report builds, sized by the scenario only
         let rep = report::build(&scn, &info(&scn), &col);
         prop_assert!(rep.timing.cycles <= N);
@@ -197,7 +205,7 @@ proptest! {
 
 #[test]
 fn a_final_at_seq_1e12_is_refused_and_named() {
-    let mut col = Collected::new(shape(), Seen::default(), Seen::default());
+    let mut col = collected(&scenario());
     let good = |k: u64| State {
         seq: k,
         t_nominal_ns: T0 + k * H,

@@ -5,13 +5,16 @@
 //! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 6 a peer broke the
 //! contract, 130 interrupted.
 
+mod analyse;
 mod bench;
 mod bench_floor;
 mod cleanup;
 mod collect;
 mod conform;
 mod exit;
+mod export;
 mod hist;
+mod join;
 mod launch;
 mod monitor;
 mod output;
@@ -20,6 +23,7 @@ mod plots;
 mod present;
 mod progress;
 mod record;
+mod recorded;
 mod recording;
 mod replay;
 mod report;
@@ -56,6 +60,8 @@ enum Cmd {
     Run(Box<rig::Args>),
     /// Feed a run's recorded states through a controller and compare its torques tick by tick.
     Replay(replay::Args),
+    /// Write a run's trace.csv and timing.csv from its run.mcap (a long run's folder has none).
+    Export(export::Args),
     /// Check a running plant (or drive bridge) against every rule of the contract.
     Conform(conform::Args),
     /// Summarise a finished run folder and render its plots again.
@@ -87,6 +93,7 @@ fn main() -> ExitCode {
         Cmd::Report(a) => show::run(a),
         Cmd::Conform(a) => conform::run(a),
         Cmd::Replay(a) => replay::run(a),
+        Cmd::Export(a) => export::run(a),
         Cmd::Bench(a) => bench::run(a),
         Cmd::Floor(a) => bench_floor::floor(a),
         Cmd::Burn(a) => bench_floor::burn(a),

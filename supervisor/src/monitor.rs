@@ -256,7 +256,9 @@ pub fn drive(
     let escalate = scn.rig.miss_policy != MissPolicy::Warn;
     let shape =
         RunShape { ticks, h_ns: info.h_ns, t0_ns: (!a.lockstep).then_some(t0), max_torque_nm: scn.rig.max_torque_nm };
-    let mut col = Collected::new(shape, seen_plant, seen_ctrl);
+    let warmup = crate::report::warmup_ticks(scn, info) as u64;
+    let analysis = crate::analyse::Analysis::new(scn, a.lockstep, info.h_ns, warmup);
+    let mut col = Collected::new(shape, seen_plant, seen_ctrl, analysis);
     col.tap = recorder.as_ref().map(|r| r.tap.clone());
     let event = |col: &Collected, kind: &'static str, detail: &str| {
         if let Some(t) = &col.tap {
@@ -425,6 +427,7 @@ pub fn drive(
     }
     col.drain(&ports.state_sub, &ports.torque_sub);
     col.drain_status(&ports.status_plant, &ports.status_ctrl);
+    col.finish();
     info.faults = faults;
     info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
     info.exit_controller = ctrl.exit.map(|s| s.to_string());

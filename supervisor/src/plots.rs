@@ -239,19 +239,39 @@ pub struct RunPlotInfo<'a> {
     pub markers: Vec<(f64, String)>,
     pub misses_per_second: &'a [u64],
     pub deadline_us: f64,
+    /// 1, or the ticks per point of a long run's series (each point their maximum).
+    pub stride: u64,
 }
 
-/// All plots of a rig run: the controller plots, the latency distribution on the "nines" axis,
-/// wake-up lateness over time and misses per second, injections marked on the time axes.
-pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::ticks::TickTiming]) -> Result<()> {
+/// All plots of a rig run: the controller plots, the latency distribution on the "nines" axis
+/// (from the run's histograms), wake-up lateness over time and misses per second, injections
+/// marked on the time axes. A long run's series has one point per `stride` ticks.
+pub fn run_plots(
+    dir: &Path,
+    p: &RunPlotInfo,
+    s: &[Sample],
+    ticks: &[crate::ticks::TickTiming],
+    hists: [&hdrhistogram::Histogram<u64>; 4],
+) -> Result<()> {
     let m = &p.markers;
     controller_plots_marked(dir, p.controller, s, m)?;
-    nines_chart(dir, ticks)?;
+    let curves: Vec<(&str, &hdrhistogram::Histogram<u64>)> =
+        crate::ticks::TIMING_NAMES.iter().copied().zip(hists).collect();
+    nines_from_histograms(
+        &dir.join("latency-nines.png"),
+        "latency by percentile (x: 1/(1−p); 10 = p90, 1000 = p99.9)",
+        &curves,
+    )?;
     let late: Vec<(f64, f64)> = ticks.iter().filter_map(|t| Some((t.t_s, t.lateness_ns? as f64 / 1000.0))).collect();
     if !late.is_empty() {
+        let title = if p.stride > 1 {
+            format!("wake-up lateness t_wake − t_nominal, max of every {} ticks", p.stride)
+        } else {
+            "wake-up lateness t_wake − t_nominal per tick".to_string()
+        };
         line_chart_marked(
             &dir.join("lateness.png"),
-            "wake-up lateness t_wake − t_nominal per tick",
+            &title,
             "t [s]",
             "lateness [µs]",
             &[Series { name: "lateness", points: late, color: PALETTE[0], dashed: false }],
@@ -274,26 +294,6 @@ pub fn run_plots(dir: &Path, p: &RunPlotInfo, s: &[Sample], ticks: &[crate::tick
         &[Series { name: "misses/s", points: steps, color: PALETTE[1], dashed: false }],
         false,
         m,
-    )
-}
-
-/// The four tick latencies against 1/(1−percentile) on a log axis (HdrHistogram's usual plot).
-pub fn nines_chart(dir: &Path, ticks: &[crate::ticks::TickTiming]) -> Result<()> {
-    let names = crate::ticks::TIMING_NAMES;
-    let mut hists: Vec<crate::hist::Latency> = names.iter().map(|_| crate::hist::Latency::new()).collect();
-    for t in ticks {
-        for (h, v) in hists.iter_mut().zip(t.values()) {
-            if let Some(v) = v {
-                h.record_ns(v);
-            }
-        }
-    }
-    let curves: Vec<(&str, &hdrhistogram::Histogram<u64>)> =
-        names.iter().copied().zip(hists.iter().map(|h| &h.h)).collect();
-    nines_from_histograms(
-        &dir.join("latency-nines.png"),
-        "latency by percentile (x: 1/(1−p); 10 = p90, 1000 = p99.9)",
-        &curves,
     )
 }
 

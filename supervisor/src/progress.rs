@@ -1,15 +1,12 @@
 //! Live progress of a run on a terminal (indicatif): elapsed, ticks, misses, live p99 of the
-//! wake-up lateness. Nothing at all when stderr is not a terminal.
+//! wake-up lateness (from the online analysis). Nothing at all when stderr is not a terminal.
 
 use crate::collect::Collected;
-use hdrhistogram::Histogram;
 use indicatif::{ProgressBar, ProgressStyle};
-use std::cell::RefCell;
 use std::io::IsTerminal;
 
 pub struct Progress {
     bar: Option<ProgressBar>,
-    lateness: RefCell<(Histogram<u64>, usize)>,
 }
 
 impl Progress {
@@ -23,31 +20,21 @@ impl Progress {
             );
             b
         });
-        Progress {
-            bar,
-            lateness: RefCell::new((Histogram::new_with_bounds(1, 100_000_000_000, 2).expect("bounds"), 0)),
-        }
+        Progress { bar }
     }
 
     /// Called every monitor period; redraws at most every 100 ticks.
     pub fn update(&self, col: &Collected) {
         let Some(bar) = &self.bar else { return };
         let Some(last) = col.last_state else { return };
-        let mut l = self.lateness.borrow_mut();
-        let (h, seen) = &mut *l;
-        let upto = (last.seq as usize).min(col.states.len());
-        for s in col.states.get(*seen..upto).unwrap_or_default().iter().flatten() {
-            if s.t_nominal_ns > 0 {
-                let _ = h.record(s.t_wake_ns.saturating_sub(s.t_nominal_ns).max(1));
-            }
-        }
-        *seen = upto;
         if last.seq % 100 == 0 {
+            // the analysis' whole-run lateness histogram (after the warm-up; joined ticks only)
+            let h = &col.analysis.hists[0].h;
             bar.set_position(last.seq);
             bar.set_message(format!(
                 "misses {}  lateness p99 {:.0} µs",
                 last.misses_total,
-                h.value_at_quantile(0.99) as f64 / 1000.0
+                if h.is_empty() { 0.0 } else { h.value_at_quantile(0.99) as f64 / 1000.0 }
             ));
         }
     }

@@ -17,6 +17,7 @@
 //! saw it), shifted once per run by (CLOCK_REALTIME − CLOCK_MONOTONIC) measured when the
 //! recording starts, so Foxglove shows wall-clock times and every channel shares one clock.
 
+use crate::join::{Joined, TickJoin};
 use crate::ticks::{tick_timing, TickTiming};
 use anyhow::Context as _;
 use common::scenario::Scenario;
@@ -36,9 +37,6 @@ use std::thread::JoinHandle;
 const TAP_CAPACITY: usize = 1 << 15;
 /// The driven path is logged as a new scene entity every this many states.
 const PATH_SEGMENT_STATES: u64 = 100;
-/// Timing of tick k is logged once state k + this many has arrived (torque k may be drained
-/// after state k+1; one later than this is far past any deadline and logged as missing).
-const TIMING_LAG: u64 = 64;
 
 /// What the monitor hands the recorder.
 #[derive(Debug, Clone, Copy)]
@@ -151,7 +149,7 @@ impl Recorder {
                 for r in rx {
                     w.record(r);
                 }
-                w.flush_timing(u64::MAX);
+                w.finish_timing();
                 let messages = w.counts();
                 drop(w);
                 if let Some(h) = server {
@@ -300,11 +298,9 @@ struct Writer {
     clock: RunClock,
     /// CLOCK_REALTIME − CLOCK_MONOTONIC at the start [ns].
     wall_offset_ns: i128,
-    /// States and torques by tick for the timing join (ring of TIMING_LAG * 2).
-    states: Vec<Option<State>>,
-    torques: Vec<Option<Torque>>,
-    next_timing: u64,
-    newest_state: u64,
+    /// The timing join (the monitor's, on the records it handed over).
+    join: TickJoin,
+    joined: Vec<Joined>,
     driven: Vec<Point3>,
     segment: u64,
 }
@@ -370,7 +366,6 @@ pub const TOPICS: [&str; 10] = [
 
 impl Writer {
     fn new(ctx: &Arc<Context>, traj: Trajectory, ppf: common::ppf::Ppf, clock: RunClock) -> Self {
-        let ring = (2 * TIMING_LAG) as usize;
         Writer {
             state: ctx.channel_builder(TOPICS[0]).build(),
             torque: ctx.channel_builder(TOPICS[1]).build(),
@@ -387,10 +382,8 @@ impl Writer {
             ppf,
             clock,
             wall_offset_ns: monotonic_to_wall_offset(),
-            states: vec![None; ring],
-            torques: vec![None; ring],
-            next_timing: 0,
-            newest_state: 0,
+            join: TickJoin::new(crate::collect::JOIN_LAG),
+            joined: Vec::new(),
             driven: Vec::with_capacity(PATH_SEGMENT_STATES as usize + 1),
             segment: 0,
         }
@@ -433,11 +426,7 @@ impl Writer {
                 };
                 self.torque.log_with_time(&m, at);
                 self.counts[1] += 1;
-                // a torque older than the join window can no longer be joined: its tick is logged
-                if t.seq >= self.next_timing {
-                    let i = (t.seq % self.torques.len() as u64) as usize;
-                    self.torques[i] = Some(t);
-                }
+                self.join.push_torque(t);
             }
             Rec::Status { plant, status: s, seen_ns } => {
                 let m = StatusMsg {
@@ -548,49 +537,40 @@ impl Writer {
             self.paths.log_with_time(&line(&id, at, pts, Color { r: 1.0, g: 0.4, b: 0.1, a: 1.0 }), at);
             self.counts[8] += 1;
         }
-        // the timing join: ticks up to seq − TIMING_LAG are complete
-        if s.seq >= self.next_timing {
-            let i = (s.seq % self.states.len() as u64) as usize;
-            self.states[i] = Some(*s);
-            self.newest_state = self.newest_state.max(s.seq);
-            self.flush_timing(self.newest_state.saturating_sub(TIMING_LAG));
-        }
+        let mut joined = std::mem::take(&mut self.joined);
+        self.join.push_state(*s, |j| joined.push(*j));
+        joined.drain(..).for_each(|j| self.timing_msg(&j));
+        self.joined = joined;
     }
 
-    /// Logs the timing of every tick below `upto` (all of them at the end).
-    fn flush_timing(&mut self, upto: u64) {
-        let n = self.states.len() as u64;
-        let end = upto.min(self.newest_state);
-        while self.next_timing < end {
-            let k = self.next_timing;
-            let slot = |v: &Vec<Option<State>>, k: u64| v[(k % n) as usize].filter(|s| s.seq == k);
-            let s = slot(&self.states, k);
-            let next = slot(&self.states, k + 1);
-            let tq = self.torques[(k % n) as usize].filter(|t| t.seq == k);
-            let t: TickTiming = tick_timing(k as usize, self.clock.lockstep, self.clock.h_ns, s, tq, next);
-            let us = |v: Option<u64>| v.map(|x| x as f64 / 1000.0);
-            let m = TimingMsg {
-                seq: k,
-                t_s: t.t_s,
-                wake_lateness_us: us(t.lateness_ns),
-                loop_latency_us: us(t.loop_ns),
-                controller_compute_us: us(t.compute_ns),
-                plant_step_us: us(t.step_ns),
-                missed: t.missed,
-                rejected: t.rejected,
-                safe_stop: t.safe_stop,
-                clamp: t.clamp,
-                nonfinite: t.nonfinite,
-            };
-            let at = self.wall(s.map_or(0, |s| s.t_publish_ns));
-            if s.is_some() {
-                self.timing.log_with_time(&m, at);
-                self.counts[4] += 1;
-            }
-            self.states[(k % n) as usize] = None;
-            self.torques[(k % n) as usize] = None;
-            self.next_timing += 1;
-        }
+    /// The end: the timing of every tick still held.
+    fn finish_timing(&mut self) {
+        let mut joined = std::mem::take(&mut self.joined);
+        self.join.finish(|j| joined.push(*j));
+        joined.drain(..).for_each(|j| self.timing_msg(&j));
+    }
+
+    /// Tick k's timing, logged at state k's publish time (a tick without state k is not logged).
+    fn timing_msg(&mut self, j: &Joined) {
+        let t: TickTiming = tick_timing(j.k as usize, self.clock.lockstep, self.clock.h_ns, j.state, j.torque, j.next);
+        let Some(s) = j.state else { return };
+        let us = |v: Option<u64>| v.map(|x| x as f64 / 1000.0);
+        let m = TimingMsg {
+            seq: j.k,
+            t_s: t.t_s,
+            wake_lateness_us: us(t.lateness_ns),
+            loop_latency_us: us(t.loop_ns),
+            controller_compute_us: us(t.compute_ns),
+            plant_step_us: us(t.step_ns),
+            missed: t.missed,
+            rejected: t.rejected,
+            safe_stop: t.safe_stop,
+            clamp: t.clamp,
+            nonfinite: t.nonfinite,
+        };
+        let at = self.wall(s.t_publish_ns);
+        self.timing.log_with_time(&m, at);
+        self.counts[4] += 1;
     }
 }
 

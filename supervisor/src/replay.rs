@@ -16,9 +16,8 @@ use common::inject::ControllerFaults;
 use common::scenario::Scenario;
 use common::sim::build_controller;
 use nalgebra::Vector2;
-use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage};
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -33,18 +32,6 @@ pub struct Args {
     pub set: Vec<String>,
     #[arg(long)]
     pub json: bool,
-}
-
-/// The recorded state as the controller took it.
-#[derive(Debug, Clone, Copy)]
-struct RecState {
-    seq: u64,
-    t_s: f64,
-    x_m: f64,
-    y_m: f64,
-    xdot_mps: f64,
-    ydot_mps: f64,
-    theta_rad: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -73,57 +60,6 @@ pub struct ReplayReport {
     pub torques_without_state: u64,
     /// replay.csv: k, t_s, recorded and replayed wheel torques.
     pub csv: String,
-}
-
-/// A field of a decoded message, as f64 / u64.
-fn f(m: &DynamicMessage, name: &str) -> f64 {
-    m.get_field_by_name(name).and_then(|v| v.as_f64()).unwrap_or(f64::NAN)
-}
-fn u(m: &DynamicMessage, name: &str) -> u64 {
-    m.get_field_by_name(name).and_then(|v| v.as_u64()).unwrap_or(0)
-}
-
-/// The recorded states (by seq) and torques (τ_L, τ_R by seq) of a run.mcap.
-#[allow(clippy::type_complexity)]
-fn read_recording(path: &Path) -> anyhow::Result<(BTreeMap<u64, RecState>, BTreeMap<u64, [f64; 2]>)> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut descs: BTreeMap<u16, MessageDescriptor> = BTreeMap::new();
-    let mut states = BTreeMap::new();
-    let mut torques = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).with_context(|| format!("{}: not an MCAP file", path.display()))? {
-        let m = m.with_context(|| format!("{}: unreadable message", path.display()))?;
-        let topic = m.channel.topic.as_str();
-        if topic != "/wmr/state" && topic != "/wmr/torque" {
-            continue;
-        }
-        let schema = m.channel.schema.as_ref().ok_or_else(|| anyhow!("{topic}: no schema"))?;
-        let desc = match descs.entry(schema.id) {
-            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::btree_map::Entry::Vacant(e) => {
-                let pool = DescriptorPool::decode(schema.data.as_ref()).with_context(|| format!("{topic}: schema"))?;
-                e.insert(pool.get_message_by_name(&schema.name).ok_or_else(|| anyhow!("{topic}: no {}", schema.name))?)
-            }
-        };
-        let msg = DynamicMessage::decode(desc.clone(), m.data.as_ref())
-            .with_context(|| format!("{topic}: message does not decode"))?;
-        debug_assert!(msg.descriptor().name().ends_with("Msg"));
-        let seq = u(&msg, "seq");
-        if topic == "/wmr/state" {
-            let s = RecState {
-                seq,
-                t_s: f(&msg, "t_s"),
-                x_m: f(&msg, "x_m"),
-                y_m: f(&msg, "y_m"),
-                xdot_mps: f(&msg, "xdot_mps"),
-                ydot_mps: f(&msg, "ydot_mps"),
-                theta_rad: f(&msg, "theta_rad"),
-            };
-            states.insert(seq, s);
-        } else {
-            torques.insert(seq, [f(&msg, "tau_l_nm"), f(&msg, "tau_r_nm")]);
-        }
-    }
-    Ok((states, torques))
 }
 
 /// The run's scenario with `--set KEY=VALUE` applied (a bad key or value names itself).
@@ -176,19 +112,21 @@ pub fn run(a: Args) -> Outcome {
         .ok_or_else(|| anyhow!("{}: no controller named", rep_path.display()))
         .code(exit::CONFIG)?;
     let kind = a.controller.unwrap_or(recorded);
-    let (states, torques) = read_recording(&a.run_dir.join("run.mcap")).code(exit::CONFIG)?;
     let traj = scn.trajectory.build();
     let mut ctrl = build_controller(&scn, kind);
     let mut faults = ControllerFaults::of(&scn.inject);
     let ticks = scn.ticks();
     let csv_path = a.run_dir.join("replay.csv");
-    let mut csv = String::from("k,t_s,tau_l_recorded_nm,tau_r_recorded_nm,tau_l_replayed_nm,tau_r_replayed_nm\n");
+    let file = std::fs::File::create(&csv_path)
+        .with_context(|| format!("creating {}", csv_path.display()))
+        .code(exit::INTERNAL)?;
+    let mut csv = std::io::BufWriter::new(file);
     let mut r = ReplayReport {
         run_dir: a.run_dir.display().to_string(),
         recorded_controller: recorded,
         replayed_controller: kind,
         overrides: a.set.clone(),
-        states: states.len() as u64,
+        states: 0,
         ticks_compared: 0,
         identical_ticks: 0,
         identical: true,
@@ -197,11 +135,21 @@ pub fn run(a: Args) -> Outcome {
         max_abs_delta_tick: None,
         states_skipped: 0,
         states_assumed_dropped: 0,
-        torques_without_state: torques.keys().filter(|k| !states.contains_key(k)).count() as u64,
+        torques_without_state: 0,
         csv: csv_path.display().to_string(),
     };
-    for s in states.values().filter(|s| s.seq < ticks) {
-        let recorded_tau = torques.get(&s.seq).copied();
+    let mut io: std::io::Result<()> =
+        writeln!(csv, "k,t_s,tau_l_recorded_nm,tau_r_recorded_nm,tau_l_replayed_nm,tau_r_replayed_nm");
+    // streamed: tick by tick in order, as the run's own join saw them
+    let counts = crate::recorded::each_tick(&a.run_dir.join("run.mcap"), true, |j| {
+        let Some(s) = j.state else {
+            r.torques_without_state += u64::from(j.torque.is_some());
+            return;
+        };
+        if s.seq >= ticks {
+            return;
+        }
+        let recorded_tau = j.torque.map(|t| [t.tau_l_nm, t.tau_r_nm]);
         // the run's controller stepped on this state if it answered it or a drop swallowed it;
         // the fault schedule advances only on states the controller took, as it did
         let dropped = recorded_tau.is_none() && faults.would_drop(s.t_s);
@@ -209,7 +157,7 @@ pub fn run(a: Args) -> Outcome {
         let fx = (recorded_tau.is_some() || dropped).then(|| faults.effects(s.t_s));
         let Some(fx) = fx else {
             r.states_skipped += 1;
-            continue;
+            return;
         };
         let m = Measurement {
             pos: Vector2::new(s.x_m, s.y_m),
@@ -221,7 +169,7 @@ pub fn run(a: Args) -> Outcome {
         if let Some(v) = fx.corrupt {
             w = [v, v];
         }
-        let Some(rec) = recorded_tau else { continue };
+        let Some(rec) = recorded_tau else { return };
         r.ticks_compared += 1;
         let same = w[0].to_bits() == rec[0].to_bits() && w[1].to_bits() == rec[1].to_bits();
         if same {
@@ -236,9 +184,14 @@ pub fn run(a: Args) -> Outcome {
             r.max_abs_delta_nm = d;
             r.max_abs_delta_tick = Some(s.seq);
         }
-        csv += &format!("{},{},{},{},{},{}\n", s.seq, s.t_s, rec[0], rec[1], w[0], w[1]);
-    }
-    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display())).code(exit::INTERNAL)?;
+        if io.is_ok() {
+            io = writeln!(csv, "{},{},{},{},{},{}", s.seq, s.t_s, rec[0], rec[1], w[0], w[1]);
+        }
+    })
+    .code(exit::CONFIG)?;
+    r.states = counts.states;
+    r.torques_without_state += counts.torques_unjoined;
+    io.and_then(|_| csv.flush()).with_context(|| format!("writing {}", csv_path.display())).code(exit::INTERNAL)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r).code(exit::INTERNAL)?);
     } else {

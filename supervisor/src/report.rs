@@ -3,15 +3,11 @@
 //! the processes allocated in their loops. Written as report.json with the trace CSV and plots.
 
 pub use crate::collect::Collected;
-use crate::hist::{Latency, Percentiles};
+use crate::hist::Percentiles;
 use crate::output::ControlResult;
-pub use crate::ticks::{tick_timing, TickTiming};
 use common::control::ControllerKind;
-use common::metrics;
-use common::plant::wheel_to_body;
 use common::scenario::{MissPolicy, Scenario};
-use common::trace::{trace_sha256, Sample};
-use contract::{state_flags, Status};
+use contract::Status;
 use serde::Serialize;
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -214,64 +210,26 @@ pub struct InjectionReport {
     pub outcome: String,
 }
 
-fn injection_reports(scn: &Scenario, info: &RunInfo, col: &Collected, samples: &[Sample]) -> Vec<InjectionReport> {
-    let h_s = info.h_ns as f64 / 1e9;
-    scn.inject
+fn injection_reports(info: &RunInfo, col: &Collected) -> Vec<InjectionReport> {
+    col.analysis
+        .windows
         .iter()
         .enumerate()
-        .map(|(index, spec)| {
-            let end = window_end_s(spec, h_s);
-            let (k0, k1) = ((spec.at_s / h_s).floor() as usize, ((end / h_s).ceil() as usize).min(col.states.len()));
-            let mut misses = 0;
-            let mut rejected = 0;
-            let mut safe_stop_at_s = None;
-            for s in col.states.iter().take(k1 + 1).skip(k0 + 1).flatten() {
-                if s.flags & state_flags::PREV_MISSED != 0 {
-                    misses += 1;
-                }
-                if s.flags & state_flags::PREV_REJECTED != 0 {
-                    rejected += 1;
-                }
-                if safe_stop_at_s.is_none() && s.flags & state_flags::SAFE_STOP != 0 {
-                    safe_stop_at_s = Some(s.t_s);
-                }
-            }
-            let (mut peak, mut peak_t) = (0.0f64, spec.at_s);
-            for smp in samples.iter().filter(|x| x.t_s >= spec.at_s && x.t_s < end) {
-                let e = smp.error_m();
-                let n = (e[0] * e[0] + e[1] * e[1]).sqrt();
-                if n > peak {
-                    (peak, peak_t) = (n, smp.t_s);
-                }
-            }
+        .map(|(index, w)| {
             let sup = info.faults.iter().find(|f| f.index == index);
-            let outcome = describe(spec.kind, misses, rejected, safe_stop_at_s, info, peak);
             InjectionReport {
-                spec: *spec,
-                misses_in_window: misses,
-                rejected_in_window: rejected,
-                peak_error_m: peak,
-                peak_error_at_s: peak_t,
-                safe_stop_at_s,
+                spec: w.spec,
+                misses_in_window: w.misses,
+                rejected_in_window: w.rejected,
+                peak_error_m: w.peak_error_m,
+                peak_error_at_s: w.peak_error_at_s,
+                safe_stop_at_s: w.safe_stop_at_s,
                 applied_ns: sup.and_then(|f| f.applied_ns),
                 resumed_ns: sup.and_then(|f| f.resumed_ns),
-                outcome,
+                outcome: describe(w.spec.kind, w.misses, w.rejected, w.safe_stop_at_s, info, w.peak_error_m),
             }
         })
         .collect()
-}
-
-/// End of the window in which an injection's effects are counted [s]: its duration plus 0.1 s;
-/// for one-shot faults the ticks they hit plus 0.1 s; for steps (no duration) 2 s of response.
-fn window_end_s(spec: &common::inject::Inject, h_s: f64) -> f64 {
-    use common::inject::InjectKind::*;
-    match (spec.kind, spec.for_s) {
-        (_, Some(d)) => spec.at_s + d + 0.1,
-        (Drop, None) => spec.at_s + spec.count as f64 * h_s + 0.1,
-        (Corrupt, None) => spec.at_s + h_s + 0.1,
-        (Kill, None) => spec.at_s + 0.1,
-        _ => spec.at_s + 2.0,
-    }
 }
 
 fn describe(
@@ -323,76 +281,12 @@ pub fn warmup_ticks(scn: &Scenario, info: &RunInfo) -> usize {
     ((scn.rig.warmup_s * 1e9) / info.h_ns as f64).round() as usize
 }
 
-pub fn tick_timings(info: &RunInfo, col: &Collected) -> Vec<TickTiming> {
-    let n = col.cycles() as usize;
-    (0..n)
-        .map(|k| {
-            let next = col.states.get(k + 1).copied().flatten();
-            tick_timing(k, info.lockstep, info.h_ns, col.states[k], col.torques[k], next)
-        })
-        .collect()
-}
-
-/// The trace the rig produced: sample k is state k's z and the torque the plant integrated over
-/// [t_k, t_{k+1}) (from state k+1), exactly as `simulate` records it.
-pub fn trace(scn: &Scenario, col: &Collected) -> (Vec<Sample>, bool) {
-    let traj = scn.trajectory.build();
-    let ppf = scn.controller.fpp_nftsmc.ppf();
-    let n = col.cycles() as usize;
-    let mut out = Vec::with_capacity(n);
-    let mut complete = col.final_state.is_some();
-    for k in 0..n {
-        let (Some(s), Some(next)) = (col.states[k], col.states.get(k + 1).copied().flatten()) else {
-            complete = false;
-            continue;
-        };
-        let tq = col.torques.get(k).copied().flatten();
-        let r = traj.eval(s.t_s);
-        let body = wheel_to_body(next.prev_applied_wheel_nm);
-        out.push(Sample {
-            t_s: s.t_s,
-            xd_m: [r.pos.x, r.pos.y],
-            z: [s.x_m, s.y_m, s.theta_rad, s.u_mps, s.r_radps],
-            tau_wheel_nm: next.prev_applied_wheel_nm,
-            tau_body_nm: [body.x, body.y],
-            sigma: tq.map_or([f64::NAN; 2], |t| t.sigma),
-            p_m: ppf.eval(s.t_s).p,
-        });
-    }
-    (out, complete)
-}
-
+/// The report of a run whose messages `col` collected (after `Collected::finish`).
 pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
-    let (samples, complete) = trace(scn, col);
-    let ticks = tick_timings(info, col);
-    let n = ticks.len();
+    let an = &col.analysis;
+    let n = an.ticks;
     let warmup_ticks = warmup_ticks(scn, info);
-    let mut hists = [Latency::new(), Latency::new(), Latency::new(), Latency::new()];
-    let mut run = 0u64;
-    let mut longest = 0u64;
-    let secs = (n as f64 * info.h_ns as f64 / 1e9).ceil() as usize;
-    let mut per_second = vec![0u64; secs.max(1)];
-    for t in &ticks {
-        // miss counting covers the whole run; the latency histograms skip the warm-up
-        if t.k >= warmup_ticks {
-            for (h, v) in hists.iter_mut().zip(t.values()) {
-                if let Some(v) = v {
-                    h.record_ns(v);
-                }
-            }
-        }
-        if t.missed {
-            run += 1;
-            longest = longest.max(run);
-            if let Some(c) = per_second.get_mut(t.t_s as usize) {
-                *c += 1;
-            }
-        } else {
-            run = 0;
-        }
-    }
-    let [lateness, loop_lat, compute, step] = hists;
-    let clamp_events = ticks.iter().filter(|t| t.clamp).count() as u64;
+    let [lateness, loop_lat, compute, step] = &an.hists;
     // safe-stop the supervisor did not command: the plant's watchdog fired
     let plant_safe_stop = if info.escalated.is_none()
         && info.loss.is_none()
@@ -400,13 +294,13 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         && col.violations.is_empty()
         && info.drive_fault_at_s.is_none()
     {
-        ticks.iter().find(|t| t.safe_stop).map(|t| t.t_s)
+        an.first_safe_stop_s
     } else {
         None
     };
-    let nonfinite = ticks.iter().filter(|t| t.nonfinite).count() as u64;
+    let complete = col.final_state.is_some() && an.samples == col.cycles();
     let last = col.final_state.or(col.last_state).unwrap_or_default();
-    let m = metrics::compute(&samples, clamp_events, last.saturated_total);
+    let m = an.metrics(last.saturated_total);
     let wall_s = col.last_state_ns.saturating_sub(col.first_state_ns) as f64 / 1e9;
     let (outcome, code) = if info.interrupted {
         ("interrupted", crate::exit::INTERRUPTED)
@@ -430,27 +324,27 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             scenario: scn.name.clone(),
             initial: info.initial,
             metrics: m,
-            nonfinite_events: nonfinite,
+            nonfinite_events: an.nonfinite_events,
             final_state: [last.x_m, last.y_m, last.theta_rad, last.u_mps, last.r_radps],
-            trace_sha256: complete.then(|| trace_sha256(&samples)),
+            trace_sha256: complete.then(|| an.trace_sha256()),
         },
         run_id: info.run_id.clone(),
         outcome,
         exit_code: code,
         trace_complete: complete,
-        samples: samples.len() as u64,
+        samples: an.samples,
         timing: Timing {
             mode: if info.lockstep { "lockstep" } else { "real-time" },
-            cycles: n as u64,
+            cycles: n,
             step_us: info.h_ns as f64 / 1000.0,
             deadline_us: info.deadline_ns as f64 / 1000.0,
             deadline_misses: Misses {
                 total: last.misses_total,
-                safe_stop_ticks: ticks.iter().filter(|t| t.safe_stop).count() as u64,
-                longest_consecutive: longest,
+                safe_stop_ticks: an.safe_stop_ticks,
+                longest_consecutive: an.longest_miss_run,
                 rejected: last.rejected_total,
                 late_discarded: last.late_total,
-                per_second,
+                per_second: an.per_second(),
             },
             wake_lateness_us: lateness.percentiles(),
             loop_latency_us: loop_lat.percentiles(),
@@ -493,8 +387,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         recording: info.recording.clone(),
         escalation: info.escalated,
         plant_watchdog_safe_stop_at_s: plant_safe_stop,
-        injections: injection_reports(scn, info, col, &samples),
-        warmup_ticks_discarded: warmup_ticks.min(n) as u64,
+        injections: injection_reports(info, col),
+        warmup_ticks_discarded: (warmup_ticks as u64).min(n),
         allocations: Allocations {
             plant_loop: info.status_plant.map(|s| s.loop_allocations),
             controller_loop: info.status_controller.map(|s| s.loop_allocations),

@@ -64,8 +64,9 @@ pub fn run(a: Args) -> Outcome {
     Ok(rep.exit_code)
 }
 
-/// One rig run: returns its report, its per-tick timing and its run folder.
-pub fn execute(a: &Args) -> Result<(report::RunReport, Vec<report::TickTiming>, PathBuf), Failure> {
+/// One rig run: returns its report, its analysis (the histograms after the warm-up) and its run
+/// folder.
+pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis, PathBuf), Failure> {
     let (mut scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
     let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
     contract::names::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
@@ -148,10 +149,11 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, Vec<report::TickTiming>, 
     };
     cleanup::remove_prefix_files(&run_id);
     info.residue = cleanup::residue(&run_id);
-    let collected = result?;
+    let mut collected = result?;
+    collected.finish();
     let rep = report::build(&scn, &info, &collected);
-    crate::record::write_folder(&out_dir, &scn, &info, &rep, &collected, !a.no_plots)
+    crate::record::write_folder(&out_dir, &info, &rep, &collected, !a.no_plots)
         .with_context(|| format!("writing the run folder {}", out_dir.display()))
         .code(exit::INTERNAL)?;
-    Ok((rep, report::tick_timings(&info, &collected), out_dir))
+    Ok((rep, collected.analysis, out_dir))
 }

@@ -1,5 +1,6 @@
 //! `supervisor report DIR`: a human summary of a finished run folder, and its plots rendered
-//! again from the files in it (report.json, trace.csv, timing.csv) — no rig needed.
+//! again from the files in it (report.json and run.mcap, or trace.csv and timing.csv) — no rig
+//! needed.
 
 use crate::exit::{self, Outcome, WithCode};
 use crate::ticks::TickTiming;
@@ -148,12 +149,27 @@ pub fn run(a: Args) -> Outcome {
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display())).code(exit::CONFIG)?;
     print!("{}", summary(&r));
     if !a.no_plots {
-        let samples = load_trace(&a.dir.join("trace.csv")).code(exit::CONFIG)?;
-        let ticks = load_timing(&a.dir.join("timing.csv")).code(exit::CONFIG)?;
         let per_second: Vec<u64> = r["timing"]["deadline_misses"]["per_second"]
             .as_array()
             .map(|v| v.iter().filter_map(Value::as_u64).collect())
             .unwrap_or_default();
+        // the plots come from the recording, through the run's own analysis (a long run's
+        // folder has no CSV files); a folder without run.mcap falls back to its CSV files
+        let (samples, ticks, hists, stride) = if crate::recording::path_in(&a.dir).exists() {
+            let (an, _) = crate::export::rebuild(&a.dir).code(exit::CONFIG)?;
+            let stride = an.series.stride;
+            (an.series.samples, an.series.ticks, an.hists.map(|h| h.h), stride)
+        } else {
+            let samples = load_trace(&a.dir.join("trace.csv")).code(exit::CONFIG)?;
+            let ticks = load_timing(&a.dir.join("timing.csv")).code(exit::CONFIG)?;
+            let mut hists = [(); 4].map(|_| crate::hist::Latency::new());
+            for t in &ticks {
+                for (h, v) in hists.iter_mut().zip(t.values()) {
+                    v.inspect(|v| h.record_ns(*v));
+                }
+            }
+            (samples, ticks, hists.map(|h| h.h), 1)
+        };
         let info = crate::plots::RunPlotInfo {
             controller: r["controller"].as_str().unwrap_or("controller"),
             markers: r["injections"]
@@ -166,9 +182,10 @@ pub fn run(a: Args) -> Outcome {
                 .collect(),
             misses_per_second: &per_second,
             deadline_us: r["timing"]["deadline_us"].as_f64().unwrap_or(f64::NAN),
+            stride,
         };
         if !samples.is_empty() {
-            crate::plots::run_plots(&a.dir, &info, &samples, &ticks).code(exit::INTERNAL)?;
+            crate::plots::run_plots(&a.dir, &info, &samples, &ticks, hists.each_ref()).code(exit::INTERNAL)?;
         }
         println!("plots written to {}", a.dir.display());
     }

@@ -153,6 +153,15 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(f);
     writeln!(w, "{CSV_HEADER}")?;
     for s in samples {
+        csv_row(&mut w, s)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// One row of a trace CSV.
+pub fn csv_row(w: &mut impl Write, s: &Sample) -> std::io::Result<()> {
+    {
         let e = s.error_m();
         writeln!(
             w,
@@ -174,10 +183,8 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
             s.sigma[0],
             s.sigma[1],
             s.p_m
-        )?;
+        )
     }
-    w.flush()?;
-    Ok(())
 }
 
 fn write_outputs(dir: &Path, scn: &Scenario, runs: &[SimRun]) -> anyhow::Result<()> {

@@ -1,5 +1,5 @@
-//! The recording of a run (`run.mcap`) read back with independent readers, and `replay` of a
-//! recorded run through the controller. Each test has its own run id and checks that nothing of
+//! The recording of a run (`run.mcap`) read back with independent readers, `replay` of a
+//! recorded run through the controller, and `export` of its CSV files from the recording. Each test has its own run id and checks that nothing of
 //! its run is left behind.
 
 use wmr_hil_tests::*;
@@ -136,6 +136,23 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
         let bad = replay(&["--set", "controller.fpp_nftsmc.nope=1"]);
         assert_eq!(bad.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&bad.stderr).contains("nope"));
+
+        // export: the CSV files from run.mcap alone are the ones the run's online analysis wrote
+        let x = dir.join("exported");
+        let e = supervisor().arg("export").arg(&dir).args(["--csv", "--json", "--out"]).arg(&x).output().unwrap();
+        assert_eq!(e.status.code(), Some(0), "{tag}: {}", String::from_utf8_lossy(&e.stderr));
+        let er = json_of(&e);
+        assert_eq!(er["matches_report"], true, "{tag}: {er}");
+        assert_eq!(er["report_trace_sha256"], rep["trace_sha256"]);
+        for f in ["trace.csv", "timing.csv"] {
+            let (a, b) = (std::fs::read(dir.join(f)).unwrap(), std::fs::read(x.join(f)).unwrap());
+            assert!(a == b, "{tag}: exported {f} differs from the run's ({} vs {} bytes)", b.len(), a.len());
+        }
+        assert_eq!(er["trace_rows"].as_u64(), rep["samples"].as_u64());
+        // report re-renders the plots from run.mcap
+        let r = supervisor().arg("report").arg(&dir).output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert!(dir.join("latency-nines.png").exists() && dir.join("lateness.png").exists() == (tag == "realtime"));
         let _ = std::fs::remove_dir_all(dir);
     }
 }
