@@ -92,8 +92,9 @@ pub struct Inject {
     /// drop: how many torque messages (0 = all within `for`).
     #[serde(default)]
     pub count: u64,
-    /// corrupt: the value sent as τ_L and τ_R (NaN, ±inf or out of range).
-    #[serde(default = "default_corrupt")]
+    /// corrupt: the value sent as τ_L and τ_R (NaN, ±inf or out of range). JSON writes NaN as
+    /// null, so a null reads back as NaN (a run report's specs read back as they were).
+    #[serde(default = "default_corrupt", deserialize_with = "nan_if_null")]
     pub value: f64,
 }
 
@@ -102,6 +103,9 @@ fn default_ramp() -> f64 {
 }
 fn default_corrupt() -> f64 {
     f64::NAN
+}
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Inject {
@@ -122,6 +126,34 @@ impl Inject {
             us: 0.0,
             count: 0,
             value: default_corrupt(),
+        }
+    }
+
+    /// A physical injection (force, slip, skid, payload) from its three values, in the order of
+    /// [`Inject::physical_values`]; None for a fault kind.
+    pub fn physical(kind: InjectKind, at_s: f64, for_s: Option<f64>, ramp_s: f64, v: [f64; 3]) -> Option<Inject> {
+        let mut i = Inject::blank(kind, at_s);
+        i.for_s = for_s;
+        i.ramp_s = ramp_s;
+        match kind {
+            InjectKind::Force => (i.px_n, i.py_n, i.md_nm) = (v[0], v[1], v[2]),
+            InjectKind::Slip => (i.left_mps, i.right_mps) = (v[0], v[1]),
+            InjectKind::Skid => i.skid_mps = v[0],
+            InjectKind::Payload => (i.mass_kg, i.iz_kgm2) = (v[0], v[1]),
+            _ => return None,
+        }
+        Some(i)
+    }
+
+    /// The three values of a physical injection: force (P_x, P_y, M_d), slip (left, right, 0),
+    /// skid (v_s, 0, 0), payload (mass, I_z, 0); zeros for a fault.
+    pub fn physical_values(&self) -> [f64; 3] {
+        match self.kind {
+            InjectKind::Force => [self.px_n, self.py_n, self.md_nm],
+            InjectKind::Slip => [self.left_mps, self.right_mps, 0.0],
+            InjectKind::Skid => [self.skid_mps, 0.0, 0.0],
+            InjectKind::Payload => [self.mass_kg, self.iz_kgm2, 0.0],
+            _ => [0.0; 3],
         }
     }
 
@@ -427,5 +459,30 @@ mod tests {
         assert_eq!(robot_params_at(&base, &i, 1.0), base);
         assert_eq!(robot_params_at(&base, &i, 2.5).m_kg, base.m_kg + 3.0);
         assert_eq!(robot_params_at(&base, &i, 3.0), base);
+    }
+}
+
+#[cfg(test)]
+mod physical_tests {
+    use super::*;
+
+    /// Every physical kind survives values → Inject → values, and is the spec the text gives.
+    #[test]
+    fn physical_values_round_trip_and_match_the_parser() {
+        for text in [
+            "at=1 kind=force px=20 py=-3 md=1.5 for=0.5",
+            "at=1 kind=slip left=0.2 right=-0.1 for=1 ramp=0.1",
+            "at=1 kind=skid skid=0.3 for=1",
+            "at=1 kind=payload mass=5 iz=0.4",
+        ] {
+            let i = Inject::parse(text).expect(text);
+            let back = Inject::physical(i.kind, i.at_s, i.for_s, i.ramp_s, i.physical_values()).expect("physical");
+            // `value` (corrupt only) is NaN in both, so compare the printed form
+            assert_eq!(format!("{back:?}"), format!("{i:?}"), "{text}");
+            // and through a report's JSON (NaN written as null)
+            let json: Inject = serde_json::from_str(&serde_json::to_string(&i).unwrap()).unwrap();
+            assert_eq!(format!("{json:?}"), format!("{i:?}"), "{text}");
+        }
+        assert!(Inject::physical(InjectKind::Drop, 1.0, None, 0.0, [0.0; 3]).is_none());
     }
 }

@@ -62,6 +62,7 @@ violations! {
     StatusPidChanged = "status_pid_changed": "a role's pid changed during the run",
     CommandUnknownKind = "command_unknown_kind": "a command of a kind this contract does not define",
     CommandBadStart = "command_bad_start": "a START with t_0 too far from now, N = 0, or a second START",
+    CommandBadInject = "command_bad_inject": "an INJECT whose arguments are not an injection (kind, duration, ramp, values)",
 }
 
 /// The set of classes one message broke (a bit per [`Violation`]).

@@ -195,6 +195,23 @@ fn pubsub<T: Debug + ZeroCopySend + Copy>(
     }
 }
 
+/// The live-injection request service: several publishers (one per `supervisor inject` at a
+/// time), the run's supervisor the one subscriber that acts on them. `create` is the
+/// supervisor's (it owns the service for the run); a requester only opens it, so a run id without
+/// a running supervisor is an error, not a silent new service.
+pub fn inject_service(node: &IpcNode, create: bool) -> Result<PubSub<p::InjectRequest>, IpcError> {
+    let b = node
+        .service_builder(&service_name(s::INJECT)?)
+        .publish_subscribe::<p::InjectRequest>()
+        .history_size(0)
+        .subscriber_max_buffer_size(16)
+        .max_publishers(4)
+        .max_subscribers(2)
+        .max_nodes(8);
+    let r = if create { b.open_or_create() } else { b.open().map_err(PublishSubscribeOpenOrCreateError::from) };
+    r.map_err(|source| IpcError::OpenPubSub { service: s::INJECT, source })
+}
+
 fn event(node: &IpcNode, name: &'static str) -> Result<Event, IpcError> {
     node.service_builder(&service_name(name)?)
         .event()

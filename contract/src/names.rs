@@ -13,6 +13,8 @@ pub mod service {
     pub const STATUS_PLANT: &str = "wmr/status/plant";
     pub const STATUS_CONTROLLER: &str = "wmr/status/controller";
     pub const STATUS_SUPERVISOR: &str = "wmr/status/supervisor";
+    /// Live injection requests, `supervisor inject` → the run's supervisor.
+    pub const INJECT: &str = "wmr/inject";
 }
 
 /// Node names of the three roles.

@@ -19,6 +19,7 @@ pub const CONTRACT_VERSION: u32 = 1;
 pub const STATE_TYPE_NAME: &str = "wmr::State.v1";
 pub const TORQUE_TYPE_NAME: &str = "wmr::Torque.v1";
 pub const COMMAND_TYPE_NAME: &str = "wmr::Command.v1";
+pub const INJECT_REQUEST_TYPE_NAME: &str = "wmr::InjectRequest.v1";
 /// Unversioned on purpose (bump the suffix only if this layout ever changes).
 pub const STATUS_TYPE_NAME: &str = "wmr::Status.s2";
 
@@ -43,6 +44,7 @@ pub const fn version_suffix(name: &str) -> u32 {
 const _: () = assert!(version_suffix(STATE_TYPE_NAME) == CONTRACT_VERSION);
 const _: () = assert!(version_suffix(TORQUE_TYPE_NAME) == CONTRACT_VERSION);
 const _: () = assert!(version_suffix(COMMAND_TYPE_NAME) == CONTRACT_VERSION);
+const _: () = assert!(version_suffix(INJECT_REQUEST_TYPE_NAME) == CONTRACT_VERSION);
 
 static SPOKEN_VERSION: AtomicU32 = AtomicU32::new(CONTRACT_VERSION);
 
@@ -134,8 +136,14 @@ pub mod state_flags {
     pub const DRIVE_FAULT: u32 = 1 << 6;
     /// The plant received a torque message that broke the contract and safe-stopped.
     pub const PEER_VIOLATION: u32 = 1 << 7;
+    /// A live injection (command INJECT) takes effect from this tick: this state's feedback
+    /// already includes it.
+    pub const INJECTED: u32 = 1 << 8;
+    /// A live injection was refused since the last state (the drive cannot apply it, or one was
+    /// still pending, or its arguments were bad).
+    pub const INJECT_REFUSED: u32 = 1 << 9;
     /// Every bit defined in this version; any other bit set is a contract violation.
-    pub const KNOWN: u32 = (1 << 8) - 1;
+    pub const KNOWN: u32 = (1 << 10) - 1;
 }
 
 /// Torque answering state `seq`, controller → plant and supervisor.
@@ -195,7 +203,126 @@ pub mod command_kind {
     pub const STOP: u32 = 2;
     /// Zero torque and brake to rest; keep publishing state.
     pub const SAFE_STOP: u32 = 3;
+    /// A physical disturbance from tick `ticks` on (see [`crate::InjectCommand`] for `args`).
+    /// A plant that cannot apply it flags the next state INJECT_REFUSED.
+    pub const INJECT: u32 = 4;
 }
+
+/// The physical disturbances a live INJECT can carry (`Command::args[0]`).
+pub mod inject_kind {
+    /// args[3..6] = extra P_x [N], P_y [N], M_d [N·m].
+    pub const FORCE: u32 = 1;
+    /// args[3..5] = extra slip velocity of the left / right wheel [m/s].
+    pub const SLIP: u32 = 2;
+    /// args[3] = extra lateral skid velocity [m/s].
+    pub const SKID: u32 = 3;
+    /// args[3..5] = extra mass [kg], extra yaw inertia [kg·m²].
+    pub const PAYLOAD: u32 = 4;
+}
+
+/// A live injection, as the INJECT command carries it: plain data (the plant maps it onto its
+/// own disturbance model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InjectCommand {
+    /// The tick it takes effect from (the plant applies a late one at its next tick).
+    pub k: u64,
+    /// [`inject_kind`].
+    pub kind: u32,
+    /// Duration [s]; None = a step to the end of the run.
+    pub for_s: Option<f64>,
+    /// Edge duration of the slip/skid ramps [s].
+    pub ramp_s: f64,
+    pub values: [f64; 3],
+}
+
+/// Why an INJECT command's arguments are not a valid injection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum BadInject {
+    #[error("args[0] = {0} is not an injection kind (1 force, 2 slip, 3 skid, 4 payload)")]
+    Kind(u32),
+    #[error("for_s must be NaN (a step) or finite and > 0")]
+    Duration,
+    #[error("ramp_s must be finite and ≥ 0")]
+    Ramp,
+    #[error("values must be finite and within ±1e6")]
+    Values,
+}
+
+impl InjectCommand {
+    /// The command that carries it.
+    pub fn to_command(&self, seq: u64) -> Command {
+        let v = self.values;
+        Command {
+            seq,
+            kind: command_kind::INJECT,
+            ticks: self.k,
+            args: [f64::from(self.kind), self.for_s.unwrap_or(f64::NAN), self.ramp_s, v[0], v[1], v[2], 0.0, 0.0],
+            ..Default::default()
+        }
+    }
+
+    /// The injection an INJECT command carries (every argument checked: it is a peer's message).
+    pub fn from_command(c: &Command) -> Result<InjectCommand, BadInject> {
+        let a = c.args;
+        let kind = a[0];
+        let k = kind as u32;
+        if kind.fract() != 0.0 || !(1.0..=4.0).contains(&kind) {
+            return Err(BadInject::Kind(if kind.is_finite() { kind as u32 } else { u32::MAX }));
+        }
+        let for_s = if a[1].is_nan() { None } else { Some(a[1]) };
+        if for_s.is_some_and(|d| !d.is_finite() || d <= 0.0) {
+            return Err(BadInject::Duration);
+        }
+        if !a[2].is_finite() || a[2] < 0.0 {
+            return Err(BadInject::Ramp);
+        }
+        let values = [a[3], a[4], a[5]];
+        if values.iter().any(|v| !v.is_finite() || v.abs() > 1e6) {
+            return Err(BadInject::Values);
+        }
+        Ok(InjectCommand { k: c.ticks, kind: k, for_s, ramp_s: a[2], values })
+    }
+}
+
+/// A request for a live injection, `supervisor inject` → the supervisor of a run: the text of
+/// one `--inject` spec (`"at=now kind=force px=20 for=0.5s"`), UTF-8, `len` bytes of `text`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct InjectRequest {
+    pub seq: u64,
+    pub len: u32,
+    pub _pad: u32,
+    pub text: [u8; INJECT_TEXT_MAX],
+}
+
+/// Bytes of an [`InjectRequest`]'s text.
+pub const INJECT_TEXT_MAX: usize = 112;
+
+impl Default for InjectRequest {
+    fn default() -> Self {
+        InjectRequest { seq: 0, len: 0, _pad: 0, text: [0; INJECT_TEXT_MAX] }
+    }
+}
+
+impl InjectRequest {
+    /// None if the text does not fit.
+    pub fn new(seq: u64, text: &str) -> Option<InjectRequest> {
+        let b = text.as_bytes();
+        if b.len() > INJECT_TEXT_MAX {
+            return None;
+        }
+        let mut r = InjectRequest { seq, len: b.len() as u32, ..Default::default() };
+        r.text[..b.len()].copy_from_slice(b);
+        Some(r)
+    }
+
+    /// The text, if `len` is in range and the bytes are UTF-8 (a peer's message: checked).
+    pub fn text(&self) -> Option<&str> {
+        let n = self.len as usize;
+        std::str::from_utf8(self.text.get(..n)?).ok()
+    }
+}
+versioned_type_name!(InjectRequest, INJECT_REQUEST_TYPE_NAME, "wmr::InjectRequest.v-other");
 
 /// Status and heartbeat, each process → supervisor (and peers).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -349,6 +476,8 @@ pin!(
     detail = 60
 );
 
+pin!(InjectRequest, 128, seq = 0, len = 8, _pad = 12, text = 16);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -373,7 +502,16 @@ mod tests {
     #[test]
     fn known_flag_masks_cover_every_named_bit() {
         use state_flags::*;
-        let all = PREV_MISSED | PREV_REJECTED | SAFE_STOP | FINAL | STOPPED | AT_REST | DRIVE_FAULT | PEER_VIOLATION;
+        let all = PREV_MISSED
+            | PREV_REJECTED
+            | SAFE_STOP
+            | FINAL
+            | STOPPED
+            | AT_REST
+            | DRIVE_FAULT
+            | PEER_VIOLATION
+            | INJECTED
+            | INJECT_REFUSED;
         assert_eq!(all, KNOWN);
         use torque_flags as t;
         assert_eq!(t::CLAMP_X | t::CLAMP_Y | t::NONFINITE_INPUT | t::NONFINITE_INTERNAL, t::KNOWN);

@@ -34,8 +34,9 @@ WATCHDOG_TICKS = 100
 
 # state_flags
 PREV_MISSED, PREV_REJECTED, SAFE_STOP, FINAL, STOPPED, AT_REST = 1, 2, 4, 8, 16, 32
+INJECT_REFUSED = 1 << 9
 # command kinds, roles, phases
-START, STOP, SAFE_STOP_CMD = 1, 2, 3
+START, STOP, SAFE_STOP_CMD, INJECT = 1, 2, 3, 4
 ROLE_PLANT = 1
 READY, RUNNING, DONE, PHASE_SAFE_STOP = 1, 2, 3, 4
 
@@ -227,6 +228,8 @@ def main():
         while (c := Services.take(svc.command, Command)) is not None:
             stopped |= c.kind == STOP
             safe |= c.kind == SAFE_STOP_CMD
+            # this plant has no disturbance model to push: a live injection is refused, flagged
+            flags_next |= INJECT_REFUSED if c.kind == INJECT else 0
         x, y, xd, yd, th = robot.measure()
         st.seq, st.t_nominal_ns, st.t_wake_ns, st.t_s = k, t_nom, t_wake, k * h_s
         st.x_m, st.y_m, st.xdot_mps, st.ydot_mps, st.theta_rad = x, y, xd, yd, th

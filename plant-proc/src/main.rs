@@ -10,7 +10,6 @@ mod sim_drive;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use common::inject::WithInjections;
 use common::plant::Plant;
 use common::scenario::{MissPolicy, Scenario};
 use contract::alloc_count::CountingAlloc;
@@ -143,13 +142,13 @@ fn run() -> Result<()> {
         spin_ns: a.spin_us * 1000,
     };
     let injections = scn.physical_injections();
-    let drive = sim_drive::SimDrive {
-        plant: Plant::new(scn.robot, pose, scn.sim.plant_substeps),
-        robot: scn.robot,
-        dist: WithInjections { base: &scn.disturbance, injections: &injections },
-        injections: &injections,
+    let drive = sim_drive::SimDrive::new(
+        Plant::new(scn.robot, pose, scn.sim.plant_substeps),
+        scn.robot,
+        &scn.disturbance,
+        &injections,
         h_s,
-    };
+    );
 
     let node = ipc::node(&a.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "plant-proc")?;

@@ -242,6 +242,11 @@ impl Analysis {
         }
     }
 
+    /// A live injection's window, from its tick on (opened before the join reaches that tick).
+    pub fn open_window(&mut self, spec: common::inject::Inject) {
+        self.windows.push(Window::new(spec, self.h_ns as f64 / 1e9));
+    }
+
     /// One joined tick (in tick order).
     pub fn tick(&mut self, j: &Joined) {
         let t = tick_timing(j.k as usize, self.lockstep, self.h_ns, j.state, j.torque, j.next);

@@ -82,6 +82,8 @@ pub struct Collected {
     pub controller: Seen,
     /// The recording's tap: every message used is handed on (never blocks).
     pub tap: Option<crate::recording::Tap>,
+    /// Live injections: requested, in flight, applied at the tick a state names.
+    pub live: crate::live::Live,
     state_check: StateChecker,
     torque_check: TorqueChecker,
     plant_check: StatusChecker,
@@ -109,6 +111,7 @@ impl Collected {
             plant,
             controller,
             tap: None,
+            live: crate::live::Live::default(),
             state_check: StateChecker::new(shape),
             torque_check: TorqueChecker::new(shape.ticks),
             plant_check: StatusChecker::new(contract::role::PLANT, version),
@@ -134,6 +137,18 @@ impl Collected {
             self.miss_run += 1;
         } else if s.flags & state_flags::SAFE_STOP == 0 {
             self.miss_run = 0;
+        }
+        if s.flags & (state_flags::INJECTED | state_flags::INJECT_REFUSED) != 0 {
+            // the plant's answer to the INJECT in flight: its window opens at this tick, before
+            // the join reaches it (the join lags JOIN_LAG states behind)
+            let applied = s.flags & state_flags::INJECTED != 0;
+            if let Some(spec) = self.live.ack(s.seq, s.t_s, applied) {
+                self.analysis.open_window(spec);
+            }
+            if let Some(t) = &self.tap {
+                let what = if applied { "inject_applied" } else { "inject_refused" };
+                t.event(now_ns, what, &format!("at tick {} (t = {} s)", s.seq, s.t_s));
+            }
         }
         // the checks bound seq to [0, N]; the join indexes only its own ring
         let analysis = &mut self.analysis;

@@ -16,6 +16,7 @@ mod export;
 mod hist;
 mod join;
 mod launch;
+mod live;
 mod monitor;
 mod output;
 mod pingpong;
@@ -62,6 +63,8 @@ enum Cmd {
     Replay(replay::Args),
     /// Write a run's trace.csv and timing.csv from its run.mcap (a long run's folder has none).
     Export(export::Args),
+    /// Inject a physical disturbance into a running rig ("at=now kind=force px=20 for=0.5s").
+    Inject(live::Args),
     /// Check a running plant (or drive bridge) against every rule of the contract.
     Conform(conform::Args),
     /// Summarise a finished run folder and render its plots again.
@@ -94,6 +97,7 @@ fn main() -> ExitCode {
         Cmd::Conform(a) => conform::run(a),
         Cmd::Replay(a) => replay::run(a),
         Cmd::Export(a) => export::run(a),
+        Cmd::Inject(a) => live::run(a),
         Cmd::Bench(a) => bench::run(a),
         Cmd::Floor(a) => bench_floor::floor(a),
         Cmd::Burn(a) => bench_floor::burn(a),

@@ -29,6 +29,8 @@ struct Ports {
     cmd_pub: ipc::Pub<Command>,
     cmd_notify: ipc::Notifier,
     cmd_seq: u64,
+    /// Live injection requests (`supervisor inject`); None if the service could not be opened.
+    inject_sub: Option<ipc::Sub<contract::InjectRequest>>,
 }
 
 impl Ports {
@@ -36,8 +38,13 @@ impl Ports {
     /// [`timing::COMMAND_SEND_RETRIES`] times and each retry is counted in `retries` (the report
     /// shows them). Returns whether it went out.
     fn command(&mut self, kind: u32, t0_ns: u64, ticks: u64, retries: &mut u64) -> bool {
+        self.send(Command { kind, t0_ns, ticks, ..Default::default() }, retries)
+    }
+
+    /// Sends `c` with the next seq (see [`Ports::command`]).
+    fn send(&mut self, mut c: Command, retries: &mut u64) -> bool {
         self.cmd_seq += 1;
-        let c = Command { seq: self.cmd_seq, kind, t0_ns, ticks, ..Default::default() };
+        c.seq = self.cmd_seq;
         for attempt in 0..=timing::COMMAND_SEND_RETRIES {
             if ipc::send(&self.cmd_pub, c).is_ok() {
                 ipc::notify(&self.cmd_notify);
@@ -49,6 +56,29 @@ impl Ports {
             }
         }
         false
+    }
+}
+
+/// Takes the requests waiting on the inject service (a few per period: a flood cannot stall
+/// the monitor) and sends the next INJECT when none is in flight.
+fn live_injections(ports: &mut Ports, col: &mut Collected, h_ns: u64, ticks: u64, retries: &mut u64) {
+    if let Some(sub) = &ports.inject_sub {
+        for _ in 0..8 {
+            let Some(r) = ipc::receive(sub) else { break };
+            col.live.request(r.text());
+        }
+    }
+    let newest = col.last_state.map_or(0, |s| s.seq);
+    col.live.check_timeout(newest);
+    if let Some(cmd) = col.live.next_command(newest, h_ns as f64 / 1e9, ticks) {
+        let ok = ports.send(cmd.to_command(0), retries);
+        if let Some(t) = &col.tap {
+            t.event(
+                now_ns(),
+                "inject_sent",
+                &format!("tick {} kind {}{}", cmd.k, cmd.kind, if ok { "" } else { " FAILED" }),
+            );
+        }
     }
 }
 
@@ -86,7 +116,18 @@ pub fn drive(
         cmd_pub: ipc::publisher(&svc.command, s::COMMAND).code(exit::INTERNAL)?,
         cmd_notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT).code(exit::INTERNAL)?,
         cmd_seq: 0,
+        inject_sub: None,
     };
+    // the run's inject service lives as long as this scope (the node owns it); a rig without it
+    // still runs, and says why on stderr
+    let inject_svc = ipc::inject_service(&node, true);
+    match &inject_svc {
+        Ok(svc) => match ipc::subscriber(svc, 16, s::INJECT) {
+            Ok(sub) => ports.inject_sub = Some(sub),
+            Err(e) => eprintln!("supervisor: warning: no live injection: {e}"),
+        },
+        Err(e) => eprintln!("supervisor: warning: no live injection: {e}"),
+    }
     let mut retries_n = 0u64;
     let retries = &mut retries_n;
 
@@ -281,6 +322,7 @@ pub fn drive(
         if col.final_state.is_some() {
             break;
         }
+        live_injections(&mut ports, &mut col, info.h_ns, ticks, retries);
         if stop.load(Ordering::Relaxed) && !stop_sent {
             info.interrupted = true;
             ports.command(command_kind::STOP, 0, 0, retries);
@@ -427,6 +469,7 @@ pub fn drive(
     }
     col.drain(&ports.state_sub, &ports.torque_sub);
     col.drain_status(&ports.status_plant, &ports.status_ctrl);
+    col.live.finish();
     col.finish();
     info.faults = faults;
     info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));

@@ -173,8 +173,14 @@ pub struct RunReport {
     /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
     /// `plant_watchdog_ticks`), when the supervisor had not commanded it.
     pub plant_watchdog_safe_stop_at_s: Option<f64>,
-    /// Every scheduled disturbance and fault, with what the rig did about it.
+    /// Every scheduled disturbance and fault, then every applied live one (at its tick), with
+    /// what the rig did about it.
     pub injections: Vec<InjectionReport>,
+    /// Every live injection request (`supervisor inject`): the tick it was sent for, the tick it
+    /// hit, or why not. `simulate --injections-from` reproduces the applied ones.
+    pub live_injections: Vec<crate::live::LiveInjection>,
+    /// Live requests refused because the run already had `live::MAX_LIVE`.
+    pub live_injections_overflow: u64,
     /// Ticks at the start left out of the latency histograms.
     pub warmup_ticks_discarded: u64,
     pub allocations: Allocations,
@@ -388,6 +394,8 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         escalation: info.escalated,
         plant_watchdog_safe_stop_at_s: plant_safe_stop,
         injections: injection_reports(info, col),
+        live_injections: col.live.done.clone(),
+        live_injections_overflow: col.live.overflow,
         warmup_ticks_discarded: (warmup_ticks as u64).min(n),
         allocations: Allocations {
             plant_loop: info.status_plant.map(|s| s.loop_allocations),

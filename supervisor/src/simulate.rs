@@ -52,9 +52,14 @@ pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scenario file (TOML), e.g. scenarios/u-shape.toml.
+    /// Scenario file (TOML), e.g. scenarios/u-shape.toml (with --injections-from: default the
+    /// run's scenario.resolved.toml).
+    #[arg(long, required_unless_present = "injections_from")]
+    pub scenario: Option<PathBuf>,
+    /// A run folder: add the live injections it applied (report.json `live_injections`), each at
+    /// the tick it hit, so the run is reproduced.
     #[arg(long)]
-    pub scenario: PathBuf,
+    pub injections_from: Option<PathBuf>,
     /// fpp-nftsmc, smc, nftsmc, ft-nftsmc or all.
     #[arg(long, default_value = "fpp-nftsmc", value_parser = parse_selection)]
     pub controller: Selection,
@@ -74,6 +79,21 @@ pub struct Args {
     /// Write the trace (CSV) and plots (PNG) per controller to this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// The live injections a run applied, each at the time of the tick it hit, in the order the
+/// plant took them (its disturbance sums them in that order).
+pub fn live_injections_of(dir: &Path) -> Result<Vec<Inject>, exit::Failure> {
+    let p = dir.join("report.json");
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display())).code(exit::CONFIG)?;
+    #[derive(serde::Deserialize)]
+    struct R {
+        live_injections: Vec<crate::live::LiveInjection>,
+    }
+    let r: R = serde_json::from_str(&text)
+        .with_context(|| format!("{}: no live_injections list (a run of an older version?)", p.display()))
+        .code(exit::CONFIG)?;
+    Ok(r.live_injections.into_iter().filter(|l| l.applied_tick.is_some()).filter_map(|l| l.spec).collect())
 }
 
 /// Loads a scenario and applies `--initial`, `--duration` and `--inject` overrides, validating
@@ -112,7 +132,16 @@ pub fn result_of(scn: &Scenario, run: &SimRun) -> ControlResult {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let (scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
+    let path = match (&a.scenario, &a.injections_from) {
+        (Some(p), _) => p.clone(),
+        (None, Some(dir)) => dir.join("scenario.resolved.toml"),
+        (None, None) => return Err(anyhow::anyhow!("--scenario is required")).code(exit::CONFIG),
+    };
+    let (mut scn, pose) = load_scenario(&path, a.initial, a.duration, &a.inject)?;
+    if let Some(dir) = &a.injections_from {
+        scn.inject.extend(live_injections_of(dir)?);
+        scn.validate(&path.display().to_string()).code(exit::CONFIG)?;
+    }
     if let Some(f) = scn.inject.iter().find(|i| i.kind.is_fault()) {
         return Err(anyhow::anyhow!(
             "injection {:?} at {} s is a fault of the rig; simulate has no rig (use `supervisor run`)",

@@ -89,4 +89,11 @@ pub trait Drive {
     fn keep_alive(&mut self) {}
     /// Called once when the endpoint is done, on every path (a real drive disarms here).
     fn shutdown(&mut self) {}
+    /// A live physical injection from tick `k` (time `t_s`) on, before `read(k)`. Returns whether
+    /// the drive applies it; a real drive cannot push the robot, so the default refuses (the
+    /// endpoint flags the next state INJECT_REFUSED). Must not allocate: a simulated drive keeps
+    /// a fixed number of slots and refuses when they are full.
+    fn inject(&mut self, _k: u64, _t_s: f64, _inj: &crate::payload::InjectCommand) -> bool {
+        false
+    }
 }

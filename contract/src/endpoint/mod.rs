@@ -18,7 +18,7 @@ pub use drive::{describe_fault, fault_code, fault_kind, Applied, Drive, DriveFau
 pub use io::{Clock, IpcPlantTransport, MonotonicClock, PlantTransport};
 
 use crate::check::{Broken, Example, TorqueChecker, Violation, ViolationLog};
-use crate::payload::{command_kind, detail, phase, state_flags, Command, State, Status, Torque};
+use crate::payload::{command_kind, detail, phase, state_flags, Command, InjectCommand, State, Status, Torque};
 use crate::timing;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -110,6 +110,9 @@ pub struct PlantEndpoint<D: Drive, C: Clock, T: PlantTransport> {
     safe_stop: Option<(u64, SafeStopCause)>,
     /// Flags for the next state, gathered while handling the current tick.
     next_flags: u32,
+    /// A live injection waiting for its tick (one at a time; the supervisor sends the next only
+    /// after this one's INJECTED or INJECT_REFUSED).
+    pending_inject: Option<InjectCommand>,
     send_failures: u64,
     shut_down: bool,
 }
@@ -132,6 +135,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             miss_run: 0,
             safe_stop: None,
             next_flags: 0,
+            pending_inject: None,
             send_failures: 0,
             shut_down: false,
         }
@@ -228,10 +232,29 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                     command_kind::STOP => stopped = true,
                     command_kind::SAFE_STOP => self.engage(k, SafeStopCause::Commanded),
                     command_kind::START => self.violation(Violation::CommandBadStart, Some(k), Example::Command(c)),
+                    command_kind::INJECT => match InjectCommand::from_command(&c) {
+                        Ok(inj) if self.pending_inject.is_none() => self.pending_inject = Some(inj),
+                        Ok(_) => self.next_flags |= state_flags::INJECT_REFUSED,
+                        Err(_) => {
+                            self.next_flags |= state_flags::INJECT_REFUSED;
+                            self.violation(Violation::CommandBadInject, Some(k), Example::Command(c));
+                        }
+                    },
                     _ => self.violation(Violation::CommandUnknownKind, Some(k), Example::Command(c)),
                 }
             }
             let t_s = k as f64 * h_s;
+            // a live injection for tick j takes effect at that tick boundary: the drive is told
+            // before the step that ends at t_j (its last RK4 stage evaluates t_j, as it does
+            // for a scheduled one), so state j is the first to show it, and is flagged. A late
+            // one goes in for the next tick, the first it can still reach.
+            let mut inject_flag = 0;
+            if let Some(inj) = self.pending_inject.filter(|p| p.k <= k + 1 && k < start.ticks) {
+                self.pending_inject = None;
+                let j = k + 1;
+                let applied = self.safe_stop.is_none() && self.drive.inject(j, j as f64 * h_s, &inj);
+                inject_flag = if applied { state_flags::INJECTED } else { state_flags::INJECT_REFUSED };
+            }
             match self.drive.read(k, t_s) {
                 Ok(f) => self.feedback = f,
                 Err(fault) => {
@@ -240,6 +263,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 }
             }
             self.fill_state(k, t_nom, t_wake, t_s);
+            self.next_flags |= inject_flag;
             let last = k >= start.ticks || stopped;
             if last {
                 self.state.flags |= state_flags::FINAL;

@@ -93,6 +93,9 @@ struct RecDrive {
     brakes: Vec<u64>,
     fail_read_at: Option<u64>,
     shutdowns: u32,
+    /// Live injections applied (tick, kind); `refuse_inject` makes the drive a real one.
+    injects: Vec<(u64, u32)>,
+    refuse_inject: bool,
 }
 struct SharedDrive(Rc<RefCell<RecDrive>>);
 impl Drive for SharedDrive {
@@ -115,6 +118,15 @@ impl Drive for SharedDrive {
     }
     fn at_rest(&self) -> bool {
         self.0.borrow().brakes.len() >= 3
+    }
+    fn inject(&mut self, k: u64, t_s: f64, inj: &InjectCommand) -> bool {
+        let mut d = self.0.borrow_mut();
+        assert_eq!(t_s, k as f64 * 1e-3, "injected at the tick's own time");
+        if d.refuse_inject {
+            return false;
+        }
+        d.injects.push((k, inj.kind));
+        true
     }
     fn shutdown(&mut self) {
         self.0.borrow_mut().shutdowns += 1;
@@ -468,4 +480,72 @@ fn a_fault_code_says_which_axis_and_what() {
     // out-of-range parts are masked, never spill into the neighbour field
     assert_eq!(fault_code(64 + 5, 1, 999) >> 10, 5);
     assert_eq!(fault_code(0, 1, 999) & 0x3F, 63);
+}
+
+/// A live injection takes effect at the tick it names (its state flagged INJECTED, the drive
+/// told before the step that ends at that tick); a late one at the next tick it can reach; one while another is pending, one
+/// with bad arguments (also a violation) and one a real drive cannot apply are refused.
+#[test]
+fn inject_takes_effect_at_its_tick_and_refusals_are_flagged() {
+    let inj = |k: u64| InjectCommand {
+        k,
+        kind: crate::payload::inject_kind::FORCE,
+        for_s: Some(0.5),
+        ramp_s: 0.05,
+        values: [20.0, 0.0, 0.0],
+    };
+    let mut r = rig(cfg());
+    answer(&r, 0..20);
+    {
+        let mut w = r.world.borrow_mut();
+        w.commands.push_back((T0 + H + 1, inj(5).to_command(2)));
+        // a second while the first waits: refused at tick 3
+        w.commands.push_back((T0 + 2 * H + 1, inj(6).to_command(3)));
+        // late: asks for tick 2, seen at tick 9
+        w.commands.push_back((T0 + 8 * H + 1, inj(2).to_command(4)));
+        // bad arguments: kind 9
+        let mut bad = inj(12).to_command(5);
+        bad.args[0] = 9.0;
+        w.commands.push_back((T0 + 10 * H + 1, bad));
+    }
+    let s = start(&mut r, 20);
+    let st = states(&r);
+    let flagged = |f: u32| st.iter().filter(|x| x.flags & f != 0).map(|x| x.seq).collect::<Vec<_>>();
+    // the late one, seen at tick 9, goes in for tick 10
+    assert_eq!(flagged(state_flags::INJECTED), vec![5, 10]);
+    assert_eq!(flagged(state_flags::INJECT_REFUSED), vec![3, 11]);
+    assert_eq!(r.drive.borrow().injects, vec![(5, crate::payload::inject_kind::FORCE), (10, 1)]);
+    // the drive heard of each before the step that ends at its tick
+    let w = r.drive.borrow().writes.clone();
+    assert!(w.iter().any(|(k, _)| *k == 4) && w.iter().any(|(k, _)| *k == 9));
+    assert_eq!(s.violations.iter().map(|(v, _)| v.name()).collect::<Vec<_>>(), vec!["command_bad_inject"]);
+
+    // a drive that cannot push the robot refuses: flagged, nothing applied
+    let mut r = rig(cfg());
+    r.drive.borrow_mut().refuse_inject = true;
+    answer(&r, 0..6);
+    r.world.borrow_mut().commands.push_back((T0 + H + 1, inj(3).to_command(2)));
+    start(&mut r, 6);
+    let st = states(&r);
+    assert_eq!(st[3].flags & (state_flags::INJECTED | state_flags::INJECT_REFUSED), state_flags::INJECT_REFUSED);
+}
+
+#[test]
+fn inject_command_round_trips_and_checks_every_argument() {
+    use crate::payload::{inject_kind, BadInject};
+    let i = InjectCommand { k: 7, kind: inject_kind::SLIP, for_s: None, ramp_s: 0.0, values: [0.1, -0.2, 0.0] };
+    assert_eq!(InjectCommand::from_command(&i.to_command(1)), Ok(i));
+    let with = |n: usize, v: f64| {
+        let mut c = i.to_command(1);
+        c.args[n] = v;
+        InjectCommand::from_command(&c)
+    };
+    assert_eq!(with(0, 0.0), Err(BadInject::Kind(0)));
+    assert_eq!(with(0, 1.5), Err(BadInject::Kind(1)));
+    assert_eq!(with(0, f64::NAN), Err(BadInject::Kind(u32::MAX)));
+    assert_eq!(with(1, -1.0), Err(BadInject::Duration));
+    assert_eq!(with(1, f64::INFINITY), Err(BadInject::Duration));
+    assert_eq!(with(2, f64::NAN), Err(BadInject::Ramp));
+    assert_eq!(with(4, 1e7), Err(BadInject::Values));
+    assert_eq!(with(5, f64::NAN), Err(BadInject::Values));
 }
