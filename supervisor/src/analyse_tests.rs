@@ -4,8 +4,8 @@
 //! the tick join accepts must give the same figures, bit for bit.
 
 use super::*;
-use crate::collect::JOIN_LAG;
 use crate::join::TickJoin;
+use crate::join::JOIN_LAG;
 use common::inject::Inject;
 use proptest::prelude::*;
 

@@ -7,13 +7,9 @@
 //! and torque goes through the tick join into the online analysis ([`crate::analyse`]).
 
 use crate::analyse::Analysis;
-use crate::join::TickJoin;
+use crate::join::{TickJoin, JOIN_LAG};
 use contract::check::{Example, RunShape, StateChecker, StatusChecker, TorqueChecker, ViolationLog};
 use contract::{ipc, state_flags, State, Status, Torque};
-
-/// Tick k is joined once state k + this many has arrived: torque k, drained after the states,
-/// may come after state k+1, and one later than this is far past any deadline.
-pub const JOIN_LAG: u64 = 256;
 
 /// Latest status of a peer, and when its heartbeat last changed.
 #[derive(Default, Clone, Copy)]

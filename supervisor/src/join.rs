@@ -12,6 +12,10 @@
 
 use contract::{State, Torque};
 
+/// Tick k is joined once state k + this many has arrived: torque k, drained after the states,
+/// may come after state k+1, and one later than this is far past any deadline.
+pub const JOIN_LAG: u64 = 256;
+
 /// Tick k with what is known of it (each part may be missing).
 #[derive(Debug, Clone, Copy)]
 pub struct Joined {

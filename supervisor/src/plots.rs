@@ -7,7 +7,7 @@ use std::path::Path;
 
 const W: u32 = 1000;
 const H: u32 = 600;
-const PALETTE: [RGBColor; 6] = [
+pub const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -344,4 +344,37 @@ pub fn nines_from_histograms(path: &Path, title: &str, curves: &[(&str, &hdrhist
         .map_err(|e| anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
+}
+
+/// `supervisor replay`'s plots: the recorded and the replayed wheel torques over time
+/// (`replay-torques.png`) and their difference max(|Δτ_L|, |Δτ_R|) (`replay-delta.png`). Each
+/// row is (t, recorded L, recorded R, replayed L, replayed R).
+pub fn replay_plots(dir: &Path, rows: &[(f64, [f64; 4])], title: &str) -> Result<()> {
+    let col = |i: usize| rows.iter().map(|(t, v)| (*t, v[i])).filter(|p| p.1.is_finite()).collect::<Vec<_>>();
+    line_chart(
+        &dir.join("replay-torques.png"),
+        &format!("wheel torques: recorded vs {title}"),
+        "t [s]",
+        "τ [N·m]",
+        &[
+            Series { name: "τ_L recorded", points: col(0), color: PALETTE[0], dashed: false },
+            Series { name: "τ_R recorded", points: col(1), color: PALETTE[1], dashed: false },
+            Series { name: "τ_L replayed", points: col(2), color: PALETTE[2], dashed: true },
+            Series { name: "τ_R replayed", points: col(3), color: PALETTE[3], dashed: true },
+        ],
+        false,
+    )?;
+    let delta = rows
+        .iter()
+        .map(|(t, v)| (*t, (v[2] - v[0]).abs().max((v[3] - v[1]).abs())))
+        .filter(|p| p.1.is_finite())
+        .collect();
+    line_chart(
+        &dir.join("replay-delta.png"),
+        &format!("max(|Δτ_L|, |Δτ_R|): {title} − recorded"),
+        "t [s]",
+        "|Δτ| [N·m]",
+        &[Series { name: "|Δτ|", points: delta, color: PALETTE[4], dashed: false }],
+        false,
+    )
 }

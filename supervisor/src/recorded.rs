@@ -118,7 +118,7 @@ pub struct ReadCounts {
 /// newest recorded state, in order (as the run's own analysis joined them); with `through_newest`
 /// the newest state's tick too.
 pub fn each_tick(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined)) -> Result<ReadCounts> {
-    let mut join = TickJoin::new(crate::collect::JOIN_LAG);
+    let mut join = TickJoin::new(crate::join::JOIN_LAG);
     let mut c = ReadCounts::default();
     each_message(path, |m| match m {
         Msg::State(s) => {

@@ -382,7 +382,7 @@ impl Writer {
             ppf,
             clock,
             wall_offset_ns: monotonic_to_wall_offset(),
-            join: TickJoin::new(crate::collect::JOIN_LAG),
+            join: TickJoin::new(crate::join::JOIN_LAG),
             joined: Vec::new(),
             driven: Vec::with_capacity(PATH_SEGMENT_STATES as usize + 1),
             segment: 0,

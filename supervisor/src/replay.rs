@@ -32,6 +32,9 @@ pub struct Args {
     pub set: Vec<String>,
     #[arg(long)]
     pub json: bool,
+    /// Do not draw replay-torques.png and replay-delta.png.
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -60,6 +63,8 @@ pub struct ReplayReport {
     pub torques_without_state: u64,
     /// replay.csv: k, t_s, recorded and replayed wheel torques.
     pub csv: String,
+    /// replay-torques.png and replay-delta.png (None with --no-plots).
+    pub plots: Option<String>,
 }
 
 /// The run's scenario with `--set KEY=VALUE` applied (a bad key or value names itself).
@@ -137,7 +142,11 @@ pub fn run(a: Args) -> Outcome {
         states_assumed_dropped: 0,
         torques_without_state: 0,
         csv: csv_path.display().to_string(),
+        plots: None,
     };
+    // the plots' series: every compared tick up to PLOT_POINTS, then one in `stride` (bounded)
+    let stride = ticks.div_ceil(crate::analyse::PLOT_POINTS).max(1);
+    let mut rows: Vec<(f64, [f64; 4])> = Vec::new();
     let mut io: std::io::Result<()> =
         writeln!(csv, "k,t_s,tau_l_recorded_nm,tau_r_recorded_nm,tau_l_replayed_nm,tau_r_replayed_nm");
     // streamed: tick by tick in order, as the run's own join saw them
@@ -171,6 +180,9 @@ pub fn run(a: Args) -> Outcome {
         }
         let Some(rec) = recorded_tau else { return };
         r.ticks_compared += 1;
+        if s.seq.is_multiple_of(stride) {
+            rows.push((s.t_s, [rec[0], rec[1], w[0], w[1]]));
+        }
         let same = w[0].to_bits() == rec[0].to_bits() && w[1].to_bits() == rec[1].to_bits();
         if same {
             r.identical_ticks += 1;
@@ -190,6 +202,15 @@ pub fn run(a: Args) -> Outcome {
     })
     .code(exit::CONFIG)?;
     r.states = counts.states;
+    if !a.no_plots && !rows.is_empty() {
+        let title = format!(
+            "{}{}",
+            kind.name(),
+            if a.set.is_empty() { String::new() } else { format!(" with {}", a.set.join(" ")) }
+        );
+        crate::plots::replay_plots(&a.run_dir, &rows, &title).code(exit::INTERNAL)?;
+        r.plots = Some(a.run_dir.join("replay-torques.png").display().to_string());
+    }
     r.torques_without_state += counts.torques_unjoined;
     io.and_then(|_| csv.flush()).with_context(|| format!("writing {}", csv_path.display())).code(exit::INTERNAL)?;
     if a.json {
@@ -213,6 +234,9 @@ pub fn run(a: Args) -> Outcome {
             }
         );
         println!("per tick: {}", r.csv);
+        if let Some(p) = &r.plots {
+            println!("plots: {p}, replay-delta.png");
+        }
     }
     Ok(if r.identical { exit::OK } else { exit::REPLAY_DIFFERS })
 }

@@ -132,6 +132,7 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
             let r = json_of(&o);
             assert_eq!(r["identical"], false);
             assert!(r["first_divergent_tick"].as_u64().is_some() && r["max_abs_delta_nm"].as_f64().unwrap() > 0.0);
+            assert!(dir.join("replay-torques.png").exists() && dir.join("replay-delta.png").exists());
         }
         let bad = replay(&["--set", "controller.fpp_nftsmc.nope=1"]);
         assert_eq!(bad.status.code(), Some(2));
