@@ -147,6 +147,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         command_send_retries: 0,
         recording: None,
         plant_fault_detail: None,
+        remote_controller: None,
     }
 }
 

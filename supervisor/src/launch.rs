@@ -82,6 +82,14 @@ pub struct Args {
     /// Test hook: start controller-proc speaking another contract version.
     #[arg(long, hide = true)]
     pub controller_contract_version: Option<u32>,
+    /// The controller runs on another host: instead of controller-proc, start wmr-gateway
+    /// (plant side) listening on this Zenoh endpoint, e.g. tcp/0.0.0.0:7447; the far host runs
+    /// controller-proc and `wmr-gateway --side controller --connect tcp/THIS_HOST:7447`
+    /// (docs/two-machines.md).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub remote_controller: Option<String>,
+    #[arg(long)]
+    pub gateway_bin: Option<PathBuf>,
 }
 
 /// A spawned child process; killed and reaped when dropped, so no exit path leaves one running.

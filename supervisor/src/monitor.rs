@@ -159,8 +159,15 @@ pub fn drive(
         extra.push("--speak-contract-version".into());
         extra.push(v.to_string());
     }
-    let mut ctrl =
-        spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?;
+    let mut ctrl = match &a.remote_controller {
+        // the controller is on another host: its side of the run arrives through the gateway
+        Some(ep) => spawn(
+            "wmr-gateway",
+            bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?,
+            vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()],
+        )?,
+        None => spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?,
+    };
     info.pids.plant = plant.as_ref().map(|p| p.pid());
     info.pids.controller = Some(ctrl.pid());
 
@@ -401,10 +408,14 @@ pub fn drive(
         if info.loss.is_none() {
             let ctrl_exit = ctrl.poll();
             if ctrl_exit.is_some() || node_dead == Some("controller") || ctrl_silent {
-                let how = match ctrl_exit {
-                    Some(st) => format!("controller-proc exited: {st}"),
-                    None if ctrl_silent => "controller heartbeat silent for 1 s".to_string(),
-                    None => "controller node dead (iceoryx2)".to_string(),
+                let how = match (ctrl_exit, &a.remote_controller) {
+                    (Some(st), Some(_)) => format!("the link to the remote controller is gone: wmr-gateway exited: {st}"),
+                    (Some(st), None) => format!("controller-proc exited: {st}"),
+                    (None, Some(ep)) if ctrl_silent => format!(
+                        "the link to the remote controller is lost: its heartbeat, carried by wmr-gateway ({ep}), silent for 1 s"
+                    ),
+                    (None, _) if ctrl_silent => "controller heartbeat silent for 1 s".to_string(),
+                    (None, _) => "controller node dead (iceoryx2)".to_string(),
                 };
                 let mut loss = Loss::new("controller", &how, now, col.last_torque_sent_ns);
                 // protect the robot first; cleaning the dead node's resources takes milliseconds
@@ -413,6 +424,7 @@ pub fn drive(
                 loss.safe_stop_commanded_ns = safe_stop_sent_ns;
                 loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
                 event(&col, "peer_lost", &how);
+                eprintln!("supervisor: controller lost ({how}): SAFE_STOP commanded");
                 info.loss = Some(loss);
             } else {
                 let plant_exit = plant.as_mut().and_then(|p| p.poll());

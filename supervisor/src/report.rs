@@ -78,6 +78,19 @@ pub struct RunInfo {
     pub command_send_retries: u64,
     /// What `run.mcap` holds (None if the recording could not start; the reason is on stderr).
     pub recording: Option<crate::recording::RecordingSummary>,
+    /// `--remote-controller ENDPOINT`: the controller ran on another host, through wmr-gateway.
+    pub remote_controller: Option<String>,
+}
+
+/// A run whose controller was on another host.
+#[derive(Debug, Clone, Serialize)]
+pub struct RemoteReport {
+    /// The Zenoh endpoint the plant-side gateway listened on.
+    pub endpoint: String,
+    /// Ticks whose torque reached the plant after t_k + D (every one a deadline miss), as a share
+    /// of the cycles.
+    pub late_share: f64,
+    pub clocks: &'static str,
 }
 
 /// A drive fault as the report shows it.
@@ -168,6 +181,8 @@ pub struct RunReport {
     pub messages: crate::violations::Messages,
     /// `run.mcap`: its size, messages per channel and records dropped (0 in a healthy run).
     pub recording: Option<crate::recording::RecordingSummary>,
+    /// The controller on another host (`--remote-controller`), and how its timing is measured.
+    pub remote_controller: Option<RemoteReport>,
     /// The deadline policy's escalation to safe-stop, if it happened.
     pub escalation: Option<Escalation>,
     /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
@@ -391,6 +406,14 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             statuses: col.status_tally,
         },
         recording: info.recording.clone(),
+        remote_controller: info.remote_controller.clone().map(|endpoint| RemoteReport {
+            endpoint,
+            late_share: if n > 0 { last.misses_total as f64 / n as f64 } else { 0.0 },
+            clocks: "two hosts, two clocks: loop latency is measured on the plant's clock only, from the state's \
+                     publish to the torque's arrival at the plant-side wmr-gateway (which restamps the controller's \
+                     t_send/t_receive onto this clock, keeping its compute time); controller_compute_us is the \
+                     controller's own duration",
+        }),
         escalation: info.escalated,
         plant_watchdog_safe_stop_at_s: plant_safe_stop,
         injections: injection_reports(info, col),

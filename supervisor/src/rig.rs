@@ -9,6 +9,7 @@ pub use crate::launch::{Args, ChildProc};
 use crate::report::{self, RunInfo};
 use crate::simulate::load_scenario;
 use anyhow::{anyhow, Context};
+use common::inject::InjectKind;
 use contract::ipc;
 use contract::rt::now_ns;
 use std::path::PathBuf;
@@ -100,6 +101,15 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
         ))
         .code(exit::CONFIG);
     }
+    if a.remote_controller.is_some() {
+        if let Some(i) = scn.inject.iter().find(|i| matches!(i.kind, InjectKind::Stall | InjectKind::Kill)) {
+            return Err(anyhow!(
+                "--remote-controller: a {:?} injection signals the controller process, which is on the other host",
+                i.kind
+            ))
+            .code(exit::CONFIG);
+        }
+    }
     let ticks = scn.ticks();
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
     std::fs::create_dir_all(&out_dir)
@@ -139,6 +149,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
         command_send_retries: 0,
         recording: None,
         plant_fault_detail: None,
+        remote_controller: a.remote_controller.clone(),
     };
 
     let result = {
