@@ -57,6 +57,10 @@ struct Args {
     /// Started by the supervisor: exit when it does.
     #[arg(long)]
     supervised: bool,
+    /// Run every thread of the gateway (Zenoh's included: they inherit it) at SCHED_FIFO with
+    /// this priority, memory locked; refused by the OS: a warning, and it runs as it is.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    rt_priority: Option<u8>,
 }
 
 /// What a gateway did, printed as one JSON line on stderr when it ends.
@@ -136,6 +140,15 @@ fn run() -> Result<()> {
     let s2 = stop.clone();
     ctrlc::set_handler(move || s2.store(true, Ordering::Relaxed)).context("installing the signal handler")?;
 
+    // before Zenoh starts its runtime, so its threads are created at this policy
+    // (held for the whole run: it owns what the profile keeps open)
+    let _rt = a.rt_priority.map(|p| {
+        let applied = rt::apply(&rt::RtProfile { enabled: true, ..Default::default() }, p, None);
+        for w in &applied.warnings {
+            eprintln!("wmr-gateway: warning: {w}");
+        }
+        applied
+    });
     let session = zenoh::open(zenoh_config(&a)?).wait().map_err(|e| anyhow!("opening the zenoh session: {e}"))?;
     let (send_kinds, recv_kinds) = kinds(plant_side);
     let key = |k: Kind| format!("wmr/{}/{}", a.run_id, k.name());

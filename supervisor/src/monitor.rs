@@ -161,11 +161,15 @@ pub fn drive(
     }
     let mut ctrl = match &a.remote_controller {
         // the controller is on another host: its side of the run arrives through the gateway
-        Some(ep) => spawn(
-            "wmr-gateway",
-            bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?,
-            vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()],
-        )?,
+        Some(ep) => spawn("wmr-gateway", bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?, {
+            let mut g = vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()];
+            // the link is on the loop's path: with the real-time profile it runs at the
+            // controller's priority (below the plant's)
+            if scn.rig.rt.enabled {
+                g.extend(["--rt-priority".into(), scn.rig.rt.controller_priority.to_string()]);
+            }
+            g
+        })?,
         None => spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?,
     };
     info.pids.plant = plant.as_ref().map(|p| p.pid());

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# scripts/netns-pair.sh [--rt] -- SUPERVISOR_RUN_ARGS...
+#
+# The rig as two machines on one box: the plant side (supervisor, plant-proc, wmr-gateway) and
+# the controller side (wmr-gateway, controller-proc) each in its own network namespace and its
+# own mount namespace with a private /dev/shm and /tmp, joined only by a veth pair
+# (10.203.0.1 ↔ 10.203.0.2). Runs one `supervisor run --remote-controller tcp/10.203.0.1:7447`
+# with the arguments given, prints its report (JSON) on stdout, and removes the namespaces.
+# Release build; root (ip netns, unshare). --rt runs controller-proc with the real-time profile and
+# the controller-side gateway at SCHED_FIFO 70 (pass --rt to the supervisor too).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+CRT=""; GRT=""
+if [ "${1:-}" = "--rt" ]; then CRT="--rt"; GRT="--rt-priority 70"; shift; fi
+[ "${1:-}" = "--" ] && shift
+cargo build --release --workspace --bins >/dev/null
+R=$PWD/target/release
+ID=pair$$
+A=wmrpa$$; B=wmrpb$$
+OUT=$PWD/runs/pair-$(date -u +%Y%m%dT%H%M%SZ)
+mkdir -p "$OUT"
+cleanup() { ip netns del "$A" 2>/dev/null || true; ip netns del "$B" 2>/dev/null || true; }
+trap cleanup EXIT
+ip netns add "$A"; ip netns add "$B"
+ip link add "va$$" type veth peer name "vb$$"
+ip link set "va$$" netns "$A"; ip link set "vb$$" netns "$B"
+ip -n "$A" addr add 10.203.0.1/30 dev "va$$"; ip -n "$A" link set "va$$" up; ip -n "$A" link set lo up
+ip -n "$B" addr add 10.203.0.2/30 dev "vb$$"; ip -n "$B" link set "vb$$" up; ip -n "$B" link set lo up
+PRIV='mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp'
+ip netns exec "$B" unshare -m --propagation private sh -c "$PRIV && ($R/wmr-gateway --run-id $ID --side controller --connect tcp/10.203.0.1:7447 $GRT 2> $OUT/gateway-controller.err &) && exec $R/controller-proc --run-id $ID --scenario scenarios/u-shape.toml --controller fpp-nftsmc $CRT" 2> "$OUT/controller.err" &
+CPID=$!
+set +e
+ip netns exec "$A" unshare -m --propagation private sh -c "$PRIV && exec $R/supervisor run --run-id $ID --remote-controller tcp/10.203.0.1:7447 --no-plots --json --out $OUT/run $*" 2> "$OUT/supervisor.err"
+RC=$?
+wait "$CPID"
+echo "netns-pair: supervisor exit $RC; run folder $OUT/run" >&2
+exit $RC
