@@ -1,12 +1,16 @@
 #!/usr/bin/env bash
 # Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
-# headers (plotters draws its PNG text through them), and iceoryx2's Python binding. Idempotent; needs root (or sudo) only when
+# headers (plotters draws its PNG text through them), iproute2 and util-linux (the two-machines
+# tests: ip netns, unshare), and iceoryx2's Python binding. Idempotent; needs root (or sudo) only when
 # something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 need=()
 command -v pkg-config >/dev/null 2>&1 || need+=(pkg-config)
 pkg-config --exists fontconfig 2>/dev/null || need+=(libfontconfig1-dev)
 pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
+# the two-machines tests: network namespaces and veth pairs (ip), private mounts (unshare)
+command -v ip >/dev/null 2>&1 || need+=(iproute2)
+command -v unshare >/dev/null 2>&1 || need+=(util-linux)
 if [ ${#need[@]} -gt 0 ]; then
   echo "deps: installing ${need[*]}"
   SUDO=""
