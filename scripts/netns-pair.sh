@@ -26,7 +26,8 @@ ip link add "va$$" type veth peer name "vb$$"
 ip link set "va$$" netns "$A"; ip link set "vb$$" netns "$B"
 ip -n "$A" addr add 10.203.0.1/30 dev "va$$"; ip -n "$A" link set "va$$" up; ip -n "$A" link set lo up
 ip -n "$B" addr add 10.203.0.2/30 dev "vb$$"; ip -n "$B" link set "vb$$" up; ip -n "$B" link set lo up
-PRIV='mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp'
+# the tree may live under /tmp: hold it at /mnt of the private namespace while /tmp is replaced
+PRIV="mkdir -p /mnt && mount --bind '$PWD' /mnt && mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp && mkdir -p '$PWD' && mount --bind /mnt '$PWD' && cd '$PWD'"
 ip netns exec "$B" unshare -m --propagation private sh -c "$PRIV && ($R/wmr-gateway --run-id $ID --side controller --connect tcp/10.203.0.1:7447 $GRT 2> $OUT/gateway-controller.err &) && exec $R/controller-proc --run-id $ID --scenario scenarios/u-shape.toml --controller fpp-nftsmc $CRT" 2> "$OUT/controller.err" &
 CPID=$!
 set +e

@@ -48,12 +48,20 @@ impl Pair {
         p
     }
 
-    /// `sh -c script` in namespace `ns` with private /dev/shm and /tmp.
+    /// `sh -c script` in namespace `ns` with private /dev/shm and /tmp. The repository (with the
+    /// binaries and scenarios) may itself live under /tmp (a CI clone), so it is held at /mnt of
+    /// the private mount namespace while /tmp is replaced, and bound back at its own path.
     fn on(&self, ns: &str, script: &str) -> Command {
+        let r = repo();
+        assert!(bin_dir().starts_with(&r), "the binaries must be inside the repository: {}", bin_dir().display());
+        let r = r.display();
         let mut c = Command::new("ip");
         c.args(["netns", "exec", ns, "unshare", "-m", "--propagation", "private", "sh", "-c"])
-            .arg(format!("mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp && {script}"))
-            .current_dir(repo());
+            .arg(format!(
+                "mkdir -p /mnt && mount --bind '{r}' /mnt && mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp \
+                 && mkdir -p '{r}' && mount --bind /mnt '{r}' && cd '{r}' && {script}"
+            ))
+            .current_dir("/");
         c
     }
 
