@@ -19,7 +19,13 @@ ID=pair$$
 A=wmrpa$$; B=wmrpb$$
 OUT=$PWD/runs/pair-$(date -u +%Y%m%dT%H%M%SZ)
 mkdir -p "$OUT"
-cleanup() { ip netns del "$A" 2>/dev/null || true; ip netns del "$B" 2>/dev/null || true; }
+# every process left in either namespace goes with it (a process outlives a deleted namespace)
+cleanup() {
+  for ns in "$A" "$B"; do
+    ip netns pids "$ns" 2>/dev/null | xargs -r kill -9 2>/dev/null || true
+    ip netns del "$ns" 2>/dev/null || true
+  done
+}
 trap cleanup EXIT
 ip netns add "$A"; ip netns add "$B"
 ip link add "va$$" type veth peer name "vb$$"

@@ -16,7 +16,8 @@
 //! the controller side, 1 ms at most) and puts what its subscribers hold; Zenoh's callback copies
 //! each sample into a bounded channel (full: dropped and counted); the delivery thread takes them
 //! from there. Each thread owns its iceoryx2 node. The gateway exits on SIGINT/SIGTERM, or a
-//! moment (`--linger-ms`) after the run's FINAL state passed through it.
+//! moment (`--linger-ms`) after the run's FINAL state passed through it or (controller side) the
+//! local controller reported DONE.
 
 mod retime;
 mod wire;
@@ -278,6 +279,11 @@ fn forward(
             if let Some(sub) = sub {
                 while let Some(st) = ipc::receive::<Status>(sub) {
                     put(Msg::Status(k, st), summary);
+                    // the local controller is done (it saw FINAL or STOP, or gave up): so is its
+                    // link, even if the run's FINAL never crossed (a cut link)
+                    if k == Kind::StatusController && st.phase == contract::phase::DONE {
+                        final_at.store(rt::now_ns(), Ordering::Relaxed);
+                    }
                 }
             }
         }

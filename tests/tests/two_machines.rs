@@ -104,6 +104,17 @@ impl Pair {
 
 impl Drop for Pair {
     fn drop(&mut self) {
+        // every process still in either namespace (a gateway whose run never reached it, a
+        // controller still waiting after a cut link), not only our direct children: a process
+        // outlives a deleted namespace
+        for ns in [&self.a, &self.b] {
+            if let Ok(o) = Command::new("ip").args(["netns", "pids", ns]).output() {
+                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace().filter_map(|p| p.parse::<i32>().ok()) {
+                    // SAFETY: kill(2) on a process of this test's own namespace
+                    unsafe { libc::kill(pid, libc::SIGKILL) };
+                }
+            }
+        }
         for c in &mut self.children {
             let _ = c.kill();
             let _ = c.wait();
