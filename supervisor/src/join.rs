@@ -35,8 +35,6 @@ pub struct TickJoin {
     lag: u64,
     /// Torques that came after their tick was joined, or too far ahead of the states.
     pub torques_unjoined: u64,
-    /// States older than the join window, or too far ahead of it.
-    pub states_unjoined: u64,
 }
 
 impl TickJoin {
@@ -51,7 +49,6 @@ impl TickJoin {
             newest: None,
             lag,
             torques_unjoined: 0,
-            states_unjoined: 0,
         }
     }
 
@@ -70,8 +67,9 @@ impl TickJoin {
 
     /// State `s`: joins every tick that is now complete, handing each to `out` in order.
     pub fn push_state(&mut self, s: State, out: impl FnMut(&Joined)) {
+        // older than the window: its tick is joined (the collectors' checks refuse a state
+        // that goes back, so only a hostile or replayed stream gets here)
         if s.seq < self.next {
-            self.states_unjoined += 1;
             return;
         }
         let mut out = out;

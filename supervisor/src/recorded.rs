@@ -111,7 +111,6 @@ pub struct ReadCounts {
     pub torques: u64,
     /// Torques whose tick was already joined, or far ahead of the states (see `TickJoin`).
     pub torques_unjoined: u64,
-    pub newest_state: Option<u64>,
 }
 
 /// Streams the recording of `path` through the tick join: `each` gets every tick below the
@@ -136,6 +135,5 @@ pub fn each_tick(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined
         join.finish(&mut each);
     }
     c.torques_unjoined = join.torques_unjoined;
-    c.newest_state = join.newest_state();
     Ok(c)
 }

@@ -146,6 +146,9 @@ pub struct Timing {
     pub wall_s: f64,
     /// cycles / wall_s (the lockstep throughput).
     pub ticks_per_s: f64,
+    /// Torques that reached the supervisor after their tick was analysed (more than
+    /// `join::JOIN_LAG` states late): counted, left out of the tick's timing (0 in a healthy run).
+    pub torques_after_join: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -373,6 +376,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             plant_step_us: step.percentiles(),
             wall_s,
             ticks_per_s: if wall_s > 0.0 { n as f64 / wall_s } else { 0.0 },
+            torques_after_join: col.join.torques_unjoined,
         },
         pids: info.pids,
         loss: info.loss.clone().map(|mut l| {

@@ -95,6 +95,8 @@ struct RecDrive {
     shutdowns: u32,
     /// Live injections applied (tick, kind); `refuse_inject` makes the drive a real one.
     injects: Vec<(u64, u32)>,
+    /// How many writes the drive had seen when each injection came.
+    writes_before_inject: Vec<usize>,
     refuse_inject: bool,
 }
 struct SharedDrive(Rc<RefCell<RecDrive>>);
@@ -126,6 +128,8 @@ impl Drive for SharedDrive {
             return false;
         }
         d.injects.push((k, inj.kind));
+        let n = d.writes.len();
+        d.writes_before_inject.push(n);
         true
     }
     fn shutdown(&mut self) {
@@ -515,9 +519,9 @@ fn inject_takes_effect_at_its_tick_and_refusals_are_flagged() {
     assert_eq!(flagged(state_flags::INJECTED), vec![5, 10]);
     assert_eq!(flagged(state_flags::INJECT_REFUSED), vec![3, 11]);
     assert_eq!(r.drive.borrow().injects, vec![(5, crate::payload::inject_kind::FORCE), (10, 1)]);
-    // the drive heard of each before the step that ends at its tick
-    let w = r.drive.borrow().writes.clone();
-    assert!(w.iter().any(|(k, _)| *k == 4) && w.iter().any(|(k, _)| *k == 9));
+    // the drive heard of each before the step that ends at its tick: after writes 0…j−2, before
+    // write j−1
+    assert_eq!(r.drive.borrow().writes_before_inject, vec![4, 9]);
     assert_eq!(s.violations.iter().map(|(v, _)| v.name()).collect::<Vec<_>>(), vec!["command_bad_inject"]);
 
     // a drive that cannot push the robot refuses: flagged, nothing applied
