@@ -29,7 +29,10 @@ fn a_plant_sending_final_at_seq_1e12_fails_the_run_with_a_report_and_no_residue(
     let id = run_id("viol");
     let scn = scenario("u-shape.toml");
     let p = plant(&id, &scn, &["--test-misbehave", "final-seq1e12"]);
-    let (code, rep, err) = run_rig(&id, &["--scenario", &scn, "--attach", "--duration", "1"]);
+    // warn: this test is about the contract, not timing; under load a real-time plant (Python,
+    // a debug build) can miss five ticks in a row, and the default policy would end the run
+    // (exit 3) before the bad FINAL arrives
+    let (code, rep, err) = run_rig(&id, &["--scenario", &scn, "--attach", "--duration", "1", "--miss-policy", "warn"]);
     let st = reap(p, !rep.is_null());
     assert_eq!(code, 6, "exit code of a contract violation; stderr:\n{err}");
     assert_eq!(rep["outcome"], "contract_violation");

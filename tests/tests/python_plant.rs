@@ -43,7 +43,10 @@ fn the_python_plant_with_final_at_1e12_fails_the_run_and_leaves_nothing() {
     let id = run_id("pyv");
     let scn = scenario("u-shape.toml");
     let mut p = python_plant(&id, &scn, &["--bug", "final-seq-1e12"]);
-    let (code, rep, err) = run_rig(&id, &["--scenario", &scn, "--attach", "--duration", "1"]);
+    // warn: this test is about the contract, not timing; under load a real-time plant (Python,
+    // a debug build) can miss five ticks in a row, and the default policy would end the run
+    // (exit 3) before the bad FINAL arrives
+    let (code, rep, err) = run_rig(&id, &["--scenario", &scn, "--attach", "--duration", "1", "--miss-policy", "warn"]);
     if rep.is_null() {
         let _ = p.kill();
     }
