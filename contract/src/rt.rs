@@ -165,9 +165,17 @@ pub fn apply(cfg: &RtProfile, priority: u8, cpu: Option<usize>) -> RtApplied {
 
 /// SCHED_FIFO at `priority` for the calling thread.
 pub fn set_fifo(priority: u8) -> Result<(), String> {
+    // SAFETY: pthread_self has no preconditions.
+    set_fifo_of(unsafe { libc::pthread_self() }, priority)
+}
+
+/// SCHED_FIFO at `priority` for another thread of this process (an I/O thread that serves the
+/// tick, e.g. a bus's send and receive threads). `thread` must be a live, joinable thread (from
+/// `std::os::unix::thread::JoinHandleExt::as_pthread_t` of a handle not yet joined).
+pub fn set_fifo_of(thread: libc::pthread_t, priority: u8) -> Result<(), String> {
     let p = libc::sched_param { sched_priority: i32::from(priority) };
-    // SAFETY: valid sched_param for the calling thread.
-    let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &p) };
+    // SAFETY: valid sched_param; the caller guarantees `thread` is a live thread of this process.
+    let r = unsafe { libc::pthread_setschedparam(thread, libc::SCHED_FIFO, &p) };
     if r == 0 {
         Ok(())
     } else {

@@ -191,6 +191,17 @@ impl Bus {
         }
     }
 
+    /// SCHED_FIFO at `priority` for this bus's receive and send threads (`--rt`): the tick
+    /// hands its frames to them and reads the feedback they deliver, so a frame waiting behind a
+    /// normal-priority process is a late tick just as a late tick thread is.
+    pub fn set_fifo(&self, priority: u8) -> Result<(), String> {
+        use std::os::unix::thread::JoinHandleExt;
+        for t in &self.threads {
+            contract::rt::set_fifo_of(t.as_pthread_t(), priority)?;
+        }
+        Ok(())
+    }
+
     /// Flushes the send queue and stops both threads.
     pub fn close(&mut self) {
         self.tx = None; // the send thread drains what is queued, then ends

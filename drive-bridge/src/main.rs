@@ -171,6 +171,20 @@ fn run() -> Result<()> {
     for w in &applied.warnings {
         eprintln!("drive-bridge: warning: {w}");
     }
+    // the bus threads serve the tick: one step below it, so the tick thread wins its own CPU at
+    // the boundary and they run on the other (they are not pinned)
+    if let Some(p) = applied.sched_fifo_priority {
+        let bus_priority = p.saturating_sub(1).max(1);
+        for b in &drive.buses {
+            match b.set_fifo(bus_priority) {
+                Ok(()) => eprintln!("drive-bridge: bus {} threads at SCHED_FIFO {bus_priority}", b.name),
+                Err(e) => eprintln!(
+                    "drive-bridge: warning: SCHED_FIFO {bus_priority} refused for bus {}'s threads ({e}): they run at normal priority",
+                    b.name
+                ),
+            }
+        }
+    }
     rt::prefault_stack(128 * 1024);
     let h_ns = (h_s * 1e9).round() as u64;
     let pcfg = PlantConfig {

@@ -10,7 +10,9 @@ use wmr_hil_tests::*;
 /// The tests of this file run one at a time: each starts four to five processes that run at
 /// 1 kHz (drive-sim, drive-bridge, supervisor, controller-proc), and eight of those at once on two
 /// cores are a load no real rig sees. A panic in one test must not stop the others: poison is
-/// ignored.
+/// ignored. They run as a real rig does, with `--rt` (SCHED_FIFO): at normal priority any other
+/// load on the machine starves the 1 kHz chain and a bridge run fails (a bus queue that stays
+/// full, a transient late by tens of ticks), which is not what these tests are about.
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|p| p.into_inner())
@@ -39,7 +41,7 @@ impl Sim {
     /// Starts drive-sim and reads its output until it says `ready` (no sleeps).
     fn start(cfg: &Path, truth: &Path, faults: &[&str]) -> Sim {
         let mut c = Command::new(bin_dir().join("drive-sim"));
-        c.args(["--scenario", &scenario("u-shape.toml"), "--watchdog-ms", "500", "--config"])
+        c.args(["--rt", "--scenario", &scenario("u-shape.toml"), "--watchdog-ms", "500", "--config"])
             .arg(cfg)
             .arg("--truth")
             .arg(truth);
@@ -84,7 +86,7 @@ impl Drop for Sim {
 
 fn bridge(id: &str, cfg: &Path) -> Child {
     Command::new(bin_dir().join("drive-bridge"))
-        .args(["--run-id", id, "--scenario", &scenario("u-shape.toml"), "--config"])
+        .args(["--rt", "--run-id", id, "--scenario", &scenario("u-shape.toml"), "--config"])
         .arg(cfg)
         .stderr(Stdio::piped())
         .spawn()
@@ -103,6 +105,7 @@ fn run_attached(id: &str, dir: &Path, extra: &[&str]) -> (i32, serde_json::Value
             "--json",
             "--no-plots",
             "--attach",
+            "--rt",
             "--scenario",
             &scenario("u-shape.toml"),
             "--out",
@@ -140,8 +143,10 @@ fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
     let cfg = bridge_config(&dir);
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
     let mut br = bridge(&id, &cfg);
+    let bridge_log = bus_threads_are_fifo(&mut br);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
     let bst = br.wait().unwrap();
+    let _ = bridge_log.join();
     let rest = sim.stop();
     assert_eq!(code, 0, "{rep:#}");
     assert!(bst.success());
@@ -162,6 +167,39 @@ fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
     }
     assert!(!rest.contains("watchdog expired"), "the drives' watchdog fired: {rest}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+/// With `--rt` the bridge's bus threads run at SCHED_FIFO, as its tick thread does: reads the
+/// bridge's stderr until it says so for both buses, then checks every `can-*` thread's policy
+/// in /proc. Returns the thread that drains the rest of stderr.
+fn bus_threads_are_fifo(br: &mut Child) -> std::thread::JoinHandle<String> {
+    let mut err = BufReader::new(br.stderr.take().unwrap());
+    let mut line = String::new();
+    let mut said = 0;
+    while said < 2 {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "drive-bridge ended before its bus threads were set");
+        assert!(!line.contains("refused for bus"), "{line}");
+        said += usize::from(line.contains("threads at SCHED_FIFO"));
+    }
+    let mut can = 0;
+    for task in std::fs::read_dir(format!("/proc/{}/task", br.id())).unwrap() {
+        let task = task.unwrap().path();
+        let comm = std::fs::read_to_string(task.join("comm")).unwrap_or_default();
+        if comm.starts_with("can-") {
+            let stat = std::fs::read_to_string(task.join("stat")).unwrap();
+            // fields after the ")" that closes comm start at field 3; policy is field 41
+            let policy = stat.rsplit_once(')').unwrap().1.split_whitespace().nth(41 - 3).unwrap();
+            assert_eq!(policy, "1", "{} is not SCHED_FIFO: {stat}", comm.trim());
+            can += 1;
+        }
+    }
+    assert_eq!(can, 4, "two buses, a receive and a send thread each");
+    std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = std::io::Read::read_to_string(&mut err, &mut rest);
+        rest
+    })
 }
 
 fn fault_run(fault: &str) -> (i32, serde_json::Value, String) {
