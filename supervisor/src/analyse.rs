@@ -199,6 +199,8 @@ pub struct Analysis {
     per_second: Vec<u64>,
     pub safe_stop_ticks: u64,
     pub first_safe_stop_s: Option<f64>,
+    /// The first tick whose next state carries DRIVE_FAULT (same indexing as `first_safe_stop_s`).
+    pub first_drive_fault_s: Option<f64>,
     pub clamp_events: u64,
     pub nonfinite_events: u64,
     /// Ticks and misses after the warm-up (what `bench` compares).
@@ -233,6 +235,7 @@ impl Analysis {
             per_second: vec![0; secs],
             safe_stop_ticks: 0,
             first_safe_stop_s: None,
+            first_drive_fault_s: None,
             clamp_events: 0,
             nonfinite_events: 0,
             warm_ticks: 0,
@@ -273,6 +276,9 @@ impl Analysis {
         if t.safe_stop {
             self.safe_stop_ticks += 1;
             self.first_safe_stop_s.get_or_insert(t.t_s);
+        }
+        if t.drive_fault {
+            self.first_drive_fault_s.get_or_insert(t.t_s);
         }
         self.clamp_events += u64::from(t.clamp);
         self.nonfinite_events += u64::from(t.nonfinite);

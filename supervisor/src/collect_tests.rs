@@ -227,3 +227,44 @@ fn a_final_at_seq_1e12_is_refused_and_named() {
     assert!(names.contains(&"state_seq_out_of_range") && names.contains(&"final_wrong_tick"), "{names:?}");
     assert_eq!(v[0].first_tick, Some(1_000_000_000_000));
 }
+
+/// The plant's watchdog safe-stops at tick 10 (a stall); its drive fails while braking at tick
+/// 20. The outcome is the drive fault, named by the code the plant's status carries, and the
+/// watchdog's safe-stop before it is reported too. A drive fault that is itself the first
+/// safe-stop reports no watchdog.
+#[test]
+fn a_drive_fault_after_the_plant_watchdog_reports_both() {
+    use contract::endpoint::{fault_code, fault_kind};
+    let scn = scenario();
+    for (stop_at, fault_at) in [(10u64, 20u64), (20, 20)] {
+        let mut col = collected(&scn);
+        for k in 0..=N {
+            let mut flags = if k == N { state_flags::FINAL } else { 0 };
+            flags |= if k >= stop_at { state_flags::SAFE_STOP } else { 0 };
+            flags |= if k >= fault_at { state_flags::DRIVE_FAULT } else { 0 };
+            let s = State {
+                seq: k,
+                t_nominal_ns: T0 + k * H,
+                t_wake_ns: T0 + k * H,
+                t_publish_ns: T0 + k * H,
+                t_s: k as f64 * 1e-3,
+                flags,
+                ..Default::default()
+            };
+            assert!(col.ingest_state(s, T0 + k * H + 1));
+        }
+        col.finish();
+        let mut inf = info(&scn);
+        inf.drive_fault_at_s = Some(fault_at as f64 * 1e-3);
+        inf.plant_fault_detail =
+            Some(contract::detail::DRIVE_FAULT_BASE | u32::from(fault_code(1, fault_kind::BUS_ERROR, 0)));
+        let rep = report::build(&scn, &inf, &col);
+        assert_eq!(rep.outcome, "drive_fault");
+        assert_eq!(rep.exit_code, crate::exit::DRIVE_FAULT);
+        let what = &rep.drive_fault.as_ref().unwrap().what;
+        assert!(what.contains("axis 1") && what.contains("bus error"), "{what}");
+        // the report's times are ticks': tick k is the one whose step ended in state k+1
+        let want = (stop_at < fault_at).then_some((stop_at - 1) as f64 * 1e-3);
+        assert_eq!(rep.plant_watchdog_safe_stop_at_s, want, "safe-stop at {stop_at}, fault at {fault_at}");
+    }
+}

@@ -189,7 +189,8 @@ pub struct RunReport {
     /// The deadline policy's escalation to safe-stop, if it happened.
     pub escalation: Option<Escalation>,
     /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
-    /// `plant_watchdog_ticks`), when the supervisor had not commanded it.
+    /// `plant_watchdog_ticks`), when the supervisor had not commanded it; also when a drive
+    /// fault followed (the drive failed while the plant braked), which `drive_fault` names.
     pub plant_watchdog_safe_stop_at_s: Option<f64>,
     /// Every scheduled disturbance and fault, then every applied live one (at its tick), with
     /// what the rig did about it.
@@ -311,17 +312,15 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let n = an.ticks;
     let warmup_ticks = warmup_ticks(scn, info);
     let [lateness, loop_lat, compute, step] = &an.hists;
-    // safe-stop the supervisor did not command: the plant's watchdog fired
-    let plant_safe_stop = if info.escalated.is_none()
-        && info.loss.is_none()
-        && !info.interrupted
-        && col.violations.is_empty()
-        && info.drive_fault_at_s.is_none()
-    {
-        an.first_safe_stop_s
-    } else {
-        None
-    };
+    // safe-stop the supervisor did not command: the plant's watchdog fired. A drive fault
+    // safe-stops the plant at its own tick; a safe-stop before it was the watchdog's (e.g. a
+    // stall, then a drive that failed while braking), and both are reported
+    let plant_safe_stop =
+        if info.escalated.is_none() && info.loss.is_none() && !info.interrupted && col.violations.is_empty() {
+            an.first_safe_stop_s.filter(|s| an.first_drive_fault_s.is_none_or(|d| *s < d))
+        } else {
+            None
+        };
     let complete = col.final_state.is_some() && an.samples == col.cycles();
     let last = col.final_state.or(col.last_state).unwrap_or_default();
     let m = an.metrics(last.saturated_total);

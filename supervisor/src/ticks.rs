@@ -19,6 +19,8 @@ pub struct TickTiming {
     pub missed: bool,
     pub rejected: bool,
     pub safe_stop: bool,
+    /// State k+1 carries DRIVE_FAULT: the plant's drive had failed by then.
+    pub drive_fault: bool,
     pub clamp: bool,
     pub nonfinite: bool,
 }
@@ -59,6 +61,7 @@ pub fn tick_timing(
         t.missed = nx.flags & state_flags::PREV_MISSED != 0;
         t.rejected = nx.flags & state_flags::PREV_REJECTED != 0;
         t.safe_stop = nx.flags & state_flags::SAFE_STOP != 0;
+        t.drive_fault = nx.flags & state_flags::DRIVE_FAULT != 0;
     }
     t
 }

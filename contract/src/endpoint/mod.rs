@@ -205,6 +205,13 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 SafeStopCause::DriveFault(f) => detail::DRIVE_FAULT_BASE | u32::from(f.code),
                 SafeStopCause::PeerViolation(_) => detail::PEER_VIOLATION,
             };
+        } else if let SafeStopCause::DriveFault(f) = cause {
+            // a drive that fails while already safe-stopped (e.g. braking after the watchdog)
+            // must still be named: its code outranks the first cause in the status, while the
+            // safe-stop keeps its first tick and cause
+            if self.status.detail & detail::DRIVE_FAULT_BASE == 0 {
+                self.status.detail = detail::DRIVE_FAULT_BASE | u32::from(f.code);
+            }
         }
     }
 

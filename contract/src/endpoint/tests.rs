@@ -423,6 +423,21 @@ fn a_drive_whose_read_fails_safe_stops_with_its_code() {
     assert!(st.last().unwrap().flags & state_flags::DRIVE_FAULT != 0);
 }
 
+/// The watchdog safe-stops first; the drive fails while braking. The safe-stop keeps its first
+/// tick and cause, and the status names the drive's fault (it outranks the watchdog), so the
+/// supervisor can report both.
+#[test]
+fn a_drive_fault_after_a_watchdog_safe_stop_is_still_named() {
+    let mut r = rig(cfg());
+    answer(&r, 0..2);
+    r.drive.borrow_mut().fail_read_at = Some(9);
+    let s = start(&mut r, 20);
+    assert!(matches!(s.safe_stop, Some((6, SafeStopCause::Watchdog))));
+    let st = states(&r);
+    assert!(st[8].flags & state_flags::DRIVE_FAULT == 0 && st[9].flags & state_flags::DRIVE_FAULT != 0);
+    assert_eq!(r.ep.status().detail, detail::DRIVE_FAULT_BASE | 0x42);
+}
+
 #[test]
 fn ready_is_beaten_until_start_and_a_bad_start_is_refused() {
     let mut r = rig(cfg());
