@@ -101,10 +101,13 @@ pub struct Bus {
     threads: Vec<JoinHandle<()>>,
 }
 
-/// Frames the send channel holds: 64 ticks of 4 axes. A scheduler stall of the send thread
-/// (this VM stalls for tens of ms) is ridden out, at the price of late frames; only a queue that
-/// stays full is a bus fault.
-const SEND_QUEUE: usize = 256;
+/// Frames the send channel holds: 256 ticks of 4 axes. A stall of the send thread, or of the
+/// whole machine (after which the tick catches up on the overdue ticks back to back while the
+/// send thread still waits for a CPU; this VM stalls for up to ~165 ms), is ridden out at the
+/// price of late frames. A queue that fills anyway is a bus fault. (With 64 ticks, a 150 ms
+/// stop of the whole rig, SIGSTOP then SIGCONT, overflowed it in 2 of 4 trials; with 256 ticks
+/// 0 of 3, and 0 of 2 for 200 ms.)
+const SEND_QUEUE: usize = 1024;
 
 impl Bus {
     /// Opens the transport of `cfg`; `axes` are (node id, shared feedback) of the axes on it.
@@ -200,6 +203,22 @@ impl Bus {
             contract::rt::set_fifo_of(t.as_pthread_t(), priority)?;
         }
         Ok(())
+    }
+
+    /// A bus with no port and no threads: the test holds the send queue's consumer end and so
+    /// decides when it is full.
+    #[cfg(test)]
+    pub fn detached(name: &str) -> (Bus, rtrb::Consumer<Frame>) {
+        let (tx, rx) = rtrb::RingBuffer::<Frame>::new(SEND_QUEUE);
+        let bus = Bus {
+            name: name.into(),
+            tx: Some(tx),
+            tx_thread: std::thread::current(),
+            counters: Arc::new(BusCounters::default()),
+            stop: Arc::new(AtomicBool::new(false)),
+            threads: Vec::new(),
+        };
+        (bus, rx)
     }
 
     /// Flushes the send queue and stops both threads.

@@ -136,10 +136,13 @@ impl OdriveDrive {
         self.odo.geo.wheel_mps(f64::from(a.shared.encoder().1), a.direction)
     }
 
-    fn send_all(&mut self, f: impl Fn(u8) -> cansimple::Frame) {
+    /// Queues one frame per axis without waiting; true if every one was queued.
+    fn send_all(&mut self, f: impl Fn(u8) -> cansimple::Frame) -> bool {
+        let mut all = true;
         for a in &self.axes {
-            self.buses[a.bus].try_send(f(a.node));
+            all &= self.buses[a.bus].try_send(f(a.node));
         }
+        all
     }
 }
 
@@ -197,18 +200,19 @@ impl Drive for OdriveDrive {
     fn safe_stop(&mut self, _k: u64, _t_s: f64) -> Applied {
         if self.fault.is_some() {
             // a drive fault: no braking we can trust; every axis to Estop (→ IDLE) at once
+            // a full queue is one of the faults that get here: Estop is queued again each tick
+            // until every axis's frame is in (Estop is idempotent)
             if !self.estop_sent {
-                self.estop_sent = true;
                 self.idle_sent = true;
-                self.send_all(cansimple::estop);
+                self.estop_sent = self.send_all(cansimple::estop);
             }
             return Applied::default();
         }
         if self.at_rest() {
             if !self.idle_sent {
-                self.send_all(|n| cansimple::set_input_torque(n, 0.0));
-                self.send_all(|n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE)));
-                self.idle_sent = true;
+                // again next tick if any frame found the queue full
+                let zero = self.send_all(|n| cansimple::set_input_torque(n, 0.0));
+                self.idle_sent = zero & self.send_all(|n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE)));
             }
             return Applied::default();
         }
@@ -255,3 +259,7 @@ impl Axis {
         Axis { bus, node, side, direction: f64::from(direction), shared, last_pos_rev: 0.0 }
     }
 }
+
+#[cfg(test)]
+#[path = "drive_tests.rs"]
+mod tests;
