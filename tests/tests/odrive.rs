@@ -85,12 +85,31 @@ impl Drop for Sim {
 }
 
 fn bridge(id: &str, cfg: &Path) -> Child {
+    bridge_with(id, cfg, Path::new(&scenario("u-shape.toml")))
+}
+
+fn bridge_with(id: &str, cfg: &Path, scn: &Path) -> Child {
     Command::new(bin_dir().join("drive-bridge"))
-        .args(["--rt", "--run-id", id, "--scenario", &scenario("u-shape.toml"), "--config"])
+        .args(["--rt", "--run-id", id, "--scenario"])
+        .arg(scn)
+        .arg("--config")
         .arg(cfg)
         .stderr(Stdio::piped())
         .spawn()
         .expect("drive-bridge")
+}
+
+/// The U-shape scenario for a bridge whose own watchdog must not fire in a test about its data
+/// path: a VM stall of over 100 ms (this VM stalls up to ~165 ms) is 100 ticks without torque,
+/// and the plant's watchdog (`plant_watchdog_ticks` = 100, read by the bridge from its scenario)
+/// rightly safe-stops the robot; the rig tests pass `--plant-watchdog-ticks` for the same reason.
+fn scenario_without_plant_watchdog(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap();
+    let text = text.replacen("[rig]\n", "[rig]\nplant_watchdog_ticks = 1000000000\n", 1);
+    assert!(text.contains("plant_watchdog_ticks = 1000000000"), "u-shape.toml has no [rig] table");
+    let p = dir.join("u-shape-no-plant-watchdog.toml");
+    std::fs::write(&p, text).unwrap();
+    p
 }
 
 /// `supervisor run --attach --json` keeping the run folder; (exit code, report). The deadline
@@ -142,7 +161,7 @@ fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
     let dir = temp_dir("odr");
     let cfg = bridge_config(&dir);
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
-    let mut br = bridge(&id, &cfg);
+    let mut br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
     let bridge_log = bus_threads_are_fifo(&mut br);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
     let bst = br.wait().unwrap();
@@ -348,7 +367,7 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
     let dir = temp_dir("odx");
     let cfg = bridge_config(&dir);
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["corrupt-every=97", "drop-every=89"]);
-    let br = bridge(&id, &cfg);
+    let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
     let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
     let out = br.wait_with_output().unwrap();
     sim.stop();
