@@ -169,8 +169,9 @@ fn live_view_serves_state_messages_to_a_websocket_client_during_the_run() {
     let id = run_id("live");
     let mut child = supervisor()
         .args(["run", "--run-id", &id, "--json", "--no-plots", "--duration", "4", "--live", "127.0.0.1:0"])
-        // a measurement of nothing: a VM stall must not fail the run by the deadline policy
-        .args(["--miss-policy", "warn", "--out"])
+        // a measurement of nothing: a VM stall must not fail the run by the deadline policy, nor
+        // (over 100 ms) by the plant's watchdog
+        .args(["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000", "--out"])
         .arg(&dir)
         .args(["--scenario", &scenario("u-shape.toml")])
         .stdout(Stdio::piped())

@@ -194,6 +194,9 @@ fn controller_killed_at_one_second_is_detected_safe_stopped_and_cleaned_up() {
             "3",
             "--miss-policy",
             "warn",
+            // the supervisor's SAFE_STOP on the loss is under test, not a VM stall's watchdog
+            "--plant-watchdog-ticks",
+            "1000000",
             "--inject",
             "at=1s kind=kill",
         ],
