@@ -176,17 +176,37 @@ fn finite(xs: &[f64]) -> bool {
     xs.iter().all(|x| x.is_finite())
 }
 
+/// The physical ranges outside which a value is absurd: one definition for the supervisor's
+/// state check ([`Violation::StateAbsurd`]) and the plant endpoint's judgement of what a drive
+/// read ([`crate::endpoint::judge_feedback`]), so a plant never publishes what a reader refuses.
+pub mod limits {
+    /// |x|, |y| of the tracking point [m].
+    pub const POSITION_M: f64 = 1e6;
+    /// |ẋ|, |ẏ|, |u| [m/s].
+    pub const SPEED_MPS: f64 = 1e3;
+    /// |r| [rad/s].
+    pub const YAW_RATE_RADPS: f64 = 1e4;
+    /// |θ| [rad] (unwrapped heading).
+    pub const HEADING_RAD: f64 = 1e9;
+    /// |disturbance| of any component.
+    pub const DISTURBANCE: f64 = 1e9;
+}
+
 /// Checks the stream of states of one run, in arrival order.
 #[derive(Debug, Clone, Copy)]
 pub struct StateChecker {
     pub shape: RunShape,
     last: Option<State>,
+    /// The seq of the newest state whose seq broke no ordering rule, used or not: the next
+    /// state is expected right after it, so one refused state (a NaN, say) is one violation and
+    /// not also a gap at the next, valid state.
+    last_seq: Option<u64>,
     final_seen: bool,
 }
 
 impl StateChecker {
     pub fn new(shape: RunShape) -> Self {
-        StateChecker { shape, last: None, final_seen: false }
+        StateChecker { shape, last: None, last_seq: None, final_seen: false }
     }
 
     /// The rules `s` breaks. A state that breaks none is accepted and becomes the reference for
@@ -201,12 +221,16 @@ impl StateChecker {
         if s.seq > n {
             b.add(StateSeqOutOfRange);
         }
-        let expected = self.last.map_or(0, |l| l.seq.saturating_add(1));
-        match self.last {
-            Some(l) if s.seq == l.seq => b.add(StateSeqDuplicate),
-            Some(l) if s.seq < l.seq => b.add(StateSeqBackwards),
+        let expected = self.last_seq.map_or(0, |l| l.saturating_add(1));
+        match self.last_seq {
+            Some(l) if s.seq == l => b.add(StateSeqDuplicate),
+            Some(l) if s.seq < l => b.add(StateSeqBackwards),
             _ if s.seq > expected => b.add(StateSeqGap),
             _ => {}
+        }
+        if s.seq <= n && !b.has(StateSeqDuplicate) && !b.has(StateSeqBackwards) {
+            // in order (a gap is reported once and the stream resynchronises on the new seq)
+            self.last_seq = Some(s.seq);
         }
         let is_final = s.flags & state_flags::FINAL != 0;
         let stopped = s.flags & state_flags::STOPPED != 0;
@@ -218,14 +242,14 @@ impl StateChecker {
             b.add(StateNonFinite);
         } else {
             let max_tau = self.shape.max_torque_nm * (1.0 + 1e-9);
-            let absurd = s.x_m.abs() > 1e6
-                || s.y_m.abs() > 1e6
-                || s.xdot_mps.abs() > 1e3
-                || s.ydot_mps.abs() > 1e3
-                || s.u_mps.abs() > 1e3
-                || s.r_radps.abs() > 1e4
-                || s.theta_rad.abs() > 1e9
-                || s.disturbance.iter().any(|d| d.abs() > 1e9)
+            let absurd = s.x_m.abs() > limits::POSITION_M
+                || s.y_m.abs() > limits::POSITION_M
+                || s.xdot_mps.abs() > limits::SPEED_MPS
+                || s.ydot_mps.abs() > limits::SPEED_MPS
+                || s.u_mps.abs() > limits::SPEED_MPS
+                || s.r_radps.abs() > limits::YAW_RATE_RADPS
+                || s.theta_rad.abs() > limits::HEADING_RAD
+                || s.disturbance.iter().any(|d| d.abs() > limits::DISTURBANCE)
                 || s.prev_applied_wheel_nm.iter().any(|t| t.abs() > max_tau);
             if absurd {
                 b.add(StateAbsurd);

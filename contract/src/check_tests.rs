@@ -148,3 +148,50 @@ fn class_names_are_unique() {
     names.dedup();
     assert_eq!(names.len(), Violation::ALL.len());
 }
+
+#[test]
+fn a_refused_state_is_one_violation_not_also_a_gap_at_the_next() {
+    // the case: a NaN pose is refused; the valid state after it must not count as a
+    // skipped tick (it follows the refused seq), and the stream goes on without violations
+    let mut c = StateChecker::new(shape());
+    for k in 0..3 {
+        assert!(c.check(&good(k), NOW).is_empty());
+    }
+    let nan = State { x_m: f64::NAN, ..good(3) };
+    assert_eq!(c.check(&nan, NOW), Broken::only(Violation::StateNonFinite));
+    for k in 4..=10 {
+        assert!(c.check(&good(k), NOW).is_empty(), "tick {k} after a refused state");
+    }
+}
+
+#[test]
+fn a_refused_state_does_not_hide_a_real_gap_or_a_repeat() {
+    let mut c = StateChecker::new(shape());
+    assert!(c.check(&good(0), NOW).is_empty());
+    assert!(!c.check(&State { y_m: f64::INFINITY, ..good(1) }, NOW).is_empty());
+    // seq 1 again: a repeat of the refused state's seq is still a duplicate
+    assert!(c.check(&good(1), NOW).has(Violation::StateSeqDuplicate));
+    // and a real skip after it is still a gap
+    assert!(c.check(&good(4), NOW).has(Violation::StateSeqGap));
+}
+
+#[test]
+fn the_absurd_limits_are_the_ones_the_state_check_applies() {
+    // just inside every limit: accepted; just outside one: absurd
+    let inside = State {
+        x_m: limits::POSITION_M,
+        y_m: -limits::POSITION_M,
+        u_mps: limits::SPEED_MPS,
+        r_radps: -limits::YAW_RATE_RADPS,
+        theta_rad: limits::HEADING_RAD,
+        ..good(0)
+    };
+    assert!(StateChecker::new(shape()).check(&inside, NOW).is_empty());
+    for outside in [
+        State { x_m: limits::POSITION_M * 1.001, ..good(0) },
+        State { ydot_mps: -limits::SPEED_MPS * 1.001, ..good(0) },
+        State { r_radps: limits::YAW_RATE_RADPS * 1.001, ..good(0) },
+    ] {
+        assert_eq!(StateChecker::new(shape()).check(&outside, NOW), Broken::only(Violation::StateAbsurd));
+    }
+}

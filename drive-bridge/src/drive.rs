@@ -9,7 +9,8 @@ use crate::bus::{AxisShared, Bus};
 use crate::cansimple::{self, axis_state};
 use crate::config::{BridgeConfig, Side};
 use crate::odometry::{Geometry, Odometry};
-use contract::endpoint::{fault_code, fault_kind, Applied, Drive, DriveFault, Feedback};
+use contract::check::limits;
+use contract::endpoint::{fault_code, fault_kind, invalid, Applied, Drive, DriveFault, Feedback};
 use contract::rt::now_ns;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
@@ -94,8 +95,33 @@ impl OdriveDrive {
         self.fault
     }
 
+    /// An axis whose encoder estimates are NaN, infinite or absurd: a position or a wheel
+    /// speed beyond the contract's physical ranges ([`limits`]). Named by the axis, so the
+    /// report says which encoder lied, before odometry could carry the value into a state.
+    fn judge_encoder(&self, i: usize, a: &Axis) -> Option<DriveFault> {
+        let (pos, vel) = a.shared.encoder();
+        let geo = self.odo.geo;
+        // a wheel's travel or speed, back at the ground
+        let checks = [
+            (invalid::ENCODER_POSITION, f64::from(pos), geo.wheel_mps(f64::from(pos), 1.0), limits::POSITION_M),
+            (invalid::ENCODER_VELOCITY, f64::from(vel), geo.wheel_mps(f64::from(vel), 1.0), limits::SPEED_MPS),
+        ];
+        checks.iter().find_map(|&(q, raw, at_ground, limit)| {
+            let how = invalid::how(raw, f64::MAX).or_else(|| invalid::how(at_ground, limit))?;
+            let what = match how {
+                invalid::NAN => "encoder estimate NaN",
+                invalid::INFINITE => "encoder estimate infinite",
+                _ => "encoder estimate out of any physical range",
+            };
+            Some(DriveFault { code: fault_code(i, fault_kind::FEEDBACK_INVALID, invalid::detail(q, how)), what })
+        })
+    }
+
     fn check(&self, now: u64) -> Option<DriveFault> {
         for (i, a) in self.axes.iter().enumerate() {
+            if let Some(f) = self.judge_encoder(i, a) {
+                return Some(f);
+            }
             let (err, state) = a.shared.heartbeat();
             if err != 0 {
                 return Some(DriveFault {

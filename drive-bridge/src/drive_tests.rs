@@ -1,6 +1,6 @@
 //! The drive's safe-stop frames when the send queue is full: the faults that bring the bridge
 //! here include a queue that filled, so Estop (and IDLE at rest) must be queued again until
-//! every axis's frame is in.
+//! every axis's frame is in. And the judgement of each axis's encoder estimates.
 
 use super::*;
 use crate::cansimple::{self, Frame};
@@ -49,4 +49,41 @@ fn idle_at_rest_is_queued_again_until_every_axis_has_it() {
     assert_eq!(drain(&mut rx), [zero(0), zero(1), idle(0), idle(1)]);
     d.safe_stop(2, 0.002);
     assert!(drain(&mut rx).is_empty());
+}
+
+/// Every axis fresh, in closed-loop control without error, its encoder at `enc[i]`.
+fn healthy(d: &OdriveDrive, enc: &[(f32, f32)]) {
+    let now = now_ns();
+    for (a, &(pos, vel)) in d.axes.iter().zip(enc) {
+        a.shared.encoder.store((u64::from(pos.to_bits()) << 32) | u64::from(vel.to_bits()), Relaxed);
+        a.shared.encoder_ns.store(now, Relaxed);
+        a.shared.heartbeat.store(u64::from(axis_state::CLOSED_LOOP_CONTROL), Relaxed);
+        a.shared.heartbeat_ns.store(now, Relaxed);
+    }
+}
+
+#[test]
+fn an_encoder_that_reads_nan_inf_or_absurd_is_a_fault_of_its_axis() {
+    use contract::endpoint::describe_fault;
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    assert!(d.read(0, 0.0).is_ok(), "a healthy drive reads");
+    // the geometry: 0.1 m wheels, gear 10: 1e3 m/s at the ground is 15 915 motor turns/s
+    let over = (1e3 / (std::f64::consts::TAU * 0.1) * 10.0 * 1.01) as f32;
+    let cases = [
+        ((1.0, f32::NAN), "axis 1: encoder estimate (velocity) NaN"),
+        ((f32::NEG_INFINITY, 0.0), "axis 1: encoder estimate (position) infinite"),
+        ((0.0, -over), "axis 1: encoder estimate (velocity) out of any physical range"),
+    ];
+    for ((pos, vel), words) in cases {
+        let (mut d, _rx) = drive();
+        healthy(&d, &[(0.0, 0.0), (pos, vel)]);
+        let f = d.read(0, 0.0).expect_err(words);
+        assert_eq!(describe_fault(f.code), words);
+        assert_eq!(d.fault(), Some(f), "latched");
+    }
+    // just inside the range is a fast wheel, not a fault
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, over / 1.02)]);
+    assert!(d.read(0, 0.0).is_ok());
 }

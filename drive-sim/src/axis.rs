@@ -21,6 +21,8 @@ pub struct SimAxis {
     /// Fault modes.
     pub silent: bool,
     pub refuse_closed_loop: bool,
+    /// Reported as position and velocity instead of the true ones (a NaN, say).
+    pub bad_encoder: Option<f32>,
 }
 
 impl SimAxis {

@@ -9,7 +9,9 @@
 //! sends encoder estimates and heartbeats at the config's rates, and implements the axis states,
 //! Clear_Errors, Estop and the watchdog. Fault modes (`--fault`): `at=2s axis=1 error=0x200`
 //! (an axis error), `at=2s axis=2 silent` (the axis stops sending), `axis=1 refuse` (never
-//! reaches closed loop), `drop-every=N` / `corrupt-every=N` (outgoing frames). The truth (pose
+//! reaches closed loop), `at=1.5s axis=1 encoder=nan` (its encoder estimates turn NaN; also
+//! `inf` and `absurd`, a speed far beyond any motor's), `drop-every=N` / `corrupt-every=N`
+//! (outgoing frames). The truth (pose
 //! of T, u, r) goes to `--truth` at every tick, beside what the encoders report, so odometry
 //! can be compared with it. Plant time starts at the first non-zero torque command. Prints
 //! `drive-sim: ready` once every bus is linked, and one line per axis event.
@@ -65,6 +67,8 @@ struct Fault {
     error: u32,
     silent: bool,
     refuse: bool,
+    /// From `at`, the axis reports this position and velocity instead of its own.
+    encoder: Option<f32>,
     drop_every: u64,
     corrupt_every: u64,
     done: bool,
@@ -82,11 +86,20 @@ fn parse_fault(s: &str) -> Result<Fault> {
                     .with_context(|| format!("--fault {s}: error (hex)"))?
             }
             "silent" => f.silent = true,
+            "encoder" => {
+                f.encoder = Some(match v {
+                    "nan" => f32::NAN,
+                    "inf" => f32::INFINITY,
+                    // 1e9 turns/s: no motor turns this fast, and no position is this far
+                    "absurd" => 1e9,
+                    _ => bail!("--fault {s}: encoder={v}: one of nan, inf, absurd"),
+                })
+            }
             "refuse" => f.refuse = true,
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, encoder=nan|inf|absurd, drop-every=, corrupt-every=)"
             ),
         }
     }
@@ -125,6 +138,7 @@ fn main() -> Result<()> {
             vel_revps: 0.0,
             silent: false,
             refuse_closed_loop: false,
+            bad_encoder: None,
         })
         .collect();
     for f in faults.iter_mut().filter(|f| f.refuse) {
@@ -197,12 +211,15 @@ fn main() -> Result<()> {
             }
         }
         let t_s = t_plant.map_or(0.0, |k| k as f64 * h_s);
-        for f in
-            faults.iter_mut().filter(|f| !f.done && (f.error != 0 || f.silent) && t_plant.is_some() && t_s >= f.at_s)
-        {
+        for f in faults.iter_mut().filter(|f| {
+            !f.done && (f.error != 0 || f.silent || f.encoder.is_some()) && t_plant.is_some() && t_s >= f.at_s
+        }) {
             f.done = true;
             if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
-                if f.silent {
+                if let Some(v) = f.encoder {
+                    x.bad_encoder = Some(v);
+                    println!("drive-sim: node {} encoder estimates {v} from t = {t_s:.3} s", x.node);
+                } else if f.silent {
                     x.silent = true;
                     println!("drive-sim: node {} gone silent at t = {t_s:.3} s", x.node);
                 } else {
@@ -259,7 +276,8 @@ fn main() -> Result<()> {
             for x in axes.iter().filter(|x| x.bus == bi && !x.silent) {
                 let mut frames = [None, None];
                 if tick.is_multiple_of(enc_every) {
-                    frames[0] = Some(cansimple::encoder_estimates(x.node, x.pos_rev as f32, x.vel_revps as f32));
+                    let (pos, vel) = x.bad_encoder.map_or((x.pos_rev as f32, x.vel_revps as f32), |v| (v, v));
+                    frames[0] = Some(cansimple::encoder_estimates(x.node, pos, vel));
                 }
                 if tick.is_multiple_of(hb_every) {
                     frames[1] = Some(cansimple::heartbeat(x.node, x.error, x.state));

@@ -246,6 +246,25 @@ fn an_axis_error_safe_stops_and_the_report_names_the_axis() {
     assert!(logs.contains("Estop"), "the bridge sends Estop on a drive fault: {logs}");
 }
 
+/// The hostile bus: axis 1's encoder estimates turn NaN (or absurd) mid-run. The bridge judges
+/// what it reads: a drive fault of axis 1 (exit 7, the axis and the cause named), Estop, and
+/// not one state with the bad value published (the supervisor refused none).
+#[test]
+fn an_encoder_that_turns_nan_mid_run_is_a_drive_fault_of_its_axis_and_never_a_state() {
+    let _serial = one_at_a_time();
+    for (mode, words) in [("nan", "encoder estimate (position) NaN"), ("absurd", "out of any physical range")] {
+        let (code, rep, logs) = fault_run(&format!("at=1.5s axis=1 encoder={mode}"));
+        assert_eq!(code, 7, "{mode}: {rep:#}");
+        assert_eq!(rep["outcome"], "drive_fault");
+        let what = rep["drive_fault"]["what"].as_str().unwrap();
+        assert!(what.starts_with("axis 1: encoder estimate") && what.contains(words), "{mode}: {what}");
+        assert_eq!(rep["contract_violations"], serde_json::json!([]), "{mode}: a bad state reached the supervisor");
+        assert_eq!(rep["messages"]["states"]["violating"], 0, "{mode}");
+        assert_eq!(rep["run_end"]["causes"][0]["cause"], "drive_fault", "{mode}: the first cause leads");
+        assert!(logs.contains("Estop"), "{mode}: the bridge sends Estop on a drive fault: {logs}");
+    }
+}
+
 #[test]
 fn an_axis_gone_silent_trips_the_feedback_timeout() {
     let _serial = one_at_a_time();

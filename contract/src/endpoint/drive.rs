@@ -40,7 +40,87 @@ pub mod fault_kind {
     pub const FEEDBACK_SILENT: u16 = 3;
     pub const HEARTBEAT_SILENT: u16 = 4;
     pub const BUS_ERROR: u16 = 5;
+    /// What the drive read is NaN, infinite or out of any physical range; the detail is
+    /// [`invalid`]`(quantity, how)`.
+    pub const FEEDBACK_INVALID: u16 = 6;
     pub const OTHER: u16 = 15;
+}
+
+/// The axis number of a fault of the drive as a whole (not of one axis): the endpoint's own
+/// judgement of the feedback a drive handed it.
+pub const WHOLE_DRIVE: usize = 63;
+
+/// The detail of a [`fault_kind::FEEDBACK_INVALID`] fault: which quantity, and how it is wrong.
+pub mod invalid {
+    /// How a value is wrong.
+    pub const NAN: u32 = 0;
+    pub const INFINITE: u32 = 1;
+    pub const OUT_OF_RANGE: u32 = 2;
+    /// The quantities: an axis's encoder estimates, then the feedback fields.
+    pub const ENCODER_POSITION: u32 = 0;
+    pub const ENCODER_VELOCITY: u32 = 1;
+    pub const FIELDS: [&str; 10] = [
+        "encoder estimate (position)",
+        "encoder estimate (velocity)",
+        "x_m",
+        "y_m",
+        "xdot_mps",
+        "ydot_mps",
+        "theta_rad",
+        "u_mps",
+        "r_radps",
+        "disturbance",
+    ];
+    /// The detail for `quantity` (an index of [`FIELDS`]) wrong in the way `how`.
+    pub const fn detail(quantity: u32, how: u32) -> u32 {
+        quantity * 4 + how
+    }
+    /// How a value is wrong, if it is (NaN, infinite, or |v| above `limit`).
+    pub fn how(v: f64, limit: f64) -> Option<u32> {
+        if v.is_nan() {
+            Some(NAN)
+        } else if v.is_infinite() {
+            Some(INFINITE)
+        } else if v.abs() > limit {
+            Some(OUT_OF_RANGE)
+        } else {
+            None
+        }
+    }
+    /// A fixed name for the fault (a `DriveFault::what`, no allocation).
+    pub fn what(how: u32) -> &'static str {
+        match how {
+            NAN => "feedback NaN",
+            INFINITE => "feedback infinite",
+            _ => "feedback out of any physical range",
+        }
+    }
+}
+
+/// The endpoint's judgement of what a drive read: the first value of `f` that is NaN,
+/// infinite or outside the contract's physical ranges ([`crate::check::limits`], the ones the
+/// supervisor's state check applies), as a fault of the whole drive. A drive that knows its
+/// axes judges them itself first and names the axis.
+pub fn judge_feedback(f: &Feedback) -> Option<DriveFault> {
+    use crate::check::limits as l;
+    let values = [
+        (f.x_m, l::POSITION_M),
+        (f.y_m, l::POSITION_M),
+        (f.xdot_mps, l::SPEED_MPS),
+        (f.ydot_mps, l::SPEED_MPS),
+        (f.theta_rad, l::HEADING_RAD),
+        (f.u_mps, l::SPEED_MPS),
+        (f.r_radps, l::YAW_RATE_RADPS),
+    ];
+    let field = values
+        .iter()
+        .enumerate()
+        .find_map(|(i, &(v, lim))| invalid::how(v, lim).map(|h| (i as u32 + 2, h)))
+        .or_else(|| f.disturbance.iter().find_map(|&d| invalid::how(d, l::DISTURBANCE).map(|h| (9, h))));
+    field.map(|(q, how)| DriveFault {
+        code: fault_code(WHOLE_DRIVE, fault_kind::FEEDBACK_INVALID, invalid::detail(q, how)),
+        what: invalid::what(how),
+    })
 }
 
 /// The fault code of `kind` on `axis` with `detail` (see [`fault_kind`]).
@@ -59,8 +139,21 @@ pub fn describe_fault(code: u16) -> String {
         fault_kind::BUS_ERROR => {
             format!("bus error on its bus (bus {detail}: a read or write failed, or the send queue stayed full)")
         }
+        fault_kind::FEEDBACK_INVALID => {
+            let d = u32::from(detail);
+            let field = invalid::FIELDS.get((d / 4) as usize).copied().unwrap_or("a feedback value");
+            let how = match d % 4 {
+                invalid::NAN => "NaN",
+                invalid::INFINITE => "infinite",
+                _ => "out of any physical range",
+            };
+            format!("{field} {how}")
+        }
         _ => format!("fault {detail}"),
     };
+    if usize::from(axis) == WHOLE_DRIVE {
+        return format!("drive feedback: {what}");
+    }
     format!("axis {axis}: {what}")
 }
 

@@ -14,7 +14,9 @@ pub mod io;
 #[cfg(test)]
 mod tests;
 
-pub use drive::{describe_fault, fault_code, fault_kind, Applied, Drive, DriveFault, Feedback};
+pub use drive::{
+    describe_fault, fault_code, fault_kind, invalid, judge_feedback, Applied, Drive, DriveFault, Feedback, WHOLE_DRIVE,
+};
 pub use io::{Clock, IpcPlantTransport, MonotonicClock, PlantTransport};
 
 use crate::check::{Broken, Example, TorqueChecker, Violation, ViolationLog};
@@ -262,7 +264,9 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 let applied = self.safe_stop.is_none() && self.drive.inject(j, j as f64 * h_s, &inj);
                 inject_flag = if applied { state_flags::INJECTED } else { state_flags::INJECT_REFUSED };
             }
-            match self.drive.read(k, t_s) {
+            // what a drive read is judged before it can reach a state: a NaN or absurd value
+            // is a drive fault (safe-stop; the last good feedback is published)
+            match self.drive.read(k, t_s).and_then(|f| judge_feedback(&f).map_or(Ok(f), Err)) {
                 Ok(f) => self.feedback = f,
                 Err(fault) => {
                     self.next_flags |= state_flags::DRIVE_FAULT;

@@ -92,6 +92,8 @@ struct RecDrive {
     writes: Vec<(u64, [f64; 2])>,
     brakes: Vec<u64>,
     fail_read_at: Option<u64>,
+    /// From this tick on, `read` returns this feedback (a NaN, say) instead of a good one.
+    bad_feedback_from: Option<(u64, Feedback)>,
     shutdowns: u32,
     /// Live injections applied (tick, kind); `refuse_inject` makes the drive a real one.
     injects: Vec<(u64, u32)>,
@@ -107,6 +109,9 @@ impl Drive for SharedDrive {
     fn read(&mut self, k: u64, _t: f64) -> Result<Feedback, DriveFault> {
         if self.0.borrow().fail_read_at.is_some_and(|f| k >= f) {
             return Err(DriveFault { code: 0x42, what: "encoder lost" });
+        }
+        if let Some((_, f)) = self.0.borrow().bad_feedback_from.filter(|(from, _)| k >= *from) {
+            return Ok(f);
         }
         Ok(Feedback { x_m: k as f64, ..Default::default() })
     }
@@ -567,4 +572,50 @@ fn inject_command_round_trips_and_checks_every_argument() {
     assert_eq!(with(2, f64::NAN), Err(BadInject::Ramp));
     assert_eq!(with(4, 1e7), Err(BadInject::Values));
     assert_eq!(with(5, f64::NAN), Err(BadInject::Values));
+}
+
+/// What a drive reads is judged before it reaches a state: a NaN, an infinity or an absurd
+/// value is a drive fault of the whole drive (the simulated one included), the last good
+/// feedback is published, and no published state carries the bad value.
+#[test]
+fn a_drive_that_reads_nan_or_absurd_values_is_a_drive_fault_and_never_published() {
+    let cases = [
+        (Feedback { x_m: f64::NAN, ..Default::default() }, "x_m NaN"),
+        (Feedback { r_radps: f64::NEG_INFINITY, ..Default::default() }, "r_radps infinite"),
+        (Feedback { u_mps: 2e3, ..Default::default() }, "u_mps out of any physical range"),
+        (Feedback { disturbance: [0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0], ..Default::default() }, "disturbance NaN"),
+    ];
+    for (bad, words) in cases {
+        let mut r = rig(cfg());
+        answer(&r, 0..10);
+        r.drive.borrow_mut().bad_feedback_from = Some((5, bad));
+        let s = start(&mut r, 10);
+        let st = states(&r);
+        let Some((5, SafeStopCause::DriveFault(f))) = s.safe_stop else { panic!("{words}: {:?}", s.safe_stop) };
+        assert_eq!(usize::from(f.code >> 10), WHOLE_DRIVE);
+        assert_eq!(describe_fault(f.code), format!("drive feedback: {words}"));
+        assert_eq!(r.ep.status().detail, detail::DRIVE_FAULT_BASE | u32::from(f.code));
+        assert!(st[5].flags & state_flags::DRIVE_FAULT != 0 && st[5].flags & state_flags::SAFE_STOP != 0);
+        assert_eq!(st[5].x_m, 4.0, "{words}: the last good feedback is published");
+        let mut checker = crate::check::StateChecker::new(crate::check::RunShape {
+            ticks: 10,
+            h_ns: H,
+            t0_ns: None,
+            max_torque_nm: 1e9,
+        });
+        for x in &st {
+            let b = checker.check(&State { t_nominal_ns: 0, t_wake_ns: 0, t_publish_ns: 0, ..*x }, u64::MAX / 2);
+            assert!(!b.has(crate::check::Violation::StateNonFinite) && !b.has(crate::check::Violation::StateAbsurd));
+        }
+    }
+}
+
+#[test]
+fn a_feedback_fault_names_the_quantity_and_how() {
+    let c = fault_code(1, fault_kind::FEEDBACK_INVALID, invalid::detail(invalid::ENCODER_VELOCITY, invalid::NAN));
+    assert_eq!(describe_fault(c), "axis 1: encoder estimate (velocity) NaN");
+    let c =
+        fault_code(2, fault_kind::FEEDBACK_INVALID, invalid::detail(invalid::ENCODER_POSITION, invalid::OUT_OF_RANGE));
+    assert_eq!(describe_fault(c), "axis 2: encoder estimate (position) out of any physical range");
+    assert!(judge_feedback(&Feedback::default()).is_none());
 }
