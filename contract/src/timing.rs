@@ -51,3 +51,8 @@ pub const COMMAND_SEND_RETRIES: u32 = 50;
 /// A timestamp that lies this far ahead of the reader's CLOCK_MONOTONIC is a lie (all peers of a
 /// machine share one CLOCK_MONOTONIC; the slack covers reading the clock on another CPU).
 pub const FUTURE_SLACK_NS: u64 = 100_000;
+
+/// After STOP, how long the supervisor waits for the plant's FINAL state before it ends the
+/// run without it (real time; lockstep adds [`LOCKSTEP_TORQUE_TIMEOUT_NS`], the longest a
+/// lockstep plant may sit in one tick before it reads the command).
+pub const STOP_WAIT_NS: u64 = 2_000_000_000;

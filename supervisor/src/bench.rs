@@ -286,7 +286,7 @@ pub fn run(a: Args) -> Outcome {
         v
     };
     for r in 0..a.rounds {
-        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) > 0 {
             break;
         }
         // (a) the floor, as its own process
@@ -331,7 +331,7 @@ pub fn run(a: Args) -> Outcome {
 
         // (e) each --rates rate: the floor, then the rig, at that rate
         for (i, &hz) in a.rates.iter().enumerate() {
-            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) > 0 {
                 break;
             }
             let step_ns = 1_000_000_000 / u64::from(hz);

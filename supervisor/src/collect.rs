@@ -60,6 +60,8 @@ pub struct Collected {
     pub join: TickJoin,
     pub analysis: Analysis,
     pub final_state: Option<State>,
+    /// A state flagged FINAL that broke the contract (the run ends on it, as the violation).
+    pub final_refused: Option<State>,
     pub last_state: Option<State>,
     /// When the last state arrived here [ns].
     pub last_state_ns: u64,
@@ -94,6 +96,7 @@ impl Collected {
             join: TickJoin::new(JOIN_LAG),
             analysis,
             final_state: None,
+            final_refused: None,
             last_state: None,
             last_state_ns: 0,
             first_state_ns: 0,
@@ -121,6 +124,9 @@ impl Collected {
         let used = !self.violations.record(broken, Some(s.seq), now_ns, Example::State(s));
         self.state_tally.count(used);
         if !used {
+            if s.flags & state_flags::FINAL != 0 && self.final_refused.is_none() {
+                self.final_refused = Some(s);
+            }
             return false;
         }
         if self.first_state_ns == 0 {

@@ -148,6 +148,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         recording: None,
         plant_fault_detail: None,
         remote_controller: None,
+        run_end: None,
     }
 }
 

@@ -125,6 +125,19 @@ impl ChildProc {
     }
 }
 
+/// Waits up to `ms` for every child to exit on its own (one wait for all, not one each), then
+/// kills and reaps those still running: the teardown's bound.
+pub fn finish_all<'a>(children: impl Iterator<Item = &'a mut ChildProc>, ms: u64) {
+    let mut all: Vec<&mut ChildProc> = children.collect();
+    let until = now_ns() + ms * 1_000_000;
+    while all.iter_mut().any(|c| c.poll().is_none()) && now_ns() < until {
+        sleep_until_ns(now_ns() + 2_000_000);
+    }
+    for c in all {
+        c.finish(0);
+    }
+}
+
 impl Drop for ChildProc {
     fn drop(&mut self) {
         if self.poll().is_none() {

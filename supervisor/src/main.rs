@@ -1,9 +1,10 @@
 //! `supervisor`: the rig's front end. `simulate` and `sweep` run the control core in-process;
 //! `run` starts and watches the three-process rig.
 //!
-//! Exit codes (documented in README.md): 0 success, 2 bad configuration or usage,
-//! 3 run failed by deadline policy, 4 a peer was lost, 5 internal error, 6 a peer broke the
-//! contract, 130 interrupted.
+//! Exit codes (documented in README.md): 0 success, 1 a comparison or check found differences
+//! (replay, conform, export, inject), 2 bad configuration or usage, 3 run failed by deadline
+//! policy, 4 a peer was lost, 5 internal error, 6 a peer broke the contract, 7 the plant's drive
+//! failed, 130 interrupted.
 
 mod analyse;
 mod bench;

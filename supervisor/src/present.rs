@@ -14,6 +14,10 @@ pub fn text(r: &RunReport) -> String {
         "run {} ({}, {}): {} — exit code {}\n",
         r.run_id, r.control.scenario, r.control.controller, r.outcome, r.exit_code
     );
+    if let Some(e) = r.run_end.as_ref().filter(|e| !e.causes.is_empty()) {
+        let causes: Vec<String> = e.causes.iter().map(|c| format!("{} at t = {:.3} s", c.cause, c.at_s)).collect();
+        s += &format!("  brought down by {}; ended: {}\n", causes.join(", then "), e.ending.name());
+    }
     s += &format!(
         "  {} mode, {} cycles, step {} µs, deadline {} µs: {} misses (longest run {}, rejected {}, late {})\n",
         t.mode,

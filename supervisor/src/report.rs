@@ -80,6 +80,32 @@ pub struct RunInfo {
     pub recording: Option<crate::recording::RecordingSummary>,
     /// `--remote-controller ENDPOINT`: the controller ran on another host, through wmr-gateway.
     pub remote_controller: Option<String>,
+    /// How the run's state machine ended it, and every cause in order (None: it never started).
+    pub run_end: Option<crate::monitor::machine::RunEnd>,
+}
+
+/// The run's end as the report shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunEndReport {
+    /// final, final_refused, plant_gone, no_final_after_stop, second_interrupt,
+    /// interrupted_connecting.
+    pub ending: crate::monitor::machine::Ending,
+    /// Each cause with its time after t_0 [s] (negative: before START).
+    pub causes: Vec<CauseAt>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CauseAt {
+    pub cause: &'static str,
+    pub at_s: f64,
+}
+
+impl RunEndReport {
+    fn new(e: &crate::monitor::machine::RunEnd, t0_ns: u64) -> Self {
+        let at = |ns: u64| (ns as f64 - t0_ns as f64) / 1e9;
+        let causes = e.causes.iter().map(|&(c, ns)| CauseAt { cause: c.name(), at_s: at(ns) }).collect();
+        RunEndReport { ending: e.ending, causes }
+    }
 }
 
 /// A run whose controller was on another host.
@@ -169,6 +195,9 @@ pub struct RunReport {
     /// passed, interrupted, contract_violation, peer_lost, failed_deadline, incomplete.
     pub outcome: &'static str,
     pub exit_code: u8,
+    /// How the run ended and every cause in the order the supervisor noted it (the first leads
+    /// the outcome; a run of misses followed by a lost peer is the loss).
+    pub run_end: Option<RunEndReport>,
     pub trace_complete: bool,
     pub samples: u64,
     pub timing: Timing,
@@ -325,8 +354,20 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let last = col.final_state.or(col.last_state).unwrap_or_default();
     let m = an.metrics(last.saturated_total);
     let wall_s = col.last_state_ns.saturating_sub(col.first_state_ns) as f64 / 1e9;
+    use crate::monitor::machine::Cause;
+    // the cause the run's state machine noted first leads; the flags below only decide what
+    // it did not see (a violation in the last drain, after the FINAL state)
+    let primary = info.run_end.as_ref().and_then(|e| e.primary());
     let (outcome, code) = if info.interrupted {
         ("interrupted", crate::exit::INTERRUPTED)
+    } else if let Some(c) = primary {
+        match c {
+            Cause::ContractViolation => ("contract_violation", crate::exit::CONTRACT_VIOLATION),
+            Cause::DriveFault => ("drive_fault", crate::exit::DRIVE_FAULT),
+            Cause::ControllerLost | Cause::PlantLost => ("peer_lost", crate::exit::PEER_LOST),
+            Cause::Deadline => ("failed_deadline", crate::exit::DEADLINE_FAILED),
+            Cause::Interrupted => ("interrupted", crate::exit::INTERRUPTED),
+        }
     } else if !col.violations.is_empty() {
         ("contract_violation", crate::exit::CONTRACT_VIOLATION)
     } else if info.drive_fault_at_s.is_some() {
@@ -354,6 +395,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         run_id: info.run_id.clone(),
         outcome,
         exit_code: code,
+        run_end: info.run_end.as_ref().map(|e| RunEndReport::new(e, info.t0_ns)),
         trace_complete: complete,
         samples: an.samples,
         timing: Timing {

@@ -13,7 +13,7 @@ use common::inject::InjectKind;
 use contract::ipc;
 use contract::rt::now_ns;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Arc;
 
 pub fn generated_run_id() -> String {
@@ -37,19 +37,22 @@ pub fn utc_stamp() -> String {
     format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
-/// The process-wide stop flag, set by SIGINT/SIGTERM. ctrlc allows one handler per process, and
-/// `bench` runs the rig several times, so it is installed once.
-pub fn stop_flag() -> Result<Arc<AtomicBool>, Failure> {
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+/// The process-wide count of SIGINT/SIGTERM received (the first stops the run, a second ends
+/// it at once). ctrlc allows one handler per process, and `bench` runs the rig several times,
+/// so it is installed once.
+pub fn stop_flag() -> Result<Arc<AtomicU32>, Failure> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicU32>> = std::sync::OnceLock::new();
     if let Some(f) = FLAG.get() {
         return Ok(f.clone());
     }
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop = Arc::new(AtomicU32::new(0));
     let s2 = stop.clone();
     // installed before any priority change, so the handler thread inherits none
-    ctrlc::set_handler(move || s2.store(true, Ordering::Relaxed))
-        .context("installing the SIGINT/SIGTERM handler")
-        .code(exit::INTERNAL)?;
+    ctrlc::set_handler(move || {
+        s2.fetch_add(1, Ordering::Relaxed);
+    })
+    .context("installing the SIGINT/SIGTERM handler")
+    .code(exit::INTERNAL)?;
     Ok(FLAG.get_or_init(|| stop).clone())
 }
 
@@ -150,6 +153,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
         recording: None,
         plant_fault_detail: None,
         remote_controller: a.remote_controller.clone(),
+        run_end: None,
     };
 
     let result = {
@@ -163,7 +167,9 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
     let mut collected = result?;
     collected.finish();
     let rep = report::build(&scn, &info, &collected);
-    crate::record::write_folder(&out_dir, &info, &rep, &collected, !a.no_plots)
+    // a second Ctrl-C: write what is known and leave the plots for `supervisor report`
+    let plots = !a.no_plots && stop.load(Ordering::Relaxed) < 2;
+    crate::record::write_folder(&out_dir, &info, &rep, &collected, plots)
         .with_context(|| format!("writing the run folder {}", out_dir.display()))
         .code(exit::INTERNAL)?;
     Ok((rep, collected.analysis, out_dir))

@@ -1,14 +1,21 @@
-//! The run itself: connect to both peers, START on a common t_0, watch the run (validated
-//! collection, deadline escalation, watchdogs, contract violations, scheduled rig faults), then
-//! bring the rig down (SAFE_STOP, STOP) and reap the children. Not on the 1 kHz path: the
-//! supervisor reads state and torque as one more subscriber with a deep buffer.
+//! The run itself: connect to both peers, START on a common t_0, watch the run, then bring the
+//! rig down and reap the children. This module is the shell: it opens the ports, spawns and
+//! reaps, drains and validates ([`crate::collect`]), observes the peers (exit, dead or vanished
+//! node, heartbeat, states) and carries out what the run's state machine ([`machine`]) decides:
+//! every rule of when to SAFE_STOP, STOP and end lives there, tested on a virtual clock. Not
+//! on the 1 kHz path: the supervisor reads state and torque as one more subscriber with a deep
+//! buffer.
+
+mod causes;
+pub mod machine;
 
 use crate::collect::{Collected, Seen};
 use crate::exit::{self, Failure, WithCode};
 use crate::launch::{bin_path, Args, ChildProc};
+use crate::report::RunInfo;
 use crate::report::SupervisorFault;
-use crate::report::{self, Loss, RunInfo};
 use anyhow::{anyhow, Context};
+use causes::{apply_faults, record_cause, NodeWatch, Noted};
 use common::inject::InjectKind;
 use common::scenario::MissPolicy;
 use contract::check::RunShape;
@@ -17,9 +24,13 @@ use contract::names::{self, service as s};
 use contract::rt::{now_ns, sleep_until_ns};
 use contract::{command_kind, phase, role, state_flags, timing, Command, State, Status, Torque};
 use iceoryx2::service::port_factory::PortFactory;
+use machine::{Cause, Ending, Monitor, Obs, PeerObs, Rules};
 use std::path::PathBuf;
 use std::process::{Command as Proc, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// After the run, how long the children get to exit on their own before they are killed [ms].
+const CHILD_EXIT_WAIT_MS: u64 = 2000;
 
 struct Ports {
     state_sub: ipc::Sub<State>,
@@ -101,7 +112,7 @@ pub fn drive(
     resolved: &std::path::Path,
     run_id: &str,
     ticks: u64,
-    stop: &AtomicBool,
+    stop: &AtomicU32,
     info: &mut RunInfo,
 ) -> Result<Collected, Failure> {
     let node = ipc::node(run_id, names::node_name::SUPERVISOR).code(exit::INTERNAL)?;
@@ -176,6 +187,7 @@ pub fn drive(
     info.pids.controller = Some(ctrl.pid());
 
     // Connect: both peers READY, every endpoint present.
+    eprintln!("supervisor: run {run_id}: connecting (up to {} ms)", scn.rig.connect_timeout_ms);
     let mut seen_plant = Seen::default();
     let mut seen_ctrl = Seen::default();
     let give_up = now_ns() + scn.rig.connect_timeout_ms * 1_000_000;
@@ -245,8 +257,18 @@ pub fn drive(
                 .code(exit::PEER_LOST);
             }
         }
-        if stop.load(Ordering::Relaxed) {
-            return Err(anyhow!("interrupted while connecting")).code(exit::INTERRUPTED);
+        if stop.load(Ordering::Relaxed) > 0 {
+            // nothing ran: the report says so, and the children are reaped on the way out
+            eprintln!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
+            info.run_end = Some(Monitor::interrupted_connecting(now_ns()));
+            info.interrupted = true;
+            let shape = RunShape { ticks, h_ns: info.h_ns, t0_ns: None, max_torque_nm: scn.rig.max_torque_nm };
+            let analysis = crate::analyse::Analysis::new(scn, a.lockstep, info.h_ns, 0);
+            hb.beat(phase::DONE);
+            crate::launch::finish_all(std::iter::once(&mut ctrl).chain(plant.as_mut()), 0);
+            info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
+            info.exit_controller = ctrl.exit.map(|s| s.to_string());
+            return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
         }
         hb.beat(phase::READY);
         if now_ns() > give_up {
@@ -305,7 +327,6 @@ pub fn drive(
         .map(|(index, &spec)| SupervisorFault { index, spec, applied_ns: None, resumed_ns: None })
         .collect();
     let progress = crate::progress::Progress::new(ticks);
-    let escalate = scn.rig.miss_policy != MissPolicy::Warn;
     let shape =
         RunShape { ticks, h_ns: info.h_ns, t0_ns: (!a.lockstep).then_some(t0), max_torque_nm: scn.rig.max_torque_nm };
     let warmup = crate::report::warmup_ticks(scn, info) as u64;
@@ -318,152 +339,91 @@ pub fn drive(
         }
     };
     event(&col, "start", &format!("{ticks} ticks, t0 {t0} ns"));
+    let escalate_after = (scn.rig.miss_policy != MissPolicy::Warn).then_some(scn.rig.escalate_after);
+    let mut m = Monitor::new(Rules { lockstep: a.lockstep, escalate_after, t0_ns: t0 });
     let mut next = now_ns();
-    let mut stop_sent = false;
-    let mut safe_stop_sent_ns: Option<u64> = None;
     let mut next_node_check = now_ns();
+    let mut nodes = NodeWatch::default();
     let period = timing::MONITOR_PERIOD_NS;
-    loop {
+    while m.end().is_none() {
         next += period;
         sleep_until_ns(next);
         let now = now_ns();
         col.drain(&ports.state_sub, &ports.torque_sub);
         col.drain_status(&ports.status_plant, &ports.status_ctrl);
         progress.update(&col);
-        if col.final_state.is_some() {
-            break;
-        }
         live_injections(&mut ports, &mut col, info.h_ns, ticks, retries);
-        if stop.load(Ordering::Relaxed) && !stop_sent {
-            info.interrupted = true;
-            ports.command(command_kind::STOP, 0, 0, retries);
-            stop_sent = true;
-            event(&col, "interrupted", "STOP sent");
-        }
-        // a peer broke the contract: bring the rig down as for a lost peer
-        if !col.violations.is_empty() && safe_stop_sent_ns.is_none() {
-            ports.command(command_kind::SAFE_STOP, 0, 0, retries);
-            safe_stop_sent_ns = Some(now_ns());
-            event(&col, "contract_violation", "SAFE_STOP commanded");
-        }
-        // the plant's drive failed (it safe-stopped by itself): stop the run the same way
-        if let Some(st) = col.last_state.filter(|s| s.flags & state_flags::DRIVE_FAULT != 0) {
-            if info.drive_fault_at_s.is_none() {
-                info.drive_fault_at_s = Some(st.t_s);
-                event(&col, "drive_fault", &format!("at t = {:.3} s", st.t_s));
-                if safe_stop_sent_ns.is_none() {
-                    ports.command(command_kind::SAFE_STOP, 0, 0, retries);
-                    safe_stop_sent_ns = Some(now_ns());
-                }
-            }
-        }
-        // scheduled rig faults, keyed to the plant's simulation time
-        let t_sim = col.last_state.map_or(0.0, |s| s.t_s);
-        for f in faults.iter_mut() {
-            if f.applied_ns.is_none() && t_sim >= f.spec.at_s && ctrl.exit.is_none() {
-                f.applied_ns = Some(now);
-                signal(ctrl.pid(), if f.spec.kind == InjectKind::Kill { libc::SIGKILL } else { libc::SIGSTOP });
-                let kind = if f.spec.kind == InjectKind::Kill { "kill" } else { "stall" };
-                event(&col, kind, &format!("controller at t = {t_sim:.3} s"));
-            }
-            if let (Some(at), None, InjectKind::Stall) = (f.applied_ns, f.resumed_ns, f.spec.kind) {
-                if now >= at + (f.spec.for_s.unwrap_or(0.0) * 1e9) as u64 {
-                    f.resumed_ns = Some(now);
-                    signal(ctrl.pid(), libc::SIGCONT);
-                    event(&col, "resume", "controller SIGCONT");
-                }
-            }
-        }
-        // deadline policy: N misses in a row → safe-stop, and the run fails
-        if escalate && info.escalated.is_none() && info.loss.is_none() && col.miss_run >= scn.rig.escalate_after {
-            ports.command(command_kind::SAFE_STOP, 0, 0, retries);
-            safe_stop_sent_ns = Some(now);
-            info.escalated =
-                Some(report::Escalation { at_s: t_sim, consecutive_misses: col.miss_run, commanded_ns: now });
-            event(&col, "escalated", &format!("{} misses in a row: SAFE_STOP", col.miss_run));
-        }
-        // watchdog: a child that exited, a node iceoryx2 sees dead, or a silent heartbeat
-        let mut node_dead: Option<&'static str> = None;
         if now >= next_node_check {
             // slow path (allocates): every 20 ms
             next_node_check = now + timing::DEAD_NODE_CHECK_NS;
-            if let Ok(nodes) = ipc::list_nodes(run_id) {
-                for (name, dead) in nodes {
-                    if dead && (name == "controller" || name == "plant") {
-                        node_dead = Some(if name == "plant" { "plant" } else { "controller" });
-                    }
-                }
-            }
+            nodes.check(run_id, a.attach);
         }
+        let ctrl_exited = ctrl.poll().is_some();
+        let plant_exited = plant.as_mut().is_some_and(|p| p.poll().is_some()) || nodes.plant_vanished;
+        // a peer that exits at the end of the run has already published (or received) the final
+        // state, and a node may vanish (or be listed dead) a moment before its process is
+        // reaped: drain once more before anything is called a loss
+        if ctrl_exited || plant_exited || nodes.plant_dead || nodes.controller_dead {
+            col.drain(&ports.state_sub, &ports.torque_sub);
+        }
+        apply_faults(&mut faults, &col, &ctrl, now, &event);
         let stalled_by_us =
             faults.iter().any(|f| f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none());
-        let ctrl_silent = !stalled_by_us
-            && col.controller.last_beat_ns > 0
-            && now > col.controller.last_beat_ns + timing::HEARTBEAT_SILENCE_NS;
-        // a child that exits at the end of the run has already published (or received) the final
-        // state: drain before calling anything a loss. Its node may vanish (iceoryx2 then lists
-        // it as dead) a moment before the process is reaped, so a dead node drains first too.
-        if node_dead.is_some() || ctrl.poll().is_some() || plant.as_mut().is_some_and(|p| p.poll().is_some()) {
-            col.drain(&ports.state_sub, &ports.torque_sub);
-            if col.final_state.is_some() {
-                break;
-            }
+        let last = col.last_state;
+        let obs = Obs {
+            now_ns: now,
+            final_accepted: col.final_state.is_some(),
+            final_refused: col.final_refused.is_some(),
+            violation: !col.violations.is_empty(),
+            drive_fault: last.is_some_and(|s| s.flags & state_flags::DRIVE_FAULT != 0),
+            miss_run: col.miss_run,
+            at_rest: last.is_some_and(|s| s.flags & state_flags::AT_REST != 0),
+            controller: PeerObs {
+                exited: ctrl_exited,
+                node_dead: nodes.controller_dead,
+                last_sign_ns: col.controller.last_beat_ns,
+            },
+            controller_stalled_by_us: stalled_by_us,
+            plant: PeerObs { exited: plant_exited, node_dead: nodes.plant_dead, last_sign_ns: col.last_state_ns },
+            interrupts: stop.load(Ordering::Relaxed),
+        };
+        let step = m.step(&obs);
+        // the robot first: commands go out before any bookkeeping
+        if step.safe_stop {
+            ports.command(command_kind::SAFE_STOP, 0, 0, retries);
         }
-        if info.loss.is_none() {
-            let ctrl_exit = ctrl.poll();
-            if ctrl_exit.is_some() || node_dead == Some("controller") || ctrl_silent {
-                let how = match (ctrl_exit, &a.remote_controller) {
-                    (Some(st), Some(_)) => format!("the link to the remote controller is gone: wmr-gateway exited: {st}"),
-                    (Some(st), None) => format!("controller-proc exited: {st}"),
-                    (None, Some(ep)) if ctrl_silent => format!(
-                        "the link to the remote controller is lost: its heartbeat, carried by wmr-gateway ({ep}), silent for 1 s"
-                    ),
-                    (None, _) if ctrl_silent => "controller heartbeat silent for 1 s".to_string(),
-                    (None, _) => "controller node dead (iceoryx2)".to_string(),
-                };
-                let mut loss = Loss::new("controller", &how, now, col.last_torque_sent_ns);
-                // protect the robot first; cleaning the dead node's resources takes milliseconds
-                ports.command(command_kind::SAFE_STOP, 0, 0, retries);
-                safe_stop_sent_ns = Some(now_ns());
-                loss.safe_stop_commanded_ns = safe_stop_sent_ns;
-                loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
-                event(&col, "peer_lost", &how);
-                eprintln!("supervisor: controller lost ({how}): SAFE_STOP commanded");
-                info.loss = Some(loss);
-            } else {
-                let plant_exit = plant.as_mut().and_then(|p| p.poll());
-                if plant_exit.is_some() || node_dead == Some("plant") {
-                    let how = plant_exit
-                        .map_or("plant node dead (iceoryx2)".to_string(), |st| format!("plant-proc exited: {st}"));
-                    let mut loss = Loss::new("plant", &how, now, col.last_state_published_ns);
-                    loss.stale_nodes_cleaned = ipc::clean_dead_nodes(run_id).unwrap_or_default();
-                    event(&col, "peer_lost", &how);
-                    info.loss = Some(loss);
-                    ports.command(command_kind::STOP, 0, 0, retries);
-                    break;
-                }
-            }
-        }
-        // after safe-stop: let the robot come to rest (or 2 s), then end the run
-        if let Some(t) = safe_stop_sent_ns {
-            let at_rest = col.last_state.is_some_and(|s| s.flags & state_flags::AT_REST != 0);
-            if (at_rest || now > t + timing::AT_REST_WAIT_NS) && !stop_sent {
-                ports.command(command_kind::STOP, 0, 0, retries);
-                stop_sent = true;
-            }
-        }
-        // a plant that says nothing for 2 s while running is lost too
-        // (measured from t_0 when the plant never published a state: a plant frozen right
-        // after START is lost too)
-        let last_state_ns = if col.last_state_ns > 0 { col.last_state_ns } else { t0 };
-        if info.loss.is_none() && now > last_state_ns + timing::NO_STATE_LIMIT_NS && !a.lockstep {
-            let how = if col.last_state_ns > 0 { "no state for 2 s" } else { "no state in the 2 s after START" };
-            info.loss = Some(Loss::new("plant", how, now, col.last_state_published_ns.max(t0)));
-            event(&col, "peer_lost", how);
+        if step.stop {
             ports.command(command_kind::STOP, 0, 0, retries);
-            break;
+        }
+        let noted = Noted {
+            step: &step,
+            now,
+            safe_stop_ns: m.safe_stop_sent_ns(),
+            col: &col,
+            ctrl_exit: ctrl.exit,
+            plant_exit: plant.as_ref().and_then(|p| p.exit),
+            remote: &a.remote_controller,
+            run_id,
+        };
+        for cause in step.noted() {
+            record_cause(cause, &noted, info);
+            let detail = match cause {
+                Cause::Interrupted => "STOP sent".to_string(),
+                Cause::ControllerLost | Cause::PlantLost => {
+                    info.loss.as_ref().map_or(String::new(), |l| format!("{}: {}", l.what, l.how))
+                }
+                _ if step.safe_stop => "SAFE_STOP commanded".to_string(),
+                _ => "during safe-stop".to_string(),
+            };
+            event(&col, cause.name(), &detail);
+        }
+        if step.stop && !step.noted().any(|c| c == Cause::Interrupted) && m.end().is_none() {
+            event(&col, "stop", "STOP sent");
         }
     }
+    info.run_end = m.end().cloned();
+    info.interrupted = info.run_end.as_ref().is_some_and(|e| e.has(Cause::Interrupted));
+    let second_interrupt = info.run_end.as_ref().is_some_and(|e| e.ending == Ending::SecondInterrupt);
     progress.finish();
     // the rest (stopping, reaping, the report, plots) is not real-time work
     if scn.rig.rt.enabled {
@@ -476,13 +436,9 @@ pub fn drive(
             signal(ctrl.pid(), libc::SIGCONT);
         }
     }
-    if !stop_sent {
-        ports.command(command_kind::STOP, 0, 0, retries);
-    }
-    ctrl.finish(3000);
-    if let Some(p) = plant.as_mut() {
-        p.finish(3000);
-    }
+    // bounded: both children get one wait together (none after a second Ctrl-C), then are killed
+    let wait_ms = if second_interrupt { 0 } else { CHILD_EXIT_WAIT_MS };
+    crate::launch::finish_all(std::iter::once(&mut ctrl).chain(plant.as_mut()), wait_ms);
     col.drain(&ports.state_sub, &ports.torque_sub);
     col.drain_status(&ports.status_plant, &ports.status_ctrl);
     col.live.finish();
