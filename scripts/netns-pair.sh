@@ -1,24 +1,39 @@
 #!/usr/bin/env bash
-# scripts/netns-pair.sh [--rt] -- SUPERVISOR_RUN_ARGS...
+# scripts/netns-pair.sh [--rt] [--insecure-plaintext] -- SUPERVISOR_RUN_ARGS...
 #
 # The rig as two machines on one box: the plant side (supervisor, plant-proc, wmr-gateway) and
 # the controller side (wmr-gateway, controller-proc) each in its own network namespace and its
 # own mount namespace with a private /dev/shm and /tmp, joined only by a veth pair
-# (10.203.0.1 ↔ 10.203.0.2). Runs one `supervisor run --remote-controller tcp/10.203.0.1:7447`
-# with the arguments given, prints its report (JSON) on stdout, and removes the namespaces.
-# Release build; root (ip netns, unshare). --rt runs controller-proc with the real-time profile and
-# the controller-side gateway at SCHED_FIFO 70 (pass --rt to the supervisor too).
+# (10.203.0.1 ↔ 10.203.0.2). Makes the pair's credentials (`wmr-gateway certs`, the plant side
+# named 10.203.0.1) in the run folder, runs one `supervisor run --remote-controller
+# tls/10.203.0.1:7447 --link-certs …` with the arguments given, prints its report (JSON) on
+# stdout, and removes the namespaces. Release build; root (ip netns, unshare). --rt runs
+# controller-proc with the real-time profile and the controller-side gateway at SCHED_FIFO 70
+# (pass --rt to the supervisor too). --insecure-plaintext: plain TCP instead (to measure what
+# TLS costs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-CRT=""; GRT=""
-if [ "${1:-}" = "--rt" ]; then CRT="--rt"; GRT="--rt-priority 70"; shift; fi
-[ "${1:-}" = "--" ] && shift
+CRT=""; GRT=""; PLAIN=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --rt) CRT="--rt"; GRT="--rt-priority 70"; shift ;;
+    --insecure-plaintext) PLAIN=1; shift ;;
+    --) shift; break ;;
+    *) break ;;
+  esac
+done
 cargo build --release --workspace --bins >/dev/null
 R=$PWD/target/release
 ID=pair$$
 A=wmrpa$$; B=wmrpb$$
 OUT=$PWD/runs/pair-$(date -u +%Y%m%dT%H%M%SZ)
 mkdir -p "$OUT"
+if [ -n "$PLAIN" ]; then
+  EP=tcp/10.203.0.1:7447; GSEC="--insecure-plaintext"; SSEC="--insecure-plaintext"
+else
+  "$R/wmr-gateway" certs --out "$OUT/certs" --plant-host 10.203.0.1 --days 1 >/dev/null
+  EP=tls/10.203.0.1:7447; GSEC="--certs $OUT/certs"; SSEC="--link-certs $OUT/certs"
+fi
 # every process left in either namespace goes with it (a process outlives a deleted namespace)
 cleanup() {
   for ns in "$A" "$B"; do
@@ -34,10 +49,10 @@ ip -n "$A" addr add 10.203.0.1/30 dev "va$$"; ip -n "$A" link set "va$$" up; ip 
 ip -n "$B" addr add 10.203.0.2/30 dev "vb$$"; ip -n "$B" link set "vb$$" up; ip -n "$B" link set lo up
 # the tree may live under /tmp: hold it at /mnt of the private namespace while /tmp is replaced
 PRIV="mkdir -p /mnt && mount --bind '$PWD' /mnt && mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp && mkdir -p '$PWD' && mount --bind /mnt '$PWD' && cd '$PWD'"
-ip netns exec "$B" unshare -m --propagation private sh -c "$PRIV && ($R/wmr-gateway --run-id $ID --side controller --connect tcp/10.203.0.1:7447 $GRT 2> $OUT/gateway-controller.err &) && exec $R/controller-proc --run-id $ID --scenario scenarios/u-shape.toml --controller fpp-nftsmc $CRT" 2> "$OUT/controller.err" &
+ip netns exec "$B" unshare -m --propagation private sh -c "$PRIV && ($R/wmr-gateway --run-id $ID --side controller --connect $EP $GSEC $GRT > $OUT/gateway-controller.out 2> $OUT/gateway-controller.err &) && exec $R/controller-proc --run-id $ID --scenario scenarios/u-shape.toml --controller fpp-nftsmc $CRT" 2> "$OUT/controller.err" &
 CPID=$!
 set +e
-ip netns exec "$A" unshare -m --propagation private sh -c "$PRIV && exec $R/supervisor run --run-id $ID --remote-controller tcp/10.203.0.1:7447 --no-plots --json --out $OUT/run $*" 2> "$OUT/supervisor.err"
+ip netns exec "$A" unshare -m --propagation private sh -c "$PRIV && exec $R/supervisor run --run-id $ID --remote-controller $EP $SSEC --no-plots --json --out $OUT/run $*" 2> "$OUT/supervisor.err"
 RC=$?
 wait "$CPID"
 echo "netns-pair: supervisor exit $RC; run folder $OUT/run" >&2

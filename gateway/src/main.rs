@@ -18,8 +18,16 @@
 //! from there. Each thread owns its iceoryx2 node. The gateway exits on SIGINT/SIGTERM, or a
 //! moment (`--linger-ms`) after the run's FINAL state passed through it or (controller side) the
 //! local controller reported DONE.
+//!
+//! The link is mutual TLS with access control by default ([`security`], credentials from
+//! `wmr-gateway certs`, [`certs`]); what Zenoh refuses and what the gateway's own checks refuse
+//! are link events ([`watch`]), printed as JSON lines on stdout with the final summary.
 
+mod certs;
+mod order;
 mod retime;
+mod security;
+mod watch;
 mod wire;
 
 use anyhow::{anyhow, Context, Result};
@@ -36,17 +44,55 @@ use zenoh::sample::Locality;
 use zenoh::Wait;
 
 #[derive(Parser, Debug)]
-#[command(name = "wmr-gateway", about = "Carry a wmr-hil run's contract services to another host over Zenoh")]
+#[command(
+    name = "wmr-gateway",
+    about = "Carry a wmr-hil run's contract services to another host over Zenoh",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    #[command(flatten)]
+    run: Args,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum Cmd {
+    /// Make the bench's credentials: a CA and one certificate per role (plant side, controller
+    /// side), private keys mode 0600. ca.pem + controller-side.{pem,key} go to the target computer.
+    Certs {
+        /// Folder to write ca.pem, ca.key, plant-side.pem/.key, controller-side.pem/.key into.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Validity [days].
+        #[arg(long, default_value_t = 365, value_parser = clap::value_parser!(u32).range(1..=3650))]
+        days: u32,
+        /// A name or address the target computer connects to the bench PC by (repeatable): the
+        /// plant side's certificate names it, and the controller side checks that on connect.
+        #[arg(long = "plant-host", default_value = "localhost")]
+        plant_host: Vec<String>,
+    },
+}
+
+#[derive(clap::Args, Debug)]
 struct Args {
     #[arg(long)]
-    run_id: String,
+    run_id: Option<String>,
     /// plant: the plant and supervisor are here; controller: controller-proc is here.
     #[arg(long, value_parser = ["plant", "controller"])]
-    side: String,
-    /// Zenoh endpoint(s) to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    side: Option<String>,
+    /// The folder of `wmr-gateway certs`: ca.pem and this side's certificate and key.
+    #[arg(long)]
+    certs: Option<std::path::PathBuf>,
+    /// Plain TCP/UDP: no authentication, no encryption, no access control. Warns, and the
+    /// report says so.
+    #[arg(long)]
+    insecure_plaintext: bool,
+    /// Zenoh endpoint(s) to listen on, e.g. tls/10.0.0.1:7447 (an address of the bench PC's
+    /// link to the target, not 0.0.0.0) (repeatable).
     #[arg(long)]
     listen: Vec<String>,
-    /// Zenoh endpoint(s) of the other gateway to connect to, e.g. tcp/10.0.0.1:7447 (repeatable).
+    /// Zenoh endpoint(s) of the other gateway to connect to, e.g. tls/10.0.0.1:7447 (repeatable).
     #[arg(long)]
     connect: Vec<String>,
     /// How long to keep going after the FINAL state passed [ms] (the controller's DONE follows it).
@@ -62,14 +108,30 @@ struct Args {
     /// this priority, memory locked; refused by the OS: a warning, and it runs as it is.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     rt_priority: Option<u8>,
+    /// Test hook: after this many torques, send one more copy of the last with a `gw_seq` a
+    /// billion ahead (an authenticated peer forging the order; the far side must refuse it).
+    #[arg(long, hide = true)]
+    test_forge_gw_seq_jump_after: Option<u64>,
 }
 
-/// What a gateway did, printed as one JSON line on stderr when it ends.
+/// What a gateway did, printed as one JSON line (`{"summary": …}`) on stdout, and on stderr,
+/// when it ends.
 #[derive(Debug, Default, serde::Serialize)]
 struct Summary {
     side: String,
+    /// mutual_tls or insecure_plaintext.
+    security: &'static str,
+    /// This side's certificate: its role's name and SHA-256 fingerprint.
+    certificate: Option<(String, String)>,
+    /// The peers that were connected, by Zenoh id and certificate name.
+    peers: Vec<watch::Peer>,
+    handshakes_refused: u64,
+    access_denied: u64,
+    second_peers_refused: u64,
+    /// Link events the bounded queue could not hold (every one is still counted).
+    events_dropped: u64,
     sent: BTreeMap<&'static str, u64>,
-    delivered: BTreeMap<&'static str, retime::Order>,
+    delivered: BTreeMap<&'static str, order::Order>,
     /// Samples that failed the wire checks, by reason.
     refused: BTreeMap<String, u64>,
     /// Samples of a kind this side sends, not receives (a misconfigured or rogue peer).
@@ -88,37 +150,30 @@ struct Frame {
     buf: [u8; 256],
 }
 
-fn kinds(side_plant: bool) -> (&'static [Kind], &'static [Kind]) {
-    // (sent from this side, delivered on this side)
-    if side_plant {
-        (
-            &[Kind::State, Kind::Command, Kind::StatusPlant, Kind::StatusSupervisor],
-            &[Kind::Torque, Kind::StatusController],
-        )
-    } else {
-        (
-            &[Kind::Torque, Kind::StatusController],
-            &[Kind::State, Kind::Command, Kind::StatusPlant, Kind::StatusSupervisor],
-        )
-    }
-}
-
-fn zenoh_config(a: &Args) -> Result<zenoh::Config> {
-    let mut c = zenoh::Config::default();
-    let list = |v: &[String]| serde_json::to_string(v).expect("strings");
-    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
-        c.insert_json5(k, v).map_err(|e| anyhow!("zenoh config {k} = {v}: {e}"))
-    };
-    set(&mut c, "mode", "\"peer\"")?;
-    // two named hosts, no discovery: nothing but the given endpoints is ever contacted
-    set(&mut c, "scouting/multicast/enabled", "false")?;
-    set(&mut c, "listen/endpoints", &list(&a.listen))?;
-    set(&mut c, "connect/endpoints", &list(&a.connect))?;
-    Ok(c)
-}
-
 fn main() -> std::process::ExitCode {
-    match run() {
+    let cli = Cli::parse();
+    if let Some(Cmd::Certs { out, days, plant_host }) = cli.cmd {
+        return match certs::make(&out, days, &plant_host) {
+            Ok(m) => {
+                for f in &m.files {
+                    println!("{}", f.display());
+                }
+                for (name, fp) in &m.fingerprints {
+                    println!("{name} sha256 {fp}");
+                }
+                println!(
+                    "valid until {}; to the target computer: ca.pem, controller-side.pem, controller-side.key",
+                    m.not_after
+                );
+                std::process::ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("wmr-gateway certs: error: {e}");
+                std::process::ExitCode::from(2)
+            }
+        };
+    }
+    match run(cli.run) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("wmr-gateway: error: {e:#}");
@@ -127,16 +182,35 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn run() -> Result<()> {
-    let a = Args::parse();
-    contract::names::validate_run_id(&a.run_id).map_err(|e| anyhow!("--run-id: {e}"))?;
+fn run(a: Args) -> Result<()> {
+    let run_id = a.run_id.clone().ok_or_else(|| anyhow!("give --run-id ID"))?;
+    let side = a.side.clone().ok_or_else(|| anyhow!("give --side plant or --side controller"))?;
+    contract::names::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}"))?;
     if a.listen.is_empty() && a.connect.is_empty() {
-        return Err(anyhow!("give --listen ENDPOINT or --connect ENDPOINT (e.g. tcp/10.0.0.1:7447)"));
+        return Err(anyhow!("give --listen ENDPOINT or --connect ENDPOINT (e.g. tls/10.0.0.1:7447)"));
     }
     if a.supervised && !rt::die_with_parent() {
         return Ok(());
     }
-    let plant_side = a.side == "plant";
+    let plant_side = side == "plant";
+    let role = if plant_side { certs::Role::Plant } else { certs::Role::Controller };
+    let sec = match (&a.certs, a.insecure_plaintext) {
+        (_, true) => {
+            eprintln!(
+                "wmr-gateway: WARNING: --insecure-plaintext: the link is neither authenticated nor encrypted, and has no \
+                 access control; anyone who reaches the port can read the run and drive the motors"
+            );
+            security::Security::InsecurePlaintext
+        }
+        (Some(dir), false) => security::Security::MutualTls(
+            certs::RoleFiles::open(dir, role).with_context(|| format!("--certs {}", dir.display()))?,
+        ),
+        (None, false) => {
+            return Err(anyhow!(
+                "give --certs DIR (made by `wmr-gateway certs --out DIR`) for mutual TLS, or --insecure-plaintext"
+            ))
+        }
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     ctrlc::set_handler(move || s2.store(true, Ordering::Relaxed)).context("installing the signal handler")?;
@@ -150,9 +224,21 @@ fn run() -> Result<()> {
         }
         applied
     });
-    let session = zenoh::open(zenoh_config(&a)?).wait().map_err(|e| anyhow!("opening the zenoh session: {e}"))?;
-    let (send_kinds, recv_kinds) = kinds(plant_side);
-    let key = |k: Kind| format!("wmr/{}/{}", a.run_id, k.name());
+    // Zenoh's refusals (handshake, access control, a second peer) become link events
+    let (ev_tx, ev_rx) = sync_channel::<watch::LinkEvent>(256);
+    let sink = watch::Sink::new(ev_tx);
+    {
+        use tracing_subscriber::layer::SubscriberExt;
+        use tracing_subscriber::Layer;
+        let layer = watch::Watch(sink.clone()).with_filter(watch::targets());
+        tracing::subscriber::set_global_default(tracing_subscriber::registry().with(layer))
+            .context("installing the link watch")?;
+    }
+    let config = security::zenoh_config(&run_id, role, &a.listen, &a.connect, &sec)?;
+    let session = zenoh::open(config).wait().map_err(|e| anyhow!("opening the zenoh session: {e}"))?;
+    let send_kinds = security::sent_by(role);
+    let recv_kinds = security::sent_by(role.other());
+    let key = |k: Kind| security::key(&run_id, k);
     let mut publishers = BTreeMap::new();
     for &k in send_kinds {
         let p = session
@@ -166,10 +252,11 @@ fn run() -> Result<()> {
     }
     let (tx, rx) = sync_channel::<Frame>(4096);
     let dropped_full = Arc::new(AtomicU64::new(0));
-    // one subscriber per kind this side delivers, for the far side's samples only (our own
-    // publications would otherwise come back through the session)
+    // a subscriber for every kind of the run, for the far side's samples only (our own
+    // publications would otherwise come back through the session): what the far side may not
+    // send is then refused where it can be seen — by access control, or as the wrong direction
     let mut subs = Vec::new();
-    for &k in recv_kinds {
+    for k in wire::KINDS {
         let (tx, d2) = (tx.clone(), dropped_full.clone());
         let sub = session
             .declare_subscriber(key(k))
@@ -194,24 +281,49 @@ fn run() -> Result<()> {
 
     let final_at = Arc::new(AtomicU64::new(0));
     let deliver = {
-        let (run_id, stop, final_at) = (a.run_id.clone(), stop.clone(), final_at.clone());
+        let (run_id, stop, final_at, sink) = (run_id.clone(), stop.clone(), final_at.clone(), sink.clone());
         std::thread::Builder::new()
             .name("deliver".into())
-            .spawn(move || deliver(&run_id, plant_side, recv_kinds, rx, &stop, &final_at))
+            .spawn(move || deliver(&run_id, plant_side, recv_kinds, rx, &stop, &final_at, &sink))
             .context("starting the delivery thread")?
     };
+    let watcher = {
+        let (session, stop) = (session.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name("link-watch".into())
+            .spawn(move || watch::run(&session, ev_rx, &stop))
+            .context("starting the link watch")?
+    };
 
-    let mut summary = Summary { side: a.side.clone(), ..Default::default() };
-    let r = forward(&a, plant_side, &publishers, &stop, &final_at, &mut summary);
+    let mut summary = Summary { side: side.clone(), security: sec.name(), ..Default::default() };
+    if let security::Security::MutualTls(f) = &sec {
+        summary.certificate = Some((role.common_name().to_string(), certs::fingerprint_of(&f.cert)?));
+    }
+    let r = forward(&a, &run_id, plant_side, &publishers, &stop, &final_at, &mut summary);
     stop.store(true, Ordering::Relaxed);
     let d = deliver.join().map_err(|_| anyhow!("the delivery thread panicked"))?;
     let (delivered, refused, wrong, publish_failures) = d?;
+    summary.peers = watcher.join().map_err(|_| anyhow!("the link watch panicked"))?;
+    if let security::Security::MutualTls(f) = &sec {
+        // the far role's certificate as the bench issued it, when its file is beside ours
+        let issued = f.cert.with_file_name(format!("{}.pem", role.other().file_stem()));
+        for p in summary.peers.iter_mut().filter(|p| p.certificate.as_deref() == Some(role.other().common_name())) {
+            p.sha256 = certs::fingerprint_of(&issued).ok();
+        }
+    }
+    let c = &sink.counters;
+    summary.handshakes_refused = c.handshakes_refused.load(Ordering::Relaxed);
+    summary.access_denied = c.access_denied.load(Ordering::Relaxed);
+    summary.second_peers_refused = c.second_peers_refused.load(Ordering::Relaxed);
+    summary.events_dropped = c.events_dropped.load(Ordering::Relaxed);
     summary.delivered = delivered;
     summary.refused = refused;
     summary.wrong_direction = wrong;
     summary.publish_failures = publish_failures;
     summary.dropped_full = dropped_full.load(Ordering::Relaxed);
-    eprintln!("wmr-gateway: {}", serde_json::to_string(&summary).unwrap_or_default());
+    let text = serde_json::to_string(&summary).unwrap_or_default();
+    eprintln!("wmr-gateway: {text}");
+    println!("{{\"summary\":{text}}}");
     drop(publishers);
     let _ = session.close().wait();
     r
@@ -220,13 +332,14 @@ fn run() -> Result<()> {
 /// Local iceoryx2 → Zenoh, until stopped or `linger_ms` after FINAL.
 fn forward(
     a: &Args,
+    run_id: &str,
     plant_side: bool,
     publishers: &BTreeMap<Kind, zenoh::pubsub::Publisher<'_>>,
     stop: &AtomicBool,
     final_at: &AtomicU64,
     summary: &mut Summary,
 ) -> Result<()> {
-    let node = ipc::node(&a.run_id, "gateway-out")?;
+    let node = ipc::node(run_id, "gateway-out")?;
     let svc = ipc::Services::open(&node, "wmr-gateway")?;
     let deep = contract::names::MONITOR_BUFFER;
     let (state, torque, cmd, sp, sc, ss) = (
@@ -252,6 +365,12 @@ fn forward(
         match publishers.get(&k).map(|p| p.put(buf.as_slice()).wait()) {
             Some(Ok(())) => *summary.sent.entry(k.name()).or_insert(0) += 1,
             _ => summary.put_failures += 1,
+        }
+        if k == Kind::Torque && a.test_forge_gw_seq_jump_after == Some(*seq) {
+            wire::encode(&m, Envelope { gw_seq: *seq + 1_000_000_000, gw_send_ns: rt::now_ns() }, &mut buf);
+            if let Some(p) = publishers.get(&k) {
+                let _ = p.put(buf.as_slice()).wait();
+            }
         }
     };
     loop {
@@ -294,7 +413,7 @@ fn forward(
     }
 }
 
-type Delivered = (BTreeMap<&'static str, retime::Order>, BTreeMap<String, u64>, u64, u64);
+type Delivered = (BTreeMap<&'static str, order::Order>, BTreeMap<String, u64>, u64, u64);
 
 /// Zenoh → local iceoryx2: every sample checked, in order, restamped on the plant side.
 fn deliver(
@@ -304,6 +423,7 @@ fn deliver(
     rx: Receiver<Frame>,
     stop: &AtomicBool,
     final_at: &AtomicU64,
+    sink: &watch::Sink,
 ) -> Result<Delivered> {
     let node = ipc::node(run_id, "gateway-in")?;
     let svc = ipc::Services::open(&node, "wmr-gateway")?;
@@ -316,7 +436,7 @@ fn deliver(
     let cmd_ev = (!plant_side).then(|| ipc::notifier(&svc.command_event, s::COMMAND_EVENT)).transpose()?;
     let sp_pub = (!plant_side).then(|| ipc::publisher(&svc.status_plant, s::STATUS_PLANT)).transpose()?;
     let ss_pub = (!plant_side).then(|| ipc::publisher(&svc.status_supervisor, s::STATUS_SUPERVISOR)).transpose()?;
-    let mut order: BTreeMap<&'static str, retime::Order> = BTreeMap::new();
+    let mut order: BTreeMap<&'static str, order::Order> = BTreeMap::new();
     let mut refused: BTreeMap<String, u64> = BTreeMap::new();
     let (mut wrong, mut failures) = (0u64, 0u64);
     let mut ok = |r: Result<(), ipc::SendFailure>| failures += u64::from(r.is_err());
@@ -331,16 +451,27 @@ fn deliver(
             Ok(x) => x,
             Err(e) => {
                 let why = if f.len == u16::MAX { "longer than any message".to_string() } else { e.to_string() };
+                sink.emit(watch::EventKind::SampleRefused, why.clone());
                 *refused.entry(why).or_insert(0) += 1;
                 continue;
             }
         };
         if !recv_kinds.contains(&m.kind()) {
+            sink.emit(watch::EventKind::SampleRefused, format!("{}: the far side does not send it", m.kind().name()));
             wrong += 1;
             continue;
         }
-        if !order.entry(m.kind().name()).or_default().admit(env.gw_seq) {
-            continue;
+        let o = order.entry(m.kind().name()).or_default();
+        let floor = o.last;
+        match o.admit(env.gw_seq, f.arrived_ns) {
+            order::Verdict::Deliver => {}
+            order::Verdict::StepBack => continue,
+            order::Verdict::JumpRefused => {
+                let why = format!("{}: gw_seq jump {:?} -> {} refused", m.kind().name(), floor, env.gw_seq);
+                sink.emit(watch::EventKind::SampleRefused, why);
+                *refused.entry("gw_seq jump".to_string()).or_insert(0) += 1;
+                continue;
+            }
         }
         match m {
             Msg::Torque(t) => {

@@ -1,5 +1,4 @@
-//! Two machines, two clocks: what the plant side does to the controller's timestamps, and the
-//! order check on what arrives.
+//! Two machines, two clocks: what the plant side does to the controller's timestamps.
 //!
 //! CLOCK_MONOTONIC of another host is unrelated to ours (it counts from that host's boot), so a
 //! remote `t_send_ns` would fail every "not in the future" rule of the plant and the supervisor.
@@ -28,38 +27,9 @@ pub fn status_here(s: &Status, arrived_ns: u64) -> Status {
     Status { t_ns: arrived_ns, ..*s }
 }
 
-/// Per kind, the last `gw_seq` delivered: a gap is counted as lost, a step back (a duplicate or
-/// a reordering) is dropped and counted — never delivered out of order.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-pub struct Order {
-    pub last: Option<u64>,
-    pub delivered: u64,
-    pub lost: u64,
-    pub out_of_order: u64,
-}
-
-impl Order {
-    /// Whether the message with this `gw_seq` is delivered.
-    pub fn admit(&mut self, gw_seq: u64) -> bool {
-        match self.last {
-            Some(l) if gw_seq <= l => {
-                self.out_of_order += 1;
-                false
-            }
-            l => {
-                self.lost += l.map_or(0, |l| gw_seq - l - 1);
-                self.last = Some(gw_seq);
-                self.delivered += 1;
-                true
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
 
     #[test]
     fn a_torque_keeps_its_compute_time_on_our_clock() {
@@ -70,25 +40,5 @@ mod tests {
         let bad = Torque { t_receive_ns: 10, t_send_ns: 5, ..t };
         assert_eq!(torque_here(&bad, 7).t_receive_ns, 7);
         assert_eq!(torque_here(&t, 100).t_receive_ns, 0);
-    }
-
-    proptest! {
-        /// Against a set of seen seqs: delivered in increasing order only, every gap counted.
-        #[test]
-        fn order_delivers_increasing_seqs_only(seqs in proptest::collection::vec(0u64..200, 0..100)) {
-            let mut o = Order::default();
-            let mut out = Vec::new();
-            for s in &seqs {
-                if o.admit(*s) {
-                    out.push(*s);
-                }
-            }
-            prop_assert!(out.windows(2).all(|w| w[0] < w[1]));
-            prop_assert_eq!(o.delivered as usize, out.len());
-            prop_assert_eq!(o.out_of_order as usize, seqs.len() - out.len());
-            if let (Some(f), Some(l)) = (out.first(), out.last()) {
-                prop_assert_eq!(o.lost, l - f + 1 - out.len() as u64);
-            }
-        }
     }
 }

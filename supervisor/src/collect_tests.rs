@@ -149,6 +149,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         plant_fault_detail: None,
         remote_controller: None,
         run_end: None,
+        link: None,
     }
 }
 

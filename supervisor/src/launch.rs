@@ -88,6 +88,14 @@ pub struct Args {
     /// (docs/two-machines.md).
     #[arg(long, value_name = "ENDPOINT")]
     pub remote_controller: Option<String>,
+    /// With --remote-controller: the folder of `wmr-gateway certs` on this host (ca.pem,
+    /// plant-side.pem/.key): the link is mutual TLS with access control (endpoint tls/…).
+    #[arg(long, value_name = "DIR")]
+    pub link_certs: Option<PathBuf>,
+    /// With --remote-controller: plain TCP/UDP, no authentication or encryption (warned, and
+    /// recorded in the report).
+    #[arg(long)]
+    pub insecure_plaintext: bool,
     #[arg(long)]
     pub gateway_bin: Option<PathBuf>,
 }

@@ -17,6 +17,7 @@ mod export;
 mod hist;
 mod join;
 mod launch;
+mod link;
 mod live;
 mod monitor;
 mod output;

@@ -51,6 +51,9 @@ pub fn text(r: &RunReport) -> String {
             Some(e) => format!("  recording failed: {e}\n"),
         };
     }
+    if let Some(l) = &r.link {
+        s += &crate::link::text(l);
+    }
     if let Some(t) = r.plant_watchdog_safe_stop_at_s {
         s += &format!("  SAFE-STOP by the plant's watchdog at t = {t:.3} s (no valid torque for too long)\n");
     }

@@ -82,6 +82,8 @@ pub struct RunInfo {
     pub remote_controller: Option<String>,
     /// How the run's state machine ended it, and every cause in order (None: it never started).
     pub run_end: Option<crate::monitor::machine::RunEnd>,
+    /// The link to a remote controller: security, peer, who was kept out.
+    pub link: Option<crate::link::LinkReport>,
 }
 
 /// The run's end as the report shows it.
@@ -215,6 +217,9 @@ pub struct RunReport {
     pub recording: Option<crate::recording::RecordingSummary>,
     /// The controller on another host (`--remote-controller`), and how its timing is measured.
     pub remote_controller: Option<RemoteReport>,
+    /// Its link: mutual TLS or plaintext, the peer's certificate, and who was kept out (knocks
+    /// never change the outcome).
+    pub link: Option<crate::link::LinkReport>,
     /// The deadline policy's escalation to safe-stop, if it happened.
     pub escalation: Option<Escalation>,
     /// Tick time at which the plant safe-stopped on its own (its watchdog: no valid torque for
@@ -451,6 +456,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             statuses: col.status_tally,
         },
         recording: info.recording.clone(),
+        link: info.link.clone(),
         remote_controller: info.remote_controller.clone().map(|endpoint| RemoteReport {
             endpoint,
             late_share: if n > 0 { last.misses_total as f64 / n as f64 } else { 0.0 },

@@ -56,6 +56,39 @@ pub fn stop_flag() -> Result<Arc<AtomicU32>, Failure> {
     Ok(FLAG.get_or_init(|| stop).clone())
 }
 
+/// `--remote-controller`: mutual TLS (tls/ endpoint, `--link-certs`) unless plaintext is asked
+/// for by name; the flags of the link need a link.
+fn check_link(a: &Args) -> Result<(), Failure> {
+    let Some(ep) = &a.remote_controller else {
+        if a.link_certs.is_some() || a.insecure_plaintext {
+            return Err(anyhow!("--link-certs and --insecure-plaintext go with --remote-controller ENDPOINT"))
+                .code(exit::CONFIG);
+        }
+        return Ok(());
+    };
+    let tls = ep.starts_with("tls/");
+    match (a.insecure_plaintext, &a.link_certs) {
+        (true, _) if tls => Err(anyhow!("--remote-controller {ep} with --insecure-plaintext: give a tcp/ or udp/ endpoint")),
+        (true, Some(_)) => Err(anyhow!("--link-certs with --insecure-plaintext: choose one")),
+        (true, None) => {
+            eprintln!("supervisor: WARNING: --insecure-plaintext: the link to the controller is neither authenticated nor encrypted; anyone who reaches {ep} can read the run and drive the motors");
+            Ok(())
+        }
+        (false, None) => Err(anyhow!(
+            "--remote-controller {ep}: give --link-certs DIR (made by `wmr-gateway certs --out DIR`) for mutual TLS, or --insecure-plaintext"
+        )),
+        (false, Some(_)) if !tls => Err(anyhow!(
+            "--remote-controller {ep}: with --link-certs the endpoint is tls/HOST:PORT (plain tcp/udp only with --insecure-plaintext)"
+        )),
+        (false, Some(d)) if !d.join("plant-side.pem").exists() => Err(anyhow!(
+            "--link-certs {}: no plant-side.pem there (make the credentials with `wmr-gateway certs --out DIR`)",
+            d.display()
+        )),
+        _ => Ok(()),
+    }
+    .code(exit::CONFIG)
+}
+
 pub fn run(a: Args) -> Outcome {
     let json = a.json;
     let (rep, _, out_dir) = execute(&a)?;
@@ -104,6 +137,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
         ))
         .code(exit::CONFIG);
     }
+    check_link(a)?;
     if a.remote_controller.is_some() {
         if let Some(i) = scn.inject.iter().find(|i| matches!(i.kind, InjectKind::Stall | InjectKind::Kill)) {
             return Err(anyhow!(
@@ -154,6 +188,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
         plant_fault_detail: None,
         remote_controller: a.remote_controller.clone(),
         run_end: None,
+        link: None,
     };
 
     let result = {

@@ -4,6 +4,8 @@
 //! The binaries are the workspace's own, built beside this test (`cargo build --workspace` before
 //! `cargo test --workspace`, as the README's test command does).
 
+pub mod pair;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicU32, Ordering};

@@ -148,7 +148,9 @@ pub fn drive(
         cmd.arg("--run-id").arg(run_id).arg("--scenario").arg(&scenario).arg("--supervised").args(extra);
         // own process group: a terminal's Ctrl-C reaches the supervisor only, which stops the rig
         use std::os::unix::process::CommandExt;
-        cmd.process_group(0).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
+        // the gateway's stdout carries its link events to us; the rest print nothing we need
+        let out = if name == "wmr-gateway" { Stdio::piped() } else { Stdio::null() };
+        cmd.process_group(0).stdin(Stdio::null()).stdout(out).stderr(Stdio::inherit());
         let child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
         Ok(ChildProc { name, child, exit: None })
     };
@@ -174,6 +176,10 @@ pub fn drive(
         // the controller is on another host: its side of the run arrives through the gateway
         Some(ep) => spawn("wmr-gateway", bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?, {
             let mut g = vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()];
+            match &a.link_certs {
+                Some(d) => g.extend(["--certs".into(), d.display().to_string()]),
+                None => g.push("--insecure-plaintext".into()),
+            }
             // the link is on the loop's path: with the real-time profile it runs at the
             // controller's priority (below the plant's)
             if scn.rig.rt.enabled {
@@ -183,6 +189,8 @@ pub fn drive(
         })?,
         None => spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?,
     };
+    // the gateway's link events and summary (JSON lines on its stdout)
+    let link = a.remote_controller.as_ref().and_then(|_| ctrl.child.stdout.take()).map(crate::link::LinkWatch::start);
     info.pids.plant = plant.as_ref().map(|p| p.pid());
     info.pids.controller = Some(ctrl.pid());
 
@@ -268,6 +276,7 @@ pub fn drive(
             crate::launch::finish_all(std::iter::once(&mut ctrl).chain(plant.as_mut()), 0);
             info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
             info.exit_controller = ctrl.exit.map(|s| s.to_string());
+            info.link = link.map(|l| l.finish(a.remote_controller.as_deref().unwrap_or(""), now_ns()));
             return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
         }
         hb.beat(phase::READY);
@@ -333,6 +342,9 @@ pub fn drive(
     let analysis = crate::analyse::Analysis::new(scn, a.lockstep, info.h_ns, warmup);
     let mut col = Collected::new(shape, seen_plant, seen_ctrl, analysis);
     col.tap = recorder.as_ref().map(|r| r.tap.clone());
+    if let (Some(l), Some(r)) = (&link, &recorder) {
+        l.record_into(r.tap.clone());
+    }
     let event = |col: &Collected, kind: &'static str, detail: &str| {
         if let Some(t) = &col.tap {
             t.event(now_ns(), kind, detail);
@@ -451,6 +463,7 @@ pub fn drive(
     info.plant_fault_detail = col.plant.drive_fault_detail;
     info.status_controller = col.controller.status;
     col.tap = None;
+    info.link = link.map(|l| l.finish(a.remote_controller.as_deref().unwrap_or(""), info.t0_ns));
     info.recording = recorder.map(|r| r.finish());
     hb.beat(phase::DONE);
     Ok(col)

@@ -1,0 +1,170 @@
+//! Two machines on one box, for the tests of the link: the plant side and the controller side
+//! each in a network namespace of its own (and, for what runs there, a mount namespace with a
+//! private /dev/shm and /tmp), joined only by a veth pair, with the pair's own credentials.
+//! Each pair makes its namespaces, addresses and certificates and removes them, whatever
+//! happens.
+
+use crate::{bin_dir, repo, run_id, scenario};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+static NEXT: AtomicU32 = AtomicU32::new(0);
+
+/// Two namespaces joined by a veth pair, 10.2XX.N.1 (plant side) and .2 (controller side).
+pub struct Pair {
+    pub a: String,
+    pub b: String,
+    veth_a: String,
+    pub addr_a: String,
+    /// The credentials of `wmr-gateway certs` for this pair (the plant side's address in its
+    /// certificate), in the repository's target folder (both namespaces see it).
+    pub certs: PathBuf,
+    children: Vec<Child>,
+}
+
+fn ip(args: &[&str]) {
+    let o = Command::new("ip").args(args).output().expect("ip (iproute2)");
+    assert!(o.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
+}
+
+impl Default for Pair {
+    fn default() -> Self {
+        Pair::new()
+    }
+}
+
+impl Pair {
+    pub fn new() -> Pair {
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let tag = format!("{}{}", std::process::id() % 100_000, n);
+        let (a, b) = (format!("wmra{tag}"), format!("wmrb{tag}"));
+        let (va, vb) = (format!("va{tag}"), format!("vb{tag}"));
+        // a subnet of its own per pair (pid and counter), inside 10.200.0.0/14
+        let net = format!("10.{}.{}", 200 + (std::process::id() % 4), (std::process::id() / 4 % 64) * 4 + n % 4);
+        let (addr_a, addr_b) = (format!("{net}.1"), format!("{net}.2"));
+        ip(&["netns", "add", &a]);
+        let certs = out_dir(&format!("certs{tag}")).join("certs");
+        let p = Pair {
+            a: a.clone(),
+            b: b.clone(),
+            veth_a: va.clone(),
+            addr_a: addr_a.clone(),
+            certs,
+            children: Vec::new(),
+        };
+        ip(&["netns", "add", &b]);
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
+        ip(&["link", "set", &va, "netns", &a]);
+        ip(&["link", "set", &vb, "netns", &b]);
+        for (ns, dev, addr) in [(&a, &va, &addr_a), (&b, &vb, &addr_b)] {
+            ip(&["-n", ns, "addr", "add", &format!("{addr}/30"), "dev", dev]);
+            ip(&["-n", ns, "link", "set", dev, "up"]);
+            ip(&["-n", ns, "link", "set", "lo", "up"]);
+        }
+        let made = Command::new(bin_dir().join("wmr-gateway"))
+            .args(["certs", "--days", "1", "--plant-host", &addr_a, "--out"])
+            .arg(&p.certs)
+            .output()
+            .expect("wmr-gateway certs");
+        assert!(made.status.success(), "wmr-gateway certs: {}", String::from_utf8_lossy(&made.stderr));
+        p
+    }
+
+    /// `sh -c script` in namespace `ns` with private /dev/shm and /tmp. The repository (with the
+    /// binaries and scenarios) may itself live under /tmp (a CI clone), so it is held at /mnt of
+    /// the private mount namespace while /tmp is replaced, and bound back at its own path.
+    pub fn on(&self, ns: &str, script: &str) -> Command {
+        let r = repo();
+        assert!(bin_dir().starts_with(&r), "the binaries must be inside the repository: {}", bin_dir().display());
+        let r = r.display();
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns, "unshare", "-m", "--propagation", "private", "sh", "-c"])
+            .arg(format!(
+                "mkdir -p /mnt && mount --bind '{r}' /mnt && mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp \
+                 && mkdir -p '{r}' && mount --bind /mnt '{r}' && cd '{r}' && {script}"
+            ))
+            .current_dir("/");
+        c
+    }
+
+    /// A child of the test's own in one of the namespaces, reaped with the pair.
+    pub fn adopt(&mut self, c: Child) {
+        self.children.push(c);
+    }
+
+    /// The plant side's endpoint: mutual TLS on its veth address.
+    pub fn endpoint(&self) -> String {
+        format!("tls/{}:7447", self.addr_a)
+    }
+
+    /// The controller side: its gateway connecting to ours (mutual TLS, the controller side's
+    /// certificate; `gw_args` added), and controller-proc.
+    pub fn start_controller_side(&mut self, id: &str, out: &Path, gw_args: &[&str]) {
+        let bin = bin_dir();
+        let script = format!(
+            "({gw} --run-id {id} --side controller --connect {ep} --certs {certs} {extra} > {out}/gateway-b.out 2> {out}/gateway-b.err &) && exec {cp} --run-id {id} --scenario {scn} --controller fpp-nftsmc",
+            gw = bin.join("wmr-gateway").display(),
+            cp = bin.join("controller-proc").display(),
+            ep = self.endpoint(),
+            certs = self.certs.display(),
+            extra = gw_args.join(" "),
+            scn = scenario("u-shape.toml"),
+            out = out.display(),
+        );
+        let c = self.on(&self.b, &script).stdout(Stdio::null()).stderr(Stdio::inherit()).spawn().unwrap();
+        self.children.push(c);
+    }
+
+    /// The plant side's `supervisor run --remote-controller ... --link-certs ... --json ARGS`.
+    pub fn supervisor(&self, id: &str, out: &Path, args: &[&str]) -> Command {
+        let script = format!(
+            "exec {sup} run --run-id {id} --remote-controller {ep} --link-certs {certs} --scenario {scn} --no-plots --json --out {out} {args}",
+            sup = bin_dir().join("supervisor").display(),
+            ep = self.endpoint(),
+            certs = self.certs.display(),
+            scn = scenario("u-shape.toml"),
+            out = out.join("run").display(),
+            args = args.join(" "),
+        );
+        self.on(&self.a, &script)
+    }
+
+    pub fn link(&self, up: bool) {
+        ip(&["-n", &self.a, "link", "set", &self.veth_a, if up { "up" } else { "down" }]);
+    }
+}
+
+impl Drop for Pair {
+    fn drop(&mut self) {
+        // every process still in either namespace (a gateway whose run never reached it, a
+        // controller still waiting after a cut link), not only our direct children: a process
+        // outlives a deleted namespace
+        for ns in [&self.a, &self.b] {
+            if let Ok(o) = Command::new("ip").args(["netns", "pids", ns]).output() {
+                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace().filter_map(|p| p.parse::<i32>().ok()) {
+                    // SAFETY: kill(2) on a process of this test's own namespace
+                    unsafe { libc::kill(pid, libc::SIGKILL) };
+                }
+            }
+        }
+        for c in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        // removing a namespace removes its end of the veth pair, and so the pair
+        for ns in [&self.a, &self.b] {
+            let _ = Command::new("ip").args(["netns", "del", ns]).status();
+        }
+        if let Some(d) = self.certs.parent() {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
+
+/// Not under /tmp: each side's /tmp is its own.
+pub fn out_dir(tag: &str) -> PathBuf {
+    let d = repo().join("target").join("two-machines").join(run_id(tag));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
