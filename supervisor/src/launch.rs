@@ -83,8 +83,9 @@ pub struct Args {
     #[arg(long, hide = true)]
     pub controller_contract_version: Option<u32>,
     /// The controller runs on another host: instead of controller-proc, start wmr-gateway
-    /// (plant side) listening on this Zenoh endpoint, e.g. tcp/0.0.0.0:7447; the far host runs
-    /// controller-proc and `wmr-gateway --side controller --connect tcp/THIS_HOST:7447`
+    /// (plant side) listening on this Zenoh endpoint, e.g. tls/10.0.0.1:7447 (this host's
+    /// address on the link, with --link-certs); the far host runs controller-proc and
+    /// `wmr-gateway --side controller --connect tls/THIS_HOST:7447 --certs DIR`
     /// (docs/two-machines.md).
     #[arg(long, value_name = "ENDPOINT")]
     pub remote_controller: Option<String>,
