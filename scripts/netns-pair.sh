@@ -6,7 +6,7 @@
 # own mount namespace with a private /dev/shm and /tmp, joined only by a veth pair
 # (10.203.0.1 ↔ 10.203.0.2). Makes the pair's credentials (`wmr-gateway certs`, the plant side
 # named 10.203.0.1) in the run folder, runs one `supervisor run --remote-controller
-# tls/10.203.0.1:7447 --link-certs …` with the arguments given, prints its report (JSON) on
+# quic/10.203.0.1:7447 --link-certs …` with the arguments given, prints its report (JSON) on
 # stdout, and removes the namespaces. Release build; root (ip netns, unshare). --rt runs
 # controller-proc with the real-time profile and the controller-side gateway at SCHED_FIFO 70
 # (pass --rt to the supervisor too). --insecure-plaintext: plain TCP instead (to measure what
@@ -32,7 +32,7 @@ if [ -n "$PLAIN" ]; then
   EP=tcp/10.203.0.1:7447; GSEC="--insecure-plaintext"; SSEC="--insecure-plaintext"
 else
   "$R/wmr-gateway" certs --out "$OUT/certs" --plant-host 10.203.0.1 --days 1 >/dev/null
-  EP=tls/10.203.0.1:7447; GSEC="--certs $OUT/certs"; SSEC="--link-certs $OUT/certs"
+  EP=quic/10.203.0.1:7447; GSEC="--certs $OUT/certs"; SSEC="--link-certs $OUT/certs"
 fi
 # every process left in either namespace goes with it (a process outlives a deleted namespace)
 cleanup() {
@@ -54,6 +54,9 @@ CPID=$!
 set +e
 ip netns exec "$A" unshare -m --propagation private sh -c "$PRIV && exec $R/supervisor run --run-id $ID --remote-controller $EP $SSEC --no-plots --json --out $OUT/run $*" 2> "$OUT/supervisor.err"
 RC=$?
-wait "$CPID"
+# the controller side ends on the run's FINAL or STOP; after a lost link neither reaches it, so
+# it gets 10 s, then its namespace is emptied (the trap)
+for _ in $(seq 100); do kill -0 "$CPID" 2>/dev/null || break; sleep 0.1; done
+wait "$CPID" 2>/dev/null || true
 echo "netns-pair: supervisor exit $RC; run folder $OUT/run" >&2
 exit $RC

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 /// (message id) → signal name → (start bit, length, is float).
 fn dbc() -> HashMap<u32, HashMap<String, (u32, u32, bool)>> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/odrive/odrive-cansimple.dbc");
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("dbc/odrive-cansimple-0.5.6.dbc");
     let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
     let mut out: HashMap<u32, HashMap<String, (u32, u32, bool)>> = HashMap::new();
     let mut cur = None;
@@ -97,7 +97,7 @@ fn signals_sit_where_the_dbc_says() {
 #[test]
 fn host_frames_have_the_dbc_length() {
     let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/odrive/odrive-cansimple.dbc"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("dbc/odrive-cansimple-0.5.6.dbc"),
     )
     .unwrap();
     let dlc = |id: u16| -> u8 {

@@ -19,7 +19,7 @@
 //! moment (`--linger-ms`) after the run's FINAL state passed through it or (controller side) the
 //! local controller reported DONE.
 //!
-//! The link is mutual TLS with access control by default ([`security`], credentials from
+//! The link is mutual TLS (over QUIC) with access control by default ([`security`], credentials from
 //! `wmr-gateway certs`, [`certs`]); what Zenoh refuses and what the gateway's own checks refuse
 //! are link events ([`watch`]), printed as JSON lines on stdout with the final summary.
 
@@ -88,11 +88,11 @@ struct Args {
     /// report says so.
     #[arg(long)]
     insecure_plaintext: bool,
-    /// Zenoh endpoint(s) to listen on, e.g. tls/10.0.0.1:7447 (an address of the bench PC's
+    /// Zenoh endpoint(s) to listen on, e.g. quic/10.0.0.1:7447 (an address of the bench PC's
     /// link to the target, not 0.0.0.0) (repeatable).
     #[arg(long)]
     listen: Vec<String>,
-    /// Zenoh endpoint(s) of the other gateway to connect to, e.g. tls/10.0.0.1:7447 (repeatable).
+    /// Zenoh endpoint(s) of the other gateway to connect to, e.g. quic/10.0.0.1:7447 (repeatable).
     #[arg(long)]
     connect: Vec<String>,
     /// How long to keep going after the FINAL state passed [ms] (the controller's DONE follows it).
@@ -187,7 +187,7 @@ fn run(a: Args) -> Result<()> {
     let side = a.side.clone().ok_or_else(|| anyhow!("give --side plant or --side controller"))?;
     contract::names::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}"))?;
     if a.listen.is_empty() && a.connect.is_empty() {
-        return Err(anyhow!("give --listen ENDPOINT or --connect ENDPOINT (e.g. tls/10.0.0.1:7447)"));
+        return Err(anyhow!("give --listen ENDPOINT or --connect ENDPOINT (e.g. quic/10.0.0.1:7447)"));
     }
     if a.supervised && !rt::die_with_parent() {
         return Ok(());
@@ -231,7 +231,10 @@ fn run(a: Args) -> Result<()> {
         use tracing_subscriber::layer::SubscriberExt;
         use tracing_subscriber::Layer;
         let layer = watch::Watch(sink.clone()).with_filter(watch::targets());
-        tracing::subscriber::set_global_default(tracing_subscriber::registry().with(layer))
+        // Zenoh's own warnings (and more with WMR_LOG, e.g. WMR_LOG=zenoh_transport=debug) on stderr
+        let filter = tracing_subscriber::EnvFilter::try_from_env("WMR_LOG").unwrap_or_else(|_| "warn".into());
+        let log = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(filter);
+        tracing::subscriber::set_global_default(tracing_subscriber::registry().with(layer).with(log))
             .context("installing the link watch")?;
     }
     let config = security::zenoh_config(&run_id, role, &a.listen, &a.connect, &sec)?;

@@ -1,5 +1,8 @@
 //! How the link is secured: the Zenoh configuration of one gateway. By default **mutual TLS**
-//! (both ends present a certificate of the bench's CA; anything else fails the handshake) and
+//! over Zenoh's QUIC link (TLS 1.3 inside QUIC; both ends present a certificate of the bench's
+//! CA; anything else fails the handshake. Zenoh's `tls/` link is refused: it drives one rustls
+//! stream from two threads at once, eclipse-zenoh/zenoh#2557, and dropped the link every 17–35 s
+//! here under the rig's load) and
 //! **access control** with `default_permission: deny`: the far end, known by the common name of
 //! its certificate, may put only the kinds its role sends, under this run's keys, and declare
 //! subscriptions only to this run's keys; this end may put only the kinds it sends. Nothing
@@ -13,7 +16,7 @@ use serde_json::{json, Value};
 /// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("endpoint {endpoint}: with mutual TLS every endpoint is tls/HOST:PORT (plain tcp/udp only with --insecure-plaintext)")]
+    #[error("endpoint {endpoint}: with mutual TLS every endpoint is quic/HOST:PORT (TLS 1.3 inside QUIC; Zenoh's tls/ link is not used: it reads and writes one TLS stream from two threads at once, eclipse-zenoh/zenoh#2557, and dropped the link every 17-35 s under the rig's load); plain tcp/udp only with --insecure-plaintext")]
     NotTls { endpoint: String },
     #[error("endpoint {endpoint}: --insecure-plaintext takes tcp/ or udp/ endpoints")]
     NotPlain { endpoint: String },
@@ -77,7 +80,7 @@ pub fn settings(
 ) -> Result<Vec<(String, Value)>, ConfigError> {
     for e in listen.iter().chain(connect) {
         match sec {
-            Security::MutualTls(_) if !e.starts_with("tls/") => {
+            Security::MutualTls(_) if !e.starts_with("quic/") => {
                 return Err(ConfigError::NotTls { endpoint: e.clone() })
             }
             Security::InsecurePlaintext if !(e.starts_with("tcp/") || e.starts_with("udp/")) => {
@@ -165,11 +168,11 @@ mod tests {
     fn tls_is_the_default_and_plaintext_must_be_asked_for() {
         let files = RoleFiles { ca: "ca.pem".into(), cert: "c.pem".into(), key: "c.key".into() };
         let tls = Security::MutualTls(files);
-        assert!(matches!(
-            settings("r", Role::Plant, &["tcp/0.0.0.0:7447".into()], &[], &tls),
-            Err(ConfigError::NotTls { .. })
-        ));
-        let s = settings("r", Role::Plant, &["tls/10.0.0.1:7447".into()], &[], &tls).unwrap();
+        for ep in ["tcp/0.0.0.0:7447", "tls/10.0.0.1:7447"] {
+            let r = settings("r", Role::Plant, &[ep.into()], &[], &tls);
+            assert!(matches!(r, Err(ConfigError::NotTls { .. })), "{ep}");
+        }
+        let s = settings("r", Role::Plant, &["quic/10.0.0.1:7447".into()], &[], &tls).unwrap();
         let get = |k: &str| s.iter().find(|(x, _)| x == k).map(|(_, v)| v.clone());
         assert_eq!(get("transport/link/tls/enable_mtls"), Some(json!(true)));
         assert_eq!(get("transport/unicast/max_sessions"), Some(json!(1)));
@@ -177,7 +180,7 @@ mod tests {
         assert!(get("access_control").is_some());
         let plain = Security::InsecurePlaintext;
         assert!(matches!(
-            settings("r", Role::Plant, &["tls/h:1".into()], &[], &plain),
+            settings("r", Role::Plant, &["quic/h:1".into()], &[], &plain),
             Err(ConfigError::NotPlain { .. })
         ));
         let s = settings("r", Role::Controller, &[], &["tcp/10.0.0.1:7447".into()], &plain).unwrap();
@@ -190,7 +193,7 @@ mod tests {
         crate::certs::make(&d, 1, &["127.0.0.1".into()]).unwrap();
         for role in [Role::Plant, Role::Controller] {
             let sec = Security::MutualTls(RoleFiles::open(&d, role).unwrap());
-            zenoh_config("r1", role, &["tls/127.0.0.1:0".into()], &[], &sec).expect("zenoh accepts it");
+            zenoh_config("r1", role, &["quic/127.0.0.1:0".into()], &[], &sec).expect("zenoh accepts it");
         }
         let _ = std::fs::remove_dir_all(d);
     }

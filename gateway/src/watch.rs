@@ -108,8 +108,10 @@ fn acl_denial(message: &str) -> bool {
 /// The records of Zenoh 1.10 that mean a refusal, by target and words. Access-control records
 /// go through [`acl_denial`] (it keeps the precomputation apart), so call this in their order.
 pub fn classify(target: &str, message: &str) -> Option<EventKind> {
-    if target.starts_with("zenoh_link_tls") && message.contains("Hint: increase the system open file limit") {
-        // the accept loop's error: the TLS handshake of an incoming link failed
+    let link = target.starts_with("zenoh_link_tls") || target.starts_with("zenoh_link_commons::quic");
+    if link && message.contains("Hint: increase the system open file limit") {
+        // the accept loop's error: the TLS handshake of an incoming link failed (QUIC: "QUIC
+        // acceptor failed: …")
         return Some(EventKind::HandshakeRefused);
     }
     if target.starts_with("zenoh::net::routing::interceptor::access_control") {
@@ -126,6 +128,7 @@ pub fn targets() -> tracing_subscriber::filter::Targets {
     use tracing::Level;
     tracing_subscriber::filter::Targets::new()
         .with_target("zenoh_link_tls", Level::WARN)
+        .with_target("zenoh_link_commons::quic", Level::WARN)
         .with_target("zenoh::net::routing::interceptor::access_control", Level::TRACE)
         .with_target("zenoh_transport::unicast::manager", Level::TRACE)
 }
@@ -192,7 +195,7 @@ impl<S: tracing::Subscriber> Layer<S> for Watch {
         ev.record(&mut buf);
         let text = std::str::from_utf8(&buf.b[..buf.n]).unwrap_or("");
         if let Some(kind) = classify(ev.metadata().target(), text) {
-            let detail = text.split(". Hint:").next().unwrap_or(text).to_string();
+            let detail = text.split(" Hint:").next().unwrap_or(text).trim_end_matches('.').to_string();
             self.0.emit(kind, detail);
         }
     }
@@ -294,6 +297,13 @@ mod tests {
             Some(EventKind::HandshakeRefused)
         );
         assert_eq!(classify(tls, "Accepted TLS connection on 1.2.3.4:5"), None);
+        assert_eq!(
+            classify(
+                "zenoh_link_commons::quic::unicast",
+                "QUIC acceptor failed: ConnectionLost(TransportError(Error { code: Code::crypto(74) })) Hint: increase the system open file limit."
+            ),
+            Some(EventKind::HandshakeRefused)
+        );
         let acl = "zenoh::net::routing::interceptor::access_control";
         assert_eq!(
             classify(acl, "a1b2 on subject(cert wmr-controller-side) is unauthorized to put on wmr/r/state"),

@@ -83,14 +83,14 @@ pub struct Args {
     #[arg(long, hide = true)]
     pub controller_contract_version: Option<u32>,
     /// The controller runs on another host: instead of controller-proc, start wmr-gateway
-    /// (plant side) listening on this Zenoh endpoint, e.g. tls/10.0.0.1:7447 (this host's
+    /// (plant side) listening on this Zenoh endpoint, e.g. quic/10.0.0.1:7447 (this host's
     /// address on the link, with --link-certs); the far host runs controller-proc and
-    /// `wmr-gateway --side controller --connect tls/THIS_HOST:7447 --certs DIR`
+    /// `wmr-gateway --side controller --connect quic/THIS_HOST:7447 --certs DIR`
     /// (docs/two-machines.md).
     #[arg(long, value_name = "ENDPOINT")]
     pub remote_controller: Option<String>,
     /// With --remote-controller: the folder of `wmr-gateway certs` on this host (ca.pem,
-    /// plant-side.pem/.key): the link is mutual TLS with access control (endpoint tls/…).
+    /// plant-side.pem/.key): the link is mutual TLS with access control (endpoint quic/…).
     #[arg(long, value_name = "DIR")]
     pub link_certs: Option<PathBuf>,
     /// With --remote-controller: plain TCP/UDP, no authentication or encryption (warned, and

@@ -92,7 +92,7 @@ pub struct RunEndReport {
     /// final, final_refused, plant_gone, no_final_after_stop, second_interrupt,
     /// interrupted_connecting.
     pub ending: crate::monitor::machine::Ending,
-    /// Each cause with its time after t_0 [s] (negative: before START).
+    /// Each cause with its time after t_0 [s] (negative: before START; 0 when it never started).
     pub causes: Vec<CauseAt>,
 }
 
@@ -104,7 +104,8 @@ pub struct CauseAt {
 
 impl RunEndReport {
     fn new(e: &crate::monitor::machine::RunEnd, t0_ns: u64) -> Self {
-        let at = |ns: u64| (ns as f64 - t0_ns as f64) / 1e9;
+        // a run that never started has no t_0: its causes are at 0
+        let at = |ns: u64| if t0_ns == 0 { 0.0 } else { (ns as f64 - t0_ns as f64) / 1e9 };
         let causes = e.causes.iter().map(|&(c, ns)| CauseAt { cause: c.name(), at_s: at(ns) }).collect();
         RunEndReport { ending: e.ending, causes }
     }

@@ -56,7 +56,7 @@ pub fn stop_flag() -> Result<Arc<AtomicU32>, Failure> {
     Ok(FLAG.get_or_init(|| stop).clone())
 }
 
-/// `--remote-controller`: mutual TLS (tls/ endpoint, `--link-certs`) unless plaintext is asked
+/// `--remote-controller`: mutual TLS (quic/ endpoint, `--link-certs`) unless plaintext is asked
 /// for by name; the flags of the link need a link.
 fn check_link(a: &Args) -> Result<(), Failure> {
     let Some(ep) = &a.remote_controller else {
@@ -66,7 +66,7 @@ fn check_link(a: &Args) -> Result<(), Failure> {
         }
         return Ok(());
     };
-    let tls = ep.starts_with("tls/");
+    let tls = ep.starts_with("quic/");
     match (a.insecure_plaintext, &a.link_certs) {
         (true, _) if tls => Err(anyhow!("--remote-controller {ep} with --insecure-plaintext: give a tcp/ or udp/ endpoint")),
         (true, Some(_)) => Err(anyhow!("--link-certs with --insecure-plaintext: choose one")),
@@ -78,7 +78,7 @@ fn check_link(a: &Args) -> Result<(), Failure> {
             "--remote-controller {ep}: give --link-certs DIR (made by `wmr-gateway certs --out DIR`) for mutual TLS, or --insecure-plaintext"
         )),
         (false, Some(_)) if !tls => Err(anyhow!(
-            "--remote-controller {ep}: with --link-certs the endpoint is tls/HOST:PORT (plain tcp/udp only with --insecure-plaintext)"
+            "--remote-controller {ep}: with --link-certs the endpoint is quic/HOST:PORT (mutual TLS inside QUIC; plain tcp/udp only with --insecure-plaintext)"
         )),
         (false, Some(d)) if !d.join("plant-side.pem").exists() => Err(anyhow!(
             "--link-certs {}: no plant-side.pem there (make the credentials with `wmr-gateway certs --out DIR`)",

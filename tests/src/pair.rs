@@ -93,9 +93,9 @@ impl Pair {
         self.children.push(c);
     }
 
-    /// The plant side's endpoint: mutual TLS on its veth address.
+    /// The plant side's endpoint: mutual TLS (QUIC) on its veth address.
     pub fn endpoint(&self) -> String {
-        format!("tls/{}:7447", self.addr_a)
+        format!("quic/{}:7447", self.addr_a)
     }
 
     /// The controller side: its gateway connecting to ours (mutual TLS, the controller side's

@@ -93,12 +93,12 @@ fn outsiders_without_the_benchs_certificate_are_refused_and_the_run_passes() {
     let (sup, err) = supervisor_until(&p, &id, &out, &REAL_TIME, "started run");
     let other = other_ca(&out);
     let ep = p.endpoint();
-    let plain = ep.replacen("tls/", "tcp/", 1);
+    let plain = ep.replacen("quic/", "tcp/", 1);
     let ca = p.certs.join("ca.pem").display().to_string();
     let listen = ["--run-id", &id, "--subscribe", "wmr/**", "--forge-torques", "--seconds", "1"];
     let attempts: Vec<(&str, Vec<String>)> = vec![
-        ("plain TCP to the TLS port", strs(&["--connect", &plain])),
-        ("TLS without a certificate", strs(&["--connect", &ep, "--ca", &ca])),
+        ("plain TCP to the port", strs(&["--connect", &plain])),
+        ("QUIC/TLS without a certificate", strs(&["--connect", &ep, "--ca", &ca])),
         (
             "a certificate of another CA",
             strs(&[
@@ -125,7 +125,8 @@ fn outsiders_without_the_benchs_certificate_are_refused_and_the_run_passes() {
     assert_eq!(rep["outcome"], "passed");
     let link = &rep["link"];
     assert_eq!(link["security"], "mutual_tls");
-    assert!(link["handshakes_refused"].as_u64().unwrap() >= 3, "{link:#}");
+    // (plain TCP finds nothing listening: refused by the kernel, not a handshake)
+    assert!(link["handshakes_refused"].as_u64().unwrap() >= 2, "{link:#}");
     let peers = link["peers"].as_array().unwrap();
     assert!(!peers.is_empty() && peers.iter().all(|p| p["certificate"] == "wmr-controller-side"), "{link:#}");
     assert_eq!(rep["contract_violations"], serde_json::json!([]));

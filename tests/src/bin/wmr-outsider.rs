@@ -5,7 +5,7 @@
 //! gw_send_ns u64 LE | the message's #[repr(C)] bytes`). After `--seconds` it prints one JSON
 //! line: whether a session to any peer came up, what it received per key, what it put.
 //!
-//!     wmr-outsider --connect tls/10.0.0.1:7447 [--ca ca.pem] [--cert c.pem --key c.key]
+//!     wmr-outsider --connect quic/10.0.0.1:7447 [--ca ca.pem] [--cert c.pem --key c.key]
 //!                  --run-id ID [--subscribe KEY]... [--put-state] [--put-command] [--forge-torques]
 //!                  [--wait-connect S] [--seconds S]
 //!
