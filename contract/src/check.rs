@@ -78,6 +78,9 @@ impl Broken {
     pub fn add(&mut self, v: Violation) {
         self.0 |= 1 << v as u8;
     }
+    pub fn remove(&mut self, v: Violation) {
+        self.0 &= !(1 << v as u8);
+    }
     pub fn has(self, v: Violation) -> bool {
         self.0 & (1 << v as u8) != 0
     }

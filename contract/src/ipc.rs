@@ -105,6 +105,8 @@ pub enum IpcError {
     },
     #[error("iceoryx2: listing the nodes of the run")]
     ListNodes(#[source] NodeListFailure),
+    #[error("iceoryx2: creating the WaitSet")]
+    WaitSet(#[source] iceoryx2::waitset::WaitSetCreateError),
 }
 
 impl IpcError {

@@ -6,6 +6,7 @@
 //! - [`check`]: the rules a reader applies to what a peer sent (contract violations);
 //! - [`ipc`]: the iceoryx2 plumbing with typed errors;
 //! - [`endpoint`]: the plant side of the contract as a state machine over a [`endpoint::Drive`];
+//! - [`controller`]: the controller side as a state machine over a [`controller::ControlLaw`];
 //! - [`rt`]: the real-time profile (SCHED_FIFO, mlockall, affinity), [`alloc_count`]: the
 //!   counting allocator the loop processes install.
 //!
@@ -14,6 +15,7 @@
 
 pub mod alloc_count;
 pub mod check;
+pub mod controller;
 pub mod endpoint;
 pub mod ipc;
 pub mod names;

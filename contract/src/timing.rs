@@ -56,3 +56,12 @@ pub const FUTURE_SLACK_NS: u64 = 100_000;
 /// run without it (real time; lockstep adds [`LOCKSTEP_TORQUE_TIMEOUT_NS`], the longest a
 /// lockstep plant may sit in one tick before it reads the command).
 pub const STOP_WAIT_NS: u64 = 2_000_000_000;
+
+/// The controller endpoint's longest single wait for a state (it then looks at its commands and
+/// its heartbeat).
+pub const CONTROLLER_WAIT_NS: u64 = 50_000_000;
+
+/// After START, a controller that hears no state for this long ends its run: a plant (or a
+/// link) that is gone brings no STOP. Long beside any stall the rig injects on purpose (the
+/// controller, resumed, finds the states that came meanwhile).
+pub const CONTROLLER_GIVE_UP_NS: u64 = 10_000_000_000;
