@@ -20,6 +20,9 @@ pub struct Pair {
     /// The credentials of `wmr-gateway certs` for this pair (the plant side's address in its
     /// certificate), in the repository's target folder (both namespaces see it).
     pub certs: PathBuf,
+    /// The scenario both sides read (the controller's period must be the plant's: its endpoint
+    /// refuses states whose t_s is not k·h): u-shape.toml, or [`Pair::with_period_us`]'s copy.
+    pub scenario: String,
     children: Vec<Child>,
 }
 
@@ -51,6 +54,7 @@ impl Pair {
             veth_a: va.clone(),
             addr_a: addr_a.clone(),
             certs,
+            scenario: scenario("u-shape.toml"),
             children: Vec::new(),
         };
         ip(&["netns", "add", &b]);
@@ -88,6 +92,18 @@ impl Pair {
         c
     }
 
+    /// Both sides run the U-shape scenario at period `h_us` (a copy beside the certificates).
+    pub fn with_period_us(mut self, h_us: u64) -> Pair {
+        let text = std::fs::read_to_string(scenario("u-shape.toml")).expect("u-shape.toml");
+        let want = format!("step_s = {}", h_us as f64 * 1e-6);
+        let copy = text.replacen("step_s = 0.001", &want, 1);
+        assert!(copy.contains(&want), "u-shape.toml has no `step_s = 0.001`");
+        let path = self.certs.with_file_name(format!("u-shape-{h_us}us.toml"));
+        std::fs::write(&path, copy).expect("scenario copy");
+        self.scenario = path.display().to_string();
+        self
+    }
+
     /// A child of the test's own in one of the namespaces, reaped with the pair.
     pub fn adopt(&mut self, c: Child) {
         self.children.push(c);
@@ -109,7 +125,7 @@ impl Pair {
             ep = self.endpoint(),
             certs = self.certs.display(),
             extra = gw_args.join(" "),
-            scn = scenario("u-shape.toml"),
+            scn = self.scenario,
             out = out.display(),
         );
         let c = self.on(&self.b, &script).stdout(Stdio::null()).stderr(Stdio::inherit()).spawn().unwrap();
@@ -123,7 +139,7 @@ impl Pair {
             sup = bin_dir().join("supervisor").display(),
             ep = self.endpoint(),
             certs = self.certs.display(),
-            scn = scenario("u-shape.toml"),
+            scn = self.scenario,
             out = out.join("run").display(),
             args = args.join(" "),
         );

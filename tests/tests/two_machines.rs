@@ -41,19 +41,16 @@ fn lockstep_across_the_pair_equals_simulate() {
 
 /// Real time across the pair with a deadline sized for the link: the run completes with its
 /// report, and the share of ticks whose torque came after D is reported. Sized for a debug
-/// build (the suite's): Zenoh unoptimised takes about 1 ms a round trip here, so h = 5 ms and
-/// D = 4 ms; a release build holds 1 kHz (docs/two-machines.md has its figures).
+/// build (the suite's): Zenoh unoptimised takes about 1 ms a round trip here, so h = 5 ms (a
+/// scenario copy both sides read) and D = 4 ms; a release build holds 1 kHz
+/// (docs/two-machines.md has its figures).
 #[test]
 fn a_real_time_run_across_the_pair_completes_with_its_report() {
-    let mut p = Pair::new();
+    let mut p = Pair::new().with_period_us(5000);
     let (id, out) = (run_id("tmr"), out_dir("tmr"));
     p.start_controller_side(&id, &out, &[]);
     let o = p
-        .supervisor(
-            &id,
-            &out,
-            &["--duration", "3", "--step-us", "5000", "--deadline-us", "4000", "--miss-policy", "warn"],
-        )
+        .supervisor(&id, &out, &["--duration", "3", "--deadline-us", "4000", "--miss-policy", "warn"])
         .output()
         .unwrap();
     let rep = report(&o);
@@ -62,7 +59,8 @@ fn a_real_time_run_across_the_pair_completes_with_its_report() {
     assert_eq!(rep["timing"]["cycles"], 600);
     let share = rep["remote_controller"]["late_share"].as_f64().unwrap();
     let misses = rep["timing"]["deadline_misses"]["total"].as_f64().unwrap();
-    assert_eq!(share, misses / 600.0);
+    // (serde_json's default float parser may be one ulp off the number the report wrote)
+    assert!((share - misses / 600.0).abs() < 1e-12, "late share {share} against {misses} misses / 600");
     assert!(rep["timing"]["loop_latency_us"]["count"].as_u64().unwrap() > 0);
     let _ = std::fs::remove_dir_all(out);
 }
