@@ -6,8 +6,9 @@
 
 pub mod pair;
 
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, ChildStderr, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Folder with the workspace binaries of the profile this test was built in.
@@ -149,4 +150,37 @@ pub fn conform_failures(v: &serde_json::Value) -> Vec<String> {
         .filter(|r| r["pass"] == false && r["timing"] == false)
         .map(|r| r["rule"].as_str().unwrap_or("?").to_string())
         .collect()
+}
+
+/// `supervisor run --run-id ID --json --no-plots --scenario u-shape.toml --out DIR EXTRA…`,
+/// spawned with stdout and stderr piped (the caller reads and reaps it).
+pub fn spawn_run(id: &str, dir: &Path, extra: &[&str]) -> Child {
+    supervisor()
+        .args(["run", "--run-id", id, "--json", "--no-plots", "--scenario", &scenario("u-shape.toml"), "--out"])
+        .arg(dir)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn supervisor")
+}
+
+/// Reads `err` until a line contains `pat` (a process says where it is: no sleeps) and returns
+/// that line; `seen` collects every line read. Panics if the stream ends first.
+pub fn read_until(err: &mut impl BufRead, pat: &str, seen: &mut String) -> String {
+    let mut line = String::new();
+    loop {
+        line.clear();
+        let n = err.read_line(&mut line).unwrap_or(0);
+        assert!(n > 0, "the process ended before saying `{pat}`:\n{seen}");
+        seen.push_str(&line);
+        if line.contains(pat) {
+            return line;
+        }
+    }
+}
+
+/// The stderr of a spawned child, for [`read_until`].
+pub fn stderr_of(child: &mut Child) -> std::io::BufReader<ChildStderr> {
+    std::io::BufReader::new(child.stderr.take().expect("stderr piped"))
 }

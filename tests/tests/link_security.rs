@@ -186,11 +186,7 @@ fn the_controllers_certificate_is_held_to_its_role_and_to_one_peer() {
     p.start_controller_side(&id, &out, &[]);
     // the run goes: the stolen certificate again, now as a second peer
     let mut err = err;
-    let mut line = String::new();
-    while !line.contains("started run") {
-        line.clear();
-        assert!(err.read_line(&mut line).unwrap() > 0, "the run did not start");
-    }
+    read_until(&mut err, "started run", &mut String::new());
     let mut args = stolen.to_vec();
     args.extend(strs(&["--subscribe", &format!("wmr/{id}/state"), "--forge-torques"]));
     let o = outsider(&p.b, &args);
@@ -280,20 +276,9 @@ fn plaintext_is_refused_unless_asked_for_and_then_recorded() {
 fn another_user_on_the_plant_host_cannot_join_or_inject() {
     let id = run_id("uid");
     let dir = temp_dir("uid");
-    let mut sup = supervisor()
-        .args(["run", "--run-id", &id, "--json", "--no-plots", "--scenario", &scenario("u-shape.toml"), "--out"])
-        .arg(&dir)
-        .args(["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(sup.stderr.take().unwrap());
-    let mut line = String::new();
-    while !line.contains("started run") {
-        line.clear();
-        assert!(err.read_line(&mut line).unwrap() > 0, "the run did not start");
-    }
+    let mut sup = spawn_run(&id, &dir, &["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000"]);
+    let mut err = stderr_of(&mut sup);
+    read_until(&mut err, "started run", &mut String::new());
     let as_nobody = |bin: &str, args: &[&str]| {
         Command::new("setpriv")
             .args(["--reuid=nobody", "--regid=nogroup", "--clear-groups", "--"])

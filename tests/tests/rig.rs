@@ -2,7 +2,7 @@
 //! iceoryx2. Every test has its own run id (its own iceoryx2 namespace) and checks that nothing of
 //! its run is left running or in shared memory. No timing thresholds: timing is in the reports.
 
-use std::io::{BufRead, BufReader};
+use std::io::BufReader;
 use std::process::{Child, Stdio};
 use wmr_hil_tests::*;
 
@@ -135,23 +135,9 @@ fn start_running(
     dir: &std::path::Path,
     extra: &[&str],
 ) -> (Child, u64, BufReader<std::process::ChildStderr>) {
-    let mut child = supervisor()
-        .args(["run", "--run-id", id, "--json", "--no-plots", "--scenario", &scenario("u-shape.toml"), "--out"])
-        .arg(dir)
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn supervisor");
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    loop {
-        line.clear();
-        assert!(err.read_line(&mut line).unwrap() > 0, "supervisor ended before starting the run");
-        if line.contains("started run") {
-            break;
-        }
-    }
+    let mut child = spawn_run(id, dir, extra);
+    let mut err = stderr_of(&mut child);
+    let line = read_until(&mut err, "started run", &mut String::new());
     let ctrl_pid: u64 = line.rsplit("controller pid ").next().unwrap().trim().parse().unwrap();
     (child, ctrl_pid, err)
 }

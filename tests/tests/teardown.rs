@@ -6,7 +6,7 @@
 //! test can freeze or kill it at the moment it needs. (Each test's own safety net is a bounded
 //! wait in Drop; nothing waits on time to synchronise.)
 
-use std::io::{BufRead, BufReader};
+use std::io::BufReader;
 use std::path::Path;
 use std::process::{Child, ChildStderr, Command, Stdio};
 use wmr_hil_tests::*;
@@ -20,15 +20,8 @@ struct Run {
 
 impl Run {
     fn start(id: &str, dir: &Path, extra: &[&str]) -> Run {
-        let mut child = supervisor()
-            .args(["run", "--run-id", id, "--json", "--no-plots", "--scenario", &scenario("u-shape.toml"), "--out"])
-            .arg(dir)
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn supervisor");
-        let err = BufReader::new(child.stderr.take().unwrap());
+        let mut child = spawn_run(id, dir, extra);
+        let err = stderr_of(&mut child);
         // the safety net that turns a hung supervisor (the bug these tests are about) into a
         // failed test instead of a hung suite: killed if still running after 120 s
         let pid = child.id();
@@ -43,16 +36,7 @@ impl Run {
     }
     /// Reads stderr until a line contains `pat` (no sleeps: the supervisor says where it is).
     fn wait_for(&mut self, pat: &str) -> String {
-        let mut line = String::new();
-        loop {
-            line.clear();
-            let n = self.err.read_line(&mut line).unwrap();
-            assert!(n > 0, "supervisor ended before saying `{pat}`:\n{}", self.seen);
-            self.seen += &line;
-            if line.contains(pat) {
-                return line;
-            }
-        }
+        read_until(&mut self.err, pat, &mut self.seen)
     }
     fn signal(&self, sig: i32) {
         // SAFETY: signalling our own child
