@@ -210,7 +210,7 @@ fn run() -> Result<()> {
         eprintln!("controller-proc: warning: {} states or commands refused: {} ({})", e.count, v.name(), v.rule());
     }
     if sum.before_start > 0 {
-        eprintln!("controller-proc: warning: {} states came before START (not answered)", sum.before_start);
+        eprintln!("controller-proc: warning: {} states came before START (answered; START was late)", sum.before_start);
     }
     if sum.send_failures > 0 {
         eprintln!("controller-proc: warning: {} torques could not be sent", sum.send_failures);

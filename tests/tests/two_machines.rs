@@ -50,7 +50,21 @@ fn a_real_time_run_across_the_pair_completes_with_its_report() {
     let (id, out) = (run_id("tmr"), out_dir("tmr"));
     p.start_controller_side(&id, &out, &[]);
     let o = p
-        .supervisor(&id, &out, &["--duration", "3", "--deadline-us", "4000", "--miss-policy", "warn"])
+        // (the plant's watchdog off, as in the other wiring tests: a debug build's link stalls)
+        .supervisor(
+            &id,
+            &out,
+            &[
+                "--duration",
+                "3",
+                "--deadline-us",
+                "4000",
+                "--miss-policy",
+                "warn",
+                "--plant-watchdog-ticks",
+                "1000000000",
+            ],
+        )
         .output()
         .unwrap();
     let rep = report(&o);

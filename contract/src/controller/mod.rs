@@ -4,7 +4,8 @@
 //! controller of your own is this endpoint plus your law.
 //!
 //! The rules it owns (docs/contract.md, "What a controller must do"): READY beats until START;
-//! START gives N; every state is checked with the supervisor's checks ([`crate::check`]) before
+//! START gives N (a state before it is answered all the same: across a link START may come
+//! late); every state is checked with the supervisor's checks ([`crate::check`]) before
 //! the law sees it — a state that breaks the contract is counted, reported in the status
 //! (`detail::PEER_VIOLATION`) and never answered (the plant counts that tick as a miss); each
 //! accepted state is answered once, with its seq; FINAL and STOP end the run, SAFE_STOP does not
@@ -87,7 +88,7 @@ pub struct ControllerSummary {
     pub answered: u64,
     /// States and commands that broke the contract, by class.
     pub violations: ViolationLog,
-    /// States that came before START (not answered).
+    /// States that came before START (answered; their FINAL tick not judged).
     pub before_start: u64,
     /// Torques whose send failed.
     pub send_failures: u64,
@@ -103,6 +104,8 @@ pub struct ControllerEndpoint<L: ControlLaw, C: Clock, T: ControllerTransport> {
     pub transport: T,
     status: Status,
     checker: Option<StateChecker>,
+    /// The check of states that came before START (N unknown).
+    provisional: Option<StateChecker>,
     violations: ViolationLog,
     answered: u64,
     before_start: u64,
@@ -121,6 +124,7 @@ impl<L: ControlLaw, C: Clock, T: ControllerTransport> ControllerEndpoint<L, C, T
             transport,
             status,
             checker: None,
+            provisional: None,
             violations: ViolationLog::default(),
             answered: 0,
             before_start: 0,
@@ -183,13 +187,28 @@ impl<L: ControlLaw, C: Clock, T: ControllerTransport> ControllerEndpoint<L, C, T
 
     /// One state as it arrived at `t_receive`: checked, then answered once, or refused.
     fn state(&mut self, st: State, t_receive: u64) -> Option<Ending> {
-        let Some(checker) = self.checker.as_mut() else {
+        let known_n = self.checker.is_some();
+        if !known_n {
+            // a state before START: across a link START can come late or be lost (the far
+            // side's routes settle after its READY came through), so the state is answered,
+            // checked against a run of unknown length (its FINAL tick is judged once START
+            // gives N)
             self.before_start += 1;
-            return None;
-        };
+            let shape = RunShape {
+                ticks: u64::MAX / 2,
+                h_ns: self.cfg.h_ns,
+                t0_ns: None,
+                max_torque_nm: self.cfg.max_torque_nm,
+            };
+            self.provisional.get_or_insert_with(|| StateChecker::new(shape));
+        }
+        let checker = self.checker.as_mut().or(self.provisional.as_mut())?;
         // the timestamps may be another host's clock: no "future" check here (see the module)
         let mut broken = checker.check(&st, u64::MAX);
         broken.remove(Violation::StateSeqGap);
+        if !known_n {
+            broken.remove(Violation::FinalWrongTick);
+        }
         if !broken.is_empty() {
             self.refuse(broken, Some(st.seq), Example::State(st));
             return None;

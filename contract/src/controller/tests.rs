@@ -254,15 +254,20 @@ fn stop_ends_the_run_safe_stop_does_not() {
     assert_eq!(r.torques().last().unwrap().seq, 29, "answered through the safe-stop, up to STOP");
 }
 
+/// Across a link START may come late (or be lost): the states before it are answered, still
+/// checked (a NaN is refused), and the run goes on when START comes.
 #[test]
-fn states_before_start_are_not_answered() {
+fn states_before_start_are_answered_and_still_checked() {
     let mut r = rig(vec![]);
     r.states(0..3, 10);
+    r.w.0.borrow_mut().states[1].1.y_m = f64::NAN;
     r.w.0.borrow_mut().commands.push_back((T0 + 5 * H, cmd(command_kind::START, 10)));
     r.states(5..=10, 10);
     let s = r.run();
     assert_eq!(s.before_start, 3);
-    assert_eq!(r.torques().first().unwrap().seq, 5);
+    assert_eq!(r.torques().iter().map(|t| t.seq).collect::<Vec<_>>(), [0, 2, 5, 6, 7, 8, 9]);
+    assert_eq!(s.violations.count(Violation::StateNonFinite), 1);
+    assert_eq!(s.ending, Ending::Final);
 }
 
 #[test]
