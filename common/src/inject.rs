@@ -47,6 +47,20 @@ impl InjectKind {
             InjectKind::Stall | InjectKind::Kill | InjectKind::Delay | InjectKind::Drop | InjectKind::Corrupt
         )
     }
+    /// The name of the kind in a scenario's `kind = "…"` and an inject spec.
+    pub fn name(self) -> &'static str {
+        match self {
+            InjectKind::Force => "force",
+            InjectKind::Slip => "slip",
+            InjectKind::Skid => "skid",
+            InjectKind::Payload => "payload",
+            InjectKind::Stall => "stall",
+            InjectKind::Kill => "kill",
+            InjectKind::Delay => "delay",
+            InjectKind::Drop => "drop",
+            InjectKind::Corrupt => "corrupt",
+        }
+    }
     /// Faults the controller process carries out itself.
     pub fn in_controller(self) -> bool {
         matches!(self, InjectKind::Delay | InjectKind::Drop | InjectKind::Corrupt)

@@ -350,11 +350,18 @@ pub fn notify(n: &Notifier) -> bool {
     crate::alloc_count::ipc_scope(|| n.notify().is_ok())
 }
 
-/// Blocks on an event for at most `timeout`, then drains it.
+/// Blocks on an event for at most `timeout`, then drains it. Under a microsecond it only
+/// drains: iceoryx2 0.10's Linux listener sets the timeout as SO_RCVTIMEO, whose `timeval` holds
+/// whole microseconds, and a zero `timeval` there means *no* timeout — a wait of 0–999 ns would
+/// block until the next notification, or forever.
 #[inline]
 pub fn wait(l: &Listener, timeout: core::time::Duration) {
     crate::alloc_count::ipc_scope(|| {
-        let _ = l.timed_wait(|_| {}, timeout);
+        let _ = if timeout < core::time::Duration::from_micros(1) {
+            l.try_wait(|_| {})
+        } else {
+            l.timed_wait(|_| {}, timeout)
+        };
     });
 }
 
@@ -436,4 +443,73 @@ pub fn clean_dead_nodes(run_id: &str) -> Result<Vec<String>, IpcError> {
     })
     .map_err(IpcError::ListNodes)?;
     Ok(cleaned)
+}
+
+/// Where iceoryx2 0.10 keeps a run's shared memory, and its node and service files.
+pub const SHM: &str = "/dev/shm";
+pub const IOX_ROOT: &str = "/tmp/iceoryx2";
+
+/// Deletes every file of run `id` in /dev/shm and /tmp/iceoryx2 (call after all nodes are gone).
+/// Returns the number of files removed.
+pub fn remove_prefix_files(id: &str) -> usize {
+    let prefix = crate::names::prefix(id);
+    let mut n = 0;
+    let mut rm_in = |dir: &std::path::Path| {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) && std::fs::remove_file(e.path()).is_ok() {
+                    n += 1;
+                }
+            }
+        }
+    };
+    rm_in(std::path::Path::new(SHM));
+    rm_in(&std::path::Path::new(IOX_ROOT).join("services"));
+    rm_in(&std::path::Path::new(IOX_ROOT).join("nodes"));
+    // node folders are named by node id; remove ours once they hold only our files
+    if let Ok(rd) = std::fs::read_dir(std::path::Path::new(IOX_ROOT).join("nodes")) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                let files: Vec<_> = std::fs::read_dir(&p).map(|r| r.flatten().collect()).unwrap_or_default();
+                if !files.is_empty() && files.iter().all(|f| f.file_name().to_string_lossy().starts_with(&prefix)) {
+                    n += files.len();
+                    let _ = std::fs::remove_dir_all(&p);
+                }
+            }
+        }
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    /// A wait of under a microsecond returns (iceoryx2's zero `timeval` would block forever).
+    #[test]
+    fn a_wait_shorter_than_a_microsecond_returns() {
+        let id = format!("ipcwait{}", std::process::id());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let waiter = {
+            let id = id.clone();
+            std::thread::spawn(move || {
+                let node = node(&id, crate::names::node_name::SUPERVISOR).unwrap();
+                let svc = Services::open(&node, "test").unwrap();
+                let l = listener(&svc.state_event, crate::names::service::STATE_EVENT).unwrap();
+                for ns in [0, 1, 999] {
+                    wait(&l, Duration::from_nanos(ns));
+                    tx.send(ns).unwrap();
+                }
+            })
+        };
+        // a hang detector, not a timing threshold: each wait returns at once or never
+        for ns in [0, 1, 999] {
+            assert_eq!(rx.recv_timeout(Duration::from_secs(60)), Ok(ns), "a wait of {ns} ns did not return");
+        }
+        waiter.join().unwrap();
+        assert!(list_nodes(&id).unwrap_or_default().is_empty());
+        remove_prefix_files(&id);
+    }
 }

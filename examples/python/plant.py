@@ -15,137 +15,16 @@ catch that (exit 6, report written, shared memory cleaned).
 """
 
 import argparse
-import ctypes
 import math
 import os
 import signal
-import time
 import tomllib
 
-import iceoryx2 as iox2
-
-CONTRACT_VERSION = 1
-# docs/contract.md, "Timing": the constants of contract/src/timing.rs
-READY_BEAT_NS = 2_000_000
-HEARTBEAT_PERIOD_NS = 100_000_000
-START_MAX_LEAD_NS = 1_000_000_000
-BRAKE_DECEL_MPS2, BRAKE_ALPHA_RADPS2 = 2.0, 8.0
-WATCHDOG_TICKS = 100
-
-# state_flags
-PREV_MISSED, PREV_REJECTED, SAFE_STOP, FINAL, STOPPED, AT_REST = 1, 2, 4, 8, 16, 32
-INJECT_REFUSED = 1 << 9
-# command kinds, roles, phases
-START, STOP, SAFE_STOP_CMD, INJECT = 1, 2, 3, 4
-ROLE_PLANT = 1
-READY, RUNNING, DONE, PHASE_SAFE_STOP = 1, 2, 3, 4
-
-
-class State(ctypes.Structure):
-    _fields_ = [
-        ("seq", ctypes.c_uint64), ("t_nominal_ns", ctypes.c_uint64), ("t_wake_ns", ctypes.c_uint64),
-        ("t_publish_ns", ctypes.c_uint64), ("t_s", ctypes.c_double), ("x_m", ctypes.c_double),
-        ("y_m", ctypes.c_double), ("xdot_mps", ctypes.c_double), ("ydot_mps", ctypes.c_double),
-        ("theta_rad", ctypes.c_double), ("u_mps", ctypes.c_double), ("r_radps", ctypes.c_double),
-        ("disturbance", ctypes.c_double * 7), ("prev_applied_wheel_nm", ctypes.c_double * 2),
-        ("prev_step_ns", ctypes.c_uint64), ("flags", ctypes.c_uint32), ("_pad", ctypes.c_uint32),
-        ("misses_total", ctypes.c_uint64), ("rejected_total", ctypes.c_uint64),
-        ("late_total", ctypes.c_uint64), ("saturated_total", ctypes.c_uint64),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "wmr::State.v1"
-
-
-class Torque(ctypes.Structure):
-    _fields_ = [
-        ("seq", ctypes.c_uint64), ("tau_l_nm", ctypes.c_double), ("tau_r_nm", ctypes.c_double),
-        ("t_receive_ns", ctypes.c_uint64), ("t_send_ns", ctypes.c_uint64), ("sigma", ctypes.c_double * 2),
-        ("flags", ctypes.c_uint32), ("controller_id", ctypes.c_uint32),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "wmr::Torque.v1"
-
-
-class Command(ctypes.Structure):
-    _fields_ = [
-        ("seq", ctypes.c_uint64), ("kind", ctypes.c_uint32), ("_pad", ctypes.c_uint32),
-        ("t0_ns", ctypes.c_uint64), ("ticks", ctypes.c_uint64), ("args", ctypes.c_double * 8),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "wmr::Command.v1"
-
-
-class Status(ctypes.Structure):
-    _fields_ = [
-        ("role", ctypes.c_uint32), ("phase", ctypes.c_uint32), ("pid", ctypes.c_uint32),
-        ("contract_version", ctypes.c_uint32), ("beat", ctypes.c_uint64), ("t_ns", ctypes.c_uint64),
-        ("last_seq", ctypes.c_uint64), ("loop_allocations", ctypes.c_uint64),
-        ("loop_allocations_ipc", ctypes.c_uint64), ("rt_flags", ctypes.c_uint32), ("detail", ctypes.c_uint32),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "wmr::Status.s2"
-
-
-assert (ctypes.sizeof(State), ctypes.sizeof(Torque), ctypes.sizeof(Command), ctypes.sizeof(Status)) == (216, 64, 96, 64)
-
-
-def now_ns():
-    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
-
-
-def sleep_until(t_ns):
-    while True:
-        d = t_ns - now_ns()
-        if d <= 0:
-            return
-        time.sleep(d / 1e9)
-
-
-class Services:
-    """The contract's services, opened with exactly the settings every peer uses."""
-
-    def __init__(self, run_id):
-        cfg = iox2.config.default()
-        cfg.global_cfg.prefix = iox2.FileName.new(f"wmr_{run_id}_")
-        self.node = (iox2.NodeBuilder.new().name(iox2.NodeName.new("plant")).config(cfg)
-                     .signal_handling_mode(iox2.SignalHandlingMode.Disabled).create(iox2.ServiceType.Ipc))
-
-        def pubsub(name, t, history=0):
-            return (self.node.service_builder(iox2.ServiceName.new(name)).publish_subscribe(t)
-                    .history_size(history).subscriber_max_buffer_size(4096).enable_safe_overflow(True)
-                    .max_publishers(1).max_subscribers(8).max_nodes(8).open_or_create())
-
-        def event(name):
-            return (self.node.service_builder(iox2.ServiceName.new(name)).event()
-                    .max_nodes(8).max_notifiers(8).max_listeners(8).open_or_create())
-
-        # status first, as every peer does (a peer of another version can still read ours)
-        self.status = pubsub("wmr/status/plant", Status, history=1).publisher_builder().create()
-        pubsub("wmr/status/controller", Status, history=1)
-        pubsub("wmr/status/supervisor", Status, history=1)
-        self.state = pubsub("wmr/state", State).publisher_builder().create()
-        self.state_event = event("wmr/state/event").notifier_builder().create()
-        self.torque = pubsub("wmr/torque", Torque).subscriber_builder().buffer_size(16).create()
-        event("wmr/torque/event")
-        self.command = pubsub("wmr/command", Command).subscriber_builder().buffer_size(16).create()
-        event("wmr/command/event")
-
-    @staticmethod
-    def take(sub, t):
-        s = sub.receive()
-        if s is None:
-            return None
-        v = t()
-        ctypes.memmove(ctypes.byref(v), s.payload(), ctypes.sizeof(t))
-        return v
+from wmr_contract import (AT_REST, BRAKE_ALPHA_RADPS2, BRAKE_DECEL_MPS2, CONTRACT_VERSION, DONE, FINAL, INJECT,
+                          INJECT_REFUSED, PHASE_SAFE_STOP, PREV_MISSED, PREV_REJECTED, READY, ROLE_PLANT, RUNNING,
+                          SAFE_STOP, SAFE_STOP_CMD, START, START_MAX_LEAD_NS, STOP, STOPPED, WATCHDOG_TICKS,
+                          HEARTBEAT_PERIOD_NS, READY_BEAT_NS, Command, Services, State, Status, Torque, now_ns,
+                          sleep_until)
 
 
 class Robot:
@@ -195,7 +74,7 @@ def main():
     signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
 
-    svc = Services(a.run_id)
+    svc = Services(a.run_id, "plant")
     status = Status(role=ROLE_PLANT, pid=os.getpid(), contract_version=CONTRACT_VERSION)
 
     def beat(phase):

@@ -9,8 +9,7 @@ use std::collections::BTreeSet;
 use std::fs;
 use std::path::Path;
 
-const SHM: &str = "/dev/shm";
-const IOX_ROOT: &str = "/tmp/iceoryx2";
+use contract::ipc::{IOX_ROOT, SHM};
 
 /// Run ids that have files in /dev/shm or under /tmp/iceoryx2.
 pub fn runs_with_files() -> BTreeSet<String> {
@@ -69,38 +68,7 @@ pub fn clean_dead_runs(except: &str) -> Vec<String> {
     cleaned
 }
 
-/// Deletes every file of run `id` in /dev/shm and /tmp/iceoryx2 (call after all nodes are gone).
-/// Returns the number of files removed.
-pub fn remove_prefix_files(id: &str) -> usize {
-    let prefix = contract_names::prefix(id);
-    let mut n = 0;
-    let mut rm_in = |dir: &Path| {
-        if let Ok(rd) = fs::read_dir(dir) {
-            for e in rd.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) && fs::remove_file(e.path()).is_ok() {
-                    n += 1;
-                }
-            }
-        }
-    };
-    rm_in(Path::new(SHM));
-    rm_in(&Path::new(IOX_ROOT).join("services"));
-    rm_in(&Path::new(IOX_ROOT).join("nodes"));
-    // node folders are named by node id; remove ours once they hold only our files
-    if let Ok(rd) = fs::read_dir(Path::new(IOX_ROOT).join("nodes")) {
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                let files: Vec<_> = fs::read_dir(&p).map(|r| r.flatten().collect()).unwrap_or_default();
-                if !files.is_empty() && files.iter().all(|f| f.file_name().to_string_lossy().starts_with(&prefix)) {
-                    n += files.len();
-                    let _ = fs::remove_dir_all(&p);
-                }
-            }
-        }
-    }
-    n
-}
+pub use contract::ipc::remove_prefix_files;
 
 /// Files of run `id` that still exist (for the report and the tests).
 pub fn residue(id: &str) -> Vec<String> {

@@ -70,6 +70,8 @@ pub struct Collected {
     /// CLOCK_MONOTONIC like ours, so detection latencies are exact).
     pub last_state_published_ns: u64,
     pub last_torque_sent_ns: u64,
+    /// `controller_id` of the newest valid torque (0 before the first).
+    pub controller_id: u32,
     /// Current run of consecutive misses, as the states report them.
     pub miss_run: u64,
     pub violations: ViolationLog,
@@ -102,6 +104,7 @@ impl Collected {
             first_state_ns: 0,
             last_state_published_ns: 0,
             last_torque_sent_ns: 0,
+            controller_id: 0,
             miss_run: 0,
             violations: ViolationLog::default(),
             state_tally: Tally::default(),
@@ -173,6 +176,7 @@ impl Collected {
         self.torque_tally.count(used);
         if used {
             self.last_torque_sent_ns = self.last_torque_sent_ns.max(t.t_send_ns);
+            self.controller_id = t.controller_id;
             self.join.push_torque(t);
             if let Some(tap) = &self.tap {
                 tap.send(crate::recording::Rec::Torque(t, now_ns));

@@ -125,6 +125,7 @@ fn info(scn: &common::scenario::Scenario) -> RunInfo {
         run_id: "prop".into(),
         scenario_file: "u-shape".into(),
         controller: common::control::ControllerKind::FppNftsmc,
+        controller_attached: false,
         lockstep: false,
         deadline_ns: H / 2,
         h_ns: H,

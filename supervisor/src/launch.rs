@@ -60,6 +60,12 @@ pub struct Args {
     /// Connect to a plant already running with this run id (a drive bridge) instead of spawning one.
     #[arg(long)]
     pub attach: bool,
+    /// Connect to a controller already running with this run id (your own controller, on the
+    /// contract's controller endpoint or written from docs/contract.md) instead of spawning
+    /// controller-proc. Checked like any peer; combine with --attach for a rig of two outside
+    /// peers. With --remote-controller the far host's controller is always outside.
+    #[arg(long)]
+    pub attach_controller: bool,
     #[arg(long)]
     pub plant_bin: Option<PathBuf>,
     #[arg(long)]

@@ -1,13 +1,13 @@
 //! Result records shared by `simulate` and `run`: the JSON keys and the §9-style table.
 
-use common::control::ControllerKind;
 use common::metrics::Metrics;
 use serde::Serialize;
 
 /// One controller's result, as `--json` prints it.
 #[derive(Debug, Clone, Serialize)]
 pub struct ControlResult {
-    pub controller: ControllerKind,
+    /// The controller's name (`fpp-nftsmc`, …; `attached (controller_id N)` for an outside one).
+    pub controller: String,
     pub scenario: String,
     pub initial: [f64; 3],
     #[serde(flatten)]
@@ -41,7 +41,7 @@ pub fn table(rows: &[ControlResult]) -> String {
         s += &format!(
             "{:<22} {:<11} {:>10.2e} {:>10.2e} {:>15} {:>9.2} {:>10.0} {:>9.2} {:>6} {:>5}\n",
             format!("{} ({},{})", r.scenario, r.initial[0], r.initial[1]),
-            r.controller.name(),
+            r.controller,
             r.metrics.rms_error_m_after_1s,
             r.metrics.max_error_m_after_3s,
             format!("{} / {}", opt(r.metrics.settling_time_s_10mm), opt(r.metrics.settling_time_s_2mm)),

@@ -120,12 +120,8 @@ pub fn write_folder(
     write_histograms(dir, an, info)?;
     if plots && !an.series.samples.is_empty() {
         let p = crate::plots::RunPlotInfo {
-            controller: rep.control.controller.name(),
-            markers: rep
-                .injections
-                .iter()
-                .map(|i| (i.spec.at_s, format!("{:?}", i.spec.kind).to_lowercase()))
-                .collect(),
+            controller: &rep.control.controller,
+            markers: rep.injections.iter().map(|i| (i.spec.at_s, i.spec.kind.name().to_string())).collect(),
             misses_per_second: &rep.timing.deadline_misses.per_second,
             deadline_us: rep.timing.deadline_us,
             stride: an.series.stride,

@@ -52,6 +52,8 @@ pub struct RunInfo {
     pub run_id: String,
     pub scenario_file: String,
     pub controller: ControllerKind,
+    /// An outside controller (`--attach-controller`, or the far host's behind the link).
+    pub controller_attached: bool,
     pub lockstep: bool,
     pub deadline_ns: u64,
     pub h_ns: u64,
@@ -390,7 +392,11 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     };
     RunReport {
         control: ControlResult {
-            controller: info.controller,
+            controller: if info.controller_attached {
+                format!("attached (controller_id {})", col.controller_id)
+            } else {
+                info.controller.name().to_string()
+            },
             scenario: scn.name.clone(),
             initial: info.initial,
             metrics: m,

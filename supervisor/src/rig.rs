@@ -141,8 +141,18 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
     if a.remote_controller.is_some() {
         if let Some(i) = scn.inject.iter().find(|i| matches!(i.kind, InjectKind::Stall | InjectKind::Kill)) {
             return Err(anyhow!(
-                "--remote-controller: a {:?} injection signals the controller process, which is on the other host",
-                i.kind
+                "--remote-controller: a `{}` injection signals the controller process, which is on the other host",
+                i.kind.name()
+            ))
+            .code(exit::CONFIG);
+        }
+    } else if a.attach_controller {
+        // stall and kill signal a child of ours; delay, drop and corrupt are carried out by
+        // controller-proc itself: an outside controller does neither
+        if let Some(i) = scn.inject.iter().find(|i| i.kind.is_fault()) {
+            return Err(anyhow!(
+                "--attach-controller: the scenario's `{}` injection is a controller fault that only a controller-proc started by the supervisor carries out; remove it (or run without --attach-controller)",
+                i.kind.name()
             ))
             .code(exit::CONFIG);
         }
@@ -164,6 +174,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::analyse::Analysis,
         run_id: run_id.clone(),
         scenario_file: a.scenario.display().to_string(),
         controller: a.controller,
+        controller_attached: a.attach_controller,
         lockstep: a.lockstep,
         deadline_ns: scn.deadline_ns(),
         h_ns: (scn.sim.step_s * 1e9).round() as u64,

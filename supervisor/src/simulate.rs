@@ -121,7 +121,7 @@ pub fn load_scenario(
 
 pub fn result_of(scn: &Scenario, run: &SimRun) -> ControlResult {
     ControlResult {
-        controller: run.controller,
+        controller: run.controller.name().to_string(),
         scenario: scn.name.clone(),
         initial: run.initial,
         metrics: run.metrics(),

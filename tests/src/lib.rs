@@ -152,6 +152,32 @@ pub fn conform_failures(v: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
+/// `supervisor conform --role ROLE --phase PHASE --json` against peers started by `start` (one
+/// per phase: each ends by itself, on FINAL or STOP), to the end: its exit code and JSON.
+pub fn conform(id: &str, scn: &str, role: &str, phase: &str, start: &dyn Fn() -> Child) -> (i32, serde_json::Value) {
+    let c = supervisor()
+        .args(["conform", "--role", role, "--run-id", id, "--scenario", scn, "--phase", phase, "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn conform");
+    let phases = if phase == "all" { 2 } else { 1 };
+    for _ in 0..phases {
+        let st = start().wait().expect("wait peer");
+        assert!(st.success(), "{role}: {st}");
+    }
+    let out = c.wait_with_output().expect("conform");
+    let code = out.status.code().unwrap_or(-1);
+    let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+        panic!(
+            "conform printed no JSON: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (code, v)
+}
+
 /// `supervisor run --run-id ID --json --no-plots --scenario u-shape.toml --out DIR EXTRA…`,
 /// spawned with stdout and stderr piped (the caller reads and reaps it).
 pub fn spawn_run(id: &str, dir: &Path, extra: &[&str]) -> Child {

@@ -54,37 +54,11 @@ fn a_plant_sending_final_at_seq_1e12_fails_the_run_with_a_report_and_no_residue(
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
 
-/// `supervisor conform --json` against plants started by `start` (one per phase), to the end.
-fn conform(id: &str, scn: &str, phase: &str, start: &dyn Fn() -> Child) -> (i32, serde_json::Value) {
-    let c = supervisor()
-        .args(["conform", "--run-id", id, "--scenario", scn, "--phase", phase, "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn conform");
-    let phases = if phase == "all" { 2 } else { 1 };
-    for _ in 0..phases {
-        // each phase is one run of the plant; it ends on FINAL (or on STOP) by itself
-        let st = start().wait().expect("wait plant");
-        assert!(st.success(), "plant: {st}");
-    }
-    let out = c.wait_with_output().expect("conform");
-    let code = out.status.code().unwrap_or(-1);
-    let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
-        panic!(
-            "conform printed no JSON: {}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        )
-    });
-    (code, v)
-}
-
 #[test]
 fn plant_proc_passes_every_conformance_rule() {
     let id = run_id("conf");
     let scn = scenario("u-shape.toml");
-    let (code, v) = conform(&id, &scn, "all", &|| plant(&id, &scn, &[]));
+    let (code, v) = conform(&id, &scn, "plant", "all", &|| plant(&id, &scn, &[]));
     assert_eq!(conform_failures(&v), Vec::<String>::new(), "{v:#}");
     // exit 0 exactly when every rule, timing ones included, passed
     let all = v["rules"].as_array().unwrap().iter().all(|r| r["pass"] == true);
@@ -111,7 +85,7 @@ fn plant_proc_passes_every_conformance_rule() {
 fn a_plant_that_misreports_what_it_applied_fails_exactly_the_echo_rule() {
     let id = run_id("confe");
     let scn = scenario("u-shape.toml");
-    let (code, v) = conform(&id, &scn, "run", &|| plant(&id, &scn, &["--test-misbehave", "echo-wrong"]));
+    let (code, v) = conform(&id, &scn, "plant", "run", &|| plant(&id, &scn, &["--test-misbehave", "echo-wrong"]));
     assert_eq!(conform_failures(&v), vec!["prev_applied echoes the torque".to_string()], "{v:#}");
     assert_eq!(code, 1, "exit 1: a rule failed");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
@@ -121,7 +95,7 @@ fn a_plant_that_misreports_what_it_applied_fails_exactly_the_echo_rule() {
 fn a_plant_that_applies_a_late_torque_fails_the_late_rule() {
     let id = run_id("confl");
     let scn = scenario("u-shape.toml");
-    let (code, v) = conform(&id, &scn, "run", &|| plant(&id, &scn, &["--test-misbehave", "accept-late"]));
+    let (code, v) = conform(&id, &scn, "plant", "run", &|| plant(&id, &scn, &["--test-misbehave", "accept-late"]));
     let f = conform_failures(&v);
     // applying τ_k over tick k+1 also means tick k+1 does not echo what was sent for it
     assert!(f.contains(&"late torque never applied".to_string()), "{v:#}");

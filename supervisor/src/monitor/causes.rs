@@ -21,17 +21,27 @@ pub(super) struct NodeWatch {
     /// An attached plant (not our child: no exit to reap) whose node was listed and is gone:
     /// it exited.
     pub plant_vanished: bool,
+    controller_seen: bool,
+    /// The same for an attached controller.
+    pub controller_vanished: bool,
 }
 
 impl NodeWatch {
-    pub fn check(&mut self, run_id: &str, attached: bool) {
+    /// `plant_attached`, `controller_attached`: that peer is not our child, so its node is
+    /// the only sign that it exited.
+    pub fn check(&mut self, run_id: &str, plant_attached: bool, controller_attached: bool) {
         let Ok(nodes) = ipc::list_nodes(run_id) else { return };
         let plant = nodes.iter().find(|(n, _)| n == names::node_name::PLANT);
+        let controller = nodes.iter().find(|(n, _)| n == names::node_name::CONTROLLER);
         self.plant_dead |= plant.is_some_and(|p| p.1);
-        self.controller_dead |= nodes.iter().any(|(n, dead)| n == names::node_name::CONTROLLER && *dead);
-        if attached {
+        self.controller_dead |= controller.is_some_and(|c| c.1);
+        if plant_attached {
             self.plant_vanished |= self.plant_seen && plant.is_none();
             self.plant_seen |= plant.is_some();
+        }
+        if controller_attached {
+            self.controller_vanished |= self.controller_seen && controller.is_none();
+            self.controller_seen |= controller.is_some();
         }
     }
 }
@@ -40,10 +50,12 @@ impl NodeWatch {
 pub(super) fn apply_faults(
     faults: &mut [SupervisorFault],
     col: &Collected,
-    ctrl: &ChildProc,
+    ctrl: Option<&ChildProc>,
     now: u64,
     event: &impl Fn(&Collected, &'static str, &str),
 ) {
+    // an attached controller is not ours to signal: the rig refuses these faults with it
+    let Some(ctrl) = ctrl else { return };
     let t_sim = col.last_state.map_or(0.0, |s| s.t_s);
     for f in faults.iter_mut() {
         if f.applied_ns.is_none() && t_sim >= f.spec.at_s && ctrl.exit.is_none() {
@@ -81,6 +93,7 @@ fn controller_how(gone: Gone, exit: Option<ExitStatus>, remote: &Option<String>)
             format!("the link to the remote controller is gone: wmr-gateway exited: {st}")
         }
         (Gone::Exited, Some(st), None) => format!("controller-proc exited: {st}"),
+        (Gone::Exited, None, None) => "the attached controller's node is gone (it exited)".to_string(),
         (Gone::Silent, _, Some(ep)) => {
             format!("the link to the remote controller is lost: its heartbeat, carried by wmr-gateway ({ep}), silent for 1 s")
         }

@@ -173,6 +173,8 @@ pub fn drive(
         extra.push(v.to_string());
     }
     let mut ctrl = match &a.remote_controller {
+        // an outside controller on this host: nothing to spawn, its node is watched instead
+        None if a.attach_controller => None,
         // the controller is on another host: its side of the run arrives through the gateway
         Some(ep) => spawn("wmr-gateway", bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?, {
             let mut g = vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()];
@@ -186,13 +188,20 @@ pub fn drive(
                 g.extend(["--rt-priority".into(), scn.rig.rt.controller_priority.to_string()]);
             }
             g
-        })?,
-        None => spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?,
+        })
+        .map(Some)?,
+        None => {
+            Some(spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?)
+        }
     };
     // the gateway's link events and summary (JSON lines on its stdout)
-    let link = a.remote_controller.as_ref().and_then(|_| ctrl.child.stdout.take()).map(crate::link::LinkWatch::start);
+    let link = a
+        .remote_controller
+        .as_ref()
+        .and_then(|_| ctrl.as_mut().and_then(|c| c.child.stdout.take()))
+        .map(crate::link::LinkWatch::start);
     info.pids.plant = plant.as_ref().map(|p| p.pid());
-    info.pids.controller = Some(ctrl.pid());
+    info.pids.controller = ctrl.as_ref().map(|c| c.pid());
 
     // Connect: both peers READY, every endpoint present.
     eprintln!("supervisor: run {run_id}: connecting (up to {} ms)", scn.rig.connect_timeout_ms);
@@ -241,7 +250,7 @@ pub fn drive(
         if missing.is_empty() {
             break;
         }
-        for c in plant.iter_mut().chain(std::iter::once(&mut ctrl)) {
+        for c in plant.iter_mut().chain(ctrl.iter_mut()) {
             if let Some(st) = c.poll() {
                 if st.code() == Some(i32::from(ipc::EXIT_CONTRACT_MISMATCH)) {
                     return Err(anyhow!(
@@ -273,9 +282,9 @@ pub fn drive(
             let shape = RunShape { ticks, h_ns: info.h_ns, t0_ns: None, max_torque_nm: scn.rig.max_torque_nm };
             let analysis = crate::analyse::Analysis::new(scn, a.lockstep, info.h_ns, 0);
             hb.beat(phase::DONE);
-            crate::launch::finish_all(std::iter::once(&mut ctrl).chain(plant.as_mut()), 0);
+            crate::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), 0);
             info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
-            info.exit_controller = ctrl.exit.map(|s| s.to_string());
+            info.exit_controller = ctrl.as_ref().and_then(|c| c.exit.map(|s| s.to_string()));
             info.link = link.map(|l| l.finish(a.remote_controller.as_deref().unwrap_or(""), now_ns()));
             return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
         }
@@ -325,7 +334,7 @@ pub fn drive(
     eprintln!(
         "supervisor: started run {run_id}: {ticks} ticks, plant pid {}, controller pid {}",
         info.pids.plant.map_or("attached".to_string(), |p| p.to_string()),
-        ctrl.pid()
+        info.pids.controller.map_or("attached".to_string(), |p| p.to_string()),
     );
 
     let mut faults: Vec<SupervisorFault> = scn
@@ -368,9 +377,9 @@ pub fn drive(
         if now >= next_node_check {
             // slow path (allocates): every 20 ms
             next_node_check = now + timing::DEAD_NODE_CHECK_NS;
-            nodes.check(run_id, a.attach);
+            nodes.check(run_id, a.attach, ctrl.is_none());
         }
-        let ctrl_exited = ctrl.poll().is_some();
+        let ctrl_exited = ctrl.as_mut().is_some_and(|c| c.poll().is_some()) || nodes.controller_vanished;
         let plant_exited = plant.as_mut().is_some_and(|p| p.poll().is_some()) || nodes.plant_vanished;
         // a peer that exits at the end of the run has already published (or received) the final
         // state, and a node may vanish (or be listed dead) a moment before its process is
@@ -378,7 +387,7 @@ pub fn drive(
         if ctrl_exited || plant_exited || nodes.plant_dead || nodes.controller_dead {
             col.drain(&ports.state_sub, &ports.torque_sub);
         }
-        apply_faults(&mut faults, &col, &ctrl, now, &event);
+        apply_faults(&mut faults, &col, ctrl.as_ref(), now, &event);
         let stalled_by_us =
             faults.iter().any(|f| f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none());
         let last = col.last_state;
@@ -412,7 +421,7 @@ pub fn drive(
             now,
             safe_stop_ns: m.safe_stop_sent_ns(),
             col: &col,
-            ctrl_exit: ctrl.exit,
+            ctrl_exit: ctrl.as_ref().and_then(|c| c.exit),
             plant_exit: plant.as_ref().and_then(|p| p.exit),
             remote: &a.remote_controller,
             run_id,
@@ -445,19 +454,21 @@ pub fn drive(
     for f in faults.iter_mut() {
         if f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none() {
             f.resumed_ns = Some(now_ns());
-            signal(ctrl.pid(), libc::SIGCONT);
+            if let Some(c) = &ctrl {
+                signal(c.pid(), libc::SIGCONT);
+            }
         }
     }
     // bounded: both children get one wait together (none after a second Ctrl-C), then are killed
     let wait_ms = if second_interrupt { 0 } else { CHILD_EXIT_WAIT_MS };
-    crate::launch::finish_all(std::iter::once(&mut ctrl).chain(plant.as_mut()), wait_ms);
+    crate::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), wait_ms);
     col.drain(&ports.state_sub, &ports.torque_sub);
     col.drain_status(&ports.status_plant, &ports.status_ctrl);
     col.live.finish();
     col.finish();
     info.faults = faults;
     info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
-    info.exit_controller = ctrl.exit.map(|s| s.to_string());
+    info.exit_controller = ctrl.as_ref().and_then(|c| c.exit.map(|s| s.to_string()));
     info.command_send_retries = *retries;
     info.status_plant = col.plant.status;
     info.plant_fault_detail = col.plant.drive_fault_detail;

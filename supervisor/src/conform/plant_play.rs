@@ -3,10 +3,14 @@
 //! and judge each rule from the states that come back.
 
 use super::{rule, timing_rule, Args, Phase, Rule};
+use common::control::{Controller, Measurement};
 use common::scenario::Scenario;
 use common::sim::build_controller;
-
-use super::*;
+use contract::check::{RunShape, StateChecker};
+use contract::ipc;
+use contract::rt::{now_ns, sleep_until_ns};
+use contract::{command_kind, phase, state_flags, timing, State, Torque};
+use nalgebra::Vector2;
 
 /// What the played run observed.
 #[derive(Default)]
@@ -44,7 +48,7 @@ fn pct(v: &mut [u64], q: f64) -> u64 {
 }
 
 impl Phase {
-    pub(super) fn play(&mut self, a: &Args, scn: &Scenario, stop_phase: bool, rules: &mut Vec<Rule>) {
+    pub(in crate::conform) fn play(&mut self, a: &Args, scn: &Scenario, stop_phase: bool, rules: &mut Vec<Rule>) {
         let h_ns = (scn.sim.step_s * 1e9).round() as u64;
         let n = scn.ticks();
         let traj = scn.trajectory.build();
