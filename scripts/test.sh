@@ -5,5 +5,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
-cargo build --workspace --bins
+cargo build --workspace --bins --examples
 cargo test --workspace

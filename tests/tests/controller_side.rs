@@ -65,6 +65,18 @@ fn controller_proc_passes_every_controller_rule() {
 }
 
 #[test]
+fn the_custom_law_example_passes_every_controller_rule() {
+    let id = run_id("clconf");
+    let scn = scenario("u-shape.toml");
+    // built by `cargo test` (and by scripts/test.sh's `cargo build --examples`)
+    let bin = bin_dir().join("examples/custom-law");
+    let start = || Command::new(&bin).args(["--run-id", &id]).stdout(Stdio::null()).spawn().expect("spawn custom-law");
+    let (_, v) = conform(&id, &scn, "controller", "all", &start);
+    assert_eq!(failed(&v), BTreeSet::new(), "{v:#}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+#[test]
 fn the_python_controller_passes_every_controller_rule() {
     let id = run_id("pcconf");
     let scn = scenario("u-shape.toml");

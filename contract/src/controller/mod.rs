@@ -80,6 +80,18 @@ pub enum Ending {
     PlantSilent,
 }
 
+impl Ending {
+    /// Its name in words, for a terminal or a log.
+    pub fn name(self) -> &'static str {
+        match self {
+            Ending::Final => "final state",
+            Ending::Stopped => "stopped",
+            Ending::Interrupted => "interrupted",
+            Ending::PlantSilent => "plant silent",
+        }
+    }
+}
+
 /// What a run came to, for the process to print and exit on.
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerSummary {
