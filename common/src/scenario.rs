@@ -241,7 +241,7 @@ impl Scenario {
         Checker { file, prefix: "initial" }.rule(
             "pose",
             e < p0,
-            format!("{pose:?} (initial error {e:.4} m per channel)"),
+            format!("[{}, {}, {}] (initial error {e:.4} m per channel)", pose[0], pose[1], pose[2]),
             &format!("initial error max(|e_X|, |e_Y|) < controller.fpp_nftsmc.p0_m = {p0}"),
         )
     }

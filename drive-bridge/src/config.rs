@@ -175,7 +175,12 @@ impl BridgeConfig {
         }
         for side in [Side::Left, Side::Right] {
             let n = self.axis.iter().filter(|x| x.side == side).count();
-            a.rule("side", n > 0, format!("no {side:?} axis"), "at least one axis per side")?;
+            a.rule(
+                "side",
+                n > 0,
+                format!("no {} axis", if side == Side::Left { "left" } else { "right" }),
+                "at least one axis per side",
+            )?;
         }
         Ok(())
     }

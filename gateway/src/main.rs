@@ -470,7 +470,8 @@ fn deliver(
             order::Verdict::Deliver => {}
             order::Verdict::StepBack => continue,
             order::Verdict::JumpRefused => {
-                let why = format!("{}: gw_seq jump {:?} -> {} refused", m.kind().name(), floor, env.gw_seq);
+                let from = floor.map_or("none".to_string(), |f| f.to_string());
+                let why = format!("{}: gw_seq jump {from} -> {} refused", m.kind().name(), env.gw_seq);
                 sink.emit(watch::EventKind::SampleRefused, why);
                 *refused.entry("gw_seq jump".to_string()).or_insert(0) += 1;
                 continue;

@@ -42,6 +42,10 @@ pub struct Args {
     pub rate_seconds: Option<f64>,
     #[arg(long)]
     pub controller: Option<String>,
+    /// Also run the rig each round with this controller-proc (another build, e.g. the one
+    /// before a change): its loop latency beside this build's, against the same ping-pong floor.
+    #[arg(long, value_name = "PATH")]
+    pub compare_controller_bin: Option<PathBuf>,
     /// Bench folder; default runs/bench-<UTC time>.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -65,7 +69,7 @@ pub struct Pct {
     pub max: f64,
 }
 
-fn pct(h: &Histogram<u64>) -> Pct {
+pub(crate) fn pct(h: &Histogram<u64>) -> Pct {
     if h.is_empty() {
         return Pct::default();
     }
@@ -166,6 +170,8 @@ pub struct BenchReport {
     pub ratio_rig_to_floor: Ratios,
     pub pingpong: PingPong,
     pub rates: Vec<RateResult>,
+    /// `--compare-controller-bin`: the rig with the other controller-proc.
+    pub compare: Option<crate::bench_compare::CompareSide>,
     /// The highest rate whose miss rate stayed below 1e-4.
     pub highest_rate_below_1e4_misses: Option<u32>,
 }
@@ -256,6 +262,7 @@ pub fn run(a: Args) -> Outcome {
     let mut rig_loop = hist();
     let mut cyc_h: Option<Histogram<u64>> = None;
     let mut pp_h = hist();
+    let mut compare = a.compare_controller_bin.clone().map(crate::bench_compare::Compare::new);
     if a.rates.contains(&0) || a.rates.iter().any(|&hz| hz > 1_000_000) {
         return Err(anyhow!("--rates: each rate must be 1..=1000000 Hz")).code(exit::CONFIG);
     }
@@ -293,30 +300,44 @@ pub fn run(a: Args) -> Outcome {
         let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
         let h = run_floor(&exe, &out, &r.to_string(), ticks, h_ns, warmup, a.rt, cfg.plant_priority, loop_cpu)
             .code(exit::INTERNAL)?;
-        floor_h.add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        floor_h.add(&h).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
         intervals.push(("floor_lateness", r, h));
 
-        // (b) the rig, for as long plus its warm-up
+        // (b) the rig, for as long plus its warm-up (and the other controller's, in turn first)
         let dur = per_round + scn.rig.warmup_s;
-        let ra = rig_args(&base_args(&[
-            "--duration".into(),
-            dur.to_string(),
-            "--out".into(),
-            out.join(format!("rig-round-{r}")).display().to_string(),
-        ]))?;
-        let (_, an, _) = rig::execute(&ra)?;
-        let (hl, hp, n, m) = rig_hists(&an);
-        cycles += n;
-        misses += m;
-        rig_late.add(&hl).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
-        rig_loop.add(&hp).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
-        intervals.push(("rig_lateness", r, hl));
-        intervals.push(("rig_loop_latency", r, hp));
+        let sides: &[bool] = match (&compare, r % 2) {
+            (None, _) => &[false],
+            (Some(_), 0) => &[false, true],
+            (Some(_), _) => &[true, false],
+        };
+        for &other in sides {
+            let mut extra = vec![
+                "--duration".into(),
+                dur.to_string(),
+                "--out".into(),
+                out.join(format!("rig-{}round-{r}", if other { "other-" } else { "" })).display().to_string(),
+            ];
+            if let (true, Some(c)) = (other, &compare) {
+                extra.extend(["--controller-bin".into(), c.bin.display().to_string()]);
+            }
+            let (_, an, _) = rig::execute(&rig_args(&base_args(&extra))?)?;
+            let (hl, hp, n, m) = rig_hists(&an);
+            if let (true, Some(c)) = (other, compare.as_mut()) {
+                c.add(&hl, &hp, n, m)?;
+                continue;
+            }
+            cycles += n;
+            misses += m;
+            rig_late.add(&hl).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+            rig_loop.add(&hp).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+            intervals.push(("rig_lateness", r, hl));
+            intervals.push(("rig_loop_latency", r, hp));
+        }
 
         // (c) cyclictest, if it is there
         match cyclictest(ticks, h_ns / 1000, cfg.plant_priority, if a.rt { cfg.plant_cpu } else { None }, a.rt) {
             Some(h) => {
-                cyc_h.get_or_insert_with(hist).add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+                cyc_h.get_or_insert_with(hist).add(&h).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
                 intervals.push(("cyclictest", r, h));
             }
             None => {
@@ -326,7 +347,7 @@ pub fn run(a: Args) -> Outcome {
 
         // (d) the IPC floor: ping-pong with the plant's and the controller's settings
         let h = crate::pingpong::round(&exe, &out, r, ticks, h_ns, warmup, a.rt, &cfg).code(exit::INTERNAL)?;
-        pp_h.add(&h).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+        pp_h.add(&h).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
         intervals.push(("pingpong_one_way", r, h));
 
         // (e) each --rates rate: the floor, then the rig, at that rate
@@ -356,9 +377,9 @@ pub fn run(a: Args) -> Outcome {
             acc.deadline_ns = (rep.timing.deadline_us * 1000.0).round() as u64;
             acc.cycles += nc;
             acc.misses += m;
-            acc.late.add(&hl).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
-            acc.lp.add(&hp).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
-            acc.floor.add(&fh).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+            acc.late.add(&hl).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+            acc.lp.add(&hp).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+            acc.floor.add(&fh).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
         }
     }
 
@@ -431,6 +452,7 @@ pub fn run(a: Args) -> Outcome {
         },
         highest_rate_below_1e4_misses: rates.iter().filter(|r| r.miss_rate < 1e-4).map(|r| r.rate_hz).max(),
         rates,
+        compare: compare.as_ref().map(|c| c.result(&pp, &lp)),
     };
     write_outputs(&out, &rep, &intervals, &floor_h, &rig_late, &rig_loop, cyc_h.as_ref()).code(exit::INTERNAL)?;
     if a.json {
@@ -461,7 +483,7 @@ fn write_outputs(
         let mut log = b.begin_log_with(&mut buf, &mut ser)?;
         for (tag, round, h) in intervals {
             log.write_histogram(h, Duration::from_secs(u64::from(*round)), Duration::from_secs(1), Tag::new(tag))
-                .map_err(|e| anyhow!("{e:?}"))?;
+                .map_err(|e| anyhow!("{e}"))?;
         }
     }
     std::fs::write(dir.join("bench.hlog"), buf)?;
@@ -523,6 +545,9 @@ fn text(r: &BenchReport) -> String {
         "rig: {} cycles, {} deadline misses (miss rate {:.2e})\n",
         r.rig.cycles, r.rig.deadline_misses, r.rig.miss_rate
     );
+    if let Some(c) = &r.compare {
+        s += &crate::bench_compare::text(c, l, q.p50, q.p99);
+    }
     if !r.rates.is_empty() {
         s += &format!(
             "{:>8} {:>7} {:>10} {:>10} {:>12} {:>10} {:>14} {:>14}\n",
@@ -543,7 +568,8 @@ fn text(r: &BenchReport) -> String {
         );
     }
     if !r.rates.is_empty() {
-        s += &format!("highest rate with miss rate < 1e-4: {:?}\n", r.highest_rate_below_1e4_misses);
+        let best = r.highest_rate_below_1e4_misses.map_or("none".to_string(), |hz| format!("{hz} Hz"));
+        s += &format!("highest rate with miss rate < 1e-4: {best}\n");
     }
     s
 }

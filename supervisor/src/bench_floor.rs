@@ -106,7 +106,7 @@ pub fn floor(a: FloorArgs) -> Outcome {
         );
     }
     let mut buf = Vec::new();
-    V2Serializer::new().serialize(&h, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+    V2Serializer::new().serialize(&h, &mut buf).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
     std::fs::write(a_out, buf).with_context(|| format!("writing {}", a_out.display())).code(exit::INTERNAL)?;
     Ok(exit::OK)
 }
@@ -208,7 +208,7 @@ pub fn run_floor(
 /// Reads (and removes) a V2-serialised histogram a child wrote.
 pub fn read_hist(f: &Path) -> anyhow::Result<Histogram<u64>> {
     let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
-    let h: Histogram<u64> = Deserializer::new().deserialize(&mut bytes.as_slice()).map_err(|e| anyhow!("{e:?}"))?;
+    let h: Histogram<u64> = Deserializer::new().deserialize(&mut bytes.as_slice()).map_err(|e| anyhow!("{e}"))?;
     let _ = std::fs::remove_file(f);
     Ok(h)
 }

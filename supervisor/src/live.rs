@@ -242,9 +242,8 @@ pub fn run(a: Args) -> Outcome {
     let states =
         ipc::subscriber(&rig.state, contract::names::MONITOR_BUFFER, contract::service::STATE).code(exit::INTERNAL)?;
     let publisher = ipc::publisher(&svc, contract::service::INJECT).code(exit::INTERNAL)?;
-    let sample = publisher.loan_uninit().map_err(|e| anyhow!("inject: loan: {e:?}")).code(exit::INTERNAL)?;
-    let delivered =
-        sample.write_payload(req).send().map_err(|e| anyhow!("inject: send: {e:?}")).code(exit::INTERNAL)?;
+    let sample = publisher.loan_uninit().map_err(|e| anyhow!("inject: loan: {e}")).code(exit::INTERNAL)?;
+    let delivered = sample.write_payload(req).send().map_err(|e| anyhow!("inject: send: {e}")).code(exit::INTERNAL)?;
     if delivered == 0 {
         return Err(anyhow!("no supervisor of run {} is listening for injections", a.run_id)).code(exit::PEER_LOST);
     }

@@ -8,6 +8,7 @@
 
 mod analyse;
 mod bench;
+mod bench_compare;
 mod bench_floor;
 mod cleanup;
 mod collect;

@@ -54,7 +54,7 @@ struct Ports {
 
 fn ports(node: &ipc::IpcNode, ping: bool) -> anyhow::Result<Ports> {
     let pubsub = |name: &'static str| -> anyhow::Result<ipc::PubSub<Ping>> {
-        node.service_builder(&name.try_into().map_err(|e| anyhow!("{name}: {e:?}"))?)
+        node.service_builder(&name.try_into().map_err(|e| anyhow!("{name}: {e}"))?)
             .publish_subscribe::<Ping>()
             .history_size(0)
             .subscriber_max_buffer_size(1)
@@ -62,13 +62,13 @@ fn ports(node: &ipc::IpcNode, ping: bool) -> anyhow::Result<Ports> {
             .max_publishers(1)
             .max_subscribers(1)
             .open_or_create()
-            .map_err(|e| anyhow!("iceoryx2: opening {name}: {e:?}"))
+            .map_err(|e| anyhow!("iceoryx2: opening {name}: {e}"))
     };
     let event = |name: &'static str| -> anyhow::Result<ipc::Event> {
-        node.service_builder(&name.try_into().map_err(|e| anyhow!("{name}: {e:?}"))?)
+        node.service_builder(&name.try_into().map_err(|e| anyhow!("{name}: {e}"))?)
             .event()
             .open_or_create()
-            .map_err(|e| anyhow!("iceoryx2: opening {name}: {e:?}"))
+            .map_err(|e| anyhow!("iceoryx2: opening {name}: {e}"))
     };
     let (out, back) = if ping { ("wmr/bench/ping", "wmr/bench/pong") } else { ("wmr/bench/pong", "wmr/bench/ping") };
     let (out_e, back_e) =
@@ -152,7 +152,7 @@ pub fn run(a: PingPongArgs) -> Outcome {
     );
     let out = a.out.ok_or_else(|| anyhow!("ping needs --out")).code(exit::CONFIG)?;
     let mut buf = Vec::new();
-    V2Serializer::new().serialize(&one_way, &mut buf).map_err(|e| anyhow!("{e:?}")).code(exit::INTERNAL)?;
+    V2Serializer::new().serialize(&one_way, &mut buf).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
     std::fs::write(&out, buf).with_context(|| format!("writing {}", out.display())).code(exit::INTERNAL)?;
     Ok(exit::OK)
 }

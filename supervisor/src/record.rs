@@ -70,9 +70,9 @@ pub fn write_histograms(dir: &Path, an: &Analysis, info: &RunInfo) -> Result<()>
             for (s, bytes) in &an.intervals[m].done {
                 let h: Histogram<u64> = de
                     .deserialize(&mut bytes.as_slice())
-                    .map_err(|e| anyhow!("reading back the {name} interval of second {s}: {e:?}"))?;
+                    .map_err(|e| anyhow!("reading back the {name} interval of second {s}: {e}"))?;
                 log.write_histogram(&h, Duration::from_secs(*s), Duration::from_secs(1), Some(tag))
-                    .map_err(|e| anyhow!("writing the {name} interval log: {e:?}"))?;
+                    .map_err(|e| anyhow!("writing the {name} interval log: {e}"))?;
             }
         }
         std::fs::write(dir.join(format!("{name}.hlog")), buf)?;

@@ -117,15 +117,20 @@ impl Pair {
     /// The controller side: its gateway connecting to ours (mutual TLS, the controller side's
     /// certificate; `gw_args` added), and controller-proc.
     pub fn start_controller_side(&mut self, id: &str, out: &Path, gw_args: &[&str]) {
-        let bin = bin_dir();
+        let cp = bin_dir().join("controller-proc");
+        let controller = format!("{} --run-id {id} --scenario {} --controller fpp-nftsmc", cp.display(), self.scenario);
+        self.start_controller_side_with(id, out, gw_args, &controller);
+    }
+
+    /// The controller side with a controller of the far host's own: `controller` is its
+    /// command line (run in the far namespace after its gateway).
+    pub fn start_controller_side_with(&mut self, id: &str, out: &Path, gw_args: &[&str], controller: &str) {
         let script = format!(
-            "({gw} --run-id {id} --side controller --connect {ep} --certs {certs} {extra} > {out}/gateway-b.out 2> {out}/gateway-b.err &) && exec {cp} --run-id {id} --scenario {scn} --controller fpp-nftsmc",
-            gw = bin.join("wmr-gateway").display(),
-            cp = bin.join("controller-proc").display(),
+            "({gw} --run-id {id} --side controller --connect {ep} --certs {certs} {extra} > {out}/gateway-b.out 2> {out}/gateway-b.err &) && exec {controller}",
+            gw = bin_dir().join("wmr-gateway").display(),
             ep = self.endpoint(),
             certs = self.certs.display(),
             extra = gw_args.join(" "),
-            scn = self.scenario,
             out = out.display(),
         );
         let c = self.on(&self.b, &script).stdout(Stdio::null()).stderr(Stdio::inherit()).spawn().unwrap();

@@ -42,7 +42,7 @@ fn a_plant_sending_final_at_seq_1e12_fails_the_run_with_a_report_and_no_residue(
     assert!(classes.contains(&"final_wrong_tick"), "{classes:?}");
     let first = v.iter().find(|x| x["class"] == "state_seq_out_of_range").unwrap();
     assert_eq!(first["first_tick"].as_u64(), Some(1_000_000_000_000));
-    assert!(first["example"].as_str().unwrap().contains("seq: 1000000000000"));
+    assert_eq!(first["example"]["seq"], 1_000_000_000_000u64);
     // the rig was brought down: the plant saw SAFE_STOP, then STOP, and ended on its own
     assert!(st.success(), "plant-proc: {st}");
     assert!(rep["timing"]["cycles"].as_u64().unwrap() < 1000, "stopped early");

@@ -39,6 +39,22 @@ fn lockstep_across_the_pair_equals_simulate() {
     let _ = std::fs::remove_dir_all(out);
 }
 
+/// The far host runs a controller of its own (the custom-law example, not controller-proc):
+/// `--remote-controller` with `--attach-controller` runs the rig with it, and the report names it.
+#[test]
+fn a_controller_of_the_far_hosts_own_runs_across_the_pair() {
+    let mut p = Pair::new();
+    let (id, out) = (run_id("tmo"), out_dir("tmo"));
+    let law = bin_dir().join("examples/custom-law");
+    p.start_controller_side_with(&id, &out, &[], &format!("{} --run-id {id}", law.display()));
+    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "1", "--attach-controller"]).output().unwrap();
+    let rep = report(&o);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(rep["outcome"], "passed");
+    assert_eq!(rep["controller"], "attached (controller_id 42)");
+    let _ = std::fs::remove_dir_all(out);
+}
+
 /// Real time across the pair with a deadline sized for the link: the run completes with its
 /// report, and the share of ticks whose torque came after D is reported. Sized for a debug
 /// build (the suite's): Zenoh unoptimised takes about 1 ms a round trip here, so h = 5 ms (a

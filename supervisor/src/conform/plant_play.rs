@@ -239,7 +239,11 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
         rules,
         "START honoured at t_0",
         o.start_ok == Some(true),
-        format!("{:?}", o.start_ok),
+        match o.start_ok {
+            Some(true) => "state 0 at t_0".to_string(),
+            Some(false) => "state 0 not at t_0 (or woke before it)".to_string(),
+            None => "no state 0".to_string(),
+        },
         "state 0: t_nominal = t_0, t_wake ≥ t_0",
     );
     rule(
@@ -269,40 +273,28 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
             rules,
             "SAFE_STOP honoured",
             seen.is_some(),
-            format!("{:?}", seen.map(|k| format!("flag at tick {k}"))),
+            seen.map_or("never".into(), |k| format!("flag at tick {k}")),
             "SAFE_STOP flag before the end",
         );
-        timing_rule(
-            rules,
-            "SAFE_STOP latency",
-            lag.is_some_and(|l| l <= 2),
-            format!("{lag:?} ticks"),
-            "≤ 2 ticks after the command",
-        );
+        timing_rule(rules, "SAFE_STOP latency", lag.is_some_and(|l| l <= 2), ticks(lag), "≤ 2 ticks after the command");
         let rest = seen.zip(o.rest_seen_k).map(|(a, b)| b - a);
         rule(
             rules,
             "AT_REST reached",
             rest.is_some_and(|r| r <= o.rest_limit_ticks),
-            format!("{rest:?} ticks"),
+            ticks(rest),
             format!("≤ {} ticks (brake limits)", o.rest_limit_ticks),
         );
         let stop_lag = o.stop_sent_k.zip(f).map(|(a, s)| s.seq.saturating_sub(a));
         let stopped = f.is_some_and(|s| s.flags & state_flags::STOPPED != 0 && s.seq < n);
-        rule(rules, "STOP honoured", stopped, format!("{:?}", f.map(|s| s.seq)), "FINAL|STOPPED with seq < N");
-        timing_rule(
-            rules,
-            "STOP latency",
-            stop_lag.is_some_and(|l| l <= 2),
-            format!("{stop_lag:?} ticks"),
-            "≤ 2 ticks after STOP",
-        );
+        rule(rules, "STOP honoured", stopped, final_seq(f), "FINAL|STOPPED with seq < N");
+        timing_rule(rules, "STOP latency", stop_lag.is_some_and(|l| l <= 2), ticks(stop_lag), "≤ 2 ticks after STOP");
     } else {
         rule(
             rules,
             "FINAL at N",
             f.is_some_and(|s| s.seq == n && s.flags & state_flags::STOPPED == 0),
-            format!("{:?}", f.map(|s| s.seq)),
+            final_seq(f),
             format!("seq = {n}"),
         );
         rule(
@@ -320,7 +312,12 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
                 rules,
                 "late torque never applied",
                 ok,
-                format!("missed {:?}, counted late {:?}, applied {}", o.late_flagged, o.late_counted, o.late_applied),
+                format!(
+                    "missed {}, counted late {}, applied {}",
+                    yes(o.late_flagged),
+                    yes(o.late_counted),
+                    yes(Some(o.late_applied))
+                ),
                 "missed, counted late, never applied",
             );
         }
@@ -328,9 +325,28 @@ fn verdicts(o: &mut Seen, n: u64, stop_phase: bool, rules: &mut Vec<Rule>) {
             rules,
             "invalid torque rejected",
             o.nan_rejected == Some(true),
-            format!("{:?}", o.nan_rejected),
+            yes(o.nan_rejected).to_string(),
             "PREV_REJECTED, rejected_total + 1",
         );
     }
     rule(rules, "status DONE at the end", o.done, format!("{}", o.done), "DONE within 1 s");
+}
+
+/// "N ticks", or "never".
+fn ticks(n: Option<u64>) -> String {
+    n.map_or("never".into(), |n| format!("{n} ticks"))
+}
+
+/// "FINAL at seq N", or "no FINAL state".
+fn final_seq(f: Option<State>) -> String {
+    f.map_or("no FINAL state".into(), |s| format!("FINAL at seq {}", s.seq))
+}
+
+/// yes / no / not seen.
+fn yes(b: Option<bool>) -> &'static str {
+    match b {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "not seen",
+    }
 }

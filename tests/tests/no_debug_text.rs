@@ -1,0 +1,191 @@
+//! No output of any subcommand shows Rust's Debug text (`Some(2000)`, `None`, `Ok(..)`,
+//! `State { seq: .. }`): every terminal line, JSON document and file of a run folder is written
+//! for a person or a program, not dumped. Each subcommand is run on its cheapest real input,
+//! its success and its failure paths both, and everything it printed or wrote is scanned.
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use wmr_hil_tests::*;
+
+/// Debug renderings that no output of ours may contain: `Some(`, `Ok(`, `Err(`, a word `None`,
+/// and a struct's `Name { field: ` form.
+fn debug_text(s: &str) -> Option<String> {
+    for pat in ["Some(", "Ok(", "Err("] {
+        if let Some(i) = s.find(pat) {
+            return Some(around(s, i));
+        }
+    }
+    let b = s.as_bytes();
+    for (i, _) in s.match_indices("None") {
+        let before = i.checked_sub(1).map(|j| b[j]);
+        let after = b.get(i + 4).copied();
+        let word = |c: Option<u8>| c.is_some_and(|c| c.is_ascii_alphanumeric() || c == b'_');
+        if !word(before) && !word(after) {
+            return Some(around(s, i));
+        }
+    }
+    // `Name { field: ` — a capitalised word, " { ", a lower-case field and a colon
+    for (i, _) in s.match_indices(" { ") {
+        let name_ok = s[..i].rsplit(|c: char| !c.is_alphanumeric()).next().is_some_and(|w| {
+            w.chars().next().is_some_and(|c| c.is_ascii_uppercase()) && w.chars().all(|c| c.is_alphanumeric())
+        });
+        let field = s[i + 3..].split(':').next().unwrap_or("");
+        let field_ok = !field.is_empty() && field.chars().all(|c| c.is_ascii_lowercase() || c == '_');
+        if name_ok && field_ok && s[i + 3..].contains(':') {
+            return Some(around(s, i));
+        }
+    }
+    None
+}
+
+fn around(s: &str, i: usize) -> String {
+    let mut lo = i.saturating_sub(60);
+    while !s.is_char_boundary(lo) {
+        lo -= 1;
+    }
+    let mut hi = (i + 60).min(s.len());
+    while !s.is_char_boundary(hi) {
+        hi += 1;
+    }
+    s[lo..hi].to_string()
+}
+
+fn assert_clean_text(what: &str, text: &str) {
+    if let Some(hit) = debug_text(text) {
+        panic!("{what} shows Debug text: …{hit}…");
+    }
+}
+
+fn check(what: &str, out: &Output) {
+    assert_clean_text(&format!("{what} (stdout)"), &String::from_utf8_lossy(&out.stdout));
+    assert_clean_text(&format!("{what} (stderr)"), &String::from_utf8_lossy(&out.stderr));
+}
+
+/// Every text file of a folder (JSON, CSV, TOML, text), recursively.
+fn check_folder(dir: &Path) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            check_folder(&p);
+        } else if let Ok(text) = std::fs::read_to_string(&p) {
+            assert_clean_text(&p.display().to_string(), &text);
+        }
+    }
+}
+
+fn sup(args: &[&str]) -> Output {
+    supervisor().args(args).stdin(Stdio::null()).output().expect("supervisor")
+}
+
+#[test]
+fn the_scanner_finds_debug_text() {
+    for bad in ["measured Some(2000)", "x None y", "State { seq: 1, t_s: 0.0 }", "Err(Io)"] {
+        assert!(debug_text(bad).is_some(), "{bad}");
+    }
+    for good in ["none", "NoneSuch", "{ \"seq\": 1 }", "a { b }", "measured 2000 ticks"] {
+        assert!(debug_text(good).is_none(), "{good}");
+    }
+}
+
+#[test]
+fn no_subcommand_output_shows_debug_text() {
+    let scn = scenario("u-shape.toml");
+    let dir = temp_dir("nodebug");
+    let run = dir.join("run");
+    let run_s = run.display().to_string();
+    let id = run_id("nodebug");
+    // run: a short lockstep run, text and JSON, and its run folder
+    let o = sup(&[
+        "run",
+        "--run-id",
+        &id,
+        "--scenario",
+        &scn,
+        "--lockstep",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--out",
+        &run_s,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    check("run", &o);
+    check_folder(&run);
+    let jid = run_id("nodebugj");
+    let run2 = dir.join("run2").display().to_string();
+    let o = sup(&[
+        "run",
+        "--run-id",
+        &jid,
+        "--scenario",
+        &scn,
+        "--lockstep",
+        "--duration",
+        "0.5",
+        "--no-plots",
+        "--json",
+        "--out",
+        &run2,
+    ]);
+    check("run --json", &o);
+    // the commands that read a run folder back
+    for args in [vec!["report", &run_s], vec!["export", &run_s], vec!["replay", &run_s]] {
+        let o = sup(&args);
+        check(args[0], &o);
+    }
+    check("report --json", &sup(&["report", &run_s, "--json"]));
+    // in-process commands
+    check("simulate", &sup(&["simulate", "--scenario", &scn, "--duration", "2"]));
+    check("simulate --json", &sup(&["simulate", "--scenario", &scn, "--duration", "2", "--json"]));
+    check("sweep", &sup(&["sweep", "--scenario", &scn, "--samples", "2", "--duration", "1", "--controller", "smc"]));
+    // commands that find nothing to talk to, and bad input of every kind
+    check("inject (no rig)", &sup(&["inject", "--run-id", &run_id("nobody"), "at=now kind=force px=1"]));
+    check("inject (bad spec)", &sup(&["inject", "--run-id", &run_id("nobody"), "at=now kind=nonsense"]));
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[sim]\nstep_s = -1.0\n").unwrap();
+    check("run (bad scenario)", &sup(&["run", "--scenario", &bad.display().to_string(), "--lockstep"]));
+    check("report (no folder)", &sup(&["report", &dir.join("missing").display().to_string()]));
+    let quick = ["--connect-timeout-ms", "200", "--scenario", &scn];
+    check("conform (no plant)", &sup(&[&["conform", "--run-id", &run_id("nobody")], &quick[..]].concat()));
+    // conform as a plant's checker, against plant-proc, one phase
+    let cid = run_id("nodebugc");
+    let c = supervisor()
+        .args(["conform", "--run-id", &cid, "--scenario", &scn, "--phase", "run"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let p = Command::new(bin_dir().join("plant-proc"))
+        .args(["--run-id", &cid, "--scenario", &scn])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(p.success());
+    check("conform --role plant", &c.wait_with_output().unwrap());
+    // conform as a controller's checker, against controller-proc, one phase
+    let cid = run_id("nodebugk");
+    let c = supervisor()
+        .args(["conform", "--role", "controller", "--run-id", &cid, "--scenario", &scn, "--phase", "run"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let k = Command::new(bin_dir().join("controller-proc"))
+        .args(["--run-id", &cid, "--scenario", &scn])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(k.success());
+    check("conform --role controller", &c.wait_with_output().unwrap());
+    // bench, as short as it goes
+    let bench = dir.join("bench");
+    let o =
+        sup(&["bench", "--scenario", &scn, "--seconds", "1", "--rounds", "1", "--out", &bench.display().to_string()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    check("bench", &o);
+    check_folder(&bench);
+    for id in [&id, &jid, &cid] {
+        assert!(residue(id).is_empty(), "{:?}", residue(id));
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
