@@ -10,6 +10,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
-cargo build --release --workspace --bins
+# only what this run starts: the supervisor and its two children (not the gateway, the bridge or
+# the drive emulator, whose dependencies are most of the workspace's build)
+cargo build --release -p supervisor -p plant-proc -p controller-proc
 exec ./target/release/supervisor run --scenario scenarios/u-shape.toml --controller fpp-nftsmc --rt \
   --escalate-after 50 "$@"

@@ -9,9 +9,9 @@
 //! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
 //! mismatch (the message names both versions).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Parser;
-use common::control::{flags as cf, AnyController, Controller, ControllerKind, Measurement};
+use common::control::{AnyController, Controller, ControllerKind, Measurement};
 use common::inject::ControllerFaults;
 use common::scenario::Scenario;
 use common::sim::build_controller;
@@ -24,11 +24,12 @@ use contract::endpoint::MonotonicClock;
 use contract::ipc::{self, Heartbeat, Services};
 use contract::names::service as s;
 use contract::rt::{self, now_ns};
-use contract::{phase, role, timing, torque_flags as tf, State, Status};
+use contract::{phase, role, timing, State, Status};
 use nalgebra::Vector2;
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use peer::PeerArgs;
+
+/// This process's name in what it prints.
+const NAME: &str = "controller-proc";
 
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
@@ -36,10 +37,8 @@ static ALLOC: CountingAlloc = CountingAlloc;
 #[derive(Parser)]
 #[command(name = "controller-proc", version, about = "wmr-hil controller process")]
 struct Args {
-    #[arg(long)]
-    run_id: String,
-    #[arg(long)]
-    scenario: PathBuf,
+    #[command(flatten)]
+    peer: PeerArgs,
     /// fpp-nftsmc, smc, nftsmc or ft-nftsmc.
     #[arg(long, default_value = "fpp-nftsmc")]
     controller: ControllerKind,
@@ -55,10 +54,6 @@ struct Args {
     /// state event (bounded; normal priority only, refused with the real-time profile).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
     spin_us: u64,
-    #[arg(long)]
-    rt: bool,
-    #[arg(long)]
-    supervised: bool,
     /// Test hook: speak another contract version, as a build from other sources would.
     #[arg(long, hide = true)]
     speak_contract_version: Option<u32>,
@@ -69,46 +64,8 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("controller-proc: error: {e:#}");
-            std::process::ExitCode::from(ipc::child_exit_code::<common::ConfigError>(e.as_ref()))
+            std::process::ExitCode::from(peer::exit_code(e.as_ref()))
         }
-    }
-}
-
-/// The controller's event bits as the contract's torque flags (the two crates do not know
-/// each other; this is the one place they meet).
-fn torque_flags(f: u32) -> u32 {
-    [
-        (cf::CLAMP_X, tf::CLAMP_X),
-        (cf::CLAMP_Y, tf::CLAMP_Y),
-        (cf::NONFINITE_INPUT, tf::NONFINITE_INPUT),
-        (cf::NONFINITE_INTERNAL, tf::NONFINITE_INTERNAL),
-    ]
-    .iter()
-    .filter(|(c, _)| f & c != 0)
-    .fold(0, |acc, (_, t)| acc | t)
-}
-
-/// The scenario's `[rig.rt]` table as the contract's profile.
-fn rt_profile(c: &common::scenario::RtConfig, enabled: bool) -> rt::RtProfile {
-    let common::scenario::RtConfig {
-        plant_priority,
-        controller_priority,
-        supervisor_priority,
-        plant_cpu,
-        controller_cpu,
-        dma_latency_zero,
-        timer_slack_ns,
-        ..
-    } = *c;
-    rt::RtProfile {
-        enabled,
-        plant_priority,
-        controller_priority,
-        supervisor_priority,
-        plant_cpu,
-        controller_cpu,
-        dma_latency_zero,
-        timer_slack_ns,
     }
 }
 
@@ -140,26 +97,26 @@ impl ControlLaw for Law {
         if fx.delay_us > 0.0 {
             rt::sleep_until_ns(now_ns() + (fx.delay_us * 1000.0) as u64);
         }
-        (!fx.drop).then_some(LawOutput { wheel_nm, sigma: [out.sigma.x, out.sigma.y], flags: torque_flags(out.flags) })
+        (!fx.drop).then_some(LawOutput {
+            wheel_nm,
+            sigma: [out.sigma.x, out.sigma.y],
+            flags: peer::torque_flags(out.flags),
+        })
     }
 }
 
 fn run() -> Result<()> {
     let a = Args::parse();
-    if a.supervised && !rt::die_with_parent() {
+    if !peer::follow_parent(&a.peer) {
         return Ok(());
     }
     if let Some(v) = a.speak_contract_version {
         contract::speak_version_for_test(v);
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the SIGINT/SIGTERM handler")?;
-    }
-    let scn = Scenario::load(&a.scenario)?;
-    if (a.busy_poll || a.spin_us > 0) && (a.rt || scn.rig.rt.enabled) {
+    let stop = peer::stop_flag()?;
+    let scn = Scenario::load(&a.peer.scenario)?;
+    let rt_on = a.peer.rt || scn.rig.rt.enabled;
+    if (a.busy_poll || a.spin_us > 0) && rt_on {
         bail!("--busy-poll and --spin-us are refused with the real-time profile: a busy loop at SCHED_FIFO is throttled and starves the plant");
     }
     let law = Law {
@@ -168,7 +125,7 @@ fn run() -> Result<()> {
         faults: ControllerFaults::of(&scn.inject),
         id: a.controller.id(),
     };
-    let node = ipc::node(&a.run_id, contract::names::node_name::CONTROLLER)?;
+    let node = ipc::node(&a.peer.run_id, contract::names::node_name::CONTROLLER)?;
     let svc = match Services::open(&node, "controller-proc") {
         Ok(s) => s,
         Err(e) => {
@@ -184,12 +141,7 @@ fn run() -> Result<()> {
     let wait = if a.wait == "waitset" { StateWait::WaitSet } else { StateWait::Listener };
     let transport = IpcControllerTransport::open(&svc, wait)?;
     // real-time set-up before READY: nothing of it may fall into the START lead
-    let rt_cfg = rt_profile(&scn.rig.rt, a.rt || scn.rig.rt.enabled);
-    let applied = rt::apply(&rt_cfg, rt_cfg.controller_priority, rt_cfg.controller_cpu);
-    for w in &applied.warnings {
-        eprintln!("controller-proc: warning: {w}");
-    }
-    rt::prefault_stack(128 * 1024);
+    let applied = peer::apply_rt(NAME, &peer::rt_profile(&scn.rig.rt, rt_on), peer::Loop::Controller);
     let status = Status {
         role: role::CONTROLLER,
         pid: std::process::id(),
@@ -206,9 +158,7 @@ fn run() -> Result<()> {
     };
     let mut ep = ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status);
     let sum = ep.run(&stop);
-    for (v, e) in sum.violations.iter() {
-        eprintln!("controller-proc: warning: {} states or commands refused: {} ({})", e.count, v.name(), v.rule());
-    }
+    peer::print_violations(NAME, &sum.violations);
     if sum.before_start > 0 {
         eprintln!("controller-proc: warning: {} states came before START (answered; START was late)", sum.before_start);
     }

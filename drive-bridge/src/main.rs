@@ -11,9 +11,9 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use common::scenario::{MissPolicy, Scenario};
+use common::scenario::Scenario;
 use contract::alloc_count::CountingAlloc;
-use contract::endpoint::{self, describe_fault, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint};
+use contract::endpoint::{describe_fault, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint};
 use contract::ipc::{self, Services};
 use contract::{role, rt, Status};
 use drive_bridge::bus::{AxisShared, Bus};
@@ -21,8 +21,9 @@ use drive_bridge::config::{BridgeConfig, MAX_BUS_LOAD};
 use drive_bridge::drive::{Axis, OdriveDrive};
 use drive_bridge::odometry::Geometry;
 use drive_bridge::startup::{self, StartupRefused};
+use peer::PeerArgs;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
 #[global_allocator]
@@ -35,15 +36,10 @@ static ALLOC: CountingAlloc = CountingAlloc;
     about = "wmr-hil drive bridge: ODrive axes over CAN Simple as the rig's plant"
 )]
 struct Args {
-    #[arg(long)]
-    run_id: String,
-    #[arg(long)]
-    scenario: PathBuf,
+    #[command(flatten)]
+    peer: PeerArgs,
     #[arg(long)]
     config: PathBuf,
-    /// Apply the scenario's real-time profile ([rig.rt]) to the tick thread.
-    #[arg(long)]
-    rt: bool,
     /// Measure the CAN round trip instead of serving a run: N torque pulses on the first axis,
     /// each timed from the Set_Input_Torque hand-off to the first encoder estimate whose velocity
     /// changed; prints percentiles and exits.
@@ -59,7 +55,7 @@ fn main() -> std::process::ExitCode {
             let code = if e.chain().any(|c| c.downcast_ref::<StartupRefused>().is_some()) {
                 3
             } else {
-                ipc::child_exit_code::<common::ConfigError>(e.as_ref())
+                peer::exit_code(e.as_ref())
             };
             std::process::ExitCode::from(code)
         }
@@ -68,13 +64,11 @@ fn main() -> std::process::ExitCode {
 
 fn run() -> Result<()> {
     let a = Args::parse();
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the SIGINT/SIGTERM handler")?;
+    if !peer::follow_parent(&a.peer) {
+        return Ok(());
     }
-    let scn = Scenario::load(&a.scenario)?;
+    let stop = peer::stop_flag()?;
+    let scn = Scenario::load(&a.peer.scenario)?;
     let cfg = BridgeConfig::load(&a.config)?;
     let h_s = scn.sim.step_s;
     let loads = cfg.bus_loads(h_s);
@@ -153,24 +147,11 @@ fn run() -> Result<()> {
     };
     let mut drive = OdriveDrive::new(&cfg, buses, axes, geo, scn.initial.pose, r.m_kg);
 
-    let node = ipc::node(&a.run_id, contract::names::node_name::PLANT)?;
+    let node = ipc::node(&a.peer.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "drive-bridge")?;
     let transport = IpcPlantTransport::open(&svc)?;
-    let c = &scn.rig.rt;
-    let profile = rt::RtProfile {
-        enabled: a.rt || c.enabled,
-        plant_priority: c.plant_priority,
-        controller_priority: c.controller_priority,
-        supervisor_priority: c.supervisor_priority,
-        plant_cpu: c.plant_cpu,
-        controller_cpu: c.controller_cpu,
-        dma_latency_zero: c.dma_latency_zero,
-        timer_slack_ns: c.timer_slack_ns,
-    };
-    let applied = rt::apply(&profile, profile.plant_priority, profile.plant_cpu);
-    for w in &applied.warnings {
-        eprintln!("drive-bridge: warning: {w}");
-    }
+    let profile = peer::rt_profile(&scn.rig.rt, a.peer.rt || scn.rig.rt.enabled);
+    let applied = peer::apply_rt("drive-bridge", &profile, peer::Loop::Plant);
     // the bus threads serve the tick: one step below it, so the tick thread wins its own CPU at
     // the boundary and they run on the other (they are not pinned)
     if let Some(p) = applied.sched_fifo_priority {
@@ -185,18 +166,13 @@ fn run() -> Result<()> {
             }
         }
     }
-    rt::prefault_stack(128 * 1024);
     let h_ns = (h_s * 1e9).round() as u64;
     let pcfg = PlantConfig {
         h_ns,
         h_s,
         deadline_ns: scn.deadline_ns(),
         max_torque_nm: scn.rig.max_torque_nm,
-        miss_policy: match scn.rig.miss_policy {
-            MissPolicy::Warn => endpoint::MissPolicy::Warn,
-            MissPolicy::Hold => endpoint::MissPolicy::Hold,
-            MissPolicy::Zero => endpoint::MissPolicy::Zero,
-        },
+        miss_policy: peer::miss_policy(scn.rig.miss_policy),
         watchdog_ticks: scn.rig.plant_watchdog_ticks,
         lockstep: false,
         lockstep_timeout_ns: contract::timing::LOCKSTEP_TORQUE_TIMEOUT_NS,
@@ -219,9 +195,7 @@ fn run() -> Result<()> {
     if let Some(f) = ep.drive.fault() {
         eprintln!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
     }
-    for (v, e) in s.violations.iter() {
-        eprintln!("drive-bridge: contract violation by a peer: {} ×{}: {}", v.name(), e.count, v.rule());
-    }
+    peer::print_violations("drive-bridge", &s.violations);
     for b in &ep.drive.buses {
         let c = &b.counters;
         let g = |x: &std::sync::atomic::AtomicU64| x.load(Ordering::Relaxed);

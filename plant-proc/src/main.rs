@@ -15,10 +15,12 @@ use common::scenario::{MissPolicy, Scenario};
 use contract::alloc_count::CountingAlloc;
 use contract::endpoint::{self, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint, PlantTransport};
 use contract::ipc::{self, Services};
-use contract::{role, rt, Status};
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use contract::{role, Status};
+use peer::PeerArgs;
+use std::sync::atomic::AtomicBool;
+
+/// This process's name in what it prints.
+const NAME: &str = "plant-proc";
 
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
@@ -26,11 +28,8 @@ static ALLOC: CountingAlloc = CountingAlloc;
 #[derive(Parser)]
 #[command(name = "plant-proc", version, about = "wmr-hil plant process: integrates the WMR and owns the clock")]
 struct Args {
-    /// Run id: the iceoryx2 namespace of this run.
-    #[arg(long)]
-    run_id: String,
-    #[arg(long)]
-    scenario: PathBuf,
+    #[command(flatten)]
+    peer: PeerArgs,
     /// Initial pose X,Y,THETA overriding the scenario's.
     #[arg(long, allow_hyphen_values = true)]
     initial: Option<String>,
@@ -54,12 +53,6 @@ struct Args {
     /// torque event. Normal priority only: refused with the real-time profile.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
     spin_us: u64,
-    /// Apply the real-time profile of the scenario's [rig.rt] table.
-    #[arg(long)]
-    rt: bool,
-    /// Started by the supervisor: exit when it dies.
-    #[arg(long)]
-    supervised: bool,
     /// Test hook: break one rule of the contract on purpose.
     #[arg(long, hide = true, value_enum)]
     test_misbehave: Option<misbehave::Mode>,
@@ -70,7 +63,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("plant-proc: error: {e:#}");
-            std::process::ExitCode::from(ipc::child_exit_code::<common::ConfigError>(e.as_ref()))
+            std::process::ExitCode::from(peer::exit_code(e.as_ref()))
         }
     }
 }
@@ -83,32 +76,14 @@ fn parse_pose(s: &str) -> Result<[f64; 3]> {
     }
 }
 
-/// The scenario's `[rig.rt]` table as the contract's profile.
-pub fn rt_profile(c: &common::scenario::RtConfig, enabled: bool) -> rt::RtProfile {
-    rt::RtProfile {
-        enabled,
-        plant_priority: c.plant_priority,
-        controller_priority: c.controller_priority,
-        supervisor_priority: c.supervisor_priority,
-        plant_cpu: c.plant_cpu,
-        controller_cpu: c.controller_cpu,
-        dma_latency_zero: c.dma_latency_zero,
-        timer_slack_ns: c.timer_slack_ns,
-    }
-}
-
 fn run() -> Result<()> {
     let a = Args::parse();
-    if a.supervised && !rt::die_with_parent() {
+    if !peer::follow_parent(&a.peer) {
         return Ok(());
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the SIGINT/SIGTERM handler")?;
-    }
-    let scn = Scenario::load(&a.scenario)?;
+    let stop = peer::stop_flag()?;
+    let scn = Scenario::load(&a.peer.scenario)?;
+    let rt_on = a.peer.rt || scn.rig.rt.enabled;
     let pose = match &a.initial {
         Some(s) => parse_pose(s)?,
         None => scn.initial.pose,
@@ -123,7 +98,7 @@ fn run() -> Result<()> {
     if deadline_ns == 0 || deadline_ns >= h_ns {
         bail!("deadline {} µs must be between 1 µs and the step {} µs", deadline_ns / 1000, h_ns / 1000);
     }
-    if a.spin_us > 0 && (a.rt || scn.rig.rt.enabled) {
+    if a.spin_us > 0 && rt_on {
         bail!("--spin-us is refused with the real-time profile: a spinning loop at SCHED_FIFO starves its peer");
     }
     let cfg = PlantConfig {
@@ -131,11 +106,7 @@ fn run() -> Result<()> {
         h_s,
         deadline_ns,
         max_torque_nm: scn.rig.max_torque_nm,
-        miss_policy: match policy {
-            MissPolicy::Warn => endpoint::MissPolicy::Warn,
-            MissPolicy::Hold => endpoint::MissPolicy::Hold,
-            MissPolicy::Zero => endpoint::MissPolicy::Zero,
-        },
+        miss_policy: peer::miss_policy(policy),
         watchdog_ticks: a.watchdog_ticks.unwrap_or(scn.rig.plant_watchdog_ticks),
         lockstep: a.lockstep,
         lockstep_timeout_ns: a.lockstep_timeout_ms * 1_000_000,
@@ -150,17 +121,12 @@ fn run() -> Result<()> {
         h_s,
     );
 
-    let node = ipc::node(&a.run_id, contract::names::node_name::PLANT)?;
+    let node = ipc::node(&a.peer.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "plant-proc")?;
     let transport = IpcPlantTransport::open(&svc)?;
 
     // real-time set-up before READY: nothing of it may fall into the START lead
-    let profile = rt_profile(&scn.rig.rt, a.rt || scn.rig.rt.enabled);
-    let applied = rt::apply(&profile, profile.plant_priority, profile.plant_cpu);
-    for w in &applied.warnings {
-        eprintln!("plant-proc: warning: {w}");
-    }
-    rt::prefault_stack(128 * 1024);
+    let applied = peer::apply_rt(NAME, &peer::rt_profile(&scn.rig.rt, rt_on), peer::Loop::Plant);
     let status = Status {
         role: role::PLANT,
         pid: std::process::id(),
@@ -185,15 +151,7 @@ fn serve<D: endpoint::Drive, T: PlantTransport>(
         return Ok(());
     };
     let s = ep.run(start, stop);
-    for (v, e) in s.violations.iter() {
-        eprintln!(
-            "plant-proc: contract violation by a peer: {} ×{} (first at tick {:?}): {}",
-            v.name(),
-            e.count,
-            e.first_tick,
-            v.rule()
-        );
-    }
+    peer::print_violations(NAME, &s.violations);
     if s.send_failures > 0 {
         eprintln!("plant-proc: warning: {} state/status sends failed (retried)", s.send_failures);
     }

@@ -170,8 +170,8 @@ impl<L: ControlLaw, C: Clock, T: ControllerTransport> ControllerEndpoint<L, C, T
         }
     }
 
-    /// Commands first, so a START is known before the states it announces. Returns the ending
-    /// a command brought, if any.
+    /// The commands waiting (before START ahead of the states, so that START is known before
+    /// the states it announces). Returns the ending a command brought, if any.
     fn commands(&mut self) -> Option<Ending> {
         while let Some(c) = self.transport.recv_command() {
             match c.kind {
@@ -267,13 +267,23 @@ impl<L: ControlLaw, C: Clock, T: ControllerTransport> ControllerEndpoint<L, C, T
             } else {
                 self.transport.wait_state(timing::CONTROLLER_WAIT_NS);
             }
-            if let Some(e) = self.commands() {
-                break e;
+            // before START, commands first (START gives N before the states it announces);
+            // once running, after the answer: the command poll stays off the loop's path
+            let running = self.checker.is_some();
+            if !running {
+                if let Some(e) = self.commands() {
+                    break e;
+                }
             }
             let now = self.clock.now_ns();
             if let Some(st) = self.transport.recv_state() {
                 last_state = now;
                 if let Some(e) = self.state(st, now) {
+                    break e;
+                }
+            }
+            if running {
+                if let Some(e) = self.commands() {
                     break e;
                 }
             }
