@@ -6,37 +6,12 @@
 //! policy, 4 a peer was lost, 5 internal error, 6 a peer broke the contract, 7 the plant's drive
 //! failed, 130 interrupted.
 
-mod analyse;
-mod bench;
-mod bench_compare;
-mod bench_floor;
-mod cleanup;
-mod collect;
-mod conform;
+mod cli;
 mod exit;
-mod export;
-mod hist;
-mod join;
-mod launch;
-mod link;
-mod live;
-mod monitor;
 mod output;
-mod pingpong;
-mod plots;
-mod present;
-mod progress;
-mod record;
-mod recorded;
-mod recording;
-mod replay;
-mod report;
-mod rig;
-mod show;
-mod simulate;
-mod sweep;
-mod ticks;
-mod violations;
+mod run;
+mod runfile;
+mod scenario;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -55,34 +30,34 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Run one or all controllers in-process on a scenario (deterministic, no IPC, no clock).
-    Simulate(simulate::Args),
+    Simulate(cli::simulate::Args),
     /// Monte-Carlo over initial poses: the distribution of settling times per controller.
-    Sweep(sweep::Args),
+    Sweep(cli::sweep::Args),
     /// Combine the JSON shards of `sweep --shard I/N` into the table a single sweep gives.
-    SweepMerge(sweep::MergeArgs),
+    SweepMerge(cli::sweep::MergeArgs),
     /// Run the three-process rig (plant-proc, controller-proc) over iceoryx2 and write a report.
-    Run(Box<rig::Args>),
+    Run(Box<cli::run::Args>),
     /// Feed a run's recorded states through a controller and compare its torques tick by tick.
-    Replay(replay::Args),
+    Replay(cli::replay::Args),
     /// Write a run's trace.csv and timing.csv from its run.mcap (a long run's folder has none).
-    Export(export::Args),
+    Export(cli::export::Args),
     /// Inject a physical disturbance into a running rig ("at=now kind=force px=20 for=0.5s").
-    Inject(live::Args),
+    Inject(cli::inject::Args),
     /// Check a running plant (or drive bridge) against every rule of the contract.
-    Conform(conform::Args),
+    Conform(cli::conform::Args),
     /// Summarise a finished run folder and render its plots again.
-    Report(show::Args),
+    Report(cli::report::Args),
     /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
-    Bench(bench::Args),
+    Bench(cli::bench::Args),
     /// (internal) the bare periodic loop of `bench`.
     #[command(hide = true)]
-    Floor(bench_floor::FloorArgs),
+    Floor(cli::bench::floor::FloorArgs),
     /// (internal) one side of the ping-pong of `bench`.
     #[command(hide = true)]
-    Pingpong(pingpong::PingPongArgs),
+    Pingpong(cli::bench::pingpong::PingPongArgs),
     /// (internal) burn one CPU for `bench --load`.
     #[command(hide = true)]
-    Burn(bench_floor::BurnArgs),
+    Burn(cli::bench::floor::BurnArgs),
 }
 
 fn main() -> ExitCode {
@@ -92,19 +67,19 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Simulate(a) => simulate::run(a),
-        Cmd::Sweep(a) => sweep::run(a),
-        Cmd::SweepMerge(a) => sweep::merge(a),
-        Cmd::Run(a) => rig::run(*a),
-        Cmd::Report(a) => show::run(a),
-        Cmd::Conform(a) => conform::run(a),
-        Cmd::Replay(a) => replay::run(a),
-        Cmd::Export(a) => export::run(a),
-        Cmd::Inject(a) => live::run(a),
-        Cmd::Bench(a) => bench::run(a),
-        Cmd::Floor(a) => bench_floor::floor(a),
-        Cmd::Burn(a) => bench_floor::burn(a),
-        Cmd::Pingpong(a) => pingpong::run(a),
+        Cmd::Simulate(a) => cli::simulate::run(a),
+        Cmd::Sweep(a) => cli::sweep::run(a),
+        Cmd::SweepMerge(a) => cli::sweep::merge(a),
+        Cmd::Run(a) => cli::run::run(*a),
+        Cmd::Report(a) => cli::report::run(a),
+        Cmd::Conform(a) => cli::conform::run(a),
+        Cmd::Replay(a) => cli::replay::run(a),
+        Cmd::Export(a) => cli::export::run(a),
+        Cmd::Inject(a) => cli::inject::run(a),
+        Cmd::Bench(a) => cli::bench::run(a),
+        Cmd::Floor(a) => cli::bench::floor::floor(a),
+        Cmd::Burn(a) => cli::bench::floor::burn(a),
+        Cmd::Pingpong(a) => cli::bench::pingpong::run(a),
     };
     exit::report(r)
 }

@@ -1,0 +1,133 @@
+//! `supervisor conform`: a conformance check for peer authors, one role at a time.
+//!
+//! `--role plant` (the default) connects to a plant that is already running (as `run --attach`
+//! does), plays the controller and the supervisor, and checks every plant-side rule of
+//! docs/contract.md, breaking the controller's side on purpose where a rule is about bad input
+//! (one late torque, one NaN torque) ([`plant`]). `--role controller` connects to a controller
+//! that is already running (as `run --attach-controller` does), plays the plant and the
+//! supervisor, and checks every controller-side rule, sending one NaN, one absurd state and
+//! leaving one tick out on purpose ([`controller`]). One line per rule: pass/fail, the measured
+//! value and the limit; rules about this machine's latency are marked `(timing)`; exit 0 only if
+//! every rule passes (1 otherwise).
+//!
+//! Two phases, each one run of the peer: `run` goes to N; `stop` sends SAFE_STOP, then STOP.
+//! `all` (the default) runs both and waits between them for the peer to be started again.
+
+mod controller;
+mod plant;
+
+use crate::exit::{self, Outcome, WithCode};
+use crate::scenario::{load_scenario, parse_kind};
+use common::control::ControllerKind;
+use contract::ipc;
+use contract::names;
+use contract::rt::{now_ns, sleep_until_ns};
+use serde::Serialize;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long)]
+    pub run_id: String,
+    /// The peer under test: plant (a plant or drive bridge) or controller.
+    #[arg(long, default_value = "plant", value_parser = ["plant", "controller"])]
+    pub role: String,
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Run length of the `run` phase [s] (default 2 s: enough for every rule).
+    #[arg(long, default_value_t = 2.0)]
+    pub duration: f64,
+    /// run, stop or all.
+    #[arg(long, default_value = "all", value_parser = ["run", "stop", "all"])]
+    pub phase: String,
+    /// Echo tolerance: |prev_applied − sent| ≤ this × max(1, |sent|) (a drive that sends f32
+    /// torques needs ~1e-6).
+    #[arg(long, default_value_t = 1e-6)]
+    pub echo_tolerance: f64,
+    /// How long to wait for the peer to announce READY [ms].
+    #[arg(long, default_value_t = 20_000)]
+    pub connect_timeout_ms: u64,
+    /// The law conform answers with when it plays the controller (`--role plant`).
+    #[arg(long, default_value = "fpp-nftsmc", value_parser = parse_kind)]
+    pub controller: ControllerKind,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One rule's verdict.
+#[derive(Debug, Clone, Serialize)]
+pub struct Rule {
+    pub rule: &'static str,
+    /// A latency limit (the peer's own timing on this machine), not a rule of behaviour: a
+    /// loaded or stalling machine may break it while the peer is correct.
+    pub timing: bool,
+    pub pass: bool,
+    pub measured: String,
+    pub limit: String,
+}
+
+fn rule(v: &mut Vec<Rule>, name: &'static str, pass: bool, measured: String, limit: impl Into<String>) {
+    v.push(Rule { rule: name, timing: false, pass, measured, limit: limit.into() });
+}
+
+/// A latency rule ([`Rule::timing`]).
+fn timing_rule(v: &mut Vec<Rule>, name: &'static str, pass: bool, measured: String, limit: impl Into<String>) {
+    v.push(Rule { rule: name, timing: true, pass, measured, limit: limit.into() });
+}
+
+pub fn run(a: Args) -> Outcome {
+    contract::names::validate_run_id(&a.run_id).code(exit::CONFIG)?;
+    let r = check(&a);
+    // iceoryx2's per-prefix files of this run, on every path (the peer removes its own on exit)
+    crate::run::cleanup::remove_prefix_files(&a.run_id);
+    r
+}
+
+/// Every phase, then the table; the clean-up is the caller's.
+fn check(a: &Args) -> Outcome {
+    let (mut scn, _) = load_scenario(&a.scenario, None, Some(a.duration), &[])?;
+    scn.inject.clear();
+    let mut rules = Vec::new();
+    let phases: &[&str] = match a.phase.as_str() {
+        "run" => &["run"],
+        "stop" => &["stop"],
+        _ => &["run", "stop"],
+    };
+    let peer = if a.role == "controller" { names::node_name::CONTROLLER } else { names::node_name::PLANT };
+    for (i, ph) in phases.iter().enumerate() {
+        if i > 0 {
+            eprintln!("conform: phase `{ph}`: start the {} again with run id {}", a.role, a.run_id);
+        }
+        let stop_phase = ph == &"stop";
+        if a.role == "controller" {
+            controller::phase(a, &scn, stop_phase, &mut rules).code(exit::PEER_LOST)?;
+        } else {
+            let mut p = plant::Phase::connect(a, &scn).code(exit::PEER_LOST)?;
+            p.ready_rules(&mut rules);
+            p.play(a, &scn, stop_phase, &mut rules);
+        }
+        // let the peer's node go before the next phase (or the clean-up) touches the prefix
+        let until = now_ns() + 2_000_000_000;
+        while now_ns() < until && ipc::list_nodes(&a.run_id).is_ok_and(|n| n.iter().any(|(name, _)| name == peer)) {
+            sleep_until_ns(now_ns() + 5_000_000);
+        }
+        let _ = ipc::clean_dead_nodes(&a.run_id);
+    }
+    let ok = rules.iter().all(|r| r.pass);
+    if a.json {
+        println!("{}", serde_json::json!({ "run_id": a.run_id, "role": a.role, "pass": ok, "rules": rules }));
+    } else {
+        for r in &rules {
+            let name = if r.timing { format!("{} (timing)", r.rule) } else { r.rule.to_string() };
+            println!(
+                "{} {:<40} measured {:<40} limit {}",
+                if r.pass { "PASS" } else { "FAIL" },
+                name,
+                r.measured,
+                r.limit
+            );
+        }
+        println!("{}", if ok { "conform: every rule passed" } else { "conform: FAILED" });
+    }
+    Ok(if ok { exit::OK } else { 1 })
+}

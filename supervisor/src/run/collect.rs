@@ -1,0 +1,246 @@
+//! Collect: IPC messages → validated samples. Every field of every message a peer sends is
+//! untrusted: each state, torque and status passes the contract's checks (`contract::check`)
+//! before it is used, and one that breaks a rule is counted as a contract violation, with its
+//! first tick and a copy as the example, and never used. Nothing a peer sends indexes, sizes or
+//! allocates anything here: slots are sized from the scenario, and a seq is only used after the
+//! checks bound it to [0, N]. Nothing is kept per tick for the whole run: each accepted state
+//! and torque goes through the tick join into the online analysis ([`crate::run::analyse`]).
+
+use crate::run::analyse::Analysis;
+use crate::run::join::{TickJoin, JOIN_LAG};
+use contract::check::{Example, RunShape, StateChecker, StatusChecker, TorqueChecker, ViolationLog};
+use contract::{ipc, state_flags, State, Status, Torque};
+
+/// Latest status of a peer, and when its heartbeat last changed.
+#[derive(Default, Clone, Copy)]
+pub struct Seen {
+    pub status: Option<Status>,
+    pub last_beat_ns: u64,
+    /// The first drive-fault detail the peer's statuses carried (kept even if a later status,
+    /// or the lack of a final one, would lose it).
+    pub drive_fault_detail: Option<u32>,
+}
+
+impl Seen {
+    /// Before START: statuses are read for READY and the contract version only (a mismatch is a
+    /// configuration error, reported as such).
+    pub fn note(&mut self, s: Status, now_ns: u64) {
+        if self.status.is_none_or(|o| o.beat != s.beat) {
+            self.last_beat_ns = now_ns;
+        }
+        if s.detail & contract::detail::DRIVE_FAULT_BASE != 0 && self.drive_fault_detail.is_none() {
+            self.drive_fault_detail = Some(s.detail);
+        }
+        self.status = Some(s);
+    }
+}
+
+/// Messages received and used, per kind: received = used + violating, always.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Tally {
+    pub received: u64,
+    pub used: u64,
+    pub violating: u64,
+}
+
+impl Tally {
+    fn count(&mut self, used: bool) {
+        self.received += 1;
+        if used {
+            self.used += 1;
+        } else {
+            self.violating += 1;
+        }
+    }
+}
+
+/// What the supervisor accepted and refused, and the online analysis of the accepted.
+pub struct Collected {
+    /// State k, torque k and state k+1 joined, tick by tick, into `analysis`.
+    pub join: TickJoin,
+    pub analysis: Analysis,
+    pub final_state: Option<State>,
+    /// A state flagged FINAL that broke the contract (the run ends on it, as the violation).
+    pub final_refused: Option<State>,
+    pub last_state: Option<State>,
+    /// When the last state arrived here [ns].
+    pub last_state_ns: u64,
+    pub first_state_ns: u64,
+    /// t_publish of the newest state / t_send of the newest torque (the peers' own clocks are
+    /// CLOCK_MONOTONIC like ours, so detection latencies are exact).
+    pub last_state_published_ns: u64,
+    pub last_torque_sent_ns: u64,
+    /// `controller_id` of the newest valid torque (0 before the first).
+    pub controller_id: u32,
+    /// Current run of consecutive misses, as the states report them.
+    pub miss_run: u64,
+    pub violations: ViolationLog,
+    pub state_tally: Tally,
+    pub torque_tally: Tally,
+    pub status_tally: Tally,
+    pub plant: Seen,
+    pub controller: Seen,
+    /// The recording's tap: every message used is handed on (never blocks).
+    pub tap: Option<crate::output::mcap::Tap>,
+    /// Live injections: requested, in flight, applied at the tick a state names.
+    pub live: crate::run::live::Live,
+    state_check: StateChecker,
+    torque_check: TorqueChecker,
+    plant_check: StatusChecker,
+    controller_check: StatusChecker,
+}
+
+impl Collected {
+    /// Sized by the scenario (the analysis) and a fixed join window, never by a peer.
+    pub fn new(shape: RunShape, plant: Seen, controller: Seen, analysis: Analysis) -> Self {
+        let version = contract::spoken_version();
+        Collected {
+            join: TickJoin::new(JOIN_LAG),
+            analysis,
+            final_state: None,
+            final_refused: None,
+            last_state: None,
+            last_state_ns: 0,
+            first_state_ns: 0,
+            last_state_published_ns: 0,
+            last_torque_sent_ns: 0,
+            controller_id: 0,
+            miss_run: 0,
+            violations: ViolationLog::default(),
+            state_tally: Tally::default(),
+            torque_tally: Tally::default(),
+            status_tally: Tally::default(),
+            plant,
+            controller,
+            tap: None,
+            live: crate::run::live::Live::default(),
+            state_check: StateChecker::new(shape),
+            torque_check: TorqueChecker::new(shape.ticks),
+            plant_check: StatusChecker::new(contract::role::PLANT, version),
+            controller_check: StatusChecker::new(contract::role::CONTROLLER, version),
+        }
+    }
+
+    /// One state as it arrived at `now_ns`. Returns whether it was used.
+    pub fn ingest_state(&mut self, s: State, now_ns: u64) -> bool {
+        let broken = self.state_check.check(&s, now_ns);
+        let used = !self.violations.record(broken, Some(s.seq), now_ns, Example::State(s));
+        self.state_tally.count(used);
+        if !used {
+            if s.flags & state_flags::FINAL != 0 && self.final_refused.is_none() {
+                self.final_refused = Some(s);
+            }
+            return false;
+        }
+        if self.first_state_ns == 0 {
+            self.first_state_ns = now_ns;
+        }
+        self.last_state_ns = now_ns;
+        self.last_state_published_ns = s.t_publish_ns;
+        self.last_state = Some(s);
+        if s.flags & state_flags::PREV_MISSED != 0 {
+            self.miss_run += 1;
+        } else if s.flags & state_flags::SAFE_STOP == 0 {
+            self.miss_run = 0;
+        }
+        if s.flags & (state_flags::INJECTED | state_flags::INJECT_REFUSED) != 0 {
+            // the plant's answer to the INJECT in flight: its window opens at this tick, before
+            // the join reaches it (the join lags JOIN_LAG states behind)
+            let applied = s.flags & state_flags::INJECTED != 0;
+            if let Some(spec) = self.live.ack(s.seq, s.t_s, applied) {
+                self.analysis.open_window(spec);
+            }
+            if let Some(t) = &self.tap {
+                let what = if applied { "inject_applied" } else { "inject_refused" };
+                t.event(now_ns, what, &format!("at tick {} (t = {} s)", s.seq, s.t_s));
+            }
+        }
+        // the checks bound seq to [0, N]; the join indexes only its own ring
+        let analysis = &mut self.analysis;
+        self.join.push_state(s, |j| analysis.tick(j));
+        if s.flags & state_flags::FINAL != 0 {
+            self.final_state = Some(s);
+        }
+        if let Some(t) = &self.tap {
+            t.send(crate::output::mcap::Rec::State(s, now_ns));
+        }
+        true
+    }
+
+    /// One torque as it arrived at `now_ns`. Returns whether it was used.
+    pub fn ingest_torque(&mut self, t: Torque, now_ns: u64) -> bool {
+        // states and torques are drained separately, so a torque may overtake its state here:
+        // "ahead" is the plant's check, which knows exactly what it published
+        let broken = self.torque_check.check(&t, None, now_ns);
+        let used = !self.violations.record(broken, Some(t.seq), now_ns, Example::Torque(t));
+        self.torque_tally.count(used);
+        if used {
+            self.last_torque_sent_ns = self.last_torque_sent_ns.max(t.t_send_ns);
+            self.controller_id = t.controller_id;
+            self.join.push_torque(t);
+            if let Some(tap) = &self.tap {
+                tap.send(crate::output::mcap::Rec::Torque(t, now_ns));
+            }
+        }
+        used
+    }
+
+    /// One status of the plant (`plant` true) or the controller. A repeat of the last status
+    /// is neither counted nor used.
+    pub fn ingest_status(&mut self, plant: bool, s: Status, now_ns: u64) -> bool {
+        let (check, seen) = if plant {
+            (&mut self.plant_check, &mut self.plant)
+        } else {
+            (&mut self.controller_check, &mut self.controller)
+        };
+        let Some(broken) = check.check(&s, now_ns) else { return false };
+        let used = !self.violations.record(broken, Some(s.last_seq), now_ns, Example::Status(s));
+        self.status_tally.count(used);
+        if used {
+            seen.note(s, now_ns);
+            if let Some(t) = &self.tap {
+                t.send(crate::output::mcap::Rec::Status { plant, status: s, seen_ns: now_ns });
+            }
+        }
+        used
+    }
+
+    /// Drains every state and torque waiting.
+    pub fn drain(&mut self, states: &ipc::Sub<State>, torques: &ipc::Sub<Torque>) {
+        while let Some(s) = ipc::receive(states) {
+            self.ingest_state(s, contract::rt::now_ns());
+        }
+        while let Some(t) = ipc::receive(torques) {
+            self.ingest_torque(t, contract::rt::now_ns());
+        }
+    }
+
+    /// Drains both status services.
+    pub fn drain_status(&mut self, plant: &ipc::Sub<Status>, controller: &ipc::Sub<Status>) {
+        while let Some(s) = ipc::receive(plant) {
+            self.ingest_status(true, s, contract::rt::now_ns());
+        }
+        while let Some(s) = ipc::receive(controller) {
+            self.ingest_status(false, s, contract::rt::now_ns());
+        }
+    }
+
+    /// Ticks integrated: those with a successor state (bounded by N: only checked states count).
+    pub fn cycles(&self) -> u64 {
+        match self.final_state {
+            Some(f) => f.seq,
+            None => self.join.newest_state().unwrap_or(0),
+        }
+    }
+
+    /// The end of the run: joins the ticks still held and closes the analysis (idempotent).
+    pub fn finish(&mut self) {
+        let analysis = &mut self.analysis;
+        self.join.finish(|j| analysis.tick(j));
+        self.analysis.finish();
+    }
+}
+
+#[cfg(test)]
+#[path = "collect_tests.rs"]
+mod tests;

@@ -1,0 +1,47 @@
+//! Live progress of a run on a terminal (indicatif): elapsed, ticks, misses, live p99 of the
+//! wake-up lateness (from the online analysis). Nothing at all when stderr is not a terminal.
+
+use crate::run::collect::Collected;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+
+pub struct Progress {
+    bar: Option<ProgressBar>,
+}
+
+impl Progress {
+    pub fn new(ticks: u64) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = ProgressBar::new(ticks);
+            b.set_style(
+                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} ticks  {msg}")
+                    .expect("valid template")
+                    .progress_chars("=> "),
+            );
+            b
+        });
+        Progress { bar }
+    }
+
+    /// Called every monitor period; redraws at most every 100 ticks.
+    pub fn update(&self, col: &Collected) {
+        let Some(bar) = &self.bar else { return };
+        let Some(last) = col.last_state else { return };
+        if last.seq % 100 == 0 {
+            // the analysis' whole-run lateness histogram (after the warm-up; joined ticks only)
+            let h = &col.analysis.hists[0].h;
+            bar.set_position(last.seq);
+            bar.set_message(format!(
+                "misses {}  lateness p99 {:.0} µs",
+                last.misses_total,
+                if h.is_empty() { 0.0 } else { h.value_at_quantile(0.99) as f64 / 1000.0 }
+            ));
+        }
+    }
+
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}

@@ -1,0 +1,139 @@
+//! Reading a run back from its `run.mcap`: the `/wmr/state` and `/wmr/torque` channels decoded
+//! (through the schemas the file carries, with prost-reflect) into the contract's `State` and
+//! `Torque`, streamed from the file and joined tick by tick — so `export`, `replay` and the
+//! plots of `report` read an hour-long run in the memory of a few chunks.
+
+use crate::run::join::{Joined, TickJoin};
+use anyhow::{anyhow, Context, Result};
+use contract::{State, Torque};
+use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A field as f64 (NaN when absent: a reader of an older file sees the gap, never a zero).
+fn f(m: &DynamicMessage, name: &str) -> f64 {
+    m.get_field_by_name(name).and_then(|v| v.as_f64()).unwrap_or(f64::NAN)
+}
+
+/// An unsigned field of either width.
+fn u(m: &DynamicMessage, name: &str) -> u64 {
+    match m.get_field_by_name(name).as_deref() {
+        Some(Value::U64(v)) => *v,
+        Some(Value::U32(v)) => u64::from(*v),
+        _ => 0,
+    }
+}
+
+fn state_of(m: &DynamicMessage) -> State {
+    State {
+        seq: u(m, "seq"),
+        t_nominal_ns: u(m, "t_nominal_ns"),
+        t_wake_ns: u(m, "t_wake_ns"),
+        t_publish_ns: u(m, "t_publish_ns"),
+        t_s: f(m, "t_s"),
+        x_m: f(m, "x_m"),
+        y_m: f(m, "y_m"),
+        xdot_mps: f(m, "xdot_mps"),
+        ydot_mps: f(m, "ydot_mps"),
+        theta_rad: f(m, "theta_rad"),
+        u_mps: f(m, "u_mps"),
+        r_radps: f(m, "r_radps"),
+        disturbance: [
+            f(m, "skid_vs_mps"),
+            f(m, "skid_dvs_mps2"),
+            f(m, "slip_dul_mps2"),
+            f(m, "slip_dur_mps2"),
+            f(m, "px_n"),
+            f(m, "py_n"),
+            f(m, "md_nm"),
+        ],
+        prev_applied_wheel_nm: [f(m, "prev_applied_left_nm"), f(m, "prev_applied_right_nm")],
+        prev_step_ns: u(m, "prev_step_ns"),
+        flags: u(m, "flags") as u32,
+        _pad: 0,
+        misses_total: u(m, "misses_total"),
+        rejected_total: u(m, "rejected_total"),
+        late_total: u(m, "late_total"),
+        saturated_total: u(m, "saturated_total"),
+    }
+}
+
+fn torque_of(m: &DynamicMessage) -> Torque {
+    Torque {
+        seq: u(m, "seq"),
+        tau_l_nm: f(m, "tau_l_nm"),
+        tau_r_nm: f(m, "tau_r_nm"),
+        t_receive_ns: u(m, "t_receive_ns"),
+        t_send_ns: u(m, "t_send_ns"),
+        sigma: [f(m, "sigma_x"), f(m, "sigma_y")],
+        flags: u(m, "flags") as u32,
+        controller_id: u(m, "controller_id") as u32,
+    }
+}
+
+/// A recorded state or torque, in file order.
+#[derive(Debug, Clone, Copy)]
+pub enum Msg {
+    State(State),
+    Torque(Torque),
+}
+
+/// Streams every recorded state and torque of `path` to `each`, in file order.
+pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<()> {
+    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut descs: BTreeMap<u16, MessageDescriptor> = BTreeMap::new();
+    for m in mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file)) {
+        let m = m.with_context(|| format!("{}: not a readable MCAP file", path.display()))?;
+        let topic = m.channel.topic.as_str();
+        let is_state = topic == "/wmr/state";
+        if !is_state && topic != "/wmr/torque" {
+            continue;
+        }
+        let schema = m.channel.schema.as_ref().ok_or_else(|| anyhow!("{topic}: no schema"))?;
+        let desc = match descs.entry(schema.id) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let pool = DescriptorPool::decode(schema.data.as_ref()).with_context(|| format!("{topic}: schema"))?;
+                e.insert(pool.get_message_by_name(&schema.name).ok_or_else(|| anyhow!("{topic}: no {}", schema.name))?)
+            }
+        };
+        let msg = DynamicMessage::decode(desc.clone(), m.data.as_ref())
+            .with_context(|| format!("{topic}: a message does not decode"))?;
+        each(if is_state { Msg::State(state_of(&msg)) } else { Msg::Torque(torque_of(&msg)) });
+    }
+    Ok(())
+}
+
+/// What a joined read of a recording saw.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReadCounts {
+    pub states: u64,
+    pub torques: u64,
+    /// Torques whose tick was already joined, or far ahead of the states (see `TickJoin`).
+    pub torques_unjoined: u64,
+}
+
+/// Streams the recording of `path` through the tick join: `each` gets every tick below the
+/// newest recorded state, in order (as the run's own analysis joined them); with `through_newest`
+/// the newest state's tick too.
+pub fn each_tick(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined)) -> Result<ReadCounts> {
+    let mut join = TickJoin::new(crate::run::join::JOIN_LAG);
+    let mut c = ReadCounts::default();
+    each_message(path, |m| match m {
+        Msg::State(s) => {
+            c.states += 1;
+            join.push_state(s, &mut each);
+        }
+        Msg::Torque(t) => {
+            c.torques += 1;
+            join.push_torque(t);
+        }
+    })?;
+    if through_newest {
+        join.finish_all(&mut each);
+    } else {
+        join.finish(&mut each);
+    }
+    c.torques_unjoined = join.torques_unjoined;
+    Ok(c)
+}
