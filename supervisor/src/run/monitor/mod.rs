@@ -7,7 +7,9 @@
 //! buffer.
 
 mod causes;
+pub mod connect;
 pub mod machine;
+mod watch;
 
 use crate::exit::{self, Failure, WithCode};
 use crate::output::report::RunInfo;
@@ -15,19 +17,19 @@ use crate::output::report::SupervisorFault;
 use crate::run::collect::{Collected, Seen};
 use crate::run::launch::{bin_path, Args, ChildProc};
 use anyhow::{anyhow, Context};
-use causes::{apply_faults, record_cause, NodeWatch, Noted};
 use common::inject::InjectKind;
-use common::scenario::MissPolicy;
+use connect::{Connect, ConnectObs, ConnectStep};
 use contract::check::RunShape;
 use contract::ipc::{self, Heartbeat, Services};
 use contract::names::{self, service as s};
 use contract::rt::{now_ns, sleep_until_ns};
-use contract::{command_kind, phase, role, state_flags, timing, Command, State, Status, Torque};
+use contract::{command_kind, phase, role, timing, Command, State, Status, Torque};
 use iceoryx2::service::port_factory::PortFactory;
-use machine::{Cause, Ending, Monitor, Obs, PeerObs, Rules};
+use machine::Monitor;
 use std::path::PathBuf;
 use std::process::{Command as Proc, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
+use watch::{event, teardown, watch, Ends, Watch};
 
 /// After the run, how long the children get to exit on their own before they are killed [ms].
 const CHILD_EXIT_WAIT_MS: u64 = 2000;
@@ -70,34 +72,226 @@ impl Ports {
     }
 }
 
-/// Takes the requests waiting on the inject service (a few per period: a flood cannot stall
-/// the monitor) and sends the next INJECT when none is in flight.
-fn live_injections(ports: &mut Ports, col: &mut Collected, h_ns: u64, ticks: u64, retries: &mut u64) {
-    if let Some(sub) = &ports.inject_sub {
-        for _ in 0..8 {
-            let Some(r) = ipc::receive(sub) else { break };
-            col.live.request(r.text());
-        }
-    }
-    let newest = col.last_state.map_or(0, |s| s.seq);
-    col.live.check_timeout(newest);
-    if let Some(cmd) = col.live.next_command(newest, h_ns as f64 / 1e9, ticks) {
-        let ok = ports.send(cmd.to_command(0), retries);
-        if let Some(t) = &col.tap {
-            t.event(
-                now_ns(),
-                "inject_sent",
-                &format!("tick {} kind {}{}", cmd.k, cmd.kind, if ok { "" } else { " FAILED" }),
-            );
-        }
-    }
-}
-
 /// Before START: the statuses only tell READY and the contract version.
 fn drain_seen(sub: &ipc::Sub<Status>, seen: &mut Seen) {
     while let Some(st) = ipc::receive(sub) {
         seen.note(st, now_ns());
     }
+}
+
+/// SCHED_FIFO at `prio` for the monitor, or normal priority with a warning; in words, for the
+/// report.
+fn monitor_priority(prio: u8) -> String {
+    match contract::rt::set_fifo(prio) {
+        Ok(()) => format!("SCHED_FIFO {prio}"),
+        Err(e) => {
+            eprintln!("supervisor: warning: SCHED_FIFO {prio} refused ({e}): monitor at normal priority");
+            "normal".to_string()
+        }
+    }
+}
+
+/// The run.mcap recorder in the run folder (a recording that cannot start never stops the run:
+/// it says why on stderr).
+fn start_recorder(
+    a: &Args,
+    scn: &common::scenario::Scenario,
+    resolved: &std::path::Path,
+    h_ns: u64,
+) -> Option<crate::output::mcap::Recorder> {
+    let dir = resolved.parent()?;
+    let clock = crate::output::mcap::RunClock { lockstep: a.lockstep, h_ns };
+    match crate::output::mcap::Recorder::start(&crate::output::mcap::path_in(dir), scn, clock, a.live) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            eprintln!("supervisor: warning: no run.mcap for this run: {e:#}");
+            None
+        }
+    }
+}
+
+/// Starts the peers the run does not attach to: plant-proc (unless `--attach`), and
+/// controller-proc or, with `--remote-controller`, the plant side's wmr-gateway (unless
+/// `--attach-controller` without a remote). Each in its own process group.
+fn spawn_peers(
+    a: &Args,
+    scn: &common::scenario::Scenario,
+    resolved: &std::path::Path,
+    run_id: &str,
+) -> Result<(Option<ChildProc>, Option<ChildProc>), Failure> {
+    let scenario = resolved.display().to_string();
+    let spawn = |name: &'static str, bin: PathBuf, extra: Vec<String>| -> Result<ChildProc, Failure> {
+        let mut cmd = Proc::new(&bin);
+        cmd.arg("--run-id").arg(run_id).arg("--scenario").arg(&scenario).arg("--supervised").args(extra);
+        // own process group: a terminal's Ctrl-C reaches the supervisor only, which stops the rig
+        use std::os::unix::process::CommandExt;
+        // the gateway's stdout carries its link events to us; the rest print nothing we need
+        let out = if name == "wmr-gateway" { Stdio::piped() } else { Stdio::null() };
+        cmd.process_group(0).stdin(Stdio::null()).stdout(out).stderr(Stdio::inherit());
+        let child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
+        Ok(ChildProc { name, child, exit: None })
+    };
+    let plant = if a.attach {
+        None
+    } else {
+        let mut extra = if a.lockstep { vec!["--lockstep".to_string()] } else { Vec::new() };
+        if a.lockstep && a.spin_us > 0 {
+            extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
+        }
+        Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
+    };
+    let mut extra =
+        vec!["--controller".to_string(), a.controller.name().to_string(), "--wait".into(), a.controller_wait.clone()];
+    if a.spin_us > 0 {
+        extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
+    }
+    if let Some(v) = a.controller_contract_version {
+        extra.push("--speak-contract-version".into());
+        extra.push(v.to_string());
+    }
+    let ctrl = match &a.remote_controller {
+        // an outside controller on this host: nothing to spawn, its node is watched instead
+        None if a.attach_controller => None,
+        // the controller is on another host: its side of the run arrives through the gateway
+        Some(ep) => spawn("wmr-gateway", bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?, {
+            let mut g = vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()];
+            match &a.link_certs {
+                Some(d) => g.extend(["--certs".into(), d.display().to_string()]),
+                None => g.push("--insecure-plaintext".into()),
+            }
+            // the link is on the loop's path: with the real-time profile it runs at the
+            // controller's priority (below the plant's)
+            if scn.rig.rt.enabled {
+                g.extend(["--rt-priority".into(), scn.rig.rt.controller_priority.to_string()]);
+            }
+            g
+        })
+        .map(Some)?,
+        None => {
+            Some(spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?)
+        }
+    };
+    Ok((plant, ctrl))
+}
+
+/// What `connect` works on: the supervisor's ports and the children.
+struct Peers<'a> {
+    ports: &'a Ports,
+    svc: &'a Services,
+    hb: &'a mut Heartbeat,
+    plant: &'a mut Option<ChildProc>,
+    ctrl: &'a mut Option<ChildProc>,
+}
+
+/// How the connect phase ended, when it did not fail.
+enum Connected {
+    Ready,
+    /// SIGINT/SIGTERM first; what was still missing.
+    Interrupted(Vec<&'static str>),
+}
+
+/// The connect phase: both peers READY and every endpoint present, bounded by the scenario's
+/// connect timeout; the rules are [`connect::Connect`]'s.
+fn connect(
+    p: Peers,
+    scn: &common::scenario::Scenario,
+    stop: &AtomicU32,
+    seen_plant: &mut Seen,
+    seen_ctrl: &mut Seen,
+) -> Result<Connected, Failure> {
+    let Peers { ports, svc, hb, plant, ctrl } = p;
+    let connect = Connect::new(now_ns(), scn.rig.connect_timeout_ms * 1_000_000);
+    loop {
+        drain_seen(&ports.status_plant, seen_plant);
+        drain_seen(&ports.status_ctrl, seen_ctrl);
+        let missing = missing_endpoints(svc, seen_plant, seen_ctrl);
+        let exited = plant.iter_mut().chain(ctrl.iter_mut()).find_map(|c| c.poll().map(|st| (c.name, st)));
+        let obs = ConnectObs {
+            now_ns: now_ns(),
+            missing: missing.len(),
+            mismatch: mismatch(seen_plant, seen_ctrl).is_some(),
+            peer_exited: exited.is_some(),
+            interrupts: stop.load(Ordering::Relaxed),
+        };
+        match connect.step(&obs) {
+            ConnectStep::Wait => {
+                hb.beat(phase::READY);
+                sleep_until_ns(now_ns() + 1_000_000);
+            }
+            ConnectStep::Start => return Ok(Connected::Ready),
+            ConnectStep::Mismatch => return Err(mismatch(seen_plant, seen_ctrl).expect("a mismatch was seen")),
+            ConnectStep::PeerExited => {
+                let (name, st) = exited.expect("a peer exited");
+                if st.code() == Some(i32::from(ipc::EXIT_CONTRACT_MISMATCH)) {
+                    return Err(anyhow!(
+                        "contract mismatch: {name} does not speak wmr contract v{} as this supervisor does (its message above names its version); rebuild both from the same source",
+                        contract::spoken_version()
+                    ))
+                    .code(exit::CONFIG);
+                }
+                // its last status may say why: read it before giving up
+                drain_seen(&ports.status_plant, seen_plant);
+                drain_seen(&ports.status_ctrl, seen_ctrl);
+                if let Some(f) = mismatch(seen_plant, seen_ctrl) {
+                    return Err(f);
+                }
+                return Err(anyhow!(
+                    "{name} exited with {st} before the rig connected (its error is printed above); still missing: {}",
+                    missing.join(", ")
+                ))
+                .code(exit::PEER_LOST);
+            }
+            ConnectStep::Interrupted => return Ok(Connected::Interrupted(missing)),
+            ConnectStep::TimedOut => {
+                return Err(anyhow!(
+                    "timed out after {} ms waiting for: {}",
+                    scn.rig.connect_timeout_ms,
+                    missing.join(", ")
+                ))
+                .code(exit::PEER_LOST)
+            }
+        }
+    }
+}
+
+/// A peer whose status speaks another contract version, as the error that names both.
+fn mismatch(seen_plant: &Seen, seen_ctrl: &Seen) -> Option<Failure> {
+    for (s, who) in [(seen_plant, "plant-proc"), (seen_ctrl, "controller-proc")] {
+        if let Some(v) = s.status.map(|s| s.contract_version).filter(|&v| v != contract::spoken_version()) {
+            return Some(Failure {
+                code: exit::CONFIG,
+                error: anyhow!(
+                    "contract mismatch: {who} speaks wmr contract v{v}, this supervisor speaks v{}; rebuild both from the same source",
+                    contract::spoken_version()
+                ),
+            });
+        }
+    }
+    None
+}
+
+/// What the connect phase still waits for: both READY statuses and every port of the contract.
+fn missing_endpoints(svc: &Services, plant: &Seen, ctrl: &Seen) -> Vec<&'static str> {
+    let mut missing = Vec::new();
+    if plant.status.is_none_or(|s| s.phase != phase::READY) {
+        missing.push("plant READY status (wmr/status/plant)");
+    }
+    if ctrl.status.is_none_or(|s| s.phase != phase::READY) {
+        missing.push("controller READY status (wmr/status/controller)");
+    }
+    if svc.state.dynamic_config().number_of_publishers() < 1 {
+        missing.push("state publisher (plant)");
+    }
+    if svc.torque.dynamic_config().number_of_publishers() < 1 {
+        missing.push("torque publisher (controller)");
+    }
+    if svc.torque.dynamic_config().number_of_subscribers() < 2 {
+        missing.push("torque subscriber (plant)");
+    }
+    if svc.state.dynamic_config().number_of_subscribers() < 2 {
+        missing.push("state subscriber (controller)");
+    }
+    missing
 }
 
 fn signal(pid: u32, sig: i32) {
@@ -142,58 +336,7 @@ pub fn drive(
     let mut retries_n = 0u64;
     let retries = &mut retries_n;
 
-    let scenario = resolved.display().to_string();
-    let spawn = |name: &'static str, bin: PathBuf, extra: Vec<String>| -> Result<ChildProc, Failure> {
-        let mut cmd = Proc::new(&bin);
-        cmd.arg("--run-id").arg(run_id).arg("--scenario").arg(&scenario).arg("--supervised").args(extra);
-        // own process group: a terminal's Ctrl-C reaches the supervisor only, which stops the rig
-        use std::os::unix::process::CommandExt;
-        // the gateway's stdout carries its link events to us; the rest print nothing we need
-        let out = if name == "wmr-gateway" { Stdio::piped() } else { Stdio::null() };
-        cmd.process_group(0).stdin(Stdio::null()).stdout(out).stderr(Stdio::inherit());
-        let child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
-        Ok(ChildProc { name, child, exit: None })
-    };
-    let mut plant = if a.attach {
-        None
-    } else {
-        let mut extra = if a.lockstep { vec!["--lockstep".to_string()] } else { Vec::new() };
-        if a.lockstep && a.spin_us > 0 {
-            extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
-        }
-        Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
-    };
-    let mut extra =
-        vec!["--controller".to_string(), a.controller.name().to_string(), "--wait".into(), a.controller_wait.clone()];
-    if a.spin_us > 0 {
-        extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
-    }
-    if let Some(v) = a.controller_contract_version {
-        extra.push("--speak-contract-version".into());
-        extra.push(v.to_string());
-    }
-    let mut ctrl = match &a.remote_controller {
-        // an outside controller on this host: nothing to spawn, its node is watched instead
-        None if a.attach_controller => None,
-        // the controller is on another host: its side of the run arrives through the gateway
-        Some(ep) => spawn("wmr-gateway", bin_path("wmr-gateway", &a.gateway_bin).code(exit::INTERNAL)?, {
-            let mut g = vec!["--side".into(), "plant".into(), "--listen".into(), ep.clone()];
-            match &a.link_certs {
-                Some(d) => g.extend(["--certs".into(), d.display().to_string()]),
-                None => g.push("--insecure-plaintext".into()),
-            }
-            // the link is on the loop's path: with the real-time profile it runs at the
-            // controller's priority (below the plant's)
-            if scn.rig.rt.enabled {
-                g.extend(["--rt-priority".into(), scn.rig.rt.controller_priority.to_string()]);
-            }
-            g
-        })
-        .map(Some)?,
-        None => {
-            Some(spawn("controller-proc", bin_path("controller-proc", &a.controller_bin).code(exit::INTERNAL)?, extra)?)
-        }
-    };
+    let (mut plant, mut ctrl) = spawn_peers(a, scn, resolved, run_id)?;
     // the gateway's link events and summary (JSON lines on its stdout)
     let link = a
         .remote_controller
@@ -207,123 +350,28 @@ pub fn drive(
     eprintln!("supervisor: run {run_id}: connecting (up to {} ms)", scn.rig.connect_timeout_ms);
     let mut seen_plant = Seen::default();
     let mut seen_ctrl = Seen::default();
-    let give_up = now_ns() + scn.rig.connect_timeout_ms * 1_000_000;
-    let mismatch = |seen_plant: &Seen, seen_ctrl: &Seen| -> Option<Failure> {
-        for (s, who) in [(seen_plant, "plant-proc"), (seen_ctrl, "controller-proc")] {
-            if let Some(v) = s.status.map(|s| s.contract_version).filter(|&v| v != contract::spoken_version()) {
-                return Some(Failure {
-                    code: exit::CONFIG,
-                    error: anyhow!(
-                        "contract mismatch: {who} speaks wmr contract v{v}, this supervisor speaks v{}; rebuild both from the same source",
-                        contract::spoken_version()
-                    ),
-                });
-            }
-        }
-        None
-    };
-    loop {
-        drain_seen(&ports.status_plant, &mut seen_plant);
-        drain_seen(&ports.status_ctrl, &mut seen_ctrl);
-        if let Some(f) = mismatch(&seen_plant, &seen_ctrl) {
-            return Err(f);
-        }
-        let mut missing = Vec::new();
-        if seen_plant.status.is_none_or(|s| s.phase != phase::READY) {
-            missing.push("plant READY status (wmr/status/plant)");
-        }
-        if seen_ctrl.status.is_none_or(|s| s.phase != phase::READY) {
-            missing.push("controller READY status (wmr/status/controller)");
-        }
-        if svc.state.dynamic_config().number_of_publishers() < 1 {
-            missing.push("state publisher (plant)");
-        }
-        if svc.torque.dynamic_config().number_of_publishers() < 1 {
-            missing.push("torque publisher (controller)");
-        }
-        if svc.torque.dynamic_config().number_of_subscribers() < 2 {
-            missing.push("torque subscriber (plant)");
-        }
-        if svc.state.dynamic_config().number_of_subscribers() < 2 {
-            missing.push("state subscriber (controller)");
-        }
-        if missing.is_empty() {
-            break;
-        }
-        for c in plant.iter_mut().chain(ctrl.iter_mut()) {
-            if let Some(st) = c.poll() {
-                if st.code() == Some(i32::from(ipc::EXIT_CONTRACT_MISMATCH)) {
-                    return Err(anyhow!(
-                        "contract mismatch: {} does not speak wmr contract v{} as this supervisor does (its message above names its version); rebuild both from the same source",
-                        c.name,
-                        contract::spoken_version()
-                    ))
-                    .code(exit::CONFIG);
-                }
-                // its last status may say why: read it before giving up
-                drain_seen(&ports.status_plant, &mut seen_plant);
-                drain_seen(&ports.status_ctrl, &mut seen_ctrl);
-                if let Some(f) = mismatch(&seen_plant, &seen_ctrl) {
-                    return Err(f);
-                }
-                return Err(anyhow!(
-                    "{} exited with {st} before the rig connected (its error is printed above); still missing: {}",
-                    c.name,
-                    missing.join(", ")
-                ))
-                .code(exit::PEER_LOST);
-            }
-        }
-        if stop.load(Ordering::Relaxed) > 0 {
-            // nothing ran: the report says so, and the children are reaped on the way out
-            eprintln!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
-            info.run_end = Some(Monitor::interrupted_connecting(now_ns()));
-            info.interrupted = true;
-            let shape = RunShape { ticks, h_ns: info.h_ns, t0_ns: None, max_torque_nm: scn.rig.max_torque_nm };
-            let analysis = crate::run::analyse::Analysis::new(scn, a.lockstep, info.h_ns, 0);
-            hb.beat(phase::DONE);
-            crate::run::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), 0);
-            info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
-            info.exit_controller = ctrl.as_ref().and_then(|c| c.exit.map(|s| s.to_string()));
-            info.link = link.map(|l| l.finish(a.remote_controller.as_deref().unwrap_or(""), now_ns()));
-            return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
-        }
-        hb.beat(phase::READY);
-        if now_ns() > give_up {
-            return Err(anyhow!(
-                "timed out after {} ms waiting for: {}",
-                scn.rig.connect_timeout_ms,
-                missing.join(", ")
-            ))
-            .code(exit::PEER_LOST);
-        }
-        sleep_until_ns(now_ns() + 1_000_000);
+    let peers = Peers { ports: &ports, svc: &svc, hb: &mut hb, plant: &mut plant, ctrl: &mut ctrl };
+    if let Connected::Interrupted(missing) = connect(peers, scn, stop, &mut seen_plant, &mut seen_ctrl)? {
+        // nothing ran: the report says so, and the children are reaped on the way out
+        eprintln!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
+        info.run_end = Some(Monitor::interrupted_connecting(now_ns()));
+        info.interrupted = true;
+        let shape = RunShape { ticks, h_ns: info.h_ns, t0_ns: None, max_torque_nm: scn.rig.max_torque_nm };
+        let analysis = crate::run::analyse::Analysis::new(scn, a.lockstep, info.h_ns, 0);
+        hb.beat(phase::DONE);
+        crate::run::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), 0);
+        info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
+        info.exit_controller = ctrl.as_ref().and_then(|c| c.exit.map(|s| s.to_string()));
+        info.link = link.map(|l| l.finish(a.remote_controller.as_deref().unwrap_or(""), now_ns()));
+        return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
     }
 
-    // The monitor runs below the loop processes' priority (and only with the real-time profile).
-    if scn.rig.rt.enabled {
-        let prio = scn.rig.rt.supervisor_priority;
-        info.rt_supervisor = Some(match contract::rt::set_fifo(prio) {
-            Ok(()) => format!("SCHED_FIFO {prio}"),
-            Err(e) => {
-                eprintln!("supervisor: warning: SCHED_FIFO {prio} refused ({e}): monitor at normal priority");
-                "normal".to_string()
-            }
-        });
-    }
+    // the monitor runs below the loop processes' priority (and only with the real-time profile)
+    info.rt_supervisor = scn.rig.rt.enabled.then(|| monitor_priority(scn.rig.rt.supervisor_priority));
 
     // run.mcap, written while the run goes, started before START (in lockstep the first states
-    // follow START at once) (a recording that cannot start never stops the run)
-    let recorder = resolved.parent().and_then(|dir| {
-        let clock = crate::output::mcap::RunClock { lockstep: a.lockstep, h_ns: info.h_ns };
-        match crate::output::mcap::Recorder::start(&crate::output::mcap::path_in(dir), scn, clock, a.live) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                eprintln!("supervisor: warning: no run.mcap for this run: {e:#}");
-                None
-            }
-        }
-    });
+    // follow START at once)
+    let recorder = start_recorder(a, scn, resolved, info.h_ns);
     // Start on a common t_0 a little ahead, so both peers see START before the first tick.
     let t0 = now_ns() + timing::START_LEAD_NS;
     info.t0_ns = t0;
@@ -344,7 +392,6 @@ pub fn drive(
         .filter(|(_, i)| matches!(i.kind, InjectKind::Stall | InjectKind::Kill))
         .map(|(index, &spec)| SupervisorFault { index, spec, applied_ns: None, resumed_ns: None })
         .collect();
-    let progress = crate::run::progress::Progress::new(ticks);
     let shape =
         RunShape { ticks, h_ns: info.h_ns, t0_ns: (!a.lockstep).then_some(t0), max_torque_nm: scn.rig.max_torque_nm };
     let warmup = crate::output::report::warmup_ticks(scn, info) as u64;
@@ -354,128 +401,11 @@ pub fn drive(
     if let (Some(l), Some(r)) = (&link, &recorder) {
         l.record_into(r.tap.clone());
     }
-    let event = |col: &Collected, kind: &'static str, detail: &str| {
-        if let Some(t) = &col.tap {
-            t.event(now_ns(), kind, detail);
-        }
-    };
     event(&col, "start", &format!("{ticks} ticks, t0 {t0} ns"));
-    let escalate_after = (scn.rig.miss_policy != MissPolicy::Warn).then_some(scn.rig.escalate_after);
-    let mut m = Monitor::new(Rules { lockstep: a.lockstep, escalate_after, t0_ns: t0 });
-    let mut next = now_ns();
-    let mut next_node_check = now_ns();
-    let mut nodes = NodeWatch::default();
-    let period = timing::MONITOR_PERIOD_NS;
-    while m.end().is_none() {
-        next += period;
-        sleep_until_ns(next);
-        let now = now_ns();
-        col.drain(&ports.state_sub, &ports.torque_sub);
-        col.drain_status(&ports.status_plant, &ports.status_ctrl);
-        progress.update(&col);
-        live_injections(&mut ports, &mut col, info.h_ns, ticks, retries);
-        if now >= next_node_check {
-            // slow path (allocates): every 20 ms
-            next_node_check = now + timing::DEAD_NODE_CHECK_NS;
-            nodes.check(run_id, a.attach, ctrl.is_none());
-        }
-        let ctrl_exited = ctrl.as_mut().is_some_and(|c| c.poll().is_some()) || nodes.controller_vanished;
-        let plant_exited = plant.as_mut().is_some_and(|p| p.poll().is_some()) || nodes.plant_vanished;
-        // a peer that exits at the end of the run has already published (or received) the final
-        // state, and a node may vanish (or be listed dead) a moment before its process is
-        // reaped: drain once more before anything is called a loss
-        if ctrl_exited || plant_exited || nodes.plant_dead || nodes.controller_dead {
-            col.drain(&ports.state_sub, &ports.torque_sub);
-        }
-        apply_faults(&mut faults, &col, ctrl.as_ref(), now, &event);
-        let stalled_by_us =
-            faults.iter().any(|f| f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none());
-        let last = col.last_state;
-        let obs = Obs {
-            now_ns: now,
-            final_accepted: col.final_state.is_some(),
-            final_refused: col.final_refused.is_some(),
-            violation: !col.violations.is_empty(),
-            drive_fault: last.is_some_and(|s| s.flags & state_flags::DRIVE_FAULT != 0),
-            miss_run: col.miss_run,
-            at_rest: last.is_some_and(|s| s.flags & state_flags::AT_REST != 0),
-            controller: PeerObs {
-                exited: ctrl_exited,
-                node_dead: nodes.controller_dead,
-                last_sign_ns: col.controller.last_beat_ns,
-            },
-            controller_stalled_by_us: stalled_by_us,
-            plant: PeerObs { exited: plant_exited, node_dead: nodes.plant_dead, last_sign_ns: col.last_state_ns },
-            interrupts: stop.load(Ordering::Relaxed),
-        };
-        let step = m.step(&obs);
-        // the robot first: commands go out before any bookkeeping
-        if step.safe_stop {
-            ports.command(command_kind::SAFE_STOP, 0, 0, retries);
-        }
-        if step.stop {
-            ports.command(command_kind::STOP, 0, 0, retries);
-        }
-        let noted = Noted {
-            step: &step,
-            now,
-            safe_stop_ns: m.safe_stop_sent_ns(),
-            col: &col,
-            ctrl_exit: ctrl.as_ref().and_then(|c| c.exit),
-            plant_exit: plant.as_ref().and_then(|p| p.exit),
-            remote: &a.remote_controller,
-            run_id,
-        };
-        for cause in step.noted() {
-            record_cause(cause, &noted, info);
-            let detail = match cause {
-                Cause::Interrupted => "STOP sent".to_string(),
-                Cause::ControllerLost | Cause::PlantLost => {
-                    info.loss.as_ref().map_or(String::new(), |l| format!("{}: {}", l.what, l.how))
-                }
-                _ if step.safe_stop => "SAFE_STOP commanded".to_string(),
-                _ => "during safe-stop".to_string(),
-            };
-            event(&col, cause.name(), &detail);
-        }
-        if step.stop && !step.noted().any(|c| c == Cause::Interrupted) && m.end().is_none() {
-            event(&col, "stop", "STOP sent");
-        }
-    }
-    info.run_end = m.end().cloned();
-    info.interrupted = info.run_end.as_ref().is_some_and(|e| e.has(Cause::Interrupted));
-    let second_interrupt = info.run_end.as_ref().is_some_and(|e| e.ending == Ending::SecondInterrupt);
-    progress.finish();
-    // the rest (stopping, reaping, the report, plots) is not real-time work
-    if scn.rig.rt.enabled {
-        contract::rt::set_normal();
-    }
-    // resume a stalled controller so it can exit, stop everything that still runs, and reap it
-    for f in faults.iter_mut() {
-        if f.spec.kind == InjectKind::Stall && f.applied_ns.is_some() && f.resumed_ns.is_none() {
-            f.resumed_ns = Some(now_ns());
-            if let Some(c) = &ctrl {
-                signal(c.pid(), libc::SIGCONT);
-            }
-        }
-    }
-    // bounded: both children get one wait together (none after a second Ctrl-C), then are killed
-    let wait_ms = if second_interrupt { 0 } else { CHILD_EXIT_WAIT_MS };
-    crate::run::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), wait_ms);
-    col.drain(&ports.state_sub, &ports.torque_sub);
-    col.drain_status(&ports.status_plant, &ports.status_ctrl);
-    col.live.finish();
-    col.finish();
-    info.faults = faults;
-    info.exit_plant = plant.as_ref().and_then(|p| p.exit.map(|s| s.to_string()));
-    info.exit_controller = ctrl.as_ref().and_then(|c| c.exit.map(|s| s.to_string()));
-    info.command_send_retries = *retries;
-    info.status_plant = col.plant.status;
-    info.plant_fault_detail = col.plant.drive_fault_detail;
-    info.status_controller = col.controller.status;
-    col.tap = None;
-    info.link = link.map(|l| l.finish(a.remote_controller.as_deref().unwrap_or(""), info.t0_ns));
-    info.recording = recorder.map(|r| r.finish());
+    let w = Watch { a, scn, run_id, ticks, stop, ports: &mut ports, retries, plant: &mut plant, ctrl: &mut ctrl };
+    info.run_end = watch(w, &mut col, &mut faults, info, t0);
+    let ends = Ends { plant: &mut plant, ctrl: &mut ctrl, link, recorder };
+    teardown(ends, &mut col, faults, &mut ports, scn, info, retries_n);
     hb.beat(phase::DONE);
     Ok(col)
 }
