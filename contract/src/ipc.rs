@@ -350,18 +350,24 @@ pub fn notify(n: &Notifier) -> bool {
     crate::alloc_count::ipc_scope(|| n.notify().is_ok())
 }
 
-/// Blocks on an event for at most `timeout`, then drains it. Under a microsecond it only
-/// drains: iceoryx2 0.10's Linux listener sets the timeout as SO_RCVTIMEO, whose `timeval` holds
-/// whole microseconds, and a zero `timeval` there means *no* timeout — a wait of 0–999 ns would
-/// block until the next notification, or forever.
+/// Blocks on an event for at most `timeout`, then drains it: `ppoll` on the listener's file
+/// descriptor, then one non-blocking drain. Not `Listener::timed_wait`, for two reasons measured
+/// here: iceoryx2 0.10's Linux listener sets its timeout as SO_RCVTIMEO, whose `timeval` holds
+/// whole microseconds, and a zero `timeval` there means *no* timeout — a wait of 0–999 ns
+/// blocked until the next notification, or forever; and each timed wait flips the socket
+/// between blocking and non-blocking (fcntl twice, setsockopt once) around its receive, where
+/// this path costs one ppoll and the drain's receives (a lockstep tick waits twice).
 #[inline]
 pub fn wait(l: &Listener, timeout: core::time::Duration) {
+    use iceoryx2::prelude::FileDescriptorBased;
     crate::alloc_count::ipc_scope(|| {
-        let _ = if timeout < core::time::Duration::from_micros(1) {
-            l.try_wait(|_| {})
-        } else {
-            l.timed_wait(|_| {}, timeout)
-        };
+        // SAFETY: the listener's descriptor lives as long as the listener, borrowed for the call.
+        let fd = unsafe { l.file_descriptor().native_handle() };
+        let mut p = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos().into() };
+        // SAFETY: one valid pollfd and a valid timespec; EINTR just returns (callers loop).
+        unsafe { libc::ppoll(&mut p, 1, &ts, std::ptr::null()) };
+        let _ = l.try_wait(|_| {});
     });
 }
 

@@ -43,8 +43,11 @@ fn run_mcap_reads_back_with_every_channel_and_one_state_per_cycle() {
     assert_eq!(count["/wmr/state"], cycles + 1, "states 0…N");
     assert_eq!(count["/wmr/torque"], cycles);
     assert_eq!(count["/wmr/timing"], cycles);
-    for t in ["/wmr/tracking", "/wmr/pose", "/wmr/reference/pose"] {
-        assert_eq!(count[t], cycles + 1, "{t}");
+    assert_eq!(count["/wmr/tracking"], cycles + 1, "tracking: one per state");
+    // the 3D panel's poses: every 10th state and the last (docs/recording.md)
+    let poses = (0..=cycles).filter(|k| k % 10 == 0 || *k == cycles).count() as u64;
+    for t in ["/wmr/pose", "/wmr/reference/pose"] {
+        assert_eq!(count[t], poses, "{t}");
     }
     for t in ["/wmr/status/plant", "/wmr/paths", "/wmr/events"] {
         assert!(count.get(t).is_some_and(|&n| n > 0), "{t} empty");

@@ -37,6 +37,10 @@ use std::thread::JoinHandle;
 const TAP_CAPACITY: usize = 1 << 15;
 /// The driven path is logged as a new scene entity every this many states.
 const PATH_SEGMENT_STATES: u64 = 100;
+/// `/wmr/pose` and `/wmr/reference/pose` every this many states (100 Hz at 1 kHz).
+const POSE_EVERY: u64 = 10;
+/// The recorder thread's nice value.
+const RECORDER_NICE: i32 = 10;
 
 /// What the monitor hands the recorder.
 #[derive(Debug, Clone, Copy)]
@@ -97,6 +101,14 @@ pub struct RunClock {
     pub h_ns: u64,
 }
 
+/// How run.mcap is written. LZ4 chunks: zstd (the SDK's default, at its default level, with
+/// a pool of compression threads) took a third of the machine's CPU in a lockstep run here and
+/// held the rig below 100 000 ticks/s on two cores; LZ4 compresses this data about half as well
+/// at a fraction of the cost, on the recorder's own thread.
+fn write_options() -> foxglove::McapWriteOptions {
+    foxglove::McapWriteOptions::new().compression(Some(foxglove::McapCompression::Lz4))
+}
+
 impl Recorder {
     /// Starts recording to `path` (which must not exist), and with `live` serves the same
     /// channels over the Foxglove WebSocket protocol on that address.
@@ -109,8 +121,10 @@ impl Recorder {
         let (tx, rx) = sync_channel(TAP_CAPACITY);
         let dropped = Arc::new(AtomicU64::new(0));
         let ctx = Context::new();
-        let writer =
-            ctx.mcap_writer().create_new_buffered_file(path).with_context(|| format!("creating {}", path.display()))?;
+        let writer = ctx
+            .mcap_writer_with_options(write_options())
+            .create_new_buffered_file(path)
+            .with_context(|| format!("creating {}", path.display()))?;
         let traj = scn.trajectory.build();
         let ppf = scn.controller.fpp_nftsmc.ppf();
         let path_buf = path.to_path_buf();
@@ -123,6 +137,10 @@ impl Recorder {
                 // normal priority whatever the monitor runs at (a thread inherits its creator's,
                 // and so do the WebSocket server's runtime threads this thread starts)
                 contract::rt::set_normal();
+                // and below the loop's processes: on a machine of few cores a recorder busy
+                // encoding must not delay the peer whose turn it is (the channel absorbs the lag)
+                // SAFETY: setpriority on this thread's own tid.
+                unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, RECORDER_NICE) };
                 let server = live.and_then(|addr| {
                     match ctx
                         .websocket_server()
@@ -521,12 +539,16 @@ impl Writer {
             e_to_p: ex.abs().max(ey.abs()) / p,
         };
         self.tracking.log_with_time(&tr, at);
-        self.pose.log_with_time(&pose(s.x_m, s.y_m, s.theta_rad, at), at);
-        let heading = r.vel.y.atan2(r.vel.x);
-        self.reference_pose.log_with_time(&pose(r.pos.x, r.pos.y, heading, at), at);
         self.counts[5] += 1;
-        self.counts[6] += 1;
-        self.counts[7] += 1;
+        // the 3D panel's two arrows at POSE_EVERY states (and the last): a display needs no
+        // more, and each record costs the recorder (every state is in /wmr/state)
+        if s.seq.is_multiple_of(POSE_EVERY) || s.flags & contract::state_flags::FINAL != 0 {
+            self.pose.log_with_time(&pose(s.x_m, s.y_m, s.theta_rad, at), at);
+            let heading = r.vel.y.atan2(r.vel.x);
+            self.reference_pose.log_with_time(&pose(r.pos.x, r.pos.y, heading, at), at);
+            self.counts[6] += 1;
+            self.counts[7] += 1;
+        }
         // the driven path, a segment entity at a time (each new one starts where the last ended)
         self.driven.push(Point3 { x: s.x_m, y: s.y_m, z: 0.0 });
         if self.driven.len() as u64 > PATH_SEGMENT_STATES {
