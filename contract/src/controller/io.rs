@@ -22,7 +22,7 @@ pub trait ControllerTransport {
 /// How the iceoryx2 transport blocks for the next state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StateWait {
-    /// `Listener::timed_wait` on the state event (allocation-free).
+    /// `ipc::wait` on the state event: ppoll on its descriptor, then a drain (allocation-free).
     Listener,
     /// An iceoryx2 WaitSet (attached per wait: two allocations and an epoll update a wait).
     WaitSet,

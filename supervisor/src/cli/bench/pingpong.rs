@@ -1,6 +1,6 @@
 //! The IPC floor of `bench`: a bare iceoryx2 ping-pong between two processes with the rig's
 //! real-time settings and its wait mechanism (publish, notify, the peer blocked in
-//! `Listener::timed_wait`), and nothing else: no controller, no plant, no checks. The pinger
+//! `ipc::wait`: ppoll on the listener, then a drain), and nothing else: no controller, no plant, no checks. The pinger
 //! runs the plant's absolute 1/h clock and priority/CPU; the ponger the controller's. What the
 //! rig's loop latency (state published → torque sent) adds over this one-way latency is the
 //! rig's own cost.
