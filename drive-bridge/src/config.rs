@@ -272,6 +272,6 @@ mod tests {
         c.bus[0].bitrate = 12345;
         assert!(c.validate("b.toml").unwrap_err().to_string().contains("bus.0.bitrate"));
         let c = cfg(&[("a", 0, Side::Left)], &["a"]);
-        assert!(c.validate("b.toml").unwrap_err().to_string().contains("Right"));
+        assert!(c.validate("b.toml").unwrap_err().to_string().contains("no right axis"));
     }
 }

@@ -246,6 +246,9 @@ fn run(a: Args) -> Result<()> {
     for &k in send_kinds {
         let p = session
             .declare_publisher(key(k))
+            // for the far side only (our own subscribers refuse our samples anyway), and so
+            // its matching status says whether the far side subscribes
+            .allowed_destination(Locality::Remote)
             .congestion_control(CongestionControl::Drop)
             .priority(Priority::RealTime)
             .express(true)
@@ -332,6 +335,29 @@ fn run(a: Args) -> Result<()> {
     r
 }
 
+/// Waits until the far side subscribes to each of `kinds` (Zenoh's matching status), or until
+/// stopped (false). A sample with no route yet is dropped, and across the link the
+/// controller's READY can come through before the plant → controller routes exist: the state
+/// 0 and the START of a lockstep run were lost that way (the plant then waited out its
+/// lockstep timeout and held τ for tick 0, so the run no longer equalled `simulate`). The
+/// plant side opens the local ports that stand for the controller — which the supervisor waits
+/// for before it sends START — only once these routes exist; the supervisor's connect timeout
+/// bounds the wait.
+fn wait_for_routes(
+    publishers: &BTreeMap<Kind, zenoh::pubsub::Publisher<'_>>,
+    kinds: &[Kind],
+    stop: &AtomicBool,
+) -> bool {
+    let routed = |k: &Kind| publishers.get(k).is_some_and(|p| p.matching_status().wait().is_ok_and(|m| m.matching()));
+    while !kinds.iter().all(routed) {
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    true
+}
+
 /// Local iceoryx2 → Zenoh, until stopped or `linger_ms` after FINAL.
 fn forward(
     a: &Args,
@@ -344,6 +370,9 @@ fn forward(
 ) -> Result<()> {
     let node = ipc::node(run_id, "gateway-out")?;
     let svc = ipc::Services::open(&node, "wmr-gateway")?;
+    if plant_side && !wait_for_routes(publishers, &[Kind::State, Kind::Command], stop) {
+        return Ok(());
+    }
     let deep = contract::names::MONITOR_BUFFER;
     let (state, torque, cmd, sp, sc, ss) = (
         plant_side.then(|| ipc::subscriber(&svc.state, deep, s::STATE)).transpose()?,

@@ -147,6 +147,22 @@ fn no_subcommand_output_shows_debug_text() {
     check("report (no folder)", &sup(&["report", &dir.join("missing").display().to_string()]));
     let quick = ["--connect-timeout-ms", "200", "--scenario", &scn];
     check("conform (no plant)", &sup(&[&["conform", "--run-id", &run_id("nobody")], &quick[..]].concat()));
+    // bench, as short as it goes
+    let bench = dir.join("bench");
+    let o =
+        sup(&["bench", "--scenario", &scn, "--seconds", "1", "--rounds", "1", "--out", &bench.display().to_string()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    check("bench", &o);
+    check_folder(&bench);
+    for id in [&id, &jid] {
+        assert!(residue(id).is_empty(), "{:?}", residue(id));
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn conform_shows_no_debug_text_in_either_role() {
+    let scn = scenario("u-shape.toml");
     // conform as a plant's checker, against plant-proc, one phase
     let cid = run_id("nodebugc");
     let c = supervisor()
@@ -162,6 +178,7 @@ fn no_subcommand_output_shows_debug_text() {
         .unwrap();
     assert!(p.success());
     check("conform --role plant", &c.wait_with_output().unwrap());
+    assert!(residue(&cid).is_empty(), "{:?}", residue(&cid));
     // conform as a controller's checker, against controller-proc, one phase
     let cid = run_id("nodebugk");
     let c = supervisor()
@@ -177,15 +194,5 @@ fn no_subcommand_output_shows_debug_text() {
         .unwrap();
     assert!(k.success());
     check("conform --role controller", &c.wait_with_output().unwrap());
-    // bench, as short as it goes
-    let bench = dir.join("bench");
-    let o =
-        sup(&["bench", "--scenario", &scn, "--seconds", "1", "--rounds", "1", "--out", &bench.display().to_string()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    check("bench", &o);
-    check_folder(&bench);
-    for id in [&id, &jid, &cid] {
-        assert!(residue(id).is_empty(), "{:?}", residue(id));
-    }
-    let _ = std::fs::remove_dir_all(dir);
+    assert!(residue(&cid).is_empty(), "{:?}", residue(&cid));
 }

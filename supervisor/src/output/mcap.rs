@@ -39,8 +39,6 @@ const TAP_CAPACITY: usize = 1 << 15;
 const PATH_SEGMENT_STATES: u64 = 100;
 /// `/wmr/pose` and `/wmr/reference/pose` every this many states (100 Hz at 1 kHz).
 const POSE_EVERY: u64 = 10;
-/// The recorder thread's nice value.
-const RECORDER_NICE: i32 = 10;
 
 /// What the monitor hands the recorder.
 #[derive(Debug, Clone, Copy)]
@@ -137,10 +135,6 @@ impl Recorder {
                 // normal priority whatever the monitor runs at (a thread inherits its creator's,
                 // and so do the WebSocket server's runtime threads this thread starts)
                 contract::rt::set_normal();
-                // and below the loop's processes: on a machine of few cores a recorder busy
-                // encoding must not delay the peer whose turn it is (the channel absorbs the lag)
-                // SAFETY: setpriority on this thread's own tid.
-                unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, RECORDER_NICE) };
                 let server = live.and_then(|addr| {
                     match ctx
                         .websocket_server()

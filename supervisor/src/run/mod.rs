@@ -102,12 +102,9 @@ fn check_link(a: &Args) -> Result<(), Failure> {
     .code(exit::CONFIG)
 }
 
-/// One rig run: returns its report, its analysis (the histograms after the warm-up) and its run
-/// folder.
-pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Analysis, PathBuf), Failure> {
-    let (mut scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
-    let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
-    contract::names::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
+/// The run's command-line overrides of the scenario, and the checks of what the run's options
+/// allow together (spin and real time, the link's flags, the faults a peer outside can't carry out).
+fn apply_overrides(a: &Args, scn: &mut common::scenario::Scenario) -> Result<(), Failure> {
     if let Some(p) = a.miss_policy {
         scn.rig.miss_policy = p;
     }
@@ -158,6 +155,16 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
             .code(exit::CONFIG);
         }
     }
+    Ok(())
+}
+
+/// One rig run: returns its report, its analysis (the histograms after the warm-up) and its run
+/// folder.
+pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Analysis, PathBuf), Failure> {
+    let (mut scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
+    let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
+    contract::names::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
+    apply_overrides(a, &mut scn)?;
     let ticks = scn.ticks();
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
     std::fs::create_dir_all(&out_dir)

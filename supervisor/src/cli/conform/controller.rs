@@ -283,6 +283,24 @@ impl Play {
         }
     }
 
+    /// Takes the torques until τ_k is there or the deadline passes; a state broken on purpose
+    /// stays the newest for HOLD_NS instead (a controller that keeps only the newest state
+    /// cannot skip it on a slow wake-up). Returns what the schedule moves on by.
+    fn await_torque(&mut self, k: u64, t_k: u64, published_ns: u64) -> u64 {
+        let plan = self.plan;
+        let hold = [plan.k_nan, plan.k_absurd].contains(&Some(k));
+        let deadline = t_k + if hold { HOLD_NS } else { plan.d_ns };
+        while (hold || self.pending.is_none()) && now_ns() < deadline {
+            ipc::wait(&self.torque_listen, std::time::Duration::from_nanos(deadline.saturating_sub(now_ns())));
+            self.torques(now_ns(), published_ns);
+        }
+        if hold {
+            HOLD_NS
+        } else {
+            0
+        }
+    }
+
     fn run(&mut self, scn: &Scenario) {
         let plan = self.plan;
         let h_s = scn.sim.step_s;
@@ -354,17 +372,7 @@ impl Play {
                 break;
             }
             // τ_k until the deadline; then the hold policy, or the brake
-            // a state broken on purpose stays the newest for HOLD_NS: a controller that keeps
-            // only the newest state cannot skip it on a slow wake-up
-            let hold = [plan.k_nan, plan.k_absurd].contains(&Some(k));
-            let deadline = t_k + if hold { HOLD_NS } else { plan.d_ns };
-            if hold {
-                shift_ns += HOLD_NS;
-            }
-            while (hold || self.pending.is_none()) && now_ns() < deadline {
-                ipc::wait(&self.torque_listen, std::time::Duration::from_nanos(deadline.saturating_sub(now_ns())));
-                self.torques(now_ns(), st.t_publish_ns);
-            }
+            shift_ns += self.await_torque(k, t_k, st.t_publish_ns);
             next_flags = 0;
             if safe {
                 robot.brake_step(h_s, timing::BRAKE_DECEL_MPS2, timing::BRAKE_ALPHA_RADPS2);
