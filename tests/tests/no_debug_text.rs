@@ -163,36 +163,22 @@ fn no_subcommand_output_shows_debug_text() {
 #[test]
 fn conform_shows_no_debug_text_in_either_role() {
     let scn = scenario("u-shape.toml");
-    // conform as a plant's checker, against plant-proc, one phase
-    let cid = run_id("nodebugc");
-    let c = supervisor()
-        .args(["conform", "--run-id", &cid, "--scenario", &scn, "--phase", "run"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let p = Command::new(bin_dir().join("plant-proc"))
-        .args(["--run-id", &cid, "--scenario", &scn])
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(p.success());
-    check("conform --role plant", &c.wait_with_output().unwrap());
-    assert!(residue(&cid).is_empty(), "{:?}", residue(&cid));
-    // conform as a controller's checker, against controller-proc, one phase
-    let cid = run_id("nodebugk");
-    let c = supervisor()
-        .args(["conform", "--role", "controller", "--run-id", &cid, "--scenario", &scn, "--phase", "run"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let k = Command::new(bin_dir().join("controller-proc"))
-        .args(["--run-id", &cid, "--scenario", &scn])
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(k.success());
-    check("conform --role controller", &c.wait_with_output().unwrap());
-    assert!(residue(&cid).is_empty(), "{:?}", residue(&cid));
+    for (role, peer) in [("plant", "plant-proc"), ("controller", "controller-proc")] {
+        // conform in each role against our own peer, one phase
+        let id = run_id("nodebugc");
+        let c = supervisor()
+            .args(["conform", "--role", role, "--run-id", &id, "--scenario", &scn, "--phase", "run"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let st = Command::new(bin_dir().join(peer))
+            .args(["--run-id", &id, "--scenario", &scn])
+            .stdout(Stdio::null())
+            .status()
+            .unwrap();
+        assert!(st.success(), "{peer}: {st}");
+        check(&format!("conform --role {role}"), &c.wait_with_output().unwrap());
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
 }

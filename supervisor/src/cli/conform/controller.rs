@@ -13,13 +13,13 @@
 //! newest state sent is "ahead" (a wrong seq); the left-out tick, the NaN and the absurd state,
 //! and the FINAL state must never be answered; a seq answered before is a duplicate.
 
-use super::{rule, timing_rule, Args, Rule};
+use super::{rule, timing_rule, Args, Commander, Rule};
 use common::plant::{tick_time, Plant};
 use common::scenario::Scenario;
 use contract::ipc::{self, Heartbeat, Services};
 use contract::names::{self, service as s};
 use contract::rt::{now_ns, sleep_until_ns};
-use contract::{command_kind, detail, phase, role, state_flags, timing, torque_flags, Command, State, Torque};
+use contract::{command_kind, detail, phase, role, state_flags, timing, torque_flags, State, Torque};
 use iceoryx2::service::port_factory::PortFactory;
 
 /// How long a state broken on purpose stays the newest before the next one [ns].
@@ -101,9 +101,7 @@ struct Play {
     _node: ipc::IpcNode,
     plant_hb: Heartbeat,
     sup_hb: Heartbeat,
-    cmd: ipc::Pub<Command>,
-    cmd_notify: ipc::Notifier,
-    cmd_seq: u64,
+    cmd: Commander,
     state: ipc::Pub<State>,
     state_notify: ipc::Notifier,
     torque: ipc::Sub<Torque>,
@@ -139,9 +137,7 @@ impl Play {
         let mut p = Play {
             plant_hb: Heartbeat::new(&svc.status_plant, role::PLANT, s::STATUS_PLANT)?,
             sup_hb: Heartbeat::new(&svc.status_supervisor, role::SUPERVISOR, s::STATUS_SUPERVISOR)?,
-            cmd: ipc::publisher(&svc.command, s::COMMAND)?,
-            cmd_notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT)?,
-            cmd_seq: 0,
+            cmd: Commander::open(&svc)?,
             state: ipc::publisher(&svc.state, s::STATE)?,
             state_notify: ipc::notifier(&svc.state_event, s::STATE_EVENT)?,
             torque: ipc::subscriber(&svc.torque, names::MONITOR_BUFFER, s::TORQUE)?,
@@ -180,15 +176,7 @@ impl Play {
     }
 
     fn command(&mut self, kind: u32, t0_ns: u64, ticks: u64) {
-        self.cmd_seq += 1;
-        let c = Command { seq: self.cmd_seq, kind, t0_ns, ticks, ..Default::default() };
-        for _ in 0..=timing::COMMAND_SEND_RETRIES {
-            if ipc::send(&self.cmd, c).is_ok() {
-                ipc::notify(&self.cmd_notify);
-                return;
-            }
-            sleep_until_ns(now_ns() + 1_000_000);
-        }
+        self.cmd.send(kind, t0_ns, ticks);
     }
 
     fn statuses(&mut self, now: u64) {

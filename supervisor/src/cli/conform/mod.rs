@@ -66,6 +66,37 @@ pub struct Rule {
     pub limit: String,
 }
 
+/// The supervisor's command port, as conform plays the supervisor in either role: each command
+/// with the next seq, a failed send retried every millisecond (bounded), then the event.
+struct Commander {
+    publisher: ipc::Pub<contract::Command>,
+    notify: ipc::Notifier,
+    seq: u64,
+}
+
+impl Commander {
+    fn open(svc: &ipc::Services) -> Result<Commander, ipc::IpcError> {
+        use contract::names::service as s;
+        Ok(Commander {
+            publisher: ipc::publisher(&svc.command, s::COMMAND)?,
+            notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT)?,
+            seq: 0,
+        })
+    }
+
+    fn send(&mut self, kind: u32, t0_ns: u64, ticks: u64) {
+        self.seq += 1;
+        let c = contract::Command { seq: self.seq, kind, t0_ns, ticks, ..Default::default() };
+        for _ in 0..=contract::timing::COMMAND_SEND_RETRIES {
+            if ipc::send(&self.publisher, c).is_ok() {
+                ipc::notify(&self.notify);
+                return;
+            }
+            sleep_until_ns(now_ns() + 1_000_000);
+        }
+    }
+}
+
 fn rule(v: &mut Vec<Rule>, name: &'static str, pass: bool, measured: String, limit: impl Into<String>) {
     v.push(Rule { rule: name, timing: false, pass, measured, limit: limit.into() });
 }

@@ -1,19 +1,18 @@
 //! The plant role of `conform`: one connection to one run of the plant, as the controller and
 //! the supervisor, and the rules of READY (the played run is in [`play`]).
 
-use super::{rule, timing_rule, Args, Rule};
+use super::{rule, timing_rule, Args, Commander, Rule};
 use crate::run::collect::Seen;
 use contract::ipc::{self, Heartbeat, Services};
 use contract::names::{self, service as s};
 use contract::rt::{now_ns, sleep_until_ns};
-use contract::{phase, role, timing, Command, State, Torque};
+use contract::{phase, role, timing, State, Torque};
 
 /// One connection to one run of the plant.
 pub(super) struct Phase {
     _node: ipc::IpcNode,
     hb: Heartbeat,
-    cmd: ipc::Pub<Command>,
-    cmd_notify: ipc::Notifier,
+    cmd: Commander,
     torque: ipc::Pub<Torque>,
     torque_notify: ipc::Notifier,
     state_sub: ipc::Sub<State>,
@@ -22,7 +21,6 @@ pub(super) struct Phase {
     seen: Seen,
     /// READY beats: count and the longest gap between two [ns].
     ready: (u64, u64),
-    cmd_seq: u64,
 }
 
 impl Phase {
@@ -31,8 +29,7 @@ impl Phase {
         let svc = Services::open(&node, "supervisor conform")?;
         let mut p = Phase {
             hb: Heartbeat::new(&svc.status_supervisor, role::SUPERVISOR, s::STATUS_SUPERVISOR)?,
-            cmd: ipc::publisher(&svc.command, s::COMMAND)?,
-            cmd_notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT)?,
+            cmd: Commander::open(&svc)?,
             torque: ipc::publisher(&svc.torque, s::TORQUE)?,
             torque_notify: ipc::notifier(&svc.torque_event, s::TORQUE_EVENT)?,
             state_sub: ipc::subscriber(&svc.state, names::MONITOR_BUFFER, s::STATE)?,
@@ -41,7 +38,6 @@ impl Phase {
             _node: node,
             seen: Seen::default(),
             ready: (0, 0),
-            cmd_seq: 0,
         };
         // READY, then watch the beats for 200 ms
         let give_up = now_ns() + a.connect_timeout_ms * 1_000_000;
@@ -71,15 +67,7 @@ impl Phase {
     }
 
     fn command(&mut self, kind: u32, t0_ns: u64, ticks: u64) {
-        self.cmd_seq += 1;
-        let c = Command { seq: self.cmd_seq, kind, t0_ns, ticks, ..Default::default() };
-        for _ in 0..=timing::COMMAND_SEND_RETRIES {
-            if ipc::send(&self.cmd, c).is_ok() {
-                ipc::notify(&self.cmd_notify);
-                return;
-            }
-            sleep_until_ns(now_ns() + 1_000_000);
-        }
+        self.cmd.send(kind, t0_ns, ticks);
     }
 
     pub(super) fn ready_rules(&self, rules: &mut Vec<Rule>) {
