@@ -4,6 +4,8 @@
 # CAN Simple to them), and `supervisor run --attach` with FPP-NFTSMC on the U-shape scenario. Ends
 # in the usual report; drive-sim's truth (the robot as simulated, beside what odometry reports) is
 # written into the run folder as truth.csv. Extra arguments go to `supervisor run`.
+# WMR_ODRIVE_FIRMWARE=0.5.6 runs it with drives of firmware 0.5.6 (ODrive v3.6) instead of the
+# example config's 0.6 (S1, Pro, Micro).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
@@ -20,14 +22,20 @@ cleanup() {
   rm -rf "$work"
 }
 trap cleanup EXIT
-$B/drive-sim --rt --scenario scenarios/u-shape.toml --config examples/odrive/bridge.toml --truth "$work/truth.csv" >"$work/sim.log" &
+cfg=examples/odrive/bridge.toml
+if [ "${WMR_ODRIVE_FIRMWARE:-0.6}" = "0.5.6" ]; then
+  # 0.5.6 has none of 0.6's cyclic telemetry messages: those lines go
+  cfg="$work/bridge-0.5.6.toml"
+  sed -e 's/^firmware = "0.6"/firmware = "0.5.6"/' -e '/0.6 only/d' examples/odrive/bridge.toml >"$cfg"
+fi
+$B/drive-sim --rt --scenario scenarios/u-shape.toml --config "$cfg" --truth "$work/truth.csv" >"$work/sim.log" &
 sim=$!
 until grep -q "drive-sim: ready" "$work/sim.log"; do
   kill -0 "$sim" 2>/dev/null || { cat "$work/sim.log"; echo "odrive-demo: drive-sim ended" >&2; exit 5; }
   sleep 0.05
 done
 cat "$work/sim.log"
-$B/drive-bridge --rt --run-id "$id" --scenario scenarios/u-shape.toml --config examples/odrive/bridge.toml &
+$B/drive-bridge --rt --run-id "$id" --scenario scenarios/u-shape.toml --config "$cfg" &
 bridge=$!
 out="${WMR_RUN_DIR:-runs/$(date -u +%Y%m%dT%H%M%SZ)-$id}"   # WMR_RUN_DIR=DIR to choose it
 set +e

@@ -63,6 +63,11 @@ violations! {
     CommandUnknownKind = "command_unknown_kind": "a command of a kind this contract does not define",
     CommandBadStart = "command_bad_start": "a START with t_0 too far from now, N = 0, or a second START",
     CommandBadInject = "command_bad_inject": "an INJECT whose arguments are not an injection (kind, duration, ramp, values)",
+    DriveSampleBadAxis = "drive_sample_bad_axis": "a drive sample names an axis ≥ 16 or a drive protocol this contract does not define",
+    DriveSampleUnknownFields = "drive_sample_unknown_fields": "a drive sample sets a field bit this contract does not define, or its reserved `_pad` is not 0",
+    DriveSampleNonFinite = "drive_sample_nonfinite": "a value a drive sample says is present is NaN or infinite",
+    DriveSampleAbsurd = "drive_sample_absurd": "a drive sample value is out of any physical range (|torque| > 1e4 N·m, bus voltage outside [0, 1e4] V, |current| > 1e4 A, temperature outside [−273.15, 1e4] °C)",
+    DriveSampleTimestampFuture = "drive_sample_timestamp_future": "a drive sample's timestamp lies ahead of the reader's clock",
 }
 
 /// The set of classes one message broke (a bit per [`Violation`]).
@@ -101,6 +106,7 @@ pub enum Example {
     Torque(Torque),
     Status(Status),
     Command(Command),
+    Drive(crate::telemetry::DriveSample),
 }
 
 /// How often one class was broken, first where and by what.

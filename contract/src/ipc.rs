@@ -268,6 +268,12 @@ pub fn peer_version(node: &IpcNode) -> Option<u32> {
         .find(|&v| v != mine)
 }
 
+/// The optional drive-telemetry service (`wmr/drive`): opened by a drive bridge to publish and
+/// by the supervisor to subscribe, with the contract's settings; no other peer opens it.
+pub fn drive_service(node: &IpcNode, who: &str) -> Result<PubSub<crate::telemetry::DriveSample>, IpcError> {
+    pubsub(node, s::DRIVE, 0, who)
+}
+
 /// Every service of the contract, opened from one node.
 pub struct Services {
     pub state: PubSub<State>,

@@ -4,6 +4,7 @@
 //! - [`names`]: service names, run ids and the per-run iceoryx2 prefix;
 //! - [`timing`]: every timing rule as a named constant;
 //! - [`check`]: the rules a reader applies to what a peer sent (contract violations);
+//! - [`telemetry`]: what a plant's drives measure (optional service `wmr/drive`);
 //! - [`ipc`]: the iceoryx2 plumbing with typed errors;
 //! - [`endpoint`]: the plant side of the contract as a state machine over a [`endpoint::Drive`];
 //! - [`controller`]: the controller side as a state machine over a [`controller::ControlLaw`];
@@ -21,6 +22,7 @@ pub mod ipc;
 pub mod names;
 pub mod payload;
 pub mod rt;
+pub mod telemetry;
 pub mod timing;
 
 pub use names::service;

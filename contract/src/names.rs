@@ -15,6 +15,9 @@ pub mod service {
     pub const STATUS_SUPERVISOR: &str = "wmr/status/supervisor";
     /// Live injection requests, `supervisor inject` → the run's supervisor.
     pub const INJECT: &str = "wmr/inject";
+    /// Drive telemetry, a plant-side peer → the supervisor (optional: only a drive bridge
+    /// publishes it).
+    pub const DRIVE: &str = "wmr/drive";
 }
 
 /// Node names of the three roles.

@@ -4,7 +4,7 @@
 //! wait-free single-producer ring (`rtrb`; a full ring is a counted bus error, never a wait), then
 //! unparks it (a futex wake, no lock).
 
-use crate::cansimple::{self, Frame, Msg};
+use crate::cansimple::{self, Firmware, Frame, Msg};
 use crate::config::{BusConfig, Transport};
 use crate::slcan;
 use contract::rt::now_ns;
@@ -15,6 +15,34 @@ use std::thread::{JoinHandle, Thread};
 use std::time::Duration;
 use thiserror::Error;
 
+/// Two 32-bit values in one atomic word, with the time they arrived: what the receive thread
+/// hands the tick (which never waits for it). Each value pair is written at once, so the tick
+/// never sees half of one frame and half of another.
+#[derive(Debug, Default)]
+pub struct Pair {
+    bits: AtomicU64,
+    /// When the last one arrived [ns]; 0 = never.
+    pub at_ns: AtomicU64,
+}
+
+impl Pair {
+    pub fn store(&self, a: u32, b: u32, now_ns: u64) {
+        self.bits.store((u64::from(a) << 32) | u64::from(b), Relaxed);
+        self.at_ns.store(now_ns, Relaxed);
+    }
+    pub fn words(&self) -> (u32, u32) {
+        let v = self.bits.load(Relaxed);
+        ((v >> 32) as u32, v as u32)
+    }
+    pub fn floats(&self) -> (f32, f32) {
+        let (a, b) = self.words();
+        (f32::from_bits(a), f32::from_bits(b))
+    }
+    pub fn seen(&self) -> bool {
+        self.at_ns.load(Relaxed) != 0
+    }
+}
+
 /// The latest feedback of one axis, written by the receive thread, read by the tick.
 #[derive(Debug, Default)]
 pub struct AxisShared {
@@ -22,9 +50,20 @@ pub struct AxisShared {
     pub encoder: AtomicU64,
     /// When the last encoder estimate arrived [ns]; 0 = never.
     pub encoder_ns: AtomicU64,
-    /// Axis error << 8 | axis state, from the last heartbeat.
+    /// Procedure result << 40 | axis error << 8 | axis state, from the last heartbeat (the
+    /// procedure result is 0.6's; 0 on 0.5.6).
     pub heartbeat: AtomicU64,
     pub heartbeat_ns: AtomicU64,
+    /// 0.6 Get_Version: the frame's 8 bytes as the two words (bytes 0–3, 4–7).
+    pub version: Pair,
+    /// 0.6 Get_Error: active errors, disarm reason.
+    pub error: Pair,
+    /// 0.6 Get_Torques: target, estimate [N·m] as f32 bits.
+    pub torques: Pair,
+    /// Get_Bus_Voltage_Current: [V], [A].
+    pub bus: Pair,
+    /// 0.6 Get_Temperature: FET, motor [°C].
+    pub temperature: Pair,
 }
 
 impl AxisShared {
@@ -36,6 +75,20 @@ impl AxisShared {
     pub fn heartbeat(&self) -> (u32, u8) {
         let v = self.heartbeat.load(Relaxed);
         ((v >> 8) as u32, v as u8)
+    }
+    /// The procedure result of the last 0.6 heartbeat.
+    pub fn procedure_result(&self) -> u8 {
+        (self.heartbeat.load(Relaxed) >> 40) as u8
+    }
+    /// The Get_Version answer, once one came.
+    pub fn version(&self) -> Option<cansimple::Version> {
+        if !self.version.seen() {
+            return None;
+        }
+        let (a, b) = self.version.words();
+        let [p, h0, h1, h2] = a.to_le_bytes();
+        let [f0, f1, f2, u] = b.to_le_bytes();
+        Some(cansimple::Version { protocol: p, hw: [h0, h1, h2], fw: [f0, f1, f2], fw_unreleased: u })
     }
 }
 
@@ -111,7 +164,7 @@ const SEND_QUEUE: usize = 1024;
 
 impl Bus {
     /// Opens the transport of `cfg`; `axes` are (node id, shared feedback) of the axes on it.
-    pub fn open(cfg: &BusConfig, axes: Vec<(u8, Arc<AxisShared>)>) -> Result<Bus, BusError> {
+    pub fn open(cfg: &BusConfig, fw: Firmware, axes: Vec<(u8, Arc<AxisShared>)>) -> Result<Bus, BusError> {
         let (reader, writer) = match cfg.transport {
             Transport::Slcan => {
                 let mut p = serialport::new(&cfg.device, 115_200)
@@ -152,7 +205,7 @@ impl Bus {
             .name(format!("can-rx-{}", cfg.name))
             .spawn(move || {
                 contract::alloc_count::mark_aux_thread();
-                receive(reader, axes, c1, s1)
+                receive(reader, fw, axes, c1, s1)
             })
             .expect("spawning the receive thread");
         let c2 = counters.clone();
@@ -238,26 +291,34 @@ impl Drop for Bus {
     }
 }
 
-fn deliver(f: &Frame, axes: &[(u8, Arc<AxisShared>)]) {
+fn deliver(fw: Firmware, f: &Frame, axes: &[(u8, Arc<AxisShared>)]) {
     let now = now_ns();
-    match cansimple::decode(f) {
-        Msg::Encoder { node, pos_rev, vel_revps } => {
-            if let Some((_, a)) = axes.iter().find(|(n, _)| *n == node) {
-                a.encoder.store((u64::from(pos_rev.to_bits()) << 32) | u64::from(vel_revps.to_bits()), Relaxed);
-                a.encoder_ns.store(now, Relaxed);
-            }
+    let Some((_, a)) = axes.iter().find(|(n, _)| *n == f.node()) else { return };
+    let bits = |x: f32| x.to_bits();
+    match cansimple::decode(fw, f) {
+        Msg::Encoder { pos_rev, vel_revps, .. } => {
+            a.encoder.store((u64::from(pos_rev.to_bits()) << 32) | u64::from(vel_revps.to_bits()), Relaxed);
+            a.encoder_ns.store(now, Relaxed);
         }
-        Msg::Heartbeat { node, axis_error, state } => {
-            if let Some((_, a)) = axes.iter().find(|(n, _)| *n == node) {
-                a.heartbeat.store((u64::from(axis_error) << 8) | u64::from(state), Relaxed);
-                a.heartbeat_ns.store(now, Relaxed);
-            }
+        Msg::Heartbeat { axis_error, state, procedure_result, .. } => {
+            let pr = u64::from(procedure_result.unwrap_or(0));
+            a.heartbeat.store((pr << 40) | (u64::from(axis_error) << 8) | u64::from(state), Relaxed);
+            a.heartbeat_ns.store(now, Relaxed);
         }
+        Msg::Version { version: v, .. } => a.version.store(
+            u32::from_le_bytes([v.protocol, v.hw[0], v.hw[1], v.hw[2]]),
+            u32::from_le_bytes([v.fw[0], v.fw[1], v.fw[2], v.fw_unreleased]),
+            now,
+        ),
+        Msg::Error { active_errors, disarm_reason, .. } => a.error.store(active_errors, disarm_reason, now),
+        Msg::Torques { target_nm, estimate_nm, .. } => a.torques.store(bits(target_nm), bits(estimate_nm), now),
+        Msg::BusVoltageCurrent { voltage_v, current_a, .. } => a.bus.store(bits(voltage_v), bits(current_a), now),
+        Msg::Temperature { fet_c, motor_c, .. } => a.temperature.store(bits(fet_c), bits(motor_c), now),
         _ => {}
     }
 }
 
-fn receive(port: Port, axes: Vec<(u8, Arc<AxisShared>)>, c: Arc<BusCounters>, stop: Arc<AtomicBool>) {
+fn receive(port: Port, fw: Firmware, axes: Vec<(u8, Arc<AxisShared>)>, c: Arc<BusCounters>, stop: Arc<AtomicBool>) {
     match port {
         Port::Serial(mut p) => {
             let mut split = slcan::Splitter::default();
@@ -268,7 +329,7 @@ fn receive(port: Port, axes: Vec<(u8, Arc<AxisShared>)>, c: Arc<BusCounters>, st
                     Ok(n) => split.feed(&buf[..n], |l| match l {
                         slcan::Line::Frame(f) => {
                             c.frames_rx.fetch_add(1, Relaxed);
-                            deliver(&f, &axes);
+                            deliver(fw, &f, &axes);
                         }
                         slcan::Line::Ack => {}
                         slcan::Line::Error => {
@@ -294,7 +355,11 @@ fn receive(port: Port, axes: Vec<(u8, Arc<AxisShared>)>, c: Arc<BusCounters>, st
                     Ok(f) => match f.id() {
                         Id::Standard(id) => {
                             c.frames_rx.fetch_add(1, Relaxed);
-                            deliver(&Frame::new(id.as_raw(), f.data()), &axes);
+                            let mut fr = Frame::new(id.as_raw(), f.data());
+                            if f.is_remote_frame() {
+                                fr = Frame::remote(id.as_raw(), f.dlc() as u8);
+                            }
+                            deliver(fw, &fr, &axes);
                         }
                         Id::Extended(_) => {
                             c.bad_lines.fetch_add(1, Relaxed);
@@ -350,7 +415,13 @@ fn transmit(port: Port, mut rx: rtrb::Consumer<Frame>, c: Arc<BusCounters>) {
             use socketcan::{EmbeddedFrame, Socket, StandardId};
             while let Some(f) = next_frame(&mut rx) {
                 let ok = StandardId::new(f.id)
-                    .and_then(|id| socketcan::CanFrame::new(id, &f.data[..usize::from(f.len)]))
+                    .and_then(|id| {
+                        if f.rtr {
+                            socketcan::CanFrame::new_remote(id, usize::from(f.len))
+                        } else {
+                            socketcan::CanFrame::new(id, &f.data[..usize::from(f.len)])
+                        }
+                    })
                     .is_some_and(|frame| s.write_frame(&frame).is_ok());
                 if ok {
                     c.frames_tx.fetch_add(1, Relaxed);
@@ -376,7 +447,7 @@ mod tests {
             device: "nocan7".into(),
             bitrate: 1_000_000,
         };
-        match Bus::open(&cfg, Vec::new()) {
+        match Bus::open(&cfg, Firmware::V0_6, Vec::new()) {
             Err(e @ BusError::Socket { .. }) => assert!(e.to_string().contains("nocan7")),
             Err(e) => panic!("unexpected error {e}"),
             Ok(_) => panic!("a CAN interface named nocan7 exists?"),
@@ -391,7 +462,7 @@ mod tests {
             device: "/nonexistent/tty".into(),
             bitrate: 1_000_000,
         };
-        let e = Bus::open(&cfg, Vec::new()).err().expect("no such device");
+        let e = Bus::open(&cfg, Firmware::V0_6, Vec::new()).err().expect("no such device");
         assert!(e.to_string().contains("/nonexistent/tty"), "{e}");
     }
 }

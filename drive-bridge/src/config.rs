@@ -2,6 +2,7 @@
 //! Unknown keys are errors; every error names the file, the key and the allowed range. The bus
 //! load the config implies is computed here, and a config over 80 % on any bus is refused.
 
+use crate::cansimple::Firmware;
 use common::error::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -9,6 +10,10 @@ use std::path::Path;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriveConfig {
+    /// The drives' firmware line: "0.5.6" (ODrive v3.6) or "0.6" (S1, Pro, Micro). Required:
+    /// the two speak different CAN Simple protocols, and a wrong guess misreads every error.
+    #[serde(default)]
+    pub firmware: Option<Firmware>,
     /// Motor turns per wheel turn (SPEC Table 2: n).
     pub gear_ratio: f64,
     /// Motor-side torque clamp before sending [N·m].
@@ -23,6 +28,15 @@ pub struct DriveConfig {
     /// The drives' `heartbeat_rate_ms` [ms].
     #[serde(default = "hundred")]
     pub heartbeat_rate_ms: u64,
+    /// 0.6: the drives' `torques_msg_rate_ms` (Get_Torques; 0 = off, default 10) [ms].
+    #[serde(default)]
+    pub torques_rate_ms: Option<u64>,
+    /// 0.6: the drives' `bus_voltage_msg_rate_ms` (Get_Bus_Voltage_Current; 0 = off, default 100) [ms].
+    #[serde(default)]
+    pub bus_voltage_rate_ms: Option<u64>,
+    /// 0.6: the drives' `temperature_msg_rate_ms` (Get_Temperature; 0 = off, default 100) [ms].
+    #[serde(default)]
+    pub temperature_rate_ms: Option<u64>,
     /// A heartbeat silent this long is a fault [ms] (default 3 heartbeat periods).
     #[serde(default)]
     pub heartbeat_timeout_ms: Option<u64>,
@@ -113,8 +127,45 @@ impl BridgeConfig {
         Ok(c)
     }
 
+    /// The firmware (validated: present).
+    pub fn firmware(&self) -> Firmware {
+        self.drive.firmware.unwrap_or(Firmware::V0_6)
+    }
+
+    /// The 0.6 cyclic telemetry rates [ms] (torques, bus voltage, temperature); 0 = off, and
+    /// all 0 on 0.5.6 (which has none of these cyclic messages).
+    pub fn telemetry_rates_ms(&self) -> [u64; 3] {
+        let d = &self.drive;
+        match self.firmware() {
+            Firmware::V0_5_6 => [0; 3],
+            Firmware::V0_6 => [
+                d.torques_rate_ms.unwrap_or(10),
+                d.bus_voltage_rate_ms.unwrap_or(100),
+                d.temperature_rate_ms.unwrap_or(100),
+            ],
+        }
+    }
+
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
         let d = Checker { file, prefix: "drive" };
+        d.rule(
+            "firmware",
+            self.drive.firmware.is_some(),
+            "(missing)",
+            "\"0.5.6\" (ODrive v3.6) or \"0.6\" (ODrive S1, Pro, Micro): the firmware the drives run",
+        )?;
+        for (key, v) in [
+            ("torques_rate_ms", self.drive.torques_rate_ms),
+            ("bus_voltage_rate_ms", self.drive.bus_voltage_rate_ms),
+            ("temperature_rate_ms", self.drive.temperature_rate_ms),
+        ] {
+            if let Some(v) = v {
+                if self.drive.firmware == Some(Firmware::V0_5_6) {
+                    d.rule(key, false, v, "absent with firmware = \"0.5.6\" (a 0.6 cyclic message)")?;
+                }
+                d.rule(key, v <= 1000, v, "0 (off) ≤ value ≤ 1000")?;
+            }
+        }
         d.positive("gear_ratio", self.drive.gear_ratio)?;
         d.positive("motor_torque_limit_nm", self.drive.motor_torque_limit_nm)?;
         d.rule(
@@ -186,16 +237,24 @@ impl BridgeConfig {
     }
 
     /// Axes on each bus at a control period of `h_s`: 1 torque frame per axis and tick, the
-    /// encoder estimates and heartbeats at their rates.
+    /// encoder estimates and heartbeats at their rates, and on 0.6 the cyclic Get_Torques,
+    /// Get_Bus_Voltage_Current and Get_Temperature. (The remote requests — Get_Version at
+    /// start-up, Get_Error on a fault — are one frame per axis, once.)
     pub fn bus_loads(&self, h_s: f64) -> Vec<BusLoad> {
         self.bus
             .iter()
             .map(|b| {
                 let axes = self.axis.iter().filter(|a| a.bus == b.name).count();
+                let rate = |ms: u64| if ms == 0 { 0.0 } else { 1000.0 / ms as f64 };
+                let [torques, bus, temperature] = self.telemetry_rates_ms();
+                let eight = crate::cansimple::frame_bits(8);
                 let per_axis_fps = [
-                    (1.0 / h_s, crate::cansimple::frame_bits(8)),
-                    (1000.0 / self.drive.encoder_rate_ms as f64, crate::cansimple::frame_bits(8)),
-                    (1000.0 / self.drive.heartbeat_rate_ms as f64, crate::cansimple::frame_bits(8)),
+                    (1.0 / h_s, eight),
+                    (rate(self.drive.encoder_rate_ms), eight),
+                    (rate(self.drive.heartbeat_rate_ms), eight),
+                    (rate(torques), eight),
+                    (rate(bus), eight),
+                    (rate(temperature), eight),
                 ];
                 let fps: f64 = per_axis_fps.iter().map(|(f, _)| f).sum::<f64>() * axes as f64;
                 let bits: f64 = per_axis_fps.iter().map(|(f, b)| f * f64::from(*b)).sum::<f64>() * axes as f64;
@@ -218,6 +277,10 @@ mod tests {
     fn cfg(axes_per_bus: &[(&str, u8, Side)], buses: &[&str]) -> BridgeConfig {
         BridgeConfig {
             drive: DriveConfig {
+                firmware: Some(Firmware::V0_5_6),
+                torques_rate_ms: None,
+                bus_voltage_rate_ms: None,
+                temperature_rate_ms: None,
                 gear_ratio: 10.0,
                 motor_torque_limit_nm: 1.0,
                 feedback_timeout_ms: 5,
@@ -258,6 +321,35 @@ mod tests {
             assert!(b.load < MAX_BUS_LOAD, "{b:?}");
             assert!((b.frames_per_s - 4020.0).abs() < 1e-6);
         }
+    }
+
+    /// On 0.6 the cyclic telemetry adds 100 + 10 + 10 frames/s per axis at the default rates.
+    #[test]
+    fn the_0_6_telemetry_counts_in_the_bus_load() {
+        use Side::*;
+        let mut c = cfg(&[("l", 0, Left), ("l", 1, Left), ("r", 2, Right), ("r", 3, Right)], &["l", "r"]);
+        c.drive.firmware = Some(Firmware::V0_6);
+        for b in c.bus_loads(1e-3) {
+            assert!((b.frames_per_s - 2.0 * (1000.0 + 1000.0 + 10.0 + 100.0 + 10.0 + 10.0)).abs() < 1e-6, "{b:?}");
+            assert!((b.bits_per_s - b.frames_per_s * f64::from(crate::cansimple::frame_bits(8))).abs() < 1e-6);
+        }
+        c.drive.torques_rate_ms = Some(0);
+        assert!((c.bus_loads(1e-3)[0].frames_per_s - 2.0 * 2030.0).abs() < 1e-6, "0 turns Get_Torques off");
+    }
+
+    #[test]
+    fn the_firmware_is_required_and_its_messages_checked() {
+        let mut c = cfg(&[("a", 0, Side::Left), ("a", 1, Side::Right)], &["a"]);
+        c.drive.firmware = None;
+        let e = c.validate("b.toml").unwrap_err().to_string();
+        assert!(e.contains("drive.firmware") && e.contains("\"0.5.6\"") && e.contains("\"0.6\""), "{e}");
+        c.drive.firmware = Some(Firmware::V0_5_6);
+        c.drive.torques_rate_ms = Some(10);
+        let e = c.validate("b.toml").unwrap_err().to_string();
+        assert!(e.contains("drive.torques_rate_ms") && e.contains("0.6"), "{e}");
+        let text = "[drive]\nfirmware = \"0.7\"\n";
+        let e = toml::from_str::<BridgeConfig>(text).unwrap_err().to_string();
+        assert!(e.contains("0.5.6") && e.contains("0.6"), "{e}");
     }
 
     #[test]

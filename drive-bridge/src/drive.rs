@@ -4,14 +4,21 @@
 //! clamps, and queues one Set_Input_Torque per axis; `safe_stop` brakes to rest within the
 //! contract's limit and then sets IDLE, or, on a drive fault, sends Estop at once.
 //! No call blocks: frames go through the bus send queues, feedback comes from atomics.
+//!
+//! Every [`TELEMETRY_EVERY`] ticks, and at once when an axis's Get_Error answer arrives, each
+//! axis's measurements go out as a [`DriveSample`] on the contract's `wmr/drive` service: the
+//! torque last sent, and on 0.6 the drive's torque target and estimate, bus voltage and current,
+//! temperatures and error words. On a fault of an axis, a 0.6 bridge asks it for Get_Error so
+//! that the disarm reason reaches the record and the report.
 
-use crate::bus::{AxisShared, Bus};
-use crate::cansimple::{self, axis_state};
+use crate::bus::{AxisShared, Bus, Pair};
+use crate::cansimple::{self, axis_state, cmd, names, Firmware};
 use crate::config::{BridgeConfig, Side};
 use crate::odometry::{Geometry, Odometry};
 use contract::check::limits;
 use contract::endpoint::{fault_code, fault_kind, invalid, Applied, Drive, DriveFault, Feedback};
 use contract::rt::now_ns;
+use contract::telemetry::{fields, protocol, DriveSample};
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 
@@ -23,9 +30,19 @@ pub struct Axis {
     pub direction: f64,
     pub shared: Arc<AxisShared>,
     last_pos_rev: f64,
+    /// The motor torque last handed to the bus for this axis [N·m].
+    last_sent_nm: f32,
+    /// Get_Error was asked of this axis (once per fault).
+    error_asked: bool,
+    /// When the Get_Error answer last published arrived [ns].
+    error_published_ns: u64,
 }
 
+/// Drive samples go out every this many ticks (100 Hz at 1 kHz).
+pub const TELEMETRY_EVERY: u64 = 10;
+
 pub struct OdriveDrive {
+    pub fw: Firmware,
     pub buses: Vec<Bus>,
     pub axes: Vec<Axis>,
     odo: Odometry,
@@ -38,9 +55,15 @@ pub struct OdriveDrive {
     n_side: [f64; 2],
     bus_errors0: Vec<u64>,
     fault: Option<DriveFault>,
+    /// The faulted axis's error word when the fault was latched (before our Estop adds
+    /// ESTOP_REQUESTED to it).
+    fault_errors: u32,
     estop_sent: bool,
     idle_sent: bool,
     keep_alive_beats: u64,
+    telemetry: Option<contract::ipc::Pub<DriveSample>>,
+    /// Samples that could not be sent (the service refused a loan or a send).
+    pub telemetry_failed: u64,
 }
 
 fn side_index(s: Side) -> usize {
@@ -66,6 +89,7 @@ impl OdriveDrive {
         let d = &cfg.drive;
         let bus_errors0 = buses.iter().map(|b| b.counters.hard_errors()).collect();
         OdriveDrive {
+            fw: cfg.firmware(),
             buses,
             axes,
             odo: Odometry::new(geo, t_pose),
@@ -77,10 +101,117 @@ impl OdriveDrive {
             n_side,
             bus_errors0,
             fault: None,
+            fault_errors: 0,
             estop_sent: false,
             idle_sent: false,
             keep_alive_beats: 0,
+            telemetry: None,
+            telemetry_failed: 0,
         }
+    }
+
+    /// Publishes drive samples on `p` from now on.
+    pub fn with_telemetry(mut self, p: contract::ipc::Pub<DriveSample>) -> Self {
+        self.telemetry = Some(p);
+        self
+    }
+
+    /// Axis `i`'s sample now (no allocation).
+    pub fn sample(&self, i: usize, k: u64) -> DriveSample {
+        let a = &self.axes[i];
+        let sh = &a.shared;
+        let (err, state) = sh.heartbeat();
+        let mut d = DriveSample {
+            seq: k,
+            t_ns: now_ns(),
+            axis: i as u32,
+            protocol: match self.fw {
+                Firmware::V0_5_6 => protocol::ODRIVE_0_5_6,
+                Firmware::V0_6 => protocol::ODRIVE_0_6,
+            },
+            fields: fields::COMMANDED,
+            torque_commanded_nm: a.last_sent_nm,
+            active_errors: err,
+            axis_state: u32::from(state),
+            ..Default::default()
+        };
+        // a value the drive sent that is not finite, or not physical, stays out of the sample
+        // (and so out of the report): the field is left absent, never passed on
+        let ok = |x: f32, lim: f32| x.is_finite() && x.abs() <= lim;
+        let mut take = |p: &Pair, f: u32, lim: [f32; 2]| -> Option<(f32, f32)> {
+            let (x, y) = p.floats();
+            (p.seen() && ok(x, lim[0]) && ok(y, lim[1]) && (f != fields::BUS || x >= 0.0)).then(|| {
+                d.fields |= f;
+                (x, y)
+            })
+        };
+        use contract::telemetry::drive_limits as l;
+        if let Some((t, e)) = take(&sh.torques, fields::TORQUES, [l::TORQUE_NM; 2]) {
+            (d.torque_target_nm, d.torque_estimate_nm) = (t, e);
+        }
+        if let Some((v, c)) = take(&sh.bus, fields::BUS, [l::BUS_VOLTAGE_V, l::BUS_CURRENT_A]) {
+            (d.bus_voltage_v, d.bus_current_a) = (v, c);
+        }
+        if let Some((f, m)) = take(&sh.temperature, fields::TEMPERATURE, [l::TEMP_MAX_C; 2]) {
+            if f >= l::TEMP_MIN_C && m >= l::TEMP_MIN_C {
+                (d.fet_temp_c, d.motor_temp_c) = (f, m);
+            } else {
+                d.fields &= !fields::TEMPERATURE;
+            }
+        }
+        if sh.error.seen() {
+            d.fields |= fields::DISARM_REASON;
+            d.disarm_reason = sh.error.words().1;
+        }
+        d
+    }
+
+    /// Drive samples of tick k: every axis each [`TELEMETRY_EVERY`] ticks, and an axis whose
+    /// Get_Error answer is new at once.
+    fn publish_telemetry(&mut self, k: u64) {
+        if self.telemetry.is_none() {
+            return;
+        }
+        for i in 0..self.axes.len() {
+            let err_ns = self.axes[i].shared.error.at_ns.load(Relaxed);
+            let fresh_error = err_ns != self.axes[i].error_published_ns;
+            if !(k.is_multiple_of(TELEMETRY_EVERY) || fresh_error) {
+                continue;
+            }
+            self.axes[i].error_published_ns = err_ns;
+            let d = self.sample(i, k);
+            if let Some(p) = &self.telemetry {
+                if contract::ipc::send(p, d).is_err() {
+                    self.telemetry_failed += 1;
+                }
+            }
+        }
+    }
+
+    /// On 0.6, asks a faulted axis for Get_Error (once): the answer names the disarm reason.
+    fn ask_why(&mut self, code: u16) {
+        let i = usize::from(code >> 10);
+        if self.fw != Firmware::V0_6 || i >= self.axes.len() || self.axes[i].error_asked {
+            return;
+        }
+        let (bus, node) = (self.axes[i].bus, self.axes[i].node);
+        self.axes[i].error_asked = self.buses[bus].try_send(cansimple::request(node, cmd::GET_ERROR));
+    }
+
+    /// One line of the fault for the bridge's log: the axis, its errors by name and, on 0.6,
+    /// the disarm reason (off the tick path: it allocates).
+    pub fn fault_words(&self) -> Option<String> {
+        let f = self.fault?;
+        let i = usize::from(f.code >> 10);
+        let a = self.axes.get(i)?;
+        let state = a.shared.heartbeat().1;
+        let disarm = a.shared.error.seen().then(|| a.shared.error.words().1);
+        Some(format!(
+            "axis {i} (node {}): state {}, {}",
+            a.node,
+            axis_state::name(state),
+            names::describe_fault(self.fw, self.fault_errors, disarm)
+        ))
     }
 
     /// Positions now become the odometry's zero (call right before the run).
@@ -126,7 +257,7 @@ impl OdriveDrive {
             if err != 0 {
                 return Some(DriveFault {
                     code: fault_code(i, fault_kind::AXIS_ERROR, err.trailing_zeros()),
-                    what: cansimple::axis_error::name(err),
+                    what: names::lowest_error_name(self.fw, err),
                 });
             }
             if state != axis_state::CLOSED_LOOP_CONTROL && !self.idle_sent {
@@ -177,11 +308,16 @@ impl Drive for OdriveDrive {
         "ODrive (CAN Simple)"
     }
 
-    fn read(&mut self, _k: u64, _t_s: f64) -> Result<Feedback, DriveFault> {
+    fn read(&mut self, k: u64, _t_s: f64) -> Result<Feedback, DriveFault> {
         if self.fault.is_none() {
             self.fault = self.check(now_ns());
+            if let Some(a) = self.fault.and_then(|f| self.axes.get(usize::from(f.code >> 10))) {
+                self.fault_errors = a.shared.heartbeat().0;
+            }
         }
+        self.publish_telemetry(k);
         if let Some(f) = self.fault {
+            self.ask_why(f.code);
             return Err(f);
         }
         let (mut ds, mut v) = ([0.0f64; 2], [0.0f64; 2]);
@@ -210,13 +346,14 @@ impl Drive for OdriveDrive {
     fn write(&mut self, _k: u64, _t_s: f64, wheel_nm: [f64; 2]) -> Applied {
         let mut applied = Applied::default();
         let gear = self.odo.geo.gear_ratio;
-        for a in &self.axes {
+        for a in &mut self.axes {
             let s = side_index(a.side);
             let want = wheel_nm[s] / self.n_side[s] / gear * a.direction;
             let motor = want.clamp(-self.motor_limit_nm, self.motor_limit_nm);
             applied.saturated |= motor != want;
             let sent = motor as f32;
             self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
+            a.last_sent_nm = sent;
             // what the drive was told, back at the wheel
             applied.wheel_nm[s] += f64::from(sent) * gear * a.direction;
         }
@@ -246,11 +383,12 @@ impl Drive for OdriveDrive {
         let mut applied = Applied::default();
         let gear = self.odo.geo.gear_ratio;
         let geo = self.odo.geo;
-        for a in &self.axes {
+        for a in &mut self.axes {
             let v = geo.wheel_mps(f64::from(a.shared.encoder().1), a.direction);
             let motor = -(self.brake_motor_nm * (v / 0.05).clamp(-1.0, 1.0)) * a.direction;
             let sent = motor as f32;
             self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
+            a.last_sent_nm = sent;
             applied.wheel_nm[side_index(a.side)] += f64::from(sent) * gear * a.direction;
         }
         applied
@@ -282,7 +420,17 @@ impl Drive for OdriveDrive {
 
 impl Axis {
     pub fn new(bus: usize, node: u8, side: Side, direction: i8, shared: Arc<AxisShared>) -> Axis {
-        Axis { bus, node, side, direction: f64::from(direction), shared, last_pos_rev: 0.0 }
+        Axis {
+            bus,
+            node,
+            side,
+            direction: f64::from(direction),
+            shared,
+            last_pos_rev: 0.0,
+            last_sent_nm: 0.0,
+            error_asked: false,
+            error_published_ns: 0,
+        }
     }
 }
 

@@ -111,7 +111,7 @@ fn run() -> Result<()> {
             .filter(|(x, _)| x.bus == b.name)
             .map(|(x, s)| (x.node_id, s.clone()))
             .collect();
-        buses.push(Bus::open(b, on)?);
+        buses.push(Bus::open(b, cfg.firmware(), on)?);
     }
     let axes: Vec<Axis> = cfg
         .axis
@@ -128,7 +128,15 @@ fn run() -> Result<()> {
         })
         .collect();
     let names: Vec<String> = cfg.bus.iter().map(|b| b.name.clone()).collect();
-    if let Err(e) = startup::start(&mut buses, &axes, &names, cfg.drive.startup_timeout_ms) {
+    eprintln!(
+        "drive-bridge: firmware {} (CAN Simple of ODrive {})",
+        cfg.firmware().label(),
+        match cfg.firmware() {
+            drive_bridge::cansimple::Firmware::V0_5_6 => "v3.6",
+            drive_bridge::cansimple::Firmware::V0_6 => "S1, Pro, Micro",
+        }
+    );
+    if let Err(e) = startup::start(cfg.firmware(), &mut buses, &axes, &names, cfg.drive.startup_timeout_ms) {
         for a in &axes {
             buses[a.bus].send(drive_bridge::cansimple::set_axis_state(a.node, 1));
         }
@@ -145,10 +153,10 @@ fn run() -> Result<()> {
         t_ahead_m: r.d_m + r.l_m,
         gear_ratio: cfg.drive.gear_ratio,
     };
-    let mut drive = OdriveDrive::new(&cfg, buses, axes, geo, scn.initial.pose, r.m_kg);
-
     let node = ipc::node(&a.peer.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "drive-bridge")?;
+    let telemetry = ipc::publisher(&ipc::drive_service(&node, "drive-bridge")?, contract::service::DRIVE)?;
+    let mut drive = OdriveDrive::new(&cfg, buses, axes, geo, scn.initial.pose, r.m_kg).with_telemetry(telemetry);
     let transport = IpcPlantTransport::open(&svc)?;
     let profile = peer::rt_profile(&scn.rig.rt, a.peer.rt || scn.rig.rt.enabled);
     let applied = peer::apply_rt("drive-bridge", &profile, peer::Loop::Plant);
@@ -194,6 +202,12 @@ fn run() -> Result<()> {
     let s = ep.run(start, &stop);
     if let Some(f) = ep.drive.fault() {
         eprintln!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
+        if let Some(w) = ep.drive.fault_words() {
+            eprintln!("drive-bridge: drive fault: {w}");
+        }
+    }
+    if ep.drive.telemetry_failed > 0 {
+        eprintln!("drive-bridge: {} drive samples could not be sent", ep.drive.telemetry_failed);
     }
     peer::print_violations("drive-bridge", &s.violations);
     for b in &ep.drive.buses {

@@ -1,5 +1,6 @@
 //! SLCAN (Lawicel ASCII) framing for serial CAN adapters (CANable, USBtin class): `tIIIL<data>\r`
-//! for standard frames, `Sn\r` bitrate, `O\r` open, `C\r` close. A host never waits for an
+//! for standard frames, `rIIIL\r` for a remote request (RTR: how a host asks a 0.6 ODrive for
+//! Get_Version or Get_Error), `Sn\r` bitrate, `O\r` open, `C\r` close. A host never waits for an
 //! acknowledgement (CANable sends none; Lawicel sends `\r`, BEL or `z\r`), so the parser skips
 //! them. The parser is a fixed buffer: a peer's bytes size nothing.
 
@@ -25,12 +26,17 @@ const HEX: &[u8; 16] = b"0123456789ABCDEF";
 
 /// Writes `tIIIL<data>\r` into `out`; returns the length (at most 22).
 pub fn encode(f: &Frame, out: &mut [u8; 22]) -> usize {
-    out[0] = b't';
+    out[0] = if f.rtr { b'r' } else { b't' };
     out[1] = HEX[usize::from((f.id >> 8) & 0x7)];
     out[2] = HEX[usize::from((f.id >> 4) & 0xF)];
     out[3] = HEX[usize::from(f.id & 0xF)];
     let n = usize::from(f.len.min(8));
     out[4] = b'0' + n as u8;
+    if f.rtr {
+        // a remote frame: the DLC asked for, no data
+        out[5] = b'\r';
+        return 6;
+    }
     for i in 0..n {
         out[5 + 2 * i] = HEX[usize::from(f.data[i] >> 4)];
         out[6 + 2 * i] = HEX[usize::from(f.data[i] & 0xF)];
@@ -64,7 +70,7 @@ pub enum Line {
 pub fn parse_line(l: &[u8]) -> Line {
     match l.first() {
         None | Some(b'z') | Some(b'Z') => Line::Ack,
-        Some(b't') if l.len() >= 5 => {
+        Some(&kind @ (b't' | b'r')) if l.len() >= 5 => {
             let id = match (hex(l[1]), hex(l[2]), hex(l[3])) {
                 (Some(a), Some(b), Some(c)) if a <= 7 => (u16::from(a) << 8) | (u16::from(b) << 4) | u16::from(c),
                 _ => return Line::Bad,
@@ -73,6 +79,9 @@ pub fn parse_line(l: &[u8]) -> Line {
                 b'0'..=b'8' => usize::from(l[4] - b'0'),
                 _ => return Line::Bad,
             };
+            if kind == b'r' {
+                return if l.len() == 5 { Line::Frame(Frame::remote(id, n as u8)) } else { Line::Bad };
+            }
             if l.len() != 5 + 2 * n {
                 return Line::Bad;
             }
@@ -83,7 +92,7 @@ pub fn parse_line(l: &[u8]) -> Line {
                     _ => return Line::Bad,
                 }
             }
-            Line::Frame(Frame { id, len: n as u8, data: d })
+            Line::Frame(Frame { id, len: n as u8, data: d, rtr: false })
         }
         // commands (an emulator reads the host's lines with the same parser)
         Some(b'S') | Some(b'O') | Some(b'C') | Some(b'L') | Some(b'V') | Some(b'N') => Line::Ack,
@@ -145,6 +154,18 @@ mod tests {
         let mut got = Vec::new();
         Splitter::default().feed(&out[..n], |l| got.push(l));
         assert_eq!(got, vec![Line::Frame(f)]);
+    }
+
+    /// A remote request (how a 0.6 host asks for Get_Error): `r`, id, DLC, no data.
+    #[test]
+    fn a_remote_request_round_trips_and_carries_no_data() {
+        let f = Frame::remote(0x043, 8);
+        let mut out = [0u8; 22];
+        let n = encode(&f, &mut out);
+        assert_eq!(&out[..n], b"r0438\r");
+        let mut got = Vec::new();
+        Splitter::default().feed(b"r0438\rr04380011\rr043\r", |l| got.push(l));
+        assert_eq!(got, vec![Line::Frame(f), Line::Bad, Line::Bad]);
     }
 
     #[test]

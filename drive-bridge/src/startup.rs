@@ -1,10 +1,19 @@
-//! Start-up before READY: Clear_Errors, Set_Controller_Mode(TORQUE_CONTROL, PASSTHROUGH) and
-//! Set_Axis_State(CLOSED_LOOP_CONTROL) on every axis, then wait until every heartbeat sent after
-//! the request shows state 8 and no error, and encoder estimates flow. Otherwise the bridge
-//! refuses to start and says which axis, in which state, with which error.
+//! Start-up before READY, in the spirit of ODrive's `ros_odrive` hardware interface:
+//!
+//! 1. **Get_Version** (a remote request) of every axis, answered within the start-up timeout.
+//!    On firmware 0.6 an axis that does not answer, or answers with another firmware line, is
+//!    refused, naming the axis and both versions. On 0.5.6 (which does not implement
+//!    Get_Version) the bridge still asks, and an answer is a 0.6 drive on a 0.5.6 config:
+//!    refused the same way.
+//! 2. Set_Controller_Mode(TORQUE_CONTROL, PASSTHROUGH), Clear_Errors (0.6: identify 0),
+//!    Set_Input_Torque 0 and Set_Axis_State(CLOSED_LOOP_CONTROL) on every axis.
+//! 3. Wait until every heartbeat sent after the request shows state 8 and no error, and encoder
+//!    estimates flow. Otherwise the bridge refuses to start and says which axis, in which
+//!    state, with which errors by name; on 0.6 also the procedure result and the disarm reason
+//!    (Get_Error is asked of each refused axis).
 
 use crate::bus::Bus;
-use crate::cansimple::{self, axis_error, axis_state};
+use crate::cansimple::{self, axis_state, cmd, names, Firmware};
 use crate::drive::Axis;
 use contract::rt::{now_ns, sleep_until_ns};
 use std::sync::atomic::Ordering::Relaxed;
@@ -18,55 +27,140 @@ pub struct StartupRefused {
     pub axes: Vec<String>,
 }
 
+fn where_(i: usize, a: &Axis, bus_names: &[String]) -> String {
+    format!("axis {i} (bus {}, node {})", bus_names.get(a.bus).map_or("?", |s| s.as_str()), a.node)
+}
+
+/// Keeps every axis's watchdog fed while waiting, then sleeps 5 ms.
+fn feed_and_wait(buses: &mut [Bus], axes: &[Axis]) {
+    for a in axes {
+        buses[a.bus].try_send(cansimple::set_input_torque(a.node, 0.0));
+    }
+    sleep_until_ns(now_ns() + 5_000_000);
+}
+
+/// Step 1: every axis's firmware line. On 0.5.6 a silent axis is what is expected, so the wait
+/// there is only until the heartbeats come (an answer would have arrived with them).
+fn check_versions(
+    fw: Firmware,
+    buses: &mut [Bus],
+    axes: &[Axis],
+    bus_names: &[String],
+    until_ns: u64,
+) -> Result<(), Vec<String>> {
+    let asked = now_ns();
+    for a in axes {
+        buses[a.bus].send(cansimple::request(a.node, cmd::GET_VERSION));
+    }
+    loop {
+        let mut wrong = Vec::new();
+        let mut waiting = false;
+        for (i, a) in axes.iter().enumerate() {
+            let answered = a.shared.version.at_ns.load(Relaxed) > asked;
+            match (fw, answered.then(|| a.shared.version()).flatten()) {
+                (_, Some(v)) if !fw.matches(v.fw[0], v.fw[1], v.fw[2]) => wrong.push(format!(
+                    "{}: firmware {} answers Get_Version, the config says firmware = \"{}\"",
+                    where_(i, a, bus_names),
+                    v.fw_label(),
+                    fw.label()
+                )),
+                (Firmware::V0_6, None) => waiting = true,
+                (Firmware::V0_5_6, None) => waiting |= a.shared.heartbeat_ns.load(Relaxed) <= asked,
+                _ => {}
+            }
+        }
+        if !wrong.is_empty() {
+            return Err(wrong);
+        }
+        if !waiting {
+            return Ok(());
+        }
+        if now_ns() > until_ns {
+            return Err(axes
+                .iter()
+                .enumerate()
+                .filter(|(_, a)| fw == Firmware::V0_6 && a.shared.version.at_ns.load(Relaxed) <= asked)
+                .map(|(i, a)| {
+                    format!(
+                        "{}: no Get_Version answer (firmware 0.5.x, which has no Get_Version? the config says firmware = \"0.6\")",
+                        where_(i, a, bus_names)
+                    )
+                })
+                .collect());
+        }
+        feed_and_wait(buses, axes);
+    }
+}
+
+/// What keeps axis `a` from closed loop, if anything.
+fn pending(fw: Firmware, i: usize, a: &Axis, bus_names: &[String], asked: u64) -> Option<String> {
+    let (err, state) = a.shared.heartbeat();
+    let fresh = a.shared.heartbeat_ns.load(Relaxed) > asked;
+    let enc = a.shared.encoder_ns.load(Relaxed) > asked;
+    let at = where_(i, a, bus_names);
+    if !fresh {
+        return Some(format!("{at}: no heartbeat"));
+    }
+    if err != 0 || state != axis_state::CLOSED_LOOP_CONTROL {
+        let mut s = format!(
+            "{at}: state {} ({state}), error 0x{err:X} {}",
+            axis_state::name(state),
+            names::error_names(fw, err)
+        );
+        if fw == Firmware::V0_6 {
+            s += &format!(", procedure result {}", names::procedure_result(a.shared.procedure_result()));
+            if a.shared.error.at_ns.load(Relaxed) > asked {
+                s += &format!(", disarm reason {}", names::error_names(fw, a.shared.error.words().1));
+            }
+        }
+        return Some(s);
+    }
+    (!enc).then(|| format!("{at}: no encoder estimates"))
+}
+
 /// Brings every axis to closed-loop torque control, or says why not.
-pub fn start(buses: &mut [Bus], axes: &[Axis], bus_names: &[String], timeout_ms: u64) -> Result<(), StartupRefused> {
+pub fn start(
+    fw: Firmware,
+    buses: &mut [Bus],
+    axes: &[Axis],
+    bus_names: &[String],
+    timeout_ms: u64,
+) -> Result<(), StartupRefused> {
+    let until = now_ns() + timeout_ms * 1_000_000;
+    check_versions(fw, buses, axes, bus_names, until).map_err(|axes| StartupRefused { timeout_ms, axes })?;
     for a in axes {
         let b = &mut buses[a.bus];
-        b.send(cansimple::clear_errors(a.node));
         b.send(cansimple::set_controller_mode(
             a.node,
             cansimple::CONTROL_MODE_TORQUE,
             cansimple::INPUT_MODE_PASSTHROUGH,
         ));
+        b.send(cansimple::clear_errors(fw, a.node));
         b.send(cansimple::set_input_torque(a.node, 0.0));
         b.send(cansimple::set_axis_state(a.node, u32::from(axis_state::CLOSED_LOOP_CONTROL)));
     }
     let asked = now_ns();
-    let until = asked + timeout_ms * 1_000_000;
+    let mut error_asked = vec![false; axes.len()];
     loop {
-        let pending: Vec<String> = axes
-            .iter()
-            .enumerate()
-            .filter_map(|(i, a)| {
-                let (err, state) = a.shared.heartbeat();
-                let fresh = a.shared.heartbeat_ns.load(Relaxed) > asked;
-                let enc = a.shared.encoder_ns.load(Relaxed) > asked;
-                let where_ = format!("axis {i} (bus {}, node {})", bus_names[a.bus], a.node);
-                if !fresh {
-                    Some(format!("{where_}: no heartbeat"))
-                } else if err != 0 || state != axis_state::CLOSED_LOOP_CONTROL {
-                    Some(format!(
-                        "{where_}: state {} ({state}), error 0x{err:X} {}",
-                        axis_state::name(state),
-                        axis_error::name(err)
-                    ))
-                } else if !enc {
-                    Some(format!("{where_}: no encoder estimates"))
-                } else {
-                    None
-                }
-            })
-            .collect();
-        if pending.is_empty() {
+        let refused: Vec<String> =
+            axes.iter().enumerate().filter_map(|(i, a)| pending(fw, i, a, bus_names, asked)).collect();
+        if refused.is_empty() {
             return Ok(());
         }
+        if fw == Firmware::V0_6 {
+            // an axis that came back in IDLE or with errors: ask why, once, so the refusal names
+            // the disarm reason
+            for (i, a) in axes.iter().enumerate() {
+                let (err, state) = a.shared.heartbeat();
+                let answered = a.shared.heartbeat_ns.load(Relaxed) > asked;
+                if answered && (err != 0 || state != axis_state::CLOSED_LOOP_CONTROL) && !error_asked[i] {
+                    error_asked[i] = buses[a.bus].try_send(cansimple::request(a.node, cmd::GET_ERROR));
+                }
+            }
+        }
         if now_ns() > until {
-            return Err(StartupRefused { timeout_ms, axes: pending });
+            return Err(StartupRefused { timeout_ms, axes: refused });
         }
-        // keep the axes' watchdogs fed while waiting
-        for a in axes {
-            buses[a.bus].try_send(cansimple::set_input_torque(a.node, 0.0));
-        }
-        sleep_until_ns(now_ns() + 5_000_000);
+        feed_and_wait(buses, axes);
     }
 }

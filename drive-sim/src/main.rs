@@ -3,32 +3,34 @@
 //! scenario's disturbances included). Each bus's pseudo-terminal is linked at the `device`
 //! path of the config, so the bridge opens it as it would a CANable.
 //!
-//!     drive-sim --scenario FILE --config BRIDGE.toml [--truth truth.csv] [--fault SPEC]...
+//!     drive-sim --scenario FILE --config BRIDGE.toml [--firmware 0.5.6|0.6] [--truth truth.csv]
+//!               [--fault SPEC]...
 //!
-//! It paces its frames at the bus bitrate (a frame over the per-tick bit budget is dropped),
-//! sends encoder estimates and heartbeats at the config's rates, and implements the axis states,
-//! Clear_Errors, Estop and the watchdog. Fault modes (`--fault`): `at=2s axis=1 error=0x200`
-//! (an axis error), `at=2s axis=2 silent` (the axis stops sending), `axis=1 refuse` (never
-//! reaches closed loop), `at=1.5s axis=1 encoder=nan` (its encoder estimates turn NaN; also
-//! `inf` and `absurd`, a speed far beyond any motor's), `drop-every=N` / `corrupt-every=N`
-//! (outgoing frames). The truth (pose
+//! It emulates the firmware the config names (or `--firmware`, to put a drive of the other line
+//! on the bus), paces its frames at the bus bitrate (a frame over the per-tick bit budget waits
+//! for the next tick, as on a bus; one that finds 64 waiting is dropped), sends encoder estimates and heartbeats at the config's rates, and on 0.6 the
+//! cyclic Get_Torques, Get_Bus_Voltage_Current and Get_Temperature at theirs; it answers remote
+//! requests (0.6: Get_Version with `--fw-version`, Get_Error) and implements the axis states,
+//! Clear_Errors, Estop and the watchdog ([`axis`]). Fault modes: [`fault`]. The truth (pose
 //! of T, u, r) goes to `--truth` at every tick, beside what the encoders report, so odometry
 //! can be compared with it. Plant time starts at the first non-zero torque command. Prints
 //! `drive-sim: ready` once every bus is linked, and one line per axis event.
 
 mod axis;
+mod fault;
 mod pty;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use axis::SimAxis;
 use clap::Parser;
 use common::inject::WithInjections;
 use common::plant::Plant;
 use common::scenario::Scenario;
 use contract::rt::{now_ns, sleep_until_ns};
-use drive_bridge::cansimple::{self, axis_state, decode, frame_bits};
+use drive_bridge::cansimple::{self, decode, frame_bits, Firmware, Frame, Version};
 use drive_bridge::config::{BridgeConfig, Side};
 use drive_bridge::slcan::{self, Line, Splitter};
+use fault::Fault;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -45,13 +47,22 @@ struct Args {
     scenario: PathBuf,
     #[arg(long)]
     config: PathBuf,
+    /// The firmware the emulated drives run (default: the config's `[drive] firmware`).
+    #[arg(long, value_parser = parse_firmware)]
+    firmware: Option<Firmware>,
+    /// What a 0.6 drive answers to Get_Version (major.minor.revision).
+    #[arg(long, default_value = "0.6.10")]
+    fw_version: String,
+    /// The motors' torque limit [N·m, motor side] (default: none beyond the bridge's clamp).
+    #[arg(long)]
+    motor_limit_nm: Option<f32>,
     /// CSV of the true robot state at every tick.
     #[arg(long)]
     truth: Option<PathBuf>,
     /// The axes' watchdog timeout [ms] (ODrive `axis.config.watchdog_timeout`); 0 disables it.
     #[arg(long, default_value_t = 50)]
     watchdog_ms: u64,
-    /// Fault modes, see the crate docs (repeatable).
+    /// Fault modes, see the `fault` module (repeatable).
     #[arg(long = "fault")]
     fault: Vec<String>,
     /// Run the emulator's loop at SCHED_FIFO 85 with mlockall on CPU 0 (the drives' own MCUs
@@ -60,50 +71,177 @@ struct Args {
     rt: bool,
 }
 
-#[derive(Debug, Clone, Copy, Default)]
-struct Fault {
-    at_s: f64,
-    axis: Option<usize>,
-    error: u32,
-    silent: bool,
-    refuse: bool,
-    /// From `at`, the axis reports this position and velocity instead of its own.
-    encoder: Option<f32>,
-    drop_every: u64,
-    corrupt_every: u64,
-    done: bool,
+fn parse_firmware(s: &str) -> Result<Firmware, String> {
+    match s {
+        "0.5.6" => Ok(Firmware::V0_5_6),
+        "0.6" => Ok(Firmware::V0_6),
+        _ => Err(format!("`{s}`: one of 0.5.6, 0.6")),
+    }
 }
 
-fn parse_fault(s: &str) -> Result<Fault> {
-    let mut f = Fault::default();
-    for w in s.split_whitespace() {
-        let (k, v) = w.split_once('=').unwrap_or((w, ""));
-        match k {
-            "at" => f.at_s = v.trim_end_matches('s').parse().with_context(|| format!("--fault {s}: at"))?,
-            "axis" => f.axis = Some(v.parse().with_context(|| format!("--fault {s}: axis"))?),
-            "error" => {
-                f.error = u32::from_str_radix(v.trim_start_matches("0x"), 16)
-                    .with_context(|| format!("--fault {s}: error (hex)"))?
+fn parse_version(s: &str) -> Result<Version> {
+    let p: Vec<u8> = s.split('.').map(|x| x.parse::<u8>()).collect::<Result<_, _>>().context("--fw-version")?;
+    let [a, b, c] = p[..] else { anyhow::bail!("--fw-version {s}: major.minor.revision") };
+    // hardware 4.4.58 is arbitrary: the bridge reads only the firmware
+    Ok(Version { protocol: 2, hw: [4, 4, 58], fw: [a, b, c], fw_unreleased: 0 })
+}
+
+/// The emulated buses: their pseudo-terminals and line splitters.
+struct Buses {
+    ptys: Vec<pty::Pty>,
+    splitters: Vec<Splitter>,
+    /// Frames waiting for the bus, per bus, oldest first.
+    backlog: Vec<std::collections::VecDeque<Frame>>,
+}
+
+impl Buses {
+    /// Host → drives: every frame waiting on every bus, handed to its axes. Returns the bits
+    /// the host used on each bus.
+    fn receive(&mut self, fw: Firmware, axes: &mut [SimAxis], now: u64) -> Vec<u64> {
+        let mut buf = [0u8; 4096];
+        let mut host_bits = vec![0u64; self.ptys.len()];
+        for (bi, p) in self.ptys.iter().enumerate() {
+            loop {
+                let n = p.read(&mut buf);
+                if n == 0 {
+                    break;
+                }
+                let mut lines = Vec::new();
+                self.splitters[bi].feed(&buf[..n], |l| lines.push(l));
+                for l in lines {
+                    let Line::Frame(f) = l else { continue };
+                    host_bits[bi] += u64::from(frame_bits(if f.rtr { 0 } else { f.len }));
+                    let m = decode(fw, &f);
+                    for x in axes.iter_mut().filter(|x| x.bus == bi && x.node == f.node()) {
+                        if let Some(line) = x.handle(&m, now) {
+                            println!("drive-sim: {line}");
+                        }
+                    }
+                }
             }
-            "silent" => f.silent = true,
-            "encoder" => {
-                f.encoder = Some(match v {
-                    "nan" => f32::NAN,
-                    "inf" => f32::INFINITY,
-                    // 1e9 turns/s: no motor turns this fast, and no position is this far
-                    "absurd" => 1e9,
-                    _ => bail!("--fault {s}: encoder={v}: one of nan, inf, absurd"),
-                })
-            }
-            "refuse" => f.refuse = true,
-            "drop-every" => f.drop_every = v.parse()?,
-            "corrupt-every" => f.corrupt_every = v.parse()?,
-            _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, encoder=nan|inf|absurd, drop-every=, corrupt-every=)"
-            ),
+        }
+        host_bits
+    }
+}
+
+/// The per-tick frame schedule of an axis (in ticks; 0 = never).
+#[derive(Clone, Copy)]
+struct Rates {
+    encoder: u64,
+    heartbeat: u64,
+    torques: u64,
+    bus: u64,
+    temperature: u64,
+}
+
+/// What an axis sends at tick `tick`: the replies it owes, then its cyclic frames.
+fn frames_of(x: &mut SimAxis, tick: u64, r: Rates) -> Vec<Frame> {
+    let due = |every: u64| every > 0 && tick.is_multiple_of(every);
+    let mut out: Vec<Frame> = x.replies.iter_mut().filter_map(Option::take).collect();
+    if due(r.encoder) {
+        let (pos, vel) = x.bad_encoder.map_or((x.pos_rev as f32, x.vel_revps as f32), |v| (v, v));
+        out.push(cansimple::encoder_estimates(x.node, pos, vel));
+    }
+    if due(r.heartbeat) {
+        out.push(x.heartbeat_frame());
+    }
+    if x.fw == Firmware::V0_6 {
+        if due(r.torques) {
+            out.push(x.torques_frame());
+        }
+        if due(r.bus) {
+            out.push(x.bus_frame());
+        }
+        if due(r.temperature) {
+            out.push(x.temperature_frame());
         }
     }
-    Ok(f)
+    out
+}
+
+/// Counters of what the drives sent.
+#[derive(Default)]
+struct Sent {
+    frames: u64,
+    over_budget: u64,
+}
+
+/// Frames a bus holds back when a tick's bit budget is spent (a CAN bus delays a frame that
+/// loses arbitration; it does not drop it). Beyond this the frame is dropped and counted, as a
+/// drive's full transmit queue would.
+const BACKLOG: usize = 64;
+
+/// Drives → host, within each bus's bit budget for this tick: first what waited from earlier
+/// ticks, then this tick's frames; what does not fit waits for the next tick.
+#[allow(clippy::too_many_arguments)]
+fn transmit(
+    buses: &mut Buses,
+    cfg: &BridgeConfig,
+    axes: &mut [SimAxis],
+    faults: &[Fault],
+    tick: u64,
+    r: Rates,
+    h_s: f64,
+    host_bits: &[u64],
+    sent: &mut Sent,
+) {
+    let mut out = [0u8; 22];
+    for (bi, used) in host_bits.iter().enumerate() {
+        let mut budget = ((cfg.bus[bi].bitrate as f64 * h_s) as u64).saturating_sub(*used);
+        let mut queue = std::mem::take(&mut buses.backlog[bi]);
+        for x in axes.iter_mut().filter(|x| x.bus == bi && !x.silent) {
+            queue.extend(frames_of(x, tick, r));
+        }
+        let mut waiting = std::collections::VecDeque::new();
+        for f in queue {
+            let bits = u64::from(frame_bits(f.len));
+            if bits > budget || !waiting.is_empty() {
+                if waiting.len() < BACKLOG {
+                    waiting.push_back(f);
+                } else {
+                    sent.over_budget += 1;
+                }
+                continue;
+            }
+            budget -= bits;
+            sent.frames += 1;
+            let every =
+                |pick: fn(&Fault) -> u64| faults.iter().any(|ff| pick(ff) > 0 && sent.frames.is_multiple_of(pick(ff)));
+            if every(|f| f.drop_every) {
+                continue;
+            }
+            let n = slcan::encode(&f, &mut out);
+            if every(|f| f.corrupt_every) {
+                out[5] = b'G'; // not a hex digit: the frame is corrupted on the line
+            }
+            let _ = buses.ptys[bi].write(&out[..n]);
+        }
+        buses.backlog[bi] = waiting;
+    }
+}
+
+/// The timed faults due at plant time `t_s`.
+fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], t_s: f64) {
+    for f in faults.iter_mut().filter(|f| !f.done && f.timed() && t_s >= f.at_s) {
+        f.done = true;
+        let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) else { continue };
+        if let Some(v) = f.encoder {
+            x.bad_encoder = Some(v);
+            println!("drive-sim: node {} encoder estimates {v} from t = {t_s:.3} s", x.node);
+        } else if f.silent {
+            x.silent = true;
+            println!("drive-sim: node {} gone silent at t = {t_s:.3} s", x.node);
+        } else if f.undervoltage {
+            x.bus_voltage_v = 8.0;
+            println!("drive-sim: node {} bus voltage 8 V at t = {t_s:.3} s", x.node);
+        } else if f.overtemp {
+            x.fet_temp_c = 125.0;
+            println!("drive-sim: node {} FET temperature 125 °C at t = {t_s:.3} s", x.node);
+        } else {
+            x.fail(f.error);
+            println!("drive-sim: node {} axis error 0x{:X} at t = {t_s:.3} s → IDLE", x.node, f.error);
+        }
+    }
 }
 
 fn main() -> Result<()> {
@@ -115,7 +253,10 @@ fn main() -> Result<()> {
     }
     let scn = Scenario::load(&a.scenario)?;
     let cfg = BridgeConfig::load(&a.config)?;
-    let mut faults: Vec<Fault> = a.fault.iter().map(|s| parse_fault(s)).collect::<Result<_>>()?;
+    let fw = a.firmware.unwrap_or(cfg.firmware());
+    let version = parse_version(&a.fw_version)?;
+    let v6 = fw == Firmware::V0_6;
+    let mut faults: Vec<Fault> = a.fault.iter().map(|s| fault::parse(s, v6)).collect::<Result<_>>()?;
     let ptys: Vec<pty::Pty> = cfg.bus.iter().map(|_| pty::Pty::open()).collect::<Result<_>>()?;
     for (b, p) in cfg.bus.iter().zip(&ptys) {
         p.link(&b.device)?;
@@ -124,21 +265,11 @@ fn main() -> Result<()> {
     let mut axes: Vec<SimAxis> = cfg
         .axis
         .iter()
-        .map(|x| SimAxis {
-            node: x.node_id,
-            bus: cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0),
-            left: x.side == Side::Left,
-            direction: f64::from(x.direction),
-            state: axis_state::IDLE,
-            error: 0,
-            torque_cmd_nm: 0.0,
-            control_mode: 0,
-            last_fed_ns: 0,
-            pos_rev: 0.0,
-            vel_revps: 0.0,
-            silent: false,
-            refuse_closed_loop: false,
-            bad_encoder: None,
+        .map(|x| {
+            let bus = cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0);
+            let mut s = SimAxis::new(fw, version, x.node_id, bus, x.side == Side::Left, f64::from(x.direction));
+            s.motor_limit_nm = a.motor_limit_nm.unwrap_or(f32::INFINITY);
+            s
         })
         .collect();
     for f in faults.iter_mut().filter(|f| f.refuse) {
@@ -170,70 +301,43 @@ fn main() -> Result<()> {
         }
         std::mem::forget(applied); // keeps /dev/cpu_dma_latency held for the process's life
     }
-    println!("drive-sim: ready");
+    println!(
+        "drive-sim: ready (firmware {}{})",
+        fw.label(),
+        if v6 { format!(", answers {}", version.fw_label()) } else { String::new() }
+    );
     std::io::stdout().flush()?;
 
-    let mut splitters: Vec<Splitter> = cfg.bus.iter().map(|_| Splitter::default()).collect();
-    let mut buf = [0u8; 4096];
-    let mut out = [0u8; 22];
-    let mut sent = 0u64;
-    let mut dropped_budget = 0u64;
+    let [tq, bus, temp] =
+        if v6 { cfg.telemetry_rates_ms().map(|ms| if ms == 0 { 0 } else { ms.max(1) }) } else { [0; 3] };
+    let rates = Rates {
+        encoder: cfg.drive.encoder_rate_ms.max(1),
+        heartbeat: cfg.drive.heartbeat_rate_ms.max(1),
+        torques: tq,
+        bus,
+        temperature: temp,
+    };
+    let mut buses = Buses {
+        splitters: ptys.iter().map(|_| Splitter::default()).collect(),
+        backlog: ptys.iter().map(|_| Default::default()).collect(),
+        ptys,
+    };
+    let mut sent = Sent::default();
     let mut t_plant: Option<u64> = None; // plant ticks since the first non-zero torque
     let mut next = now_ns();
-    let (enc_every, hb_every) = (cfg.drive.encoder_rate_ms.max(1), cfg.drive.heartbeat_rate_ms.max(1));
     let mut tick = 0u64;
     while !stop.load(Ordering::Relaxed) {
         next += h_ns;
         sleep_until_ns(next);
         let now = now_ns();
-        // host → drives
-        let mut host_bits = vec![0u64; ptys.len()];
-        for (bi, p) in ptys.iter().enumerate() {
-            loop {
-                let n = p.read(&mut buf);
-                if n == 0 {
-                    break;
-                }
-                let mut lines = Vec::new();
-                splitters[bi].feed(&buf[..n], |l| lines.push(l));
-                for l in lines {
-                    if let Line::Frame(f) = l {
-                        host_bits[bi] += u64::from(frame_bits(f.len));
-                        let m = decode(&f);
-                        let node = f.node();
-                        for x in axes.iter_mut().filter(|x| x.bus == bi && x.node == node) {
-                            if let Some(line) = x.handle(&m, now) {
-                                println!("drive-sim: {line}");
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        let host_bits = buses.receive(fw, &mut axes, now);
         let t_s = t_plant.map_or(0.0, |k| k as f64 * h_s);
-        for f in faults.iter_mut().filter(|f| {
-            !f.done && (f.error != 0 || f.silent || f.encoder.is_some()) && t_plant.is_some() && t_s >= f.at_s
-        }) {
-            f.done = true;
-            if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
-                if let Some(v) = f.encoder {
-                    x.bad_encoder = Some(v);
-                    println!("drive-sim: node {} encoder estimates {v} from t = {t_s:.3} s", x.node);
-                } else if f.silent {
-                    x.silent = true;
-                    println!("drive-sim: node {} gone silent at t = {t_s:.3} s", x.node);
-                } else {
-                    x.error |= f.error;
-                    x.disarm();
-                    println!("drive-sim: node {} axis error 0x{:X} at t = {t_s:.3} s → IDLE", x.node, f.error);
-                }
-            }
+        if t_plant.is_some() {
+            apply_faults(&mut faults, &mut axes, t_s);
         }
-        if a.watchdog_ms > 0 {
-            for x in axes.iter_mut() {
-                if let Some(line) = x.watchdog(now, a.watchdog_ms * 1_000_000) {
-                    println!("drive-sim: {line}");
-                }
+        for x in axes.iter_mut() {
+            if let Some(line) = x.protect(now, a.watchdog_ms * 1_000_000) {
+                println!("drive-sim: {line}");
             }
         }
         // the plant, with each side's wheel torque summed over its axes
@@ -256,55 +360,18 @@ fn main() -> Result<()> {
             x.pos_rev += x.vel_revps * h_s;
         }
         if let Some(w) = truth.as_mut() {
-            writeln!(
-                w,
-                "{},{},{},{},{},{},{}",
-                t_plant.map_or(0.0, |k| k as f64 * h_s),
-                z[0],
-                z[1],
-                z[2],
-                u,
-                r,
-                u8::from(t_plant.is_some())
-            )?;
+            let t = t_plant.map_or(0.0, |k| k as f64 * h_s);
+            writeln!(w, "{t},{},{},{},{u},{r},{}", z[0], z[1], z[2], u8::from(t_plant.is_some()))?;
         }
-        // drives → host, within each bus's bit budget for this tick
         tick += 1;
-        for (bi, p) in ptys.iter().enumerate() {
-            let mut budget = (cfg.bus[bi].bitrate as f64 * h_s) as u64;
-            budget = budget.saturating_sub(host_bits[bi]);
-            for x in axes.iter().filter(|x| x.bus == bi && !x.silent) {
-                let mut frames = [None, None];
-                if tick.is_multiple_of(enc_every) {
-                    let (pos, vel) = x.bad_encoder.map_or((x.pos_rev as f32, x.vel_revps as f32), |v| (v, v));
-                    frames[0] = Some(cansimple::encoder_estimates(x.node, pos, vel));
-                }
-                if tick.is_multiple_of(hb_every) {
-                    frames[1] = Some(cansimple::heartbeat(x.node, x.error, x.state));
-                }
-                for f in frames.into_iter().flatten() {
-                    let bits = u64::from(frame_bits(f.len));
-                    if bits > budget {
-                        dropped_budget += 1;
-                        continue;
-                    }
-                    budget -= bits;
-                    sent += 1;
-                    if faults.iter().any(|ff| ff.drop_every > 0 && sent.is_multiple_of(ff.drop_every)) {
-                        continue;
-                    }
-                    let n = slcan::encode(&f, &mut out);
-                    if faults.iter().any(|ff| ff.corrupt_every > 0 && sent.is_multiple_of(ff.corrupt_every)) {
-                        out[5] = b'G'; // not a hex digit: the frame is corrupted on the line
-                    }
-                    let _ = p.write(&out[..n]);
-                }
-            }
-        }
+        transmit(&mut buses, &cfg, &mut axes, &faults, tick, rates, h_s, &host_bits, &mut sent);
     }
     if let Some(mut w) = truth {
         w.flush()?;
     }
-    println!("drive-sim: stopped ({sent} frames sent, {dropped_budget} over the bus budget)");
+    println!(
+        "drive-sim: stopped ({} frames sent, {} dropped with the bus backlog full)",
+        sent.frames, sent.over_budget
+    );
     Ok(())
 }

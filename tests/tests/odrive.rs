@@ -1,6 +1,8 @@
 //! controller-proc ↔ iceoryx2 ↔ drive-bridge ↔ SLCAN over pseudo-terminals ↔ drive-sim (four
 //! emulated ODrive axes driving the WMR plant). Every test has its own devices, run id and
-//! folders, reaps every process and checks that nothing is left in shared memory.
+//! folders, reaps every process and checks that nothing is left in shared memory. Each rig test
+//! runs for both firmware lines the bridge speaks, 0.5.6 (ODrive v3.6) and 0.6 (S1, Pro,
+//! Micro): drive-sim emulates the one the config names.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -18,9 +20,18 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// A bridge config with its devices in `dir`: two buses, two axes each, right side reversed.
-fn bridge_config(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml")).unwrap();
+/// Both firmware lines, as `[drive] firmware` names them.
+const FIRMWARES: [&str; 2] = ["0.5.6", "0.6"];
+
+/// A bridge config with its devices in `dir`: two buses, two axes each, right side reversed,
+/// for drives of firmware `fw` (0.5.6 has none of 0.6's cyclic telemetry messages).
+fn bridge_config(dir: &Path, fw: &str) -> PathBuf {
+    let mut text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml")).unwrap();
+    assert!(text.contains("firmware = \"0.6\""), "the example config is a 0.6 rig");
+    text = text.replace("firmware = \"0.6\"", &format!("firmware = \"{fw}\""));
+    if fw == "0.5.6" {
+        text = text.lines().filter(|l| !l.contains("0.6 only")).collect::<Vec<_>>().join("\n");
+    }
     // generous timeouts: eight processes at 1 kHz share two cores while the tests run in parallel,
     // and this VM stalls; the faults under test are silence and errors, not their timing
     let text = text
@@ -40,7 +51,12 @@ struct Sim {
 impl Sim {
     /// Starts drive-sim and reads its output until it says `ready` (no sleeps).
     fn start(cfg: &Path, truth: &Path, faults: &[&str]) -> Sim {
+        Sim::start_with(cfg, truth, faults, &[])
+    }
+    /// With drive-sim's own arguments too (`--firmware`, `--fw-version`, `--motor-limit-nm`).
+    fn start_with(cfg: &Path, truth: &Path, faults: &[&str], extra: &[&str]) -> Sim {
         let mut c = Command::new(bin_dir().join("drive-sim"));
+        c.args(extra);
         c.args(["--rt", "--scenario", &scenario("u-shape.toml"), "--watchdog-ms", "500", "--config"])
             .arg(cfg)
             .arg("--truth")
@@ -157,9 +173,15 @@ fn csv(p: &Path) -> Vec<Vec<f64>> {
 #[test]
 fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
     let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        u_shape_through_the_bridge(fw);
+    }
+}
+
+fn u_shape_through_the_bridge(fw: &str) {
     let id = run_id("odr");
     let dir = temp_dir("odr");
-    let cfg = bridge_config(&dir);
+    let cfg = bridge_config(&dir, fw);
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
     let mut br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
     let bridge_log = bus_threads_are_fifo(&mut br);
@@ -167,13 +189,13 @@ fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
     let bst = br.wait().unwrap();
     let _ = bridge_log.join();
     let rest = sim.stop();
-    assert_eq!(code, 0, "{rep:#}");
+    assert_eq!(code, 0, "{fw}: {rep:#}");
     assert!(bst.success());
     assert_eq!(rep["trace_complete"], true);
     let sim_ref = simulate(&scenario("u-shape.toml"), "fpp-nftsmc", &["--duration", "4"]);
     let ts = rep["settling_time_s_10mm"].as_f64().expect("settles");
     let ts_ref = sim_ref["settling_time_s_10mm"].as_f64().unwrap();
-    assert!((ts - ts_ref).abs() <= 0.010, "t_s 10 mm {ts} against simulate {ts_ref}");
+    assert!((ts - ts_ref).abs() <= 0.010, "{fw}: t_s 10 mm {ts} against simulate {ts_ref}");
     assert!(rep["max_error_to_bound_ratio"].as_f64().unwrap() < 1.0);
     // the truth inside the funnel around the reference, tick by tick
     let trace = csv(&dir.join("run/trace.csv"));
@@ -182,10 +204,38 @@ fn the_u_shape_runs_through_drive_bridge_and_drive_sim() {
     assert!(moving.len() > 3000, "truth rows: {}", moving.len());
     for (tr, row) in moving.iter().zip(&trace) {
         let (ex, ey, p) = (tr[1] - row[1], tr[2] - row[2], row[16]);
-        assert!(ex.abs() < p && ey.abs() < p, "truth outside the funnel at t = {}: e = ({ex}, {ey}), P = {p}", row[0]);
+        assert!(
+            ex.abs() < p && ey.abs() < p,
+            "{fw}: truth outside the funnel at t = {}: e = ({ex}, {ey}), P = {p}",
+            row[0]
+        );
     }
     assert!(!rest.contains("watchdog expired"), "the drives' watchdog fired: {rest}");
+    drives_recorded(fw, &rep);
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+/// Every axis's samples reached the record and the report; on 0.6 with the drive's torque
+/// estimate against the command and the bus voltage, on 0.5.6 (which measures neither over CAN
+/// Simple) without.
+fn drives_recorded(fw: &str, rep: &serde_json::Value) {
+    assert!(rep["recording"]["messages"]["/wmr/drive"].as_u64().unwrap() > 0, "{fw}: {:#}", rep["recording"]);
+    assert_eq!(rep["messages"]["drive_samples"]["violating"], 0, "{fw}");
+    let axes = rep["drives"].as_array().unwrap();
+    assert_eq!(axes.len(), 4, "{fw}: {axes:#?}");
+    for (i, a) in axes.iter().enumerate() {
+        assert_eq!(a["axis"], i);
+        assert_eq!(a["protocol"], format!("ODrive CAN Simple {fw}"));
+        if fw == "0.6" {
+            let t = &a["torque_estimate_vs_target_nm"];
+            assert!(t["p50"].as_f64().unwrap() <= t["p99"].as_f64().unwrap(), "{a:#}");
+            assert!(a["torque_estimate_vs_commanded_nm"]["p99"].is_number(), "{a:#}");
+            assert_eq!(a["min_bus_voltage_v"], 24.0, "drive-sim's bus: {a:#}");
+            assert!(a["max_fet_temp_c"].is_number(), "{a:#}");
+        } else {
+            assert!(a["torque_estimate_vs_target_nm"].is_null() && a["min_bus_voltage_v"].is_null(), "{a:#}");
+        }
+    }
 }
 
 /// With `--rt` the bridge's bus threads run at SCHED_FIFO, as its tick thread does: reads the
@@ -221,10 +271,10 @@ fn bus_threads_are_fifo(br: &mut Child) -> std::thread::JoinHandle<String> {
     })
 }
 
-fn fault_run(fault: &str) -> (i32, serde_json::Value, String) {
+fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     let id = run_id("odf");
     let dir = temp_dir("odf");
-    let cfg = bridge_config(&dir);
+    let cfg = bridge_config(&dir, fw);
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[fault]);
     let br = bridge(&id, &cfg);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
@@ -235,15 +285,38 @@ fn fault_run(fault: &str) -> (i32, serde_json::Value, String) {
     (code, rep, format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr)))
 }
 
+/// An axis error is named by its axis and, in the drive's own words, by each firmware's name
+/// for bit 0x200: CONTROLLER_FAILED on 0.5.6, DC_BUS_UNDER_VOLTAGE on 0.6 with its disarm reason.
 #[test]
 fn an_axis_error_safe_stops_and_the_report_names_the_axis() {
     let _serial = one_at_a_time();
-    let (code, rep, logs) = fault_run("at=2s axis=1 error=0x200");
-    assert_eq!(code, 7, "drive fault exit code; {rep:#}");
-    assert_eq!(rep["outcome"], "drive_fault");
-    let what = rep["drive_fault"]["what"].as_str().unwrap();
-    assert!(what.contains("axis 1") && what.contains("0x200"), "{what}");
-    assert!(logs.contains("Estop"), "the bridge sends Estop on a drive fault: {logs}");
+    for (fw, words) in
+        [("0.5.6", "CONTROLLER_FAILED"), ("0.6", "DC_BUS_UNDER_VOLTAGE, disarm reason DC_BUS_UNDER_VOLTAGE")]
+    {
+        let (code, rep, logs) = fault_run(fw, "at=2s axis=1 error=0x200");
+        assert_eq!(code, 7, "drive fault exit code; {rep:#}");
+        assert_eq!(rep["outcome"], "drive_fault");
+        let what = rep["drive_fault"]["what"].as_str().unwrap();
+        assert!(what.contains("axis 1") && what.contains("0x200") && what.contains(words), "{fw}: {what}");
+        assert!(logs.contains("Estop"), "the bridge sends Estop on a drive fault: {logs}");
+        assert!(logs.contains(words), "{fw}: the bridge names it too: {logs}");
+    }
+}
+
+/// The 0.6 disarms the issue names: an undervoltage and an over-temperature of axis 2, each
+/// named with its disarm reason in the report and in the bridge's log.
+#[test]
+fn a_0_6_undervoltage_or_overtemperature_is_named_with_its_disarm_reason() {
+    let _serial = one_at_a_time();
+    for (fault, name) in [("undervoltage", "DC_BUS_UNDER_VOLTAGE"), ("overtemp", "INVERTER_OVER_TEMP")] {
+        let (code, rep, logs) = fault_run("0.6", &format!("at=2s axis=2 {fault}"));
+        assert_eq!(code, 7, "{fault}: {rep:#}");
+        let what = rep["drive_fault"]["what"].as_str().unwrap();
+        let words = format!("{name}, disarm reason {name}");
+        assert!(what.starts_with("axis 2") && what.contains(&words), "{fault}: {what}");
+        assert_eq!(rep["drives"][2]["disarm_reason"], name, "{fault}: {:#}", rep["drives"][2]);
+        assert!(logs.contains(&words), "{fault}: {logs}");
+    }
 }
 
 /// The hostile bus: axis 1's encoder estimates turn NaN (or absurd) mid-run. The bridge judges
@@ -252,39 +325,109 @@ fn an_axis_error_safe_stops_and_the_report_names_the_axis() {
 #[test]
 fn an_encoder_that_turns_nan_mid_run_is_a_drive_fault_of_its_axis_and_never_a_state() {
     let _serial = one_at_a_time();
-    for (mode, words) in [("nan", "encoder estimate (position) NaN"), ("absurd", "out of any physical range")] {
-        let (code, rep, logs) = fault_run(&format!("at=1.5s axis=1 encoder={mode}"));
-        assert_eq!(code, 7, "{mode}: {rep:#}");
-        assert_eq!(rep["outcome"], "drive_fault");
-        let what = rep["drive_fault"]["what"].as_str().unwrap();
-        assert!(what.starts_with("axis 1: encoder estimate") && what.contains(words), "{mode}: {what}");
-        assert_eq!(rep["contract_violations"], serde_json::json!([]), "{mode}: a bad state reached the supervisor");
-        assert_eq!(rep["messages"]["states"]["violating"], 0, "{mode}");
-        assert_eq!(rep["run_end"]["causes"][0]["cause"], "drive_fault", "{mode}: the first cause leads");
-        assert!(logs.contains("Estop"), "{mode}: the bridge sends Estop on a drive fault: {logs}");
+    for fw in FIRMWARES {
+        for (mode, words) in [("nan", "encoder estimate (position) NaN"), ("absurd", "out of any physical range")] {
+            let (code, rep, logs) = fault_run(fw, &format!("at=1.5s axis=1 encoder={mode}"));
+            assert_eq!(code, 7, "{fw} {mode}: {rep:#}");
+            assert_eq!(rep["outcome"], "drive_fault");
+            let what = rep["drive_fault"]["what"].as_str().unwrap();
+            assert!(what.starts_with("axis 1: encoder estimate") && what.contains(words), "{mode}: {what}");
+            assert_eq!(rep["contract_violations"], serde_json::json!([]), "{mode}: a bad state reached the supervisor");
+            assert_eq!(rep["messages"]["states"]["violating"], 0, "{mode}");
+            assert_eq!(rep["run_end"]["causes"][0]["cause"], "drive_fault", "{mode}: the first cause leads");
+            assert!(logs.contains("Estop"), "{mode}: the bridge sends Estop on a drive fault: {logs}");
+        }
     }
 }
 
 #[test]
 fn an_axis_gone_silent_trips_the_feedback_timeout() {
     let _serial = one_at_a_time();
-    let (code, rep, _) = fault_run("at=2s axis=2 silent");
-    assert_eq!(code, 7, "{rep:#}");
-    let what = rep["drive_fault"]["what"].as_str().unwrap();
-    assert!(what.contains("axis 2") && what.contains("feedback silent"), "{what}");
+    for fw in FIRMWARES {
+        let (code, rep, _) = fault_run(fw, "at=2s axis=2 silent");
+        assert_eq!(code, 7, "{fw}: {rep:#}");
+        let what = rep["drive_fault"]["what"].as_str().unwrap();
+        assert!(what.contains("axis 2") && what.contains("feedback silent"), "{fw}: {what}");
+    }
+}
+
+/// The bridge's start-up alone, against drive-sim with `sim_args`: its exit code and stderr.
+/// A bridge that gets as far as READY (it would wait for a START that never comes) is killed
+/// and the test fails, instead of hanging.
+fn startup_only(fw: &str, faults: &[&str], sim_args: &[&str]) -> (Option<i32>, String) {
+    let dir = temp_dir("ods");
+    let cfg = bridge_config(&dir, fw);
+    let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), faults, sim_args);
+    let mut br = bridge(&run_id("ods"), &cfg);
+    let mut err = BufReader::new(br.stderr.take().unwrap());
+    let (mut all, mut line) = (String::new(), String::new());
+    while err.read_line(&mut line).unwrap() > 0 {
+        if line.contains("axes in CLOSED_LOOP_CONTROL") {
+            let _ = br.kill();
+            let _ = br.wait();
+            sim.stop();
+            panic!("{fw} {sim_args:?}: start-up went through: {all}{line}");
+        }
+        all += &line;
+        line.clear();
+    }
+    let st = br.wait().unwrap();
+    sim.stop();
+    (st.code(), all)
 }
 
 #[test]
 fn startup_is_refused_when_an_axis_does_not_reach_closed_loop() {
     let _serial = one_at_a_time();
-    let dir = temp_dir("ods");
-    let cfg = bridge_config(&dir);
-    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["axis=1 refuse"]);
-    let out = bridge(&run_id("ods"), &cfg).wait_with_output().unwrap();
-    sim.stop();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(3), "{err}");
-    assert!(err.contains("axis 1") && err.contains("IDLE"), "{err}");
+    for fw in FIRMWARES {
+        let (code, err) = startup_only(fw, &["axis=1 refuse"], &[]);
+        assert_eq!(code, Some(3), "{err}");
+        assert!(err.contains("axis 1") && err.contains("IDLE"), "{err}");
+        if fw == "0.6" {
+            assert!(err.contains("procedure result NOT_CALIBRATED"), "{err}");
+        }
+    }
+}
+
+/// A drive of the other firmware line, or of a 0.6 successor, is refused at start-up, naming
+/// the axis and both versions; the drives are never armed.
+#[test]
+fn a_firmware_mismatch_is_refused_at_startup_naming_both_versions() {
+    let _serial = one_at_a_time();
+    let cases: [(&str, &[&str], &str); 3] = [
+        ("0.6", &["--firmware", "0.5.6"], "no Get_Version answer"),
+        ("0.5.6", &["--firmware", "0.6"], "firmware 0.6.10 answers Get_Version, the config says firmware = \"0.5.6\""),
+        ("0.6", &["--fw-version", "0.7.0"], "firmware 0.7.0 answers Get_Version, the config says firmware = \"0.6\""),
+    ];
+    for (fw, sim_args, words) in cases {
+        let (code, err) = startup_only(fw, &[], sim_args);
+        assert_eq!(code, Some(3), "{fw} {sim_args:?}: {err}");
+        assert!(err.contains("axis 0 (bus left, node 0)") && err.contains(words), "{fw} {sim_args:?}: {err}");
+        assert!(!err.contains("CLOSED_LOOP_CONTROL\n"), "{err}");
+    }
+}
+
+/// The drive's torque estimate is what the motor applied after its limits: with a motor limit
+/// of 0.01 N·m (the U-shape asks up to ~0.024 N·m of each motor) no estimate exceeds it, and
+/// the drive's target (what the bridge asked) does.
+#[test]
+fn the_torque_estimate_is_the_torque_after_the_motors_limit() {
+    let _serial = one_at_a_time();
+    let id = run_id("odt");
+    let dir = temp_dir("odt");
+    let cfg = bridge_config(&dir, "0.6");
+    let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--motor-limit-nm", "0.01"]);
+    let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+    let out = br.wait_with_output().unwrap();
+    let rest = sim.stop();
+    let logs = format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(rep["trace_complete"], true, "exit {code}: {logs}");
+    for a in rep["drives"].as_array().unwrap() {
+        assert!(a["max_abs_torque_estimate_nm"].as_f64().unwrap() <= 0.01 + 1e-7, "{a:#}");
+        assert!(a["torque_estimate_vs_target_nm"]["max"].as_f64().unwrap() > 0.0, "never limited? {a:#}");
+    }
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
 
 /// The bridge killed, or frozen: the supervisor reports the lost plant, and the drives protect
@@ -292,10 +435,10 @@ fn startup_is_refused_when_an_axis_does_not_reach_closed_loop() {
 #[test]
 fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
     let _serial = one_at_a_time();
-    for sig in [libc::SIGKILL, libc::SIGSTOP] {
+    for (fw, sig) in FIRMWARES.into_iter().flat_map(|fw| [(fw, libc::SIGKILL), (fw, libc::SIGSTOP)]) {
         let id = run_id("odk");
         let dir = temp_dir("odk");
-        let cfg = bridge_config(&dir);
+        let cfg = bridge_config(&dir, fw);
         let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
         let mut br = bridge(&id, &cfg);
         let mut sup = supervisor()
@@ -357,24 +500,26 @@ fn contract_clean(id: &str) -> usize {
 #[test]
 fn drive_bridge_passes_conform() {
     let _serial = one_at_a_time();
-    let id = run_id("odc");
-    let dir = temp_dir("odc");
-    let cfg = bridge_config(&dir);
-    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
-    let c = supervisor()
-        .args(["conform", "--run-id", &id, "--scenario", &scenario("u-shape.toml"), "--json"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    for _ in 0..2 {
-        let st = bridge(&id, &cfg).wait().unwrap();
-        assert!(st.success(), "drive-bridge: {st}");
+    for fw in FIRMWARES {
+        let id = run_id("odc");
+        let dir = temp_dir("odc");
+        let cfg = bridge_config(&dir, fw);
+        let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+        let c = supervisor()
+            .args(["conform", "--run-id", &id, "--scenario", &scenario("u-shape.toml"), "--json"])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        for _ in 0..2 {
+            let st = bridge(&id, &cfg).wait().unwrap();
+            assert!(st.success(), "{fw}: drive-bridge: {st}");
+        }
+        let out = c.wait_with_output().unwrap();
+        sim.stop();
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
+        assert!(conform_failures(&v).is_empty(), "{fw}: {v:#}");
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     }
-    let out = c.wait_with_output().unwrap();
-    sim.stop();
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
-    assert!(conform_failures(&v).is_empty(), "{v:#}");
-    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
 
 /// Corrupted and dropped frames on the adapter's line are counted and ridden out: the run
@@ -382,33 +527,39 @@ fn drive_bridge_passes_conform() {
 #[test]
 fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
     let _serial = one_at_a_time();
-    let id = run_id("odx");
-    let dir = temp_dir("odx");
-    let cfg = bridge_config(&dir);
-    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["corrupt-every=97", "drop-every=89"]);
-    let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
-    let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
-    let out = br.wait_with_output().unwrap();
-    sim.stop();
-    assert_eq!(code, 0, "{rep:#}");
-    let err = String::from_utf8_lossy(&out.stderr);
-    let bad: u64 = err.lines().filter_map(|l| l.split(" in, ").nth(1)?.split(" ").next()?.parse::<u64>().ok()).sum();
-    assert!(bad > 0, "no bad line counted: {err}");
-    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    for fw in FIRMWARES {
+        let id = run_id("odx");
+        let dir = temp_dir("odx");
+        let cfg = bridge_config(&dir, fw);
+        let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["corrupt-every=97", "drop-every=89"]);
+        let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
+        let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+        let out = br.wait_with_output().unwrap();
+        sim.stop();
+        assert_eq!(code, 0, "{fw}: {rep:#}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let bad: u64 =
+            err.lines().filter_map(|l| l.split(" in, ").nth(1)?.split(" ").next()?.parse::<u64>().ok()).sum();
+        assert!(bad > 0, "{fw}: no bad line counted: {err}");
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
 }
 
 /// Four axes on one 1 Mbit/s bus at 1 kHz are more than it carries: refused with the numbers.
+/// Per axis 1000 torque + 1000 encoder + 10 heartbeat frames/s, on 0.6 also 100 Get_Torques + 10
+/// bus voltage + 10 temperature; 135 bits each, worst-case stuffing.
 #[test]
 fn a_bus_load_over_80_percent_is_refused_with_the_numbers() {
     let _serial = one_at_a_time();
-    let dir = temp_dir("odl");
-    let text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml"))
-        .unwrap()
-        .replace("bus = \"right\"", "bus = \"left\"");
-    let cfg = dir.join("one-bus.toml");
-    std::fs::write(&cfg, text).unwrap();
-    let out = bridge(&run_id("odl"), &cfg).wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("bus `left`") && err.contains("108.5 %") && err.contains("8040 frames/s"), "{err}");
+    for (fw, pct, fps) in [("0.5.6", "108.5 %", "8040 frames/s"), ("0.6", "115.0 %", "8520 frames/s")] {
+        let dir = temp_dir("odl");
+        let text =
+            std::fs::read_to_string(bridge_config(&dir, fw)).unwrap().replace("bus = \"right\"", "bus = \"left\"");
+        let cfg = dir.join("one-bus.toml");
+        std::fs::write(&cfg, text).unwrap();
+        let out = bridge(&run_id("odl"), &cfg).wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("bus `left`") && err.contains(pct) && err.contains(fps), "{fw}: {err}");
+    }
 }

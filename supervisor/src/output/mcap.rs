@@ -17,6 +17,7 @@
 //! saw it), shifted once per run by (CLOCK_REALTIME − CLOCK_MONOTONIC) measured when the
 //! recording starts, so Foxglove shows wall-clock times and every channel shares one clock.
 
+use crate::output::mcap_msgs::*;
 use crate::run::join::{Joined, TickJoin};
 use crate::run::ticks::{tick_timing, TickTiming};
 use anyhow::Context as _;
@@ -47,6 +48,7 @@ pub enum Rec {
     Torque(Torque, u64),
     Status { plant: bool, status: Status, seen_ns: u64 },
     Event { seen_ns: u64, kind: &'static str, detail: [u8; 48], len: u8 },
+    Drive(contract::telemetry::DriveSample, u64),
 }
 
 /// The monitor's end: never blocks, counts what it had to drop.
@@ -196,103 +198,6 @@ impl Recorder {
     }
 }
 
-/// The run's own messages, with the contract's field names and units.
-#[derive(foxglove::Encode)]
-struct StateMsg {
-    seq: u64,
-    t_nominal_ns: u64,
-    t_wake_ns: u64,
-    t_publish_ns: u64,
-    t_s: f64,
-    x_m: f64,
-    y_m: f64,
-    xdot_mps: f64,
-    ydot_mps: f64,
-    theta_rad: f64,
-    u_mps: f64,
-    r_radps: f64,
-    skid_vs_mps: f64,
-    skid_dvs_mps2: f64,
-    slip_dul_mps2: f64,
-    slip_dur_mps2: f64,
-    px_n: f64,
-    py_n: f64,
-    md_nm: f64,
-    prev_applied_left_nm: f64,
-    prev_applied_right_nm: f64,
-    prev_step_ns: u64,
-    flags: u32,
-    misses_total: u64,
-    rejected_total: u64,
-    late_total: u64,
-    saturated_total: u64,
-    /// When the supervisor received it [ns, CLOCK_MONOTONIC].
-    received_ns: u64,
-}
-
-#[derive(foxglove::Encode)]
-struct TorqueMsg {
-    seq: u64,
-    tau_l_nm: f64,
-    tau_r_nm: f64,
-    t_receive_ns: u64,
-    t_send_ns: u64,
-    sigma_x: f64,
-    sigma_y: f64,
-    flags: u32,
-    controller_id: u32,
-    received_ns: u64,
-}
-
-#[derive(foxglove::Encode)]
-struct StatusMsg {
-    role: u32,
-    phase: u32,
-    pid: u32,
-    contract_version: u32,
-    beat: u64,
-    t_ns: u64,
-    last_seq: u64,
-    loop_allocations: u64,
-    loop_allocations_ipc: u64,
-    rt_flags: u32,
-    detail: u32,
-}
-
-/// Tick k: from state k, torque k and state k+1 (as the report's timing.csv).
-#[derive(foxglove::Encode)]
-struct TimingMsg {
-    seq: u64,
-    t_s: f64,
-    wake_lateness_us: Option<f64>,
-    loop_latency_us: Option<f64>,
-    controller_compute_us: Option<f64>,
-    plant_step_us: Option<f64>,
-    missed: bool,
-    rejected: bool,
-    safe_stop: bool,
-    clamp: bool,
-    nonfinite: bool,
-}
-
-/// The tracking error of T against the reference, inside the funnel ±P(t).
-#[derive(foxglove::Encode)]
-struct TrackingMsg {
-    seq: u64,
-    t_s: f64,
-    x_m: f64,
-    y_m: f64,
-    xd_m: f64,
-    yd_m: f64,
-    e_x_m: f64,
-    e_y_m: f64,
-    e_norm_m: f64,
-    p_m: f64,
-    minus_p_m: f64,
-    /// max(|e_x|, |e_y|) / P(t): below 1 inside the funnel.
-    e_to_p: f64,
-}
-
 struct Writer {
     state: Channel<StateMsg>,
     torque: Channel<TorqueMsg>,
@@ -304,7 +209,8 @@ struct Writer {
     reference_pose: Channel<PoseInFrame>,
     paths: Channel<SceneUpdate>,
     events: Channel<Log>,
-    counts: [u64; 10],
+    drive: Channel<DriveMsg>,
+    counts: [u64; 11],
     traj: Trajectory,
     ppf: common::ppf::Ppf,
     clock: RunClock,
@@ -363,7 +269,7 @@ fn line(id: &str, t_ns: u64, points: Vec<Point3>, color: Color) -> SceneUpdate {
 }
 
 /// Topics, in the order of `Writer::counts`.
-pub const TOPICS: [&str; 10] = [
+pub const TOPICS: [&str; 11] = [
     "/wmr/state",
     "/wmr/torque",
     "/wmr/status/plant",
@@ -374,6 +280,7 @@ pub const TOPICS: [&str; 10] = [
     "/wmr/reference/pose",
     "/wmr/paths",
     "/wmr/events",
+    "/wmr/drive",
 ];
 
 impl Writer {
@@ -389,7 +296,8 @@ impl Writer {
             reference_pose: ctx.channel_builder(TOPICS[7]).build(),
             paths: ctx.channel_builder(TOPICS[8]).build(),
             events: ctx.channel_builder(TOPICS[9]).build(),
-            counts: [0; 10],
+            drive: ctx.channel_builder(TOPICS[10]).build(),
+            counts: [0; 11],
             traj,
             ppf,
             clock,
@@ -422,6 +330,10 @@ impl Writer {
     fn record(&mut self, r: Rec) {
         match r {
             Rec::State(s, seen) => self.state_msg(&s, seen),
+            Rec::Drive(d, seen) => {
+                self.drive.log_with_time(&DriveMsg::of(&d, seen), self.wall(d.t_ns));
+                self.counts[10] += 1;
+            }
             Rec::Torque(t, seen) => {
                 let at = self.wall(t.t_send_ns);
                 let m = TorqueMsg {

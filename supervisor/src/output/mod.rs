@@ -4,6 +4,7 @@
 
 pub mod folder;
 pub mod mcap;
+pub mod mcap_msgs;
 pub mod plots;
 pub mod present;
 pub mod report;

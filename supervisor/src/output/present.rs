@@ -58,6 +58,9 @@ pub fn text(r: &RunReport) -> String {
         s += &format!("  SAFE-STOP by the plant's watchdog at t = {t:.3} s (no valid torque for too long)\n");
     }
     s += &crate::output::violations::text(&r.contract_violations);
+    for d in &r.drives {
+        s += &crate::run::drives::text(d);
+    }
     if let Some(d) = &r.drive_fault {
         s += &format!("  DRIVE FAULT at t = {:.3} s: {} (the plant safe-stopped)\n", d.at_s, d.what);
     }

@@ -131,7 +131,8 @@ pub struct DriveFaultReport {
     pub at_s: f64,
     /// The plant's `Status::detail` (0x1_0000 | the drive's code).
     pub status_detail: u32,
-    /// Which axis, and what, in words.
+    /// Which axis, and what, in words; with a drive bridge's samples, in the drive's own words
+    /// too (its errors by name, and the disarm reason on ODrive 0.6).
     pub what: String,
 }
 
@@ -210,6 +211,8 @@ pub struct RunReport {
     pub loss: Option<Loss>,
     /// A drive fault the plant reported (a drive bridge: which axis, what), and when.
     pub drive_fault: Option<DriveFaultReport>,
+    /// Per axis, what a drive bridge's drives measured (empty for a plant without drives).
+    pub drives: Vec<crate::run::drives::AxisReport>,
     /// Command sends that failed and were retried (0 on a healthy rig).
     pub command_send_retries: u64,
     /// Every class of contract violation a peer committed, with its first tick and an example.
@@ -445,22 +448,31 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         }),
         drive_fault: info.drive_fault_at_s.map(|at_s| {
             let detail = info.plant_fault_detail.unwrap_or_else(|| info.status_plant.map_or(0, |s| s.detail));
-            DriveFaultReport {
-                at_s,
-                status_detail: detail,
-                what: if detail & contract::detail::DRIVE_FAULT_BASE != 0 {
-                    contract::endpoint::describe_fault((detail & 0xFFFF) as u16)
-                } else {
-                    "drive fault (the plant's status gave no code)".to_string()
-                },
-            }
+            let what = if detail & contract::detail::DRIVE_FAULT_BASE != 0 {
+                let code = (detail & 0xFFFF) as u16;
+                // the drive's own words belong to an error or a state it reported, not to a
+                // silence or a value the bridge judged
+                let kind = (code >> 6) & 0xF;
+                use contract::endpoint::fault_kind::{AXIS_ERROR, AXIS_STATE};
+                let words = [AXIS_ERROR, AXIS_STATE]
+                    .contains(&kind)
+                    .then(|| col.drives.fault_words(usize::from(code >> 10)))
+                    .flatten();
+                let base = contract::endpoint::describe_fault(code);
+                words.map_or(base.clone(), |w| format!("{base}: {w}"))
+            } else {
+                "drive fault (the plant's status gave no code)".to_string()
+            };
+            DriveFaultReport { at_s, status_detail: detail, what }
         }),
+        drives: col.drives.report(),
         command_send_retries: info.command_send_retries,
         contract_violations: crate::output::violations::reports(&col.violations),
         messages: crate::output::violations::Messages {
             states: col.state_tally,
             torques: col.torque_tally,
             statuses: col.status_tally,
+            drive_samples: col.drive_tally,
         },
         recording: info.recording.clone(),
         link: info.link.clone(),

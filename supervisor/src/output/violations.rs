@@ -28,6 +28,8 @@ pub struct Messages {
     pub states: Tally,
     pub torques: Tally,
     pub statuses: Tally,
+    /// A drive bridge's `wmr/drive` samples (0 used, 0 refused: the plant has no drives).
+    pub drive_samples: Tally,
 }
 
 /// A float as JSON: a number, or the string naming what it is (JSON has no NaN).
@@ -68,6 +70,16 @@ fn example(e: &Example) -> Value {
         Example::Command(c) => json!({
             "seq": c.seq, "kind": c.kind, "_pad": c._pad, "t0_ns": c.t0_ns, "ticks": c.ticks, "args": nums(&c.args),
         }),
+        Example::Drive(d) => {
+            let f = |v: f32| num(f64::from(v));
+            json!({
+                "seq": d.seq, "t_ns": d.t_ns, "axis": d.axis, "protocol": d.protocol, "fields": d.fields, "_pad": d._pad,
+                "torque_commanded_nm": f(d.torque_commanded_nm), "torque_target_nm": f(d.torque_target_nm),
+                "torque_estimate_nm": f(d.torque_estimate_nm), "bus_voltage_v": f(d.bus_voltage_v),
+                "bus_current_a": f(d.bus_current_a), "fet_temp_c": f(d.fet_temp_c), "motor_temp_c": f(d.motor_temp_c),
+                "active_errors": d.active_errors, "disarm_reason": d.disarm_reason, "axis_state": d.axis_state,
+            })
+        }
     }
 }
 

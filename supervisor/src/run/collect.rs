@@ -84,6 +84,9 @@ pub struct Collected {
     pub tap: Option<crate::output::mcap::Tap>,
     /// Live injections: requested, in flight, applied at the tick a state names.
     pub live: crate::run::live::Live,
+    /// What the plant's drives measured (a drive bridge's `wmr/drive` samples).
+    pub drives: crate::run::drives::Drives,
+    pub drive_tally: Tally,
     state_check: StateChecker,
     torque_check: TorqueChecker,
     plant_check: StatusChecker,
@@ -114,6 +117,8 @@ impl Collected {
             controller,
             tap: None,
             live: crate::run::live::Live::default(),
+            drives: crate::run::drives::Drives::new(shape.ticks),
+            drive_tally: Tally::default(),
             state_check: StateChecker::new(shape),
             torque_check: TorqueChecker::new(shape.ticks),
             plant_check: StatusChecker::new(contract::role::PLANT, version),
@@ -222,6 +227,19 @@ impl Collected {
         }
         while let Some(s) = ipc::receive(controller) {
             self.ingest_status(false, s, contract::rt::now_ns());
+        }
+    }
+
+    /// Drains the drive samples waiting (a plant without drives sends none).
+    pub fn drain_drive(&mut self, sub: Option<&ipc::Sub<contract::telemetry::DriveSample>>) {
+        let Some(sub) = sub else { return };
+        while let Some(d) = ipc::receive(sub) {
+            let now = contract::rt::now_ns();
+            let used = self.drives.ingest(d, now, &mut self.violations);
+            self.drive_tally.count(used);
+            if let (true, Some(t)) = (used, &self.tap) {
+                t.send(crate::output::mcap::Rec::Drive(d, now));
+            }
         }
     }
 

@@ -8,6 +8,7 @@
 pub mod analyse;
 pub mod cleanup;
 pub mod collect;
+pub mod drives;
 pub mod hist;
 pub mod join;
 pub mod launch;

@@ -44,6 +44,8 @@ struct Ports {
     cmd_seq: u64,
     /// Live injection requests (`supervisor inject`); None if the service could not be opened.
     inject_sub: Option<ipc::Sub<contract::InjectRequest>>,
+    /// A drive bridge's samples (`wmr/drive`); None if the service could not be opened.
+    drive_sub: Option<ipc::Sub<contract::telemetry::DriveSample>>,
 }
 
 impl Ports {
@@ -322,7 +324,16 @@ pub fn drive(
         cmd_notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT).code(exit::INTERNAL)?,
         cmd_seq: 0,
         inject_sub: None,
+        drive_sub: None,
     };
+    // the drive-telemetry service, for as long as this scope (a plant without drives never
+    // publishes on it)
+    let drive_svc = ipc::drive_service(&node, "supervisor");
+    match drive_svc.as_ref().map(|svc| ipc::subscriber(svc, names::MONITOR_BUFFER, s::DRIVE)) {
+        Ok(Ok(sub)) => ports.drive_sub = Some(sub),
+        Ok(Err(e)) => eprintln!("supervisor: warning: no drive telemetry: {e}"),
+        Err(e) => eprintln!("supervisor: warning: no drive telemetry: {e}"),
+    }
     // the run's inject service lives as long as this scope (the node owns it); a rig without it
     // still runs, and says why on stderr
     let inject_svc = ipc::inject_service(&node, true);

@@ -58,6 +58,7 @@ pub(super) fn watch(
         let now = now_ns();
         col.drain(&ports.state_sub, &ports.torque_sub);
         col.drain_status(&ports.status_plant, &ports.status_ctrl);
+        col.drain_drive(ports.drive_sub.as_ref());
         progress.update(col);
         live_injections(ports, col, info.h_ns, ticks, retries);
         if now >= next_node_check {
@@ -196,6 +197,7 @@ pub(super) fn teardown(
     crate::run::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), wait_ms);
     col.drain(&ports.state_sub, &ports.torque_sub);
     col.drain_status(&ports.status_plant, &ports.status_ctrl);
+    col.drain_drive(ports.drive_sub.as_ref());
     col.live.finish();
     col.finish();
     info.faults = faults;

@@ -1,0 +1,71 @@
+//! drive-sim's fault modes (`--fault SPEC`, repeatable): words separated by spaces.
+//!
+//! - `at=2s axis=1 error=0x200`: an axis error (on 0.6 also the disarm reason) → IDLE;
+//! - `at=2s axis=2 silent`: the axis stops sending;
+//! - `axis=1 refuse`: never reaches closed loop (0.6: procedure result NOT_CALIBRATED);
+//! - `at=1.5s axis=1 encoder=nan`: its encoder estimates turn NaN (also `inf`, and `absurd`, a
+//!   speed far beyond any motor's);
+//! - 0.6 only: `at=2s axis=2 undervoltage` (its bus voltage falls to 8 V: DC_BUS_UNDER_VOLTAGE
+//!   disarm) and `at=2s axis=2 overtemp` (its FET temperature rises to 125 °C:
+//!   INVERTER_OVER_TEMP disarm);
+//! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
+
+use anyhow::{bail, Context, Result};
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Fault {
+    pub at_s: f64,
+    pub axis: Option<usize>,
+    pub error: u32,
+    pub silent: bool,
+    pub refuse: bool,
+    pub undervoltage: bool,
+    pub overtemp: bool,
+    /// From `at`, the axis reports this position and velocity instead of its own.
+    pub encoder: Option<f32>,
+    pub drop_every: u64,
+    pub corrupt_every: u64,
+    pub done: bool,
+}
+
+impl Fault {
+    /// A fault that acts on one axis at a time in the run (the others act from the start).
+    pub fn timed(&self) -> bool {
+        self.error != 0 || self.silent || self.encoder.is_some() || self.undervoltage || self.overtemp
+    }
+}
+
+pub fn parse(s: &str, v6: bool) -> Result<Fault> {
+    let mut f = Fault::default();
+    for w in s.split_whitespace() {
+        let (k, v) = w.split_once('=').unwrap_or((w, ""));
+        match k {
+            "at" => f.at_s = v.trim_end_matches('s').parse().with_context(|| format!("--fault {s}: at"))?,
+            "axis" => f.axis = Some(v.parse().with_context(|| format!("--fault {s}: axis"))?),
+            "error" => {
+                f.error = u32::from_str_radix(v.trim_start_matches("0x"), 16)
+                    .with_context(|| format!("--fault {s}: error (hex)"))?
+            }
+            "silent" => f.silent = true,
+            "undervoltage" | "overtemp" if !v6 => bail!("--fault {s}: `{k}` is a 0.6 fault (run with --firmware 0.6)"),
+            "undervoltage" => f.undervoltage = true,
+            "overtemp" => f.overtemp = true,
+            "encoder" => {
+                f.encoder = Some(match v {
+                    "nan" => f32::NAN,
+                    "inf" => f32::INFINITY,
+                    // 1e9 turns/s: no motor turns this fast, and no position is this far
+                    "absurd" => 1e9,
+                    _ => bail!("--fault {s}: encoder={v}: one of nan, inf, absurd"),
+                })
+            }
+            "refuse" => f.refuse = true,
+            "drop-every" => f.drop_every = v.parse()?,
+            "corrupt-every" => f.corrupt_every = v.parse()?,
+            _ => bail!(
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, encoder=nan|inf|absurd, undervoltage, overtemp, drop-every=, corrupt-every=)"
+            ),
+        }
+    }
+    Ok(f)
+}
