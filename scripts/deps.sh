@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
 # headers (plotters draws its PNG text through them), iproute2 and util-linux (the two-machines
-# tests: ip netns, unshare), and iceoryx2's Python binding. Idempotent; needs root (or sudo) only when
+# tests: ip netns, unshare), iceoryx2's Python binding and the MCAP Python reader. Idempotent; needs root (or sudo) only when
 # something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 need=()
@@ -22,5 +22,10 @@ fi
 if ! python3 -c "import iceoryx2" >/dev/null 2>&1; then
   echo "deps: installing the iceoryx2 Python binding (pip install iceoryx2==0.10.0)"
   python3 -m pip install --quiet "iceoryx2==0.10.0" </dev/null
+fi
+# the MCAP reference reader, the independent check of a recording cut by a killed supervisor
+if ! python3 -c "import mcap" >/dev/null 2>&1; then
+  echo "deps: installing the MCAP Python reader (pip install mcap==1.6.0)"
+  python3 -m pip install --quiet "mcap==1.6.0" </dev/null
 fi
 command -v cargo >/dev/null 2>&1 || { echo "deps: cargo not found: install the Rust toolchain (rustup)" >&2; exit 1; }

@@ -131,7 +131,11 @@ impl SimAxis {
                         self.procedure_result = DISARMED;
                     }
                 } else if state == u32::from(axis_state::IDLE) {
+                    let was = self.state;
                     self.disarm();
+                    if was == axis_state::CLOSED_LOOP_CONTROL {
+                        return Some(format!("node {} IDLE (asked by the host)", self.node));
+                    }
                 }
             }
             _ => {}

@@ -20,6 +20,9 @@ pub const CONTRACT_VIOLATION: u8 = 6;
 /// The plant's drive reported a fault (a drive bridge: an axis error, a wrong axis state, an
 /// axis gone silent, a bus error); the plant safe-stopped, the report names the axis.
 pub const DRIVE_FAULT: u8 = 7;
+/// The run passed, but its recording is incomplete: a write failed (a full disk, an I/O error)
+/// and `run.mcap` stopped; report.json `recording` says from when and what was lost.
+pub const RECORDING_INCOMPLETE: u8 = 8;
 /// Stopped by SIGINT/SIGTERM; the report was still written.
 pub const INTERRUPTED: u8 = 130;
 

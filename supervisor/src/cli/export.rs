@@ -44,6 +44,7 @@ pub struct ExportReport {
 }
 
 fn export(dir: &Path, out: &Path) -> Result<ExportReport> {
+    crate::runfile::recover::ensure_report(dir)?;
     let sh = shape_of(dir)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (tp, mp) = (out.join("trace.csv"), out.join("timing.csv"));

@@ -102,6 +102,7 @@ fn scenario_with(dir: &Path, set: &[String]) -> Result<Scenario, crate::exit::Fa
 }
 
 pub fn run(a: Args) -> Outcome {
+    crate::runfile::recover::ensure_report(&a.run_dir).code(exit::CONFIG)?;
     let scn = scenario_with(&a.run_dir, &a.set)?;
     let rep_path = a.run_dir.join("report.json");
     let rep: serde_json::Value = serde_json::from_str(

@@ -85,12 +85,21 @@ fn summary(r: &Value) -> String {
 }
 
 pub fn run(a: Args) -> Outcome {
+    // a run that ended without its supervisor: report.json is rebuilt from the folder first
+    let recovered = crate::runfile::recover::ensure_report(&a.dir).code(exit::CONFIG)?;
     let path = a.dir.join("report.json");
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display())).code(exit::CONFIG)?;
     let r: Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display())).code(exit::CONFIG)?;
-    print!("{}", summary(&r));
+    if r["recovered"] == true {
+        print!("{}", crate::runfile::recover::text(&r));
+        if recovered.is_some() {
+            println!("  written: {}", path.display());
+        }
+    } else {
+        print!("{}", summary(&r));
+    }
     if !a.no_plots {
         let per_second: Vec<u64> = r["timing"]["deadline_misses"]["per_second"]
             .as_array()

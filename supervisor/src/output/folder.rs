@@ -111,7 +111,8 @@ pub fn write_folder(
     plots: bool,
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
-    std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(rep)?)?;
+    // atomically: a supervisor killed while writing leaves the partial report, not half a report
+    crate::output::partial::write_atomically(&dir.join("report.json"), rep)?;
     let an = &col.analysis;
     if an.has_rows() {
         crate::output::results::write_csv(&dir.join("trace.csv"), &an.series.samples)?;

@@ -75,6 +75,65 @@ impl Tap {
     }
 }
 
+/// How the recording loop ended.
+#[derive(Default)]
+struct Stopped {
+    error: Option<String>,
+    stopped_at_s: Option<f64>,
+    last_tick: Option<u64>,
+    lost: u64,
+}
+
+/// Records until the monitor closes the tap, flushing every [`FLUSH_PERIOD_MS`]. A flush that
+/// fails stops the recording for good (what a full disk or a failing device does to a file is
+/// not worth writing after): every later record is counted as lost, never written, and the
+/// monitor, which only ever `try_send`s, does not notice.
+fn record_until_closed<W: std::io::Write + std::io::Seek + Send + 'static>(
+    rx: &std::sync::mpsc::Receiver<Rec>,
+    w: &mut Writer,
+    writer: &foxglove::McapWriterHandle<W>,
+    t_start_ns: u64,
+    path: &Path,
+) -> Stopped {
+    use std::sync::mpsc::RecvTimeoutError;
+    let period = std::time::Duration::from_millis(FLUSH_PERIOD_MS);
+    let mut next_flush = std::time::Instant::now() + period;
+    let mut st = Stopped::default();
+    loop {
+        let wait = next_flush.saturating_duration_since(std::time::Instant::now());
+        match rx.recv_timeout(wait) {
+            Ok(_) if st.stopped_at_s.is_some() => st.lost += 1,
+            Ok(r) => {
+                if let Rec::State(s, _) = r {
+                    st.last_tick = Some(s.seq);
+                }
+                w.record(r);
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => return st,
+        }
+        if std::time::Instant::now() >= next_flush && st.stopped_at_s.is_none() {
+            next_flush += period;
+            let free = path.parent().and_then(free_bytes);
+            let failed = match writer.flush() {
+                Err(e) => Some(format!("writing run.mcap: {e}")),
+                Ok(()) => free.filter(|f| *f < DISK_RESERVE_BYTES).map(|f| {
+                    format!(
+                        "the disk holding run.mcap has {:.1} MiB free (< {} MiB kept for the report): recording stopped",
+                        f as f64 / (1u64 << 20) as f64,
+                        DISK_RESERVE_BYTES >> 20
+                    )
+                }),
+            };
+            if let Some(why) = failed {
+                eprintln!("supervisor: warning: {why} (the run goes on; the report says what was lost)");
+                st.error = Some(why);
+                st.stopped_at_s = Some(contract::rt::now_ns().saturating_sub(t_start_ns) as f64 / 1e9);
+            }
+        }
+    }
+}
+
 /// What was recorded, for the report.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RecordingSummary {
@@ -85,6 +144,29 @@ pub struct RecordingSummary {
     /// Records the monitor could not hand over (the recorder fell behind): 0 in a healthy run.
     pub dropped: u64,
     pub error: Option<String>,
+    /// A write failed (a full disk, an I/O error): the recording stopped there. When, in seconds
+    /// since the recording started, the newest tick it holds, and the records not written after.
+    pub stopped_at_s: Option<f64>,
+    pub last_tick_written: Option<u64>,
+    pub records_lost: u64,
+}
+
+/// `run.mcap` is flushed (the open chunk finished and written to the file) this often: a
+/// recording cut at any byte (the supervisor killed, the power gone) holds every record up to at
+/// most this long before the cut, plus what was still queued in the tap.
+pub const FLUSH_PERIOD_MS: u64 = 250;
+
+/// The recording stops when the disk that holds it has less than this free, to keep room for
+/// report.json, the CSV files and the plots written at the end [bytes].
+pub const DISK_RESERVE_BYTES: u64 = 8 << 20;
+
+/// Free bytes for an unprivileged writer on the file system of `path` (None: unknown).
+fn free_bytes(path: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes()).ok()?;
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid C string and a statvfs we own.
+    (unsafe { libc::statvfs(c.as_ptr(), &mut st) } == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
 }
 
 /// The recorder thread and the monitor's tap into it.
@@ -160,23 +242,26 @@ impl Recorder {
                 });
                 let mut w = Writer::new(&ctx, traj, ppf, clock);
                 w.reference_path(duration_s, t_start_ns);
-                for r in rx {
-                    w.record(r);
+                let stop = record_until_closed(&rx, &mut w, &writer, t_start_ns, &path_buf);
+                if stop.stopped_at_s.is_none() {
+                    w.finish_timing();
                 }
-                w.finish_timing();
                 let messages = w.counts();
                 drop(w);
                 if let Some(h) = server {
                     h.stop().wait_blocking();
                 }
-                writer.close().map_err(|e| anyhow::anyhow!("closing the MCAP file: {e}"))?;
+                let closed = writer.close().map_err(|e| format!("closing the MCAP file: {e}"));
                 let bytes = std::fs::metadata(&path_buf).map(|m| m.len()).unwrap_or(0);
                 Ok(RecordingSummary {
                     file: path_buf.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
                     bytes,
                     messages,
                     dropped: 0,
-                    error: None,
+                    error: stop.error.or(closed.err()),
+                    stopped_at_s: stop.stopped_at_s,
+                    last_tick_written: stop.last_tick,
+                    records_lost: stop.lost,
                 })
             })
             .context("starting the recorder thread")?;

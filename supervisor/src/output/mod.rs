@@ -5,6 +5,7 @@
 pub mod folder;
 pub mod mcap;
 pub mod mcap_msgs;
+pub mod partial;
 pub mod plots;
 pub mod present;
 pub mod report;

@@ -48,7 +48,15 @@ pub fn text(r: &RunReport) -> String {
                 rec.bytes as f64 / 1e6,
                 rec.dropped
             ),
-            Some(e) => format!("  recording failed: {e}\n"),
+            Some(e) => match rec.stopped_at_s {
+                Some(t) => format!(
+                    "  RECORDING INCOMPLETE: {e}, {t:.3} s after it started (newest tick written {}); {} records not written after, {:.1} MB kept\n",
+                    rec.last_tick_written.map_or("none".to_string(), |k| k.to_string()),
+                    rec.records_lost,
+                    rec.bytes as f64 / 1e6
+                ),
+                None => format!("  recording failed: {e}\n"),
+            },
         };
     }
     if let Some(l) = &r.link {

@@ -390,6 +390,9 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         ("failed_deadline", crate::exit::DEADLINE_FAILED)
     } else if col.final_state.is_none() {
         ("incomplete", crate::exit::INTERNAL)
+    } else if info.recording.as_ref().is_some_and(|r| r.stopped_at_s.is_some()) {
+        // the robot's run passed; only the record of it is short
+        ("passed_recording_incomplete", crate::exit::RECORDING_INCOMPLETE)
     } else {
         ("passed", crate::exit::OK)
     };

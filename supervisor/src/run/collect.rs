@@ -82,6 +82,8 @@ pub struct Collected {
     pub controller: Seen,
     /// The recording's tap: every message used is handed on (never blocks).
     pub tap: Option<crate::output::mcap::Tap>,
+    /// `report.partial.json`, while the run goes (removed once report.json is written).
+    pub partial: Option<crate::output::partial::Partial>,
     /// Live injections: requested, in flight, applied at the tick a state names.
     pub live: crate::run::live::Live,
     /// What the plant's drives measured (a drive bridge's `wmr/drive` samples).
@@ -116,6 +118,7 @@ impl Collected {
             plant,
             controller,
             tap: None,
+            partial: None,
             live: crate::run::live::Live::default(),
             drives: crate::run::drives::Drives::new(shape.ticks),
             drive_tally: Tally::default(),

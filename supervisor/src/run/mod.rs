@@ -224,8 +224,16 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     let rep = report::build(&scn, &info, &collected);
     // a second Ctrl-C: write what is known and leave the plots for `supervisor report`
     let plots = !a.no_plots && stop.load(Ordering::Relaxed) < 2;
+    if let Some(p) = collected.partial.as_mut() {
+        p.finish();
+    }
+    eprintln!("supervisor: run {run_id} ended ({}): writing {}", rep.outcome, out_dir.display());
     crate::output::folder::write_folder(&out_dir, &info, &rep, &collected, plots)
         .with_context(|| format!("writing the run folder {}", out_dir.display()))
         .code(exit::INTERNAL)?;
+    // report.json is in place: the partial one goes
+    if let Some(p) = collected.partial.take() {
+        p.remove();
+    }
     Ok((rep, collected.analysis, out_dir))
 }

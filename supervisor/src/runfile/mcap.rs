@@ -78,12 +78,19 @@ pub enum Msg {
     Torque(Torque),
 }
 
-/// Streams every recorded state and torque of `path` to `each`, in file order.
-pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<()> {
+/// Streams every recorded state and torque of `path` to `each`, in file order. A file that ends
+/// early (its writer killed: no footer, a chunk cut short) is read up to its last complete
+/// record: the answer says where the readable part ended and why. A file of which not even the
+/// start can be read is an error.
+pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut descs: BTreeMap<u16, MessageDescriptor> = BTreeMap::new();
-    for m in mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file)) {
-        let m = m.with_context(|| format!("{}: not a readable MCAP file", path.display()))?;
+    for (read, m) in mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file)).enumerate() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) if read > 0 => return Ok(Cut { after_messages: Some(read as u64), why: Some(e.to_string()) }),
+            Err(e) => return Err(e).with_context(|| format!("{}: not a readable MCAP file", path.display())),
+        };
         let topic = m.channel.topic.as_str();
         let is_state = topic == "/wmr/state";
         if !is_state && topic != "/wmr/torque" {
@@ -101,7 +108,15 @@ pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<()> {
             .with_context(|| format!("{topic}: a message does not decode"))?;
         each(if is_state { Msg::State(state_of(&msg)) } else { Msg::Torque(torque_of(&msg)) });
     }
-    Ok(())
+    Ok(Cut::default())
+}
+
+/// Where a recording's readable part ended, if before its end.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Cut {
+    /// Messages read before the damage (None: the file is whole).
+    pub after_messages: Option<u64>,
+    pub why: Option<String>,
 }
 
 /// What a joined read of a recording saw.
@@ -113,13 +128,25 @@ pub struct ReadCounts {
     pub torques_unjoined: u64,
 }
 
+/// [`ReadCounts`] and where the file's readable part ended.
+#[derive(Debug, Clone, Default)]
+pub struct Read {
+    pub counts: ReadCounts,
+    pub cut: Cut,
+}
+
 /// Streams the recording of `path` through the tick join: `each` gets every tick below the
 /// newest recorded state, in order (as the run's own analysis joined them); with `through_newest`
 /// the newest state's tick too.
-pub fn each_tick(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined)) -> Result<ReadCounts> {
+pub fn each_tick(path: &Path, through_newest: bool, each: impl FnMut(&Joined)) -> Result<ReadCounts> {
+    Ok(each_tick_of_cut(path, through_newest, each)?.counts)
+}
+
+/// As [`each_tick`], saying where an unfinished recording's readable part ended.
+pub fn each_tick_of_cut(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined)) -> Result<Read> {
     let mut join = TickJoin::new(crate::run::join::JOIN_LAG);
     let mut c = ReadCounts::default();
-    each_message(path, |m| match m {
+    let cut = each_message(path, |m| match m {
         Msg::State(s) => {
             c.states += 1;
             join.push_state(s, &mut each);
@@ -135,5 +162,5 @@ pub fn each_tick(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined
         join.finish(&mut each);
     }
     c.torques_unjoined = join.torques_unjoined;
-    Ok(c)
+    Ok(Read { counts: c, cut })
 }

@@ -3,3 +3,4 @@
 
 pub mod folder;
 pub mod mcap;
+pub mod recover;

@@ -409,6 +409,13 @@ pub fn drive(
     let analysis = crate::run::analyse::Analysis::new(scn, a.lockstep, info.h_ns, warmup);
     let mut col = Collected::new(shape, seen_plant, seen_ctrl, analysis);
     col.tap = recorder.as_ref().map(|r| r.tap.clone());
+    col.partial = resolved.parent().and_then(|d| match crate::output::partial::Partial::start(d) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            eprintln!("supervisor: warning: no {}: {e}", crate::output::partial::FILE);
+            None
+        }
+    });
     if let (Some(l), Some(r)) = (&link, &recorder) {
         l.record_into(r.tap.clone());
     }

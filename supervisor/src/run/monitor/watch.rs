@@ -50,6 +50,7 @@ pub(super) fn watch(
     let mut m = Monitor::new(Rules { lockstep: a.lockstep, escalate_after, t0_ns: t0 });
     let mut next = now_ns();
     let mut next_node_check = now_ns();
+    let mut next_partial = now_ns();
     let mut nodes = NodeWatch::default();
     let period = timing::MONITOR_PERIOD_NS;
     while m.end().is_none() {
@@ -61,6 +62,11 @@ pub(super) fn watch(
         col.drain_drive(ports.drive_sub.as_ref());
         progress.update(col);
         live_injections(ports, col, info.h_ns, ticks, retries);
+        if now >= next_partial {
+            // slow path (allocates): every second
+            next_partial = now + crate::output::partial::PERIOD_MS * 1_000_000;
+            offer_partial(col, a, info, ticks, run_id, now);
+        }
         if now >= next_node_check {
             // slow path (allocates): every 20 ms
             next_node_check = now + timing::DEAD_NODE_CHECK_NS;
@@ -131,6 +137,35 @@ pub(super) fn watch(
     }
     progress.finish();
     m.end().cloned()
+}
+
+/// What the run's folder says of it while it goes (`report.partial.json`).
+fn offer_partial(col: &Collected, a: &Args, info: &RunInfo, ticks: u64, run_id: &str, now: u64) {
+    let Some(p) = &col.partial else { return };
+    let last = col.last_state;
+    let unix_ms =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
+    p.offer(crate::output::partial::Snapshot {
+        partial: true,
+        run_id: run_id.to_string(),
+        controller: if a.attach_controller { "attached".to_string() } else { a.controller.name().to_string() },
+        timing_mode: if a.lockstep { "lockstep" } else { "real-time" },
+        ticks_planned: ticks,
+        t0_ns: info.t0_ns,
+        updated_unix_ms: unix_ms,
+        updated_mono_ns: now,
+        supervisor_pid: info.pids.supervisor,
+        plant_pid: info.pids.plant,
+        controller_pid: info.pids.controller,
+        last_tick: last.map(|s| s.seq),
+        last_t_s: last.map(|s| s.t_s),
+        misses_total: last.map_or(0, |s| s.misses_total),
+        rejected_total: last.map_or(0, |s| s.rejected_total),
+        safe_stop: last.is_some_and(|s| s.flags & state_flags::SAFE_STOP != 0),
+        violating_messages: col.violations.messages,
+        recording: "run.mcap",
+        recording_flush_period_ms: crate::output::mcap::FLUSH_PERIOD_MS,
+    });
 }
 
 /// Takes the requests waiting on the inject service (a few per period: a flood cannot stall
