@@ -563,3 +563,51 @@ fn a_bus_load_over_80_percent_is_refused_with_the_numbers() {
         assert!(err.contains("bus `left`") && err.contains(pct) && err.contains(fps), "{fw}: {err}");
     }
 }
+
+/// The supervisor itself killed mid-run (issue: nothing lost when the rig dies): its controller
+/// follows it, the bridge's plant watchdog safe-stops the robot, and every drive ends IDLE
+/// (asked by the bridge at rest, or Estop/watchdog). The folder is rebuilt by `supervisor report`.
+#[test]
+fn a_killed_supervisor_leaves_the_drives_idle_and_its_folder_readable() {
+    let _serial = one_at_a_time();
+    let id = run_id("odk9");
+    let dir = temp_dir("odk9");
+    let cfg = bridge_config(&dir, "0.6");
+    let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let mut br = bridge(&id, &cfg);
+    let mut sup = supervisor()
+        .args([
+            "run",
+            "--run-id",
+            &id,
+            "--no-plots",
+            "--attach",
+            "--duration",
+            "10",
+            "--scenario",
+            &scenario("u-shape.toml"),
+            "--out",
+        ])
+        .arg(dir.join("run"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = stderr_of(&mut sup);
+    let mut seen = String::new();
+    read_until(&mut err, "started run", &mut seen);
+    // the instant of the kill (not a synchronisation): the robot on its way
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: plain kill(2) on our child.
+    unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
+    sup.wait().unwrap();
+    let idle = sim.wait_for("IDLE", 4);
+    assert_eq!(idle.len(), 4, "{idle:?}");
+    unsafe { libc::kill(br.id() as i32, libc::SIGTERM) };
+    br.wait().unwrap();
+    sim.stop();
+    let out = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("ENDED WITHOUT ITS SUPERVISOR"), "{out:?}");
+    let _ = contract_clean(&id);
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
