@@ -24,15 +24,14 @@
 //! are link events ([`watch`]), printed as JSON lines on stdout with the final summary.
 
 mod certs;
-mod order;
 mod retime;
 mod security;
 mod watch;
-mod wire;
 
 use anyhow::{anyhow, Context, Result};
 use clap::Parser;
 use contract::{ipc, rt, service as s, state_flags, Command, State, Status, Torque};
+use gateway::{order, wire};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError};

@@ -4,17 +4,11 @@
 //! Exit codes (documented in README.md): 0 success, 1 a comparison or check found differences
 //! (replay, conform, export, inject), 2 bad configuration or usage, 3 run failed by deadline
 //! policy, 4 a peer was lost, 5 internal error, 6 a peer broke the contract, 7 the plant's drive
-//! failed, 130 interrupted.
-
-mod cli;
-mod exit;
-mod output;
-mod run;
-mod runfile;
-mod scenario;
+//! failed, 8 passed with its recording incomplete, 130 interrupted.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
+use supervisor::{cli, exit};
 
 #[derive(Parser)]
 #[command(

@@ -248,3 +248,32 @@ fn live_view_serves_state_messages_to_a_websocket_client_during_the_run() {
     assert_clean(&id, &rep);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A monitor stalled mid-run (the supervisor SIGSTOPped for 20 ms while a lockstep rig races on
+/// without it) finds hundreds of states and torques queued. Drained in turns, every recorded
+/// torque still joins its state and the replay is bit-identical; drained all states first, the
+/// torques of the first ones came after the join had closed their ticks, and the replay stepped
+/// its controller differently (the flake of issue 20's item 5).
+#[test]
+fn a_stalled_monitor_still_joins_every_torque_and_the_replay_is_identical() {
+    let dir = temp_dir("stall");
+    let id = run_id("stall");
+    let mut sup = spawn_run(&id, &dir, &["--lockstep", "--duration", "8"]);
+    let mut err = stderr_of(&mut sup);
+    let mut seen = String::new();
+    read_until(&mut err, "started run", &mut seen);
+    // SAFETY: plain kill(2) on our child; the stall is the fault under test, not a synchronisation
+    unsafe { libc::kill(sup.id() as i32, libc::SIGSTOP) };
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    unsafe { libc::kill(sup.id() as i32, libc::SIGCONT) };
+    let out = sup.wait_with_output().unwrap();
+    let rep = json_of(&out);
+    assert_eq!(out.status.code(), Some(0), "{rep:#}");
+    assert_eq!(rep["recording"]["dropped"], 0);
+    assert_clean(&id, &rep);
+    let r = supervisor().arg("replay").arg(&dir).args(["--json", "--no-plots"]).output().unwrap();
+    let v = json_of(&r);
+    assert_eq!(v["torques_without_state"], 0, "{v:#}\n{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(v["identical"], true, "{v:#}\n{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(r.status.code(), Some(0));
+}

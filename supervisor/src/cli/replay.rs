@@ -61,10 +61,45 @@ pub struct ReplayReport {
     pub states_assumed_dropped: u64,
     /// Torques whose state is not in the recording.
     pub torques_without_state: u64,
+    /// Why the replay differs, when it does: what the recording lacks, what the replay had to
+    /// assume, or, with a whole recording and the same controller, that the controller itself
+    /// is not deterministic.
+    pub why: Vec<String>,
     /// replay.csv: k, t_s, recorded and replayed wheel torques.
     pub csv: String,
     /// replay-torques.png and replay-delta.png (None with --no-plots).
     pub plots: Option<String>,
+}
+
+/// The reasons a replay differs, most specific first.
+fn why(r: &ReplayReport, rep: &serde_json::Value, no_overrides: bool) -> Vec<String> {
+    let mut w = Vec::new();
+    if r.replayed_controller != r.recorded_controller || !no_overrides {
+        w.push("another controller or other gains than the run's (the difference is the change)".into());
+        return w;
+    }
+    if let Some(n) = rep["recording"]["dropped"].as_u64().filter(|n| *n > 0) {
+        w.push(format!("the recording lacks {n} records the run used (report.json recording.dropped)"));
+    }
+    if r.torques_without_state > 0 {
+        w.push(format!(
+            "{} recorded torques join no recorded state: the controller's steps on those ticks are unknown to the replay",
+            r.torques_without_state
+        ));
+    }
+    if r.states_assumed_dropped > 0 {
+        w.push(format!(
+            "{} states without a torque inside a scheduled drop were replayed as answered-and-dropped; a state the run's controller never saw looks the same in the recording",
+            r.states_assumed_dropped
+        ));
+    }
+    if r.states_skipped > 0 {
+        w.push(format!("{} states without a torque were replayed as never seen by the controller", r.states_skipped));
+    }
+    if w.is_empty() {
+        w.push("the recording is whole and nothing was assumed: the controller is not deterministic".into());
+    }
+    w
 }
 
 /// The run's scenario with `--set KEY=VALUE` applied (a bad key or value names itself).
@@ -142,6 +177,7 @@ pub fn run(a: Args) -> Outcome {
         states_skipped: 0,
         states_assumed_dropped: 0,
         torques_without_state: 0,
+        why: Vec::new(),
         csv: csv_path.display().to_string(),
         plots: None,
     };
@@ -213,6 +249,12 @@ pub fn run(a: Args) -> Outcome {
         r.plots = Some(a.run_dir.join("replay-torques.png").display().to_string());
     }
     r.torques_without_state += counts.torques_unjoined;
+    if !r.identical {
+        r.why = why(&r, &rep, a.set.is_empty());
+        for w in &r.why {
+            eprintln!("replay: differs from tick {}: {w}", r.first_divergent_tick.unwrap_or(0));
+        }
+    }
     io.and_then(|_| csv.flush()).with_context(|| format!("writing {}", csv_path.display())).code(exit::INTERNAL)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r).code(exit::INTERNAL)?);

@@ -54,6 +54,10 @@ impl Tally {
     }
 }
 
+/// States (and then torques) taken per turn of [`Collected::drain`]: well below the join's lag.
+pub const DRAIN_TURN: usize = 64;
+const _: () = assert!((DRAIN_TURN as u64) * 2 < crate::run::join::JOIN_LAG);
+
 /// What the supervisor accepted and refused, and the online analysis of the accepted.
 pub struct Collected {
     /// State k, torque k and state k+1 joined, tick by tick, into `analysis`.
@@ -213,13 +217,28 @@ impl Collected {
         used
     }
 
-    /// Drains every state and torque waiting.
+    /// Drains every state and torque waiting, in turns of at most [`DRAIN_TURN`] of each: the
+    /// tick join closes tick k once state k + [`crate::run::join::JOIN_LAG`] is in, so the
+    /// torques (sent before the states that follow them) must never trail the states by that
+    /// many. Draining all states first did, after a monitor stall of a few ms in a lockstep run
+    /// at ~100 000 ticks/s (4 096 states queued): their torques were then "unjoined", and a
+    /// replay of that run stepped its controller over states it could not know were answered.
     pub fn drain(&mut self, states: &ipc::Sub<State>, torques: &ipc::Sub<Torque>) {
-        while let Some(s) = ipc::receive(states) {
-            self.ingest_state(s, contract::rt::now_ns());
-        }
-        while let Some(t) = ipc::receive(torques) {
-            self.ingest_torque(t, contract::rt::now_ns());
+        loop {
+            let mut any = false;
+            for _ in 0..DRAIN_TURN {
+                let Some(s) = ipc::receive(states) else { break };
+                self.ingest_state(s, contract::rt::now_ns());
+                any = true;
+            }
+            for _ in 0..DRAIN_TURN {
+                let Some(t) = ipc::receive(torques) else { break };
+                self.ingest_torque(t, contract::rt::now_ns());
+                any = true;
+            }
+            if !any {
+                return;
+            }
         }
     }
 

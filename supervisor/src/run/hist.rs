@@ -19,6 +19,12 @@ pub struct Latency {
     pub h: Histogram<u64>,
 }
 
+impl Default for Latency {
+    fn default() -> Self {
+        Latency::new()
+    }
+}
+
 impl Latency {
     pub fn new() -> Self {
         Latency { h: Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid bounds") }
