@@ -6,7 +6,9 @@
 # (never committed). A crash or a hang (-timeout=10 s) is saved as fuzz/artifacts/<target>/…;
 # after the fix, copy it into fuzz/regressions/<target>/ so the stable suite replays it
 # (tests/tests/fuzz_regressions.rs). Prints, per target, the executions, their rate and the
-# outcome; exits 1 if any target found something.
+# outcome; exits 1 if any target found something. A single allocation may reach 4 200 MB:
+# a damaged MCAP string length (a u32) makes the mcap crate's parser (binrw) reserve up to 4 GiB
+# it never touches before the short read fails (fuzz/README.md, "Known").
 #
 #     scripts/fuzz.sh [SECONDS] [TARGET...]
 set -uo pipefail
@@ -24,7 +26,7 @@ for t in "${targets[@]}"; do
   mkdir -p "$corpus"
   log="target/fuzz-corpus/$t.log"
   cargo +nightly fuzz run --fuzz-dir fuzz "$t" "$corpus" "fuzz/seeds/$t" -- \
-    -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 >"$log" 2>&1
+    -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=4200 -print_final_stats=1 >"$log" 2>&1
   rc=$?
   execs=$(grep -oE 'stat::number_of_executed_units: *[0-9]+' "$log" | grep -oE '[0-9]+$' | tail -1)
   rate=$(grep -oE 'stat::average_exec_per_sec: *[0-9]+' "$log" | grep -oE '[0-9]+$' | tail -1)

@@ -71,34 +71,7 @@ fn run() -> Result<()> {
     let scn = Scenario::load(&a.peer.scenario)?;
     let cfg = BridgeConfig::load(&a.config)?;
     let h_s = scn.sim.step_s;
-    let loads = cfg.bus_loads(h_s);
-    for l in &loads {
-        eprintln!(
-            "drive-bridge: bus {}: {} axes, {:.0} frames/s, {:.0} kbit/s worst case, {:.1} % load",
-            l.bus,
-            l.axes,
-            l.frames_per_s,
-            l.bits_per_s / 1e3,
-            l.load * 100.0
-        );
-        if l.load > MAX_BUS_LOAD {
-            return Err(common::ConfigError::out_of_range(
-                &a.config.display().to_string(),
-                &format!("bus `{}`", l.bus),
-                format!(
-                    "{:.1} % load ({} axes at {:.0} Hz: {:.0} frames/s, {:.0} bit/s on {} bit/s)",
-                    l.load * 100.0,
-                    l.axes,
-                    1.0 / h_s,
-                    l.frames_per_s,
-                    l.bits_per_s,
-                    cfg.bus.iter().find(|b| b.name == l.bus).map_or(0, |b| b.bitrate)
-                ),
-                "≤ 80 % (split the axes over two buses, one per side, or lower the rate)",
-            )
-            .into());
-        }
-    }
+    check_bus_loads(&cfg, &a.config, h_s)?;
 
     // buses and axes, then start-up: all before READY
     let shared: Vec<Arc<AxisShared>> = cfg.axis.iter().map(|_| Arc::new(AxisShared::default())).collect();
@@ -223,6 +196,40 @@ fn run() -> Result<()> {
             g(&c.send_overflow)
         );
     }
+    Ok(())
+}
+
+/// Prints each bus's load; one over 80 % is a config error that gives the numbers.
+fn check_bus_loads(cfg: &BridgeConfig, config: &std::path::Path, h_s: f64) -> Result<()> {
+    let loads = cfg.bus_loads(h_s);
+    for l in &loads {
+        eprintln!(
+            "drive-bridge: bus {}: {} axes, {:.0} frames/s, {:.0} kbit/s worst case, {:.1} % load",
+            l.bus,
+            l.axes,
+            l.frames_per_s,
+            l.bits_per_s / 1e3,
+            l.load * 100.0
+        );
+        if l.load > MAX_BUS_LOAD {
+            return Err(common::ConfigError::out_of_range(
+                &config.display().to_string(),
+                &format!("bus `{}`", l.bus),
+                format!(
+                    "{:.1} % load ({} axes at {:.0} Hz: {:.0} frames/s, {:.0} bit/s on {} bit/s)",
+                    l.load * 100.0,
+                    l.axes,
+                    1.0 / h_s,
+                    l.frames_per_s,
+                    l.bits_per_s,
+                    cfg.bus.iter().find(|b| b.name == l.bus).map_or(0, |b| b.bitrate)
+                ),
+                "≤ 80 % (split the axes over two buses, one per side, or lower the rate)",
+            )
+            .into());
+        }
+    }
+
     Ok(())
 }
 

@@ -62,6 +62,10 @@ struct Args {
     /// The axes' watchdog timeout [ms] (ODrive `axis.config.watchdog_timeout`); 0 disables it.
     #[arg(long, default_value_t = 50)]
     watchdog_ms: u64,
+    /// Print the first N frames the bus carries, both ways, as SLCAN text with the time since
+    /// the first (what a bus analyser would show of the bridge's start-up).
+    #[arg(long, default_value_t = 0)]
+    trace_frames: u64,
     /// Fault modes, see the `fault` module (repeatable).
     #[arg(long = "fault")]
     fault: Vec<String>,
@@ -90,6 +94,7 @@ fn parse_version(s: &str) -> Result<Version> {
 struct Buses {
     ptys: Vec<pty::Pty>,
     splitters: Vec<Splitter>,
+    trace: Trace,
     /// Frames waiting for the bus, per bus, oldest first.
     backlog: Vec<std::collections::VecDeque<Frame>>,
 }
@@ -110,6 +115,7 @@ impl Buses {
                 self.splitters[bi].feed(&buf[..n], |l| lines.push(l));
                 for l in lines {
                     let Line::Frame(f) = l else { continue };
+                    self.trace.frame(bi, "host→drive", &f, now);
                     host_bits[bi] += u64::from(frame_bits(if f.rtr { 0 } else { f.len }));
                     let m = decode(fw, &f);
                     for x in axes.iter_mut().filter(|x| x.bus == bi && x.node == f.node()) {
@@ -121,6 +127,41 @@ impl Buses {
             }
         }
         host_bits
+    }
+}
+
+/// The first frames on the bus, printed (`--trace-frames`).
+/// From the host's first frame on; the drives' encoder estimates (one per axis and ms) are
+/// left out, so what shows is the start-up exchange.
+struct Trace {
+    fw: Firmware,
+    left: u64,
+    t0_ns: u64,
+}
+
+impl Trace {
+    fn frame(&mut self, bus: usize, dir: &str, f: &Frame, now: u64) {
+        let host = dir.starts_with("host");
+        if self.left == 0 || (self.t0_ns == 0 && !host) || f.cmd() == cansimple::cmd::GET_ENCODER_ESTIMATES {
+            return;
+        }
+        self.left -= 1;
+        if self.t0_ns == 0 {
+            self.t0_ns = now;
+        }
+        let mut out = [0u8; 22];
+        let n = slcan::encode(f, &mut out);
+        let text = String::from_utf8_lossy(&out[..n - 1]);
+        let what = match decode(self.fw, f) {
+            cansimple::Msg::Other { .. } => String::new(),
+            m => format!("  {m:?}"),
+        };
+        println!(
+            "drive-sim: frame {:>9.3} ms bus {bus} {dir} node {:>2} cmd 0x{:02X} {text}{what}",
+            (now - self.t0_ns) as f64 / 1e6,
+            f.node(),
+            f.cmd()
+        );
     }
 }
 
@@ -215,6 +256,7 @@ fn transmit(
                 out[5] = b'G'; // not a hex digit: the frame is corrupted on the line
             }
             let _ = buses.ptys[bi].write(&out[..n]);
+            buses.trace.frame(bi, "drive→host", &f, now_ns());
         }
         buses.backlog[bi] = waiting;
     }
@@ -320,6 +362,7 @@ fn main() -> Result<()> {
     let mut buses = Buses {
         splitters: ptys.iter().map(|_| Splitter::default()).collect(),
         backlog: ptys.iter().map(|_| Default::default()).collect(),
+        trace: Trace { fw, left: a.trace_frames, t0_ns: 0 },
         ptys,
     };
     let mut sent = Sent::default();

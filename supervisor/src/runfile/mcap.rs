@@ -78,6 +78,9 @@ pub enum Msg {
     Torque(Torque),
 }
 
+/// The largest MCAP record a reader accepts [bytes].
+pub const RECORD_LENGTH_LIMIT: usize = 64 << 20;
+
 /// Streams every recorded state and torque of `path` to `each`, in file order. A file that ends
 /// early (its writer killed: no footer, a chunk cut short) is read up to its last complete
 /// record: the answer says where the readable part ended and why. A file of which not even the
@@ -85,7 +88,11 @@ pub enum Msg {
 pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut descs: BTreeMap<u16, MessageDescriptor> = BTreeMap::new();
-    for (read, m) in mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, file)).enumerate() {
+    // a damaged length field must not size an allocation: no record of ours comes near this
+    // (chunks are flushed every 250 ms); the fuzzer found a file that asked for 1.4e18 bytes
+    let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LENGTH_LIMIT);
+    let reader = mcap::io::MessageReader::new_with_options(std::io::BufReader::with_capacity(1 << 20, file), options);
+    for (read, m) in reader.enumerate() {
         let m = match m {
             Ok(m) => m,
             Err(e) if read > 0 => return Ok(Cut { after_messages: Some(read as u64), why: Some(e.to_string()) }),

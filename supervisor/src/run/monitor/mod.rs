@@ -301,6 +301,34 @@ fn signal(pid: u32, sig: i32) {
     unsafe { libc::kill(pid as i32, sig) };
 }
 
+/// The supervisor's subscriber of drive samples, if the service opened (a warning if not).
+fn drive_subscriber(
+    svc: &Result<ipc::PubSub<contract::telemetry::DriveSample>, ipc::IpcError>,
+) -> Option<ipc::Sub<contract::telemetry::DriveSample>> {
+    match svc.as_ref().map(|svc| ipc::subscriber(svc, names::MONITOR_BUFFER, s::DRIVE)) {
+        Ok(Ok(sub)) => Some(sub),
+        Ok(Err(e)) => {
+            eprintln!("supervisor: warning: no drive telemetry: {e}");
+            None
+        }
+        Err(e) => {
+            eprintln!("supervisor: warning: no drive telemetry: {e}");
+            None
+        }
+    }
+}
+
+/// `report.partial.json` in the run folder, written from now on (a warning if it cannot be).
+fn start_partial(dir: &std::path::Path) -> Option<crate::output::partial::Partial> {
+    match crate::output::partial::Partial::start(dir) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            eprintln!("supervisor: warning: no {}: {e}", crate::output::partial::FILE);
+            None
+        }
+    }
+}
+
 /// Spawns, connects, runs and stops; returns what was collected. Children are reaped on every path.
 pub fn drive(
     a: &Args,
@@ -329,11 +357,7 @@ pub fn drive(
     // the drive-telemetry service, for as long as this scope (a plant without drives never
     // publishes on it)
     let drive_svc = ipc::drive_service(&node, "supervisor");
-    match drive_svc.as_ref().map(|svc| ipc::subscriber(svc, names::MONITOR_BUFFER, s::DRIVE)) {
-        Ok(Ok(sub)) => ports.drive_sub = Some(sub),
-        Ok(Err(e)) => eprintln!("supervisor: warning: no drive telemetry: {e}"),
-        Err(e) => eprintln!("supervisor: warning: no drive telemetry: {e}"),
-    }
+    ports.drive_sub = drive_subscriber(&drive_svc);
     // the run's inject service lives as long as this scope (the node owns it); a rig without it
     // still runs, and says why on stderr
     let inject_svc = ipc::inject_service(&node, true);
@@ -409,13 +433,7 @@ pub fn drive(
     let analysis = crate::run::analyse::Analysis::new(scn, a.lockstep, info.h_ns, warmup);
     let mut col = Collected::new(shape, seen_plant, seen_ctrl, analysis);
     col.tap = recorder.as_ref().map(|r| r.tap.clone());
-    col.partial = resolved.parent().and_then(|d| match crate::output::partial::Partial::start(d) {
-        Ok(p) => Some(p),
-        Err(e) => {
-            eprintln!("supervisor: warning: no {}: {e}", crate::output::partial::FILE);
-            None
-        }
-    });
+    col.partial = resolved.parent().and_then(start_partial);
     if let (Some(l), Some(r)) = (&link, &recorder) {
         l.record_into(r.tap.clone());
     }

@@ -62,11 +62,7 @@ pub(super) fn watch(
         col.drain_drive(ports.drive_sub.as_ref());
         progress.update(col);
         live_injections(ports, col, info.h_ns, ticks, retries);
-        if now >= next_partial {
-            // slow path (allocates): every second
-            next_partial = now + crate::output::partial::PERIOD_MS * 1_000_000;
-            offer_partial(col, a, info, ticks, run_id, now);
-        }
+        offer_partial(col, (a, info, ticks, run_id), now, &mut next_partial);
         if now >= next_node_check {
             // slow path (allocates): every 20 ms
             next_node_check = now + timing::DEAD_NODE_CHECK_NS;
@@ -139,8 +135,14 @@ pub(super) fn watch(
     m.end().cloned()
 }
 
-/// What the run's folder says of it while it goes (`report.partial.json`).
-fn offer_partial(col: &Collected, a: &Args, info: &RunInfo, ticks: u64, run_id: &str, now: u64) {
+/// What the run's folder says of it while it goes (`report.partial.json`): once `next` has
+/// come (the slow path, it allocates: every second).
+fn offer_partial(col: &Collected, run: (&Args, &RunInfo, u64, &str), now: u64, next: &mut u64) {
+    if now < *next {
+        return;
+    }
+    *next = now + crate::output::partial::PERIOD_MS * 1_000_000;
+    let (a, info, ticks, run_id) = run;
     let Some(p) = &col.partial else { return };
     let last = col.last_state;
     let unix_ms =
