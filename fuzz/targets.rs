@@ -149,8 +149,11 @@ pub fn run_folder(data: &[u8]) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A target's body.
+pub type Target = fn(&[u8]);
+
 /// Every target by name (the regression replay walks `fuzz/regressions/<name>/`).
-pub const TARGETS: [(&str, fn(&[u8])); 8] = [
+pub const TARGETS: [(&str, Target); 8] = [
     ("scenario_toml", scenario_toml),
     ("bridge_toml", bridge_toml),
     ("inject_spec", inject_spec),
