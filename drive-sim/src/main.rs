@@ -62,10 +62,11 @@ struct Args {
     /// The axes' watchdog timeout [ms] (ODrive `axis.config.watchdog_timeout`); 0 disables it.
     #[arg(long, default_value_t = 50)]
     watchdog_ms: u64,
-    /// Print the first N frames the bus carries, both ways, as SLCAN text with the time since
-    /// the first (what a bus analyser would show of the bridge's start-up).
+    /// Print the frames the bus carries for N ms from the host's first one, both ways, as SLCAN
+    /// text with the time since it (what a bus analyser would show of the bridge's start-up;
+    /// the drives' encoder estimates, one per axis and ms, are left out).
     #[arg(long, default_value_t = 0)]
-    trace_frames: u64,
+    trace_ms: u64,
     /// Fault modes, see the `fault` module (repeatable).
     #[arg(long = "fault")]
     fault: Vec<String>,
@@ -135,17 +136,18 @@ impl Buses {
 /// left out, so what shows is the start-up exchange.
 struct Trace {
     fw: Firmware,
-    left: u64,
+    /// How long to trace [ns] (0: not at all).
+    for_ns: u64,
     t0_ns: u64,
 }
 
 impl Trace {
     fn frame(&mut self, bus: usize, dir: &str, f: &Frame, now: u64) {
         let host = dir.starts_with("host");
-        if self.left == 0 || (self.t0_ns == 0 && !host) || f.cmd() == cansimple::cmd::GET_ENCODER_ESTIMATES {
+        let over = self.t0_ns != 0 && now.saturating_sub(self.t0_ns) > self.for_ns;
+        if self.for_ns == 0 || over || (self.t0_ns == 0 && !host) || f.cmd() == cansimple::cmd::GET_ENCODER_ESTIMATES {
             return;
         }
-        self.left -= 1;
         if self.t0_ns == 0 {
             self.t0_ns = now;
         }
@@ -158,7 +160,7 @@ impl Trace {
         };
         println!(
             "drive-sim: frame {:>9.3} ms bus {bus} {dir} node {:>2} cmd 0x{:02X} {text}{what}",
-            (now - self.t0_ns) as f64 / 1e6,
+            now.saturating_sub(self.t0_ns) as f64 / 1e6,
             f.node(),
             f.cmd()
         );
@@ -362,7 +364,7 @@ fn main() -> Result<()> {
     let mut buses = Buses {
         splitters: ptys.iter().map(|_| Splitter::default()).collect(),
         backlog: ptys.iter().map(|_| Default::default()).collect(),
-        trace: Trace { fw, left: a.trace_frames, t0_ns: 0 },
+        trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
         ptys,
     };
     let mut sent = Sent::default();
