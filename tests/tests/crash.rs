@@ -39,6 +39,23 @@ fn gone(pid: u64) -> bool {
     false
 }
 
+/// The processes whose command line names run `id` (the rig's children carry `--run-id ID`).
+fn peers_of(id: &str) -> Vec<u64> {
+    let me = std::process::id() as u64;
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u64>().ok())
+        .filter(|pid| *pid != me && alive(*pid))
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| c.split(|b| *b == 0).any(|w| w == id.as_bytes()))
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
 /// The states an independent reader (Python's `mcap` stream reader) finds in `run.mcap` before
 /// the cut.
 fn python_states(mcap: &Path) -> u64 {
@@ -91,6 +108,8 @@ fn trial(tag: &str, at: &str, extra_ms: u64, args: &[&str]) {
     unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
     sup.wait().unwrap();
     let rest: Vec<String> = err.lines().map_while(Result::ok).collect();
+    // every child of the run, whether it had said its pid or not (killed while connecting)
+    pids.extend(peers_of(&id));
     for p in &pids {
         assert!(gone(*p), "{tag}: child {p} outlived its supervisor");
     }

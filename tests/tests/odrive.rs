@@ -441,31 +441,7 @@ fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
         let cfg = bridge_config(&dir, fw);
         let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
         let mut br = bridge(&id, &cfg);
-        let mut sup = supervisor()
-            .args([
-                "run",
-                "--run-id",
-                &id,
-                "--json",
-                "--no-plots",
-                "--attach",
-                "--duration",
-                "10",
-                "--scenario",
-                &scenario("u-shape.toml"),
-                "--out",
-            ])
-            .arg(dir.join("run"))
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut err = BufReader::new(sup.stderr.take().unwrap());
-        let mut line = String::new();
-        while !line.contains("started run") {
-            line.clear();
-            assert!(err.read_line(&mut line).unwrap() > 0, "supervisor ended before the run started");
-        }
+        let (sup, _err) = started_attached_run(&id, &dir);
         // SAFETY: plain kill(2) on our child.
         unsafe { libc::kill(br.id() as i32, sig) };
         let idle = sim.wait_for("watchdog expired", 4);
@@ -483,6 +459,24 @@ fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
         let _ = contract_clean(&id);
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     }
+}
+
+/// `supervisor run --attach --json` of 10 s into `dir/run`, read until it says the run started
+/// (its stdout piped, for the report; its stderr returned so that it is not closed early).
+fn started_attached_run(id: &str, dir: &Path) -> (Child, std::io::BufReader<std::process::ChildStderr>) {
+    let mut sup = supervisor()
+        .args(["run", "--run-id", id, "--json", "--no-plots", "--attach", "--duration", "10", "--scenario"])
+        .arg(scenario("u-shape.toml"))
+        .arg("--out")
+        .arg(dir.join("run"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = stderr_of(&mut sup);
+    let mut seen = String::new();
+    read_until(&mut err, "started run", &mut seen);
+    (sup, err)
 }
 
 /// A SIGKILLed bridge leaves its iceoryx2 files; the supervisor cleaned the dead node's, and a
@@ -575,27 +569,7 @@ fn a_killed_supervisor_leaves_the_drives_idle_and_its_folder_readable() {
     let cfg = bridge_config(&dir, "0.6");
     let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
     let mut br = bridge(&id, &cfg);
-    let mut sup = supervisor()
-        .args([
-            "run",
-            "--run-id",
-            &id,
-            "--no-plots",
-            "--attach",
-            "--duration",
-            "10",
-            "--scenario",
-            &scenario("u-shape.toml"),
-            "--out",
-        ])
-        .arg(dir.join("run"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = stderr_of(&mut sup);
-    let mut seen = String::new();
-    read_until(&mut err, "started run", &mut seen);
+    let (mut sup, _err) = started_attached_run(&id, &dir);
     // the instant of the kill (not a synchronisation): the robot on its way
     std::thread::sleep(std::time::Duration::from_millis(1500));
     // SAFETY: plain kill(2) on our child.

@@ -119,7 +119,7 @@ fn record_until_closed<W: std::io::Write + std::io::Seek + Send + 'static>(
                 Err(e) => Some(format!("writing run.mcap: {e}")),
                 Ok(()) => free.filter(|f| *f < DISK_RESERVE_BYTES).map(|f| {
                     format!(
-                        "the disk holding run.mcap has {:.1} MiB free (< {} MiB kept for the report): recording stopped",
+                        "the disk holding run.mcap has {:.2} MiB free (< {} MiB kept for the report): recording stopped",
                         f as f64 / (1u64 << 20) as f64,
                         DISK_RESERVE_BYTES >> 20
                     )

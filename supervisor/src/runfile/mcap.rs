@@ -1,13 +1,14 @@
 //! Reading a run back from its `run.mcap`: the `/wmr/state` and `/wmr/torque` channels decoded
-//! (through the schemas the file carries, with prost-reflect) into the contract's `State` and
-//! `Torque`, streamed from the file and joined tick by tick — so `export`, `replay` and the
+//! (with prost-reflect, through the schemas this build writes: a file whose schema differs is
+//! refused with an error, never parsed — prost-reflect panics on some damaged descriptors, found
+//! by the `run_folder` fuzz target, and a release build aborts on a panic) into the contract's
+//! `State` and `Torque`, streamed from the file and joined tick by tick — so `export`, `replay` and the
 //! plots of `report` read an hour-long run in the memory of a few chunks.
 
 use crate::run::join::{Joined, TickJoin};
 use anyhow::{anyhow, Context, Result};
 use contract::{State, Torque};
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
-use std::collections::BTreeMap;
 use std::path::Path;
 
 /// A field as f64 (NaN when absent: a reader of an older file sees the gap, never a zero).
@@ -81,13 +82,28 @@ pub enum Msg {
 /// The largest MCAP record a reader accepts [bytes].
 pub const RECORD_LENGTH_LIMIT: usize = 64 << 20;
 
+/// The descriptor of one of our own channels, from the schema this build writes for it.
+struct Own {
+    name: String,
+    data: Vec<u8>,
+    desc: MessageDescriptor,
+}
+
+fn own<T: foxglove::Encode>() -> Result<Own> {
+    let s = T::get_schema().ok_or_else(|| anyhow!("no schema"))?;
+    let pool = DescriptorPool::decode(s.data.as_ref()).context("this build's own schema")?;
+    let desc = pool.get_message_by_name(&s.name).ok_or_else(|| anyhow!("no {}", s.name))?;
+    Ok(Own { name: s.name, data: s.data.into_owned(), desc })
+}
+
 /// Streams every recorded state and torque of `path` to `each`, in file order. A file that ends
 /// early (its writer killed: no footer, a chunk cut short) is read up to its last complete
 /// record: the answer says where the readable part ended and why. A file of which not even the
 /// start can be read is an error.
 pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut descs: BTreeMap<u16, MessageDescriptor> = BTreeMap::new();
+    let (own_state, own_torque) =
+        (own::<crate::output::mcap_msgs::StateMsg>()?, own::<crate::output::mcap_msgs::TorqueMsg>()?);
     // a damaged length field must not size an allocation: no record of ours comes near this
     // (chunks are flushed every 250 ms); the fuzzer found a file that asked for 1.4e18 bytes
     let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LENGTH_LIMIT);
@@ -104,14 +120,14 @@ pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
             continue;
         }
         let schema = m.channel.schema.as_ref().ok_or_else(|| anyhow!("{topic}: no schema"))?;
-        let desc = match descs.entry(schema.id) {
-            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::btree_map::Entry::Vacant(e) => {
-                let pool = DescriptorPool::decode(schema.data.as_ref()).with_context(|| format!("{topic}: schema"))?;
-                e.insert(pool.get_message_by_name(&schema.name).ok_or_else(|| anyhow!("{topic}: no {}", schema.name))?)
-            }
-        };
-        let msg = DynamicMessage::decode(desc.clone(), m.data.as_ref())
+        let ours = if is_state { &own_state } else { &own_torque };
+        if schema.name != ours.name || schema.data.as_ref() != ours.data.as_slice() {
+            return Err(anyhow!(
+                "{}: the schema of {topic} is not the one this build writes (a damaged file, or one written by another version of wmr-hil: read it with that version)",
+                path.display()
+            ));
+        }
+        let msg = DynamicMessage::decode(ours.desc.clone(), m.data.as_ref())
             .with_context(|| format!("{topic}: a message does not decode"))?;
         each(if is_state { Msg::State(state_of(&msg)) } else { Msg::Torque(torque_of(&msg)) });
     }
