@@ -6,9 +6,9 @@
 # (never committed). A crash or a hang (-timeout=10 s) is saved as fuzz/artifacts/<target>/…;
 # after the fix, copy it into fuzz/regressions/<target>/ so the stable suite replays it
 # (tests/tests/fuzz_regressions.rs). Prints, per target, the executions, their rate and the
-# outcome; exits 1 if any target found something. A single allocation may reach 4 200 MB:
-# a damaged MCAP string length (a u32) makes the mcap crate's parser (binrw) reserve up to 4 GiB
-# it never touches before the short read fails (fuzz/README.md, "Known").
+# outcome; exits 1 if any target found something. A single allocation may reach 4 200 MB: a
+# damaged string length (a u32) in an MCAP record makes the mcap crate's parser reserve up to
+# 4 GiB it never touches before its short read fails (fuzz/README.md, "Known").
 #
 #     scripts/fuzz.sh [SECONDS] [TARGET...]
 set -uo pipefail

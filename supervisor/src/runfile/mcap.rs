@@ -96,11 +96,40 @@ fn own<T: foxglove::Encode>() -> Result<Own> {
     Ok(Own { name: s.name, data: s.data.into_owned(), desc })
 }
 
+/// The Header record (the first after the magic) with string lengths that fit inside it. The
+/// mcap crate's parser reserves as many bytes as a string's length claims (a u32: up to 4 GiB)
+/// before it reads; the `run_folder` fuzz target found a damaged Header that asked for 4.2 GB.
+/// A file too short to hold a header, or whose first record is something else, is left to the
+/// reader to judge.
+fn check_header(path: &Path) -> Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut b = [0u8; 21];
+    if f.read_exact(&mut b).is_err() || b[8] != 0x01 {
+        return Ok(());
+    }
+    let len = u64::from_le_bytes(b[9..17].try_into().unwrap_or_default());
+    let profile = u64::from(u32::from_le_bytes(b[17..21].try_into().unwrap_or_default()));
+    let mut lib = [0u8; 4];
+    let lib_len = match f.seek(SeekFrom::Start(21 + profile)).and_then(|_| f.read_exact(&mut lib)) {
+        Ok(()) => u64::from(u32::from_le_bytes(lib)),
+        Err(_) => u64::MAX,
+    };
+    if profile.saturating_add(4) > len || (profile + 4).saturating_add(4).saturating_add(lib_len) > len {
+        return Err(anyhow!(
+            "{}: not a readable MCAP file: its header's strings claim more than the {len} bytes it holds",
+            path.display()
+        ));
+    }
+    Ok(())
+}
+
 /// Streams every recorded state and torque of `path` to `each`, in file order. A file that ends
 /// early (its writer killed: no footer, a chunk cut short) is read up to its last complete
 /// record: the answer says where the readable part ended and why. A file of which not even the
 /// start can be read is an error.
 pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
+    check_header(path)?;
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let (own_state, own_torque) =
         (own::<crate::output::mcap_msgs::StateMsg>()?, own::<crate::output::mcap_msgs::TorqueMsg>()?);
