@@ -54,39 +54,33 @@ fn check_versions(
     }
     loop {
         let mut wrong = Vec::new();
-        let mut waiting = false;
+        let mut waiting = Vec::new();
         for (i, a) in axes.iter().enumerate() {
             let answered = a.shared.version.at_ns.load(Relaxed) > asked;
+            let at = where_(i, a, bus_names);
             match (fw, answered.then(|| a.shared.version()).flatten()) {
                 (_, Some(v)) if !fw.matches(v.fw[0], v.fw[1], v.fw[2]) => wrong.push(format!(
-                    "{}: firmware {} answers Get_Version, the config says firmware = \"{}\"",
-                    where_(i, a, bus_names),
+                    "{at}: firmware {} answers Get_Version, the config says firmware = \"{}\"",
                     v.fw_label(),
                     fw.label()
                 )),
-                (Firmware::V0_6, None) => waiting = true,
-                (Firmware::V0_5_6, None) => waiting |= a.shared.heartbeat_ns.load(Relaxed) <= asked,
+                (Firmware::V0_6, None) => waiting.push(format!(
+                    "{at}: no Get_Version answer (firmware 0.5.x, which has no Get_Version? the config says firmware = \"0.6\")"
+                )),
+                (Firmware::V0_5_6, None) if a.shared.heartbeat_ns.load(Relaxed) <= asked => {
+                    waiting.push(format!("{at}: no heartbeat"))
+                }
                 _ => {}
             }
         }
         if !wrong.is_empty() {
             return Err(wrong);
         }
-        if !waiting {
+        if waiting.is_empty() {
             return Ok(());
         }
         if now_ns() > until_ns {
-            return Err(axes
-                .iter()
-                .enumerate()
-                .filter(|(_, a)| fw == Firmware::V0_6 && a.shared.version.at_ns.load(Relaxed) <= asked)
-                .map(|(i, a)| {
-                    format!(
-                        "{}: no Get_Version answer (firmware 0.5.x, which has no Get_Version? the config says firmware = \"0.6\")",
-                        where_(i, a, bus_names)
-                    )
-                })
-                .collect());
+            return Err(waiting);
         }
         feed_and_wait(buses, axes);
     }

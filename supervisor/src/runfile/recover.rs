@@ -47,22 +47,20 @@ pub fn rebuild_report(dir: &Path) -> Result<Recovered> {
     let warmup = ((scn.rig.warmup_s * 1e9) / h_ns as f64).round() as u64;
     let mut an = Analysis::new(&scn, lockstep, h_ns, warmup);
     let mcap = crate::output::mcap::path_in(dir);
+    // when the newest recorded state was published (CLOCK_MONOTONIC): against the instant the
+    // supervisor died, what the cut cost
+    let mut newest_published_ns = None::<u64>;
     let (read, cut) = if mcap.exists() {
-        let r = each_tick_of_cut(&mcap, true, |j| an.tick(j))?;
+        let r = each_tick_of_cut(&mcap, true, |j| {
+            for s in [j.state, j.next].into_iter().flatten() {
+                newest_published_ns = Some(newest_published_ns.map_or(s.t_publish_ns, |n| n.max(s.t_publish_ns)));
+            }
+            an.tick(j)
+        })?;
         (Some(r.counts), Some(r.cut))
     } else {
         (None, None)
     };
-    // when the newest recorded state was published (CLOCK_MONOTONIC): against the instant the
-    // supervisor died, what the cut cost
-    let mut newest_published_ns = None::<u64>;
-    if mcap.exists() {
-        crate::runfile::mcap::each_message(&mcap, |m| {
-            if let crate::runfile::mcap::Msg::State(s) = m {
-                newest_published_ns = Some(newest_published_ns.map_or(s.t_publish_ns, |n| n.max(s.t_publish_ns)));
-            }
-        })?;
-    }
     an.finish();
     let h_s = scn.sim.step_s;
     // the newest tick the recording holds with its successor state, as the run's own report counts
