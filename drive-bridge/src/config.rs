@@ -46,6 +46,9 @@ pub struct DriveConfig {
     /// Wheel speed under which the robot counts as at rest [m/s].
     #[serde(default = "rest")]
     pub at_rest_mps: f64,
+    /// Armed and READY with no START this long: every axis IDLE and the bridge exits (4) [ms].
+    #[serde(default = "minute")]
+    pub ready_timeout_ms: u64,
 }
 
 fn one() -> u64 {
@@ -59,6 +62,9 @@ fn two() -> f64 {
 }
 fn rest() -> f64 {
     0.005
+}
+fn minute() -> u64 {
+    60_000
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -194,6 +200,12 @@ impl BridgeConfig {
         )?;
         d.open("brake_decel_mps2", self.drive.brake_decel_mps2, 0.0, contract::timing::BRAKE_DECEL_MPS2 + 1e-12)?;
         d.positive("at_rest_mps", self.drive.at_rest_mps)?;
+        d.rule(
+            "ready_timeout_ms",
+            (100..=3_600_000).contains(&self.drive.ready_timeout_ms),
+            self.drive.ready_timeout_ms,
+            "100 ≤ value ≤ 3600000",
+        )?;
         let b = Checker { file, prefix: "bus" };
         b.rule("name", !self.bus.is_empty(), "(none)", "at least one [[bus]]")?;
         for (i, bus) in self.bus.iter().enumerate() {
@@ -283,6 +295,7 @@ mod tests {
                 temperature_rate_ms: None,
                 gear_ratio: 10.0,
                 motor_torque_limit_nm: 1.0,
+                ready_timeout_ms: 60_000,
                 feedback_timeout_ms: 5,
                 startup_timeout_ms: 2000,
                 encoder_rate_ms: 1,

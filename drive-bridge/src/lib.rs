@@ -11,4 +11,5 @@ pub mod config;
 pub mod drive;
 pub mod odometry;
 pub mod slcan;
+pub mod stamped;
 pub mod startup;

@@ -3,27 +3,34 @@
 //!     drive-bridge --run-id ID --scenario FILE --config BRIDGE.toml [--rt]
 //!
 //! The scenario gives geometry, period, deadline and miss policy; its initial pose is the
-//! odometry's origin. Start-up (closed-loop torque control on every axis) happens before READY.
+//! odometry's origin. The order is what keeps a motor from being left energised: the buses,
+//! the IPC services and the real-time set-up first (each may fail, and nothing is armed yet);
+//! then start-up arms the axes (closed-loop torque control) and at once hands them to the one
+//! owner of the armed state ([`OdriveDrive`]), which feeds their watchdogs while READY and
+//! through the START lead and idles them on every exit; a panic writes Estop to the ports.
 //!
-//! Exit codes: 0 run done, 2 bad configuration (including a bus load over 80 %), 3 start-up
-//! refused (an axis did not reach CLOSED_LOOP_CONTROL without error), 5 bus, IPC or internal
-//! error, 6 contract-version mismatch.
+//! Exit codes: 0 run done (or stopped before START), 2 bad configuration (including a bus load
+//! over 80 %), 3 start-up refused (an axis did not reach CLOSED_LOOP_CONTROL without error),
+//! 4 no START within `ready_timeout_ms` (every axis IDLE), 5 bus, IPC or internal error,
+//! 6 contract-version mismatch, 7 the run ended on a drive fault (Estop sent).
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use common::scenario::Scenario;
 use contract::alloc_count::CountingAlloc;
-use contract::endpoint::{describe_fault, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint};
+use contract::endpoint::{
+    describe_fault, IpcPlantTransport, MonotonicClock, NoStart, PlantConfig, PlantEndpoint, Summary,
+};
 use contract::ipc::{self, Services};
 use contract::{role, rt, Status};
-use drive_bridge::bus::{AxisShared, Bus};
+use drive_bridge::bus::{port, AxisShared, Bus};
 use drive_bridge::config::{BridgeConfig, MAX_BUS_LOAD};
 use drive_bridge::drive::{Axis, OdriveDrive};
 use drive_bridge::odometry::Geometry;
-use drive_bridge::startup::{self, StartupRefused};
+use drive_bridge::startup::{self, StartupError};
 use peer::PeerArgs;
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 #[global_allocator]
@@ -47,33 +54,82 @@ struct Args {
     probe_round_trip: Option<usize>,
 }
 
+/// The exit code of a run that ended on a drive fault (as the supervisor's).
+const EXIT_DRIVE_FAULT: u8 = 7;
+/// The exit code of a bridge that was armed and READY but got no START in time.
+const EXIT_NO_START: u8 = 4;
+
 fn main() -> std::process::ExitCode {
     match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => std::process::ExitCode::from(code),
         Err(e) => {
             eprintln!("drive-bridge: error: {e:#}");
-            let code = if e.chain().any(|c| c.downcast_ref::<StartupRefused>().is_some()) {
-                3
-            } else {
-                peer::exit_code(e.as_ref())
-            };
+            let refused =
+                e.chain().any(|c| matches!(c.downcast_ref::<StartupError>(), Some(StartupError::Refused { .. })));
+            let code = if refused { 3 } else { peer::exit_code(e.as_ref()) };
             std::process::ExitCode::from(code)
         }
     }
 }
 
-fn run() -> Result<()> {
+/// What the bridge opened before anything is armed.
+struct Opened {
+    buses: Vec<Bus>,
+    axes: Vec<Axis>,
+    bus_names: Vec<String>,
+    /// Dropped after the endpoint (a parameter outlives the locals of `serve`), the services
+    /// before their node (fields drop in order).
+    _svc: Services,
+    _node: ipc::IpcNode,
+    telemetry: ipc::Pub<contract::telemetry::DriveSample>,
+    transport: IpcPlantTransport,
+    rt_flags: u32,
+}
+
+fn run() -> Result<u8> {
     let a = Args::parse();
     if !peer::follow_parent(&a.peer) {
-        return Ok(());
+        return Ok(0);
     }
     let stop = peer::stop_flag()?;
     let scn = Scenario::load(&a.peer.scenario)?;
     let cfg = BridgeConfig::load(&a.config)?;
-    let h_s = scn.sim.step_s;
-    check_bus_loads(&cfg, &a.config, h_s)?;
+    check_bus_loads(&cfg, &a.config, scn.sim.step_s)?;
+    // from the first open port on, a panic Estops every axis straight through the ports
+    port::install_panic_estop();
+    let mut o = open(&a, &cfg, &scn)?;
+    eprintln!(
+        "drive-bridge: firmware {} (CAN Simple of ODrive {})",
+        cfg.firmware().label(),
+        match cfg.firmware() {
+            drive_bridge::cansimple::Firmware::V0_5_6 => "v3.6",
+            drive_bridge::cansimple::Firmware::V0_6 => "S1, Pro, Micro",
+        }
+    );
+    match startup::start(cfg.firmware(), &mut o.buses, &o.axes, &o.bus_names, cfg.drive.startup_timeout_ms, &stop) {
+        Ok(()) => {}
+        Err(StartupError::Interrupted) => {
+            startup::idle_all(&mut o.buses, &o.axes);
+            eprintln!("drive-bridge: interrupted during start-up: every axis set IDLE");
+            return Ok(0);
+        }
+        Err(e) => {
+            startup::idle_all(&mut o.buses, &o.axes);
+            return Err(e.into());
+        }
+    }
+    eprintln!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", o.axes.len());
+    if let Some(n) = a.probe_round_trip {
+        let r = probe(&mut o.buses, &o.axes, n);
+        startup::idle_all(&mut o.buses, &o.axes);
+        return r.map(|()| 0);
+    }
+    serve(&cfg, &scn, o, &stop)
+}
 
-    // buses and axes, then start-up: all before READY
+/// Buses, IPC services and the real-time set-up: everything that can fail or take long,
+/// before any axis is armed.
+fn open(a: &Args, cfg: &BridgeConfig, scn: &Scenario) -> Result<Opened> {
     let shared: Vec<Arc<AxisShared>> = cfg.axis.iter().map(|_| Arc::new(AxisShared::default())).collect();
     let mut buses = Vec::new();
     for b in &cfg.bus {
@@ -91,45 +147,13 @@ fn run() -> Result<()> {
         .iter()
         .zip(&shared)
         .map(|(x, s)| {
-            Axis::new(
-                cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0),
-                x.node_id,
-                x.side,
-                x.direction,
-                s.clone(),
-            )
+            let bus = cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0);
+            Axis::new(bus, x.node_id, x.side, x.direction, s.clone())
         })
         .collect();
-    let names: Vec<String> = cfg.bus.iter().map(|b| b.name.clone()).collect();
-    eprintln!(
-        "drive-bridge: firmware {} (CAN Simple of ODrive {})",
-        cfg.firmware().label(),
-        match cfg.firmware() {
-            drive_bridge::cansimple::Firmware::V0_5_6 => "v3.6",
-            drive_bridge::cansimple::Firmware::V0_6 => "S1, Pro, Micro",
-        }
-    );
-    if let Err(e) = startup::start(cfg.firmware(), &mut buses, &axes, &names, cfg.drive.startup_timeout_ms) {
-        for a in &axes {
-            buses[a.bus].send(drive_bridge::cansimple::set_axis_state(a.node, 1));
-        }
-        return Err(e.into());
-    }
-    eprintln!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", axes.len());
-    if let Some(n) = a.probe_round_trip {
-        return probe(&mut buses, &axes, n);
-    }
-    let r = &scn.robot;
-    let geo = Geometry {
-        wheel_radius_m: r.r_m,
-        half_track_m: r.b_m,
-        t_ahead_m: r.d_m + r.l_m,
-        gear_ratio: cfg.drive.gear_ratio,
-    };
     let node = ipc::node(&a.peer.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "drive-bridge")?;
     let telemetry = ipc::publisher(&ipc::drive_service(&node, "drive-bridge")?, contract::service::DRIVE)?;
-    let mut drive = OdriveDrive::new(&cfg, buses, axes, geo, scn.initial.pose, r.m_kg).with_telemetry(telemetry);
     let transport = IpcPlantTransport::open(&svc)?;
     let profile = peer::rt_profile(&scn.rig.rt, a.peer.rt || scn.rig.rt.enabled);
     let applied = peer::apply_rt("drive-bridge", &profile, peer::Loop::Plant);
@@ -137,7 +161,7 @@ fn run() -> Result<()> {
     // the boundary and they run on the other (they are not pinned)
     if let Some(p) = applied.sched_fifo_priority {
         let bus_priority = p.saturating_sub(1).max(1);
-        for b in &drive.buses {
+        for b in &buses {
             match b.set_fifo(bus_priority) {
                 Ok(()) => eprintln!("drive-bridge: bus {} threads at SCHED_FIFO {bus_priority}", b.name),
                 Err(e) => eprintln!(
@@ -147,9 +171,26 @@ fn run() -> Result<()> {
             }
         }
     }
-    let h_ns = (h_s * 1e9).round() as u64;
+    let bus_names = cfg.bus.iter().map(|b| b.name.clone()).collect();
+    Ok(Opened { buses, axes, bus_names, _node: node, _svc: svc, telemetry, transport, rt_flags: applied.flags() })
+}
+
+/// The armed axes as the plant endpoint's drive: READY until START (the watchdogs fed), the
+/// run, and the exit code of how it ended.
+fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Result<u8> {
+    let r = &scn.robot;
+    let geo = Geometry {
+        wheel_radius_m: r.r_m,
+        half_track_m: r.b_m,
+        t_ahead_m: r.d_m + r.l_m,
+        gear_ratio: cfg.drive.gear_ratio,
+    };
+    // the armed state's one owner, from here to the last frame (its Drop idles every axis)
+    let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg).with_telemetry(o.telemetry);
+    drive.zero_odometry();
+    let h_s = scn.sim.step_s;
     let pcfg = PlantConfig {
-        h_ns,
+        h_ns: (h_s * 1e9).round() as u64,
         h_s,
         deadline_ns: scn.deadline_ns(),
         max_torque_nm: scn.rig.max_torque_nm,
@@ -163,40 +204,61 @@ fn run() -> Result<()> {
         role: role::PLANT,
         pid: std::process::id(),
         contract_version: contract::spoken_version(),
-        rt_flags: applied.flags(),
+        rt_flags: o.rt_flags,
         ..Default::default()
     };
-    drive.zero_odometry();
-    let mut ep = PlantEndpoint::new(pcfg, drive, MonotonicClock, transport, status);
-    let Some(start) = ep.wait_start(&stop) else {
-        return Ok(());
+    let mut ep = PlantEndpoint::new(pcfg, drive, MonotonicClock, o.transport, status);
+    let until = rt::now_ns() + cfg.drive.ready_timeout_ms * 1_000_000;
+    let start = match ep.wait_start_until(stop, until) {
+        Ok(s) => s,
+        Err(NoStart::Stopped) => return Ok(0),
+        Err(NoStart::TimedOut) => {
+            ep.shutdown();
+            eprintln!(
+                "drive-bridge: no START within ready_timeout_ms = {}: every axis set IDLE",
+                cfg.drive.ready_timeout_ms
+            );
+            return Ok(EXIT_NO_START);
+        }
     };
     ep.drive.zero_odometry();
-    let s = ep.run(start, &stop);
-    if let Some(f) = ep.drive.fault() {
+    let s = ep.run(start, stop);
+    Ok(print_end(&ep.drive, &s))
+}
+
+/// What the run left: the fault in the drive's words, refused messages, each bus's counters;
+/// the exit code.
+fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
+    let fault = drive.fault();
+    if let Some(f) = fault {
         eprintln!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
-        if let Some(w) = ep.drive.fault_words() {
+        if let Some(w) = drive.fault_words() {
             eprintln!("drive-bridge: drive fault: {w}");
         }
     }
-    if ep.drive.telemetry_failed > 0 {
-        eprintln!("drive-bridge: {} drive samples could not be sent", ep.drive.telemetry_failed);
+    if drive.telemetry_failed > 0 {
+        eprintln!("drive-bridge: {} drive samples could not be sent", drive.telemetry_failed);
     }
     peer::print_violations("drive-bridge", &s.violations);
-    for b in &ep.drive.buses {
+    for b in &drive.buses {
         let c = &b.counters;
         let g = |x: &std::sync::atomic::AtomicU64| x.load(Ordering::Relaxed);
         eprintln!(
-            "drive-bridge: bus {}: {} frames out, {} in, {} bad lines, {} adapter errors, {} queue overflows",
+            "drive-bridge: bus {}: {} frames out, {} in, {} bad lines, {} adapter errors, {} queue overflows, {} stale torques discarded",
             b.name,
             g(&c.frames_tx),
             g(&c.frames_rx),
             g(&c.bad_lines),
             g(&c.adapter_errors),
-            g(&c.send_overflow)
+            g(&c.send_overflow),
+            g(&c.discarded_stale)
         );
     }
-    Ok(())
+    if fault.is_some() {
+        EXIT_DRIVE_FAULT
+    } else {
+        0
+    }
 }
 
 /// Prints each bus's load; one over 80 % is a config error that gives the numbers.
@@ -237,7 +299,6 @@ fn check_bus_loads(cfg: &BridgeConfig, config: &std::path::Path, h_s: f64) -> Re
 /// reflects it (its velocity differs from the one before the pulse).
 fn probe(buses: &mut [Bus], axes: &[Axis], n: usize) -> Result<()> {
     use drive_bridge::cansimple::set_input_torque;
-    use std::sync::atomic::Ordering::Relaxed;
     let a = axes.first().context("no axis")?;
     let mut rt_us = Vec::with_capacity(n);
     let mut lost = 0;
@@ -246,14 +307,14 @@ fn probe(buses: &mut [Bus], axes: &[Axis], n: usize) -> Result<()> {
         for o in &axes[1..] {
             buses[o.bus].try_send(drive_bridge::cansimple::set_input_torque(o.node, 0.0));
         }
-        let v0 = a.shared.encoder().1;
+        let v0 = a.shared.encoder().map_or(f32::NAN, |e| e.vel_revps);
         let t_send = rt::now_ns();
         buses[a.bus].try_send(set_input_torque(a.node, if i % 2 == 0 { 0.05 } else { -0.05 }));
         let until = t_send + 50_000_000;
         loop {
-            let t_enc = a.shared.encoder_ns.load(Relaxed);
-            if t_enc > t_send && a.shared.encoder().1 != v0 {
-                rt_us.push((t_enc - t_send) as f64 / 1e3);
+            let e = a.shared.encoder().unwrap_or_default();
+            if e.at_ns > t_send && e.vel_revps != v0 {
+                rt_us.push((e.at_ns - t_send) as f64 / 1e3);
                 break;
             }
             if rt::now_ns() > until {
@@ -271,8 +332,5 @@ fn probe(buses: &mut [Bus], axes: &[Axis], n: usize) -> Result<()> {
         "CAN round trip (torque frame → encoder estimate reflecting it), {} pulses, {lost} lost: p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
         rt_us.len(), q(0.5), q(0.9), q(0.99), q(1.0)
     );
-    for x in axes {
-        buses[x.bus].send(drive_bridge::cansimple::set_axis_state(x.node, 1));
-    }
     Ok(())
 }

@@ -12,31 +12,48 @@
 //!    state, with which errors by name; on 0.6 also the procedure result and the disarm reason
 //!    (Get_Error is asked of each refused axis).
 
+use crate::bus::AxisShared;
 use crate::bus::Bus;
 use crate::cansimple::{self, axis_state, cmd, names, Firmware};
 use crate::drive::Axis;
 use contract::rt::{now_ns, sleep_until_ns};
-use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use thiserror::Error;
 
+/// Why start-up did not bring every axis to closed loop.
 #[derive(Debug, Error)]
-#[error("start-up refused after {timeout_ms} ms: {}", .axes.join("; "))]
-pub struct StartupRefused {
-    pub timeout_ms: u64,
-    /// One line per axis that did not reach CLOSED_LOOP_CONTROL without error.
-    pub axes: Vec<String>,
+pub enum StartupError {
+    #[error("start-up refused after {timeout_ms} ms: {}", .axes.join("; "))]
+    Refused {
+        timeout_ms: u64,
+        /// One line per axis that did not reach CLOSED_LOOP_CONTROL without error.
+        axes: Vec<String>,
+    },
+    /// SIGINT or SIGTERM while starting up.
+    #[error("interrupted during start-up (SIGINT/SIGTERM)")]
+    Interrupted,
+}
+
+/// The time a heartbeat, an encoder estimate or an answer last arrived (0: never, or a read
+/// torn on every try, which the loops below just ask again).
+fn arrived(p: &crate::stamped::Stamped) -> u64 {
+    p.at_ns()
 }
 
 fn where_(i: usize, a: &Axis, bus_names: &[String]) -> String {
     format!("axis {i} (bus {}, node {})", bus_names.get(a.bus).map_or("?", |s| s.as_str()), a.node)
 }
 
-/// Keeps every axis's watchdog fed while waiting, then sleeps 5 ms.
-fn feed_and_wait(buses: &mut [Bus], axes: &[Axis]) {
+/// Keeps every axis's watchdog fed while waiting, then sleeps 5 ms; a signal ends the wait.
+fn feed_and_wait(buses: &mut [Bus], axes: &[Axis], stop: &AtomicBool) -> Result<(), StartupError> {
     for a in axes {
         buses[a.bus].try_send(cansimple::set_input_torque(a.node, 0.0));
     }
     sleep_until_ns(now_ns() + 5_000_000);
+    if stop.load(Relaxed) {
+        return Err(StartupError::Interrupted);
+    }
+    Ok(())
 }
 
 /// Step 1: every axis's firmware line. On 0.5.6 a silent axis is what is expected, so the wait
@@ -47,7 +64,9 @@ fn check_versions(
     axes: &[Axis],
     bus_names: &[String],
     until_ns: u64,
-) -> Result<(), Vec<String>> {
+    stop: &AtomicBool,
+) -> Result<(), StartupError> {
+    let refused = |axes| StartupError::Refused { timeout_ms: 0, axes };
     let asked = now_ns();
     for a in axes {
         buses[a.bus].send(cansimple::request(a.node, cmd::GET_VERSION));
@@ -56,9 +75,9 @@ fn check_versions(
         let mut wrong = Vec::new();
         let mut waiting = Vec::new();
         for (i, a) in axes.iter().enumerate() {
-            let answered = a.shared.version.at_ns.load(Relaxed) > asked;
+            let version = a.shared.version().filter(|&(_, t)| t > asked).map(|(v, _)| v);
             let at = where_(i, a, bus_names);
-            match (fw, answered.then(|| a.shared.version()).flatten()) {
+            match (fw, version) {
                 (_, Some(v)) if !fw.matches(v.fw[0], v.fw[1], v.fw[2]) => wrong.push(format!(
                     "{at}: firmware {} answers Get_Version, the config says firmware = \"{}\"",
                     v.fw_label(),
@@ -67,30 +86,31 @@ fn check_versions(
                 (Firmware::V0_6, None) => waiting.push(format!(
                     "{at}: no Get_Version answer (firmware 0.5.x, which has no Get_Version? the config says firmware = \"0.6\")"
                 )),
-                (Firmware::V0_5_6, None) if a.shared.heartbeat_ns.load(Relaxed) <= asked => {
+                (Firmware::V0_5_6, None) if arrived(&a.shared.heartbeat) <= asked => {
                     waiting.push(format!("{at}: no heartbeat"))
                 }
                 _ => {}
             }
         }
         if !wrong.is_empty() {
-            return Err(wrong);
+            return Err(refused(wrong));
         }
         if waiting.is_empty() {
             return Ok(());
         }
         if now_ns() > until_ns {
-            return Err(waiting);
+            return Err(refused(waiting));
         }
-        feed_and_wait(buses, axes);
+        feed_and_wait(buses, axes, stop)?;
     }
 }
 
 /// What keeps axis `a` from closed loop, if anything.
 fn pending(fw: Firmware, i: usize, a: &Axis, bus_names: &[String], asked: u64) -> Option<String> {
-    let (err, state) = a.shared.heartbeat();
-    let fresh = a.shared.heartbeat_ns.load(Relaxed) > asked;
-    let enc = a.shared.encoder_ns.load(Relaxed) > asked;
+    let hb = a.shared.heartbeat().unwrap_or_default();
+    let (err, state) = (hb.axis_error, hb.state);
+    let fresh = hb.at_ns > asked;
+    let enc = arrived(&a.shared.encoder) > asked;
     let at = where_(i, a, bus_names);
     if !fresh {
         return Some(format!("{at}: no heartbeat"));
@@ -102,9 +122,9 @@ fn pending(fw: Firmware, i: usize, a: &Axis, bus_names: &[String], asked: u64) -
             names::error_names(fw, err)
         );
         if fw == Firmware::V0_6 {
-            s += &format!(", procedure result {}", names::procedure_result(a.shared.procedure_result()));
-            if a.shared.error.at_ns.load(Relaxed) > asked {
-                s += &format!(", disarm reason {}", names::error_names(fw, a.shared.error.words().1));
+            s += &format!(", procedure result {}", names::procedure_result(hb.procedure_result));
+            if let Some((_, disarm, _)) = AxisShared::words(&a.shared.error).filter(|&(_, _, t)| t > asked) {
+                s += &format!(", disarm reason {}", names::error_names(fw, disarm));
             }
         }
         return Some(s);
@@ -112,16 +132,22 @@ fn pending(fw: Firmware, i: usize, a: &Axis, bus_names: &[String], asked: u64) -
     (!enc).then(|| format!("{at}: no encoder estimates"))
 }
 
-/// Brings every axis to closed-loop torque control, or says why not.
+/// Brings every axis to closed-loop torque control, or says why not. SIGINT/SIGTERM (`stop`)
+/// end it at the next 5 ms wait; the caller then sets every axis IDLE.
 pub fn start(
     fw: Firmware,
     buses: &mut [Bus],
     axes: &[Axis],
     bus_names: &[String],
     timeout_ms: u64,
-) -> Result<(), StartupRefused> {
+    stop: &AtomicBool,
+) -> Result<(), StartupError> {
     let until = now_ns() + timeout_ms * 1_000_000;
-    check_versions(fw, buses, axes, bus_names, until).map_err(|axes| StartupRefused { timeout_ms, axes })?;
+    let with_timeout = |e| match e {
+        StartupError::Refused { axes, .. } => StartupError::Refused { timeout_ms, axes },
+        other => other,
+    };
+    check_versions(fw, buses, axes, bus_names, until, stop).map_err(with_timeout)?;
     for a in axes {
         let b = &mut buses[a.bus];
         b.send(cansimple::set_controller_mode(
@@ -145,16 +171,26 @@ pub fn start(
             // an axis that came back in IDLE or with errors: ask why, once, so the refusal names
             // the disarm reason
             for (i, a) in axes.iter().enumerate() {
-                let (err, state) = a.shared.heartbeat();
-                let answered = a.shared.heartbeat_ns.load(Relaxed) > asked;
-                if answered && (err != 0 || state != axis_state::CLOSED_LOOP_CONTROL) && !error_asked[i] {
+                let hb = a.shared.heartbeat().unwrap_or_default();
+                let answered = hb.at_ns > asked;
+                if answered && (hb.axis_error != 0 || hb.state != axis_state::CLOSED_LOOP_CONTROL) && !error_asked[i] {
                     error_asked[i] = buses[a.bus].try_send(cansimple::request(a.node, cmd::GET_ERROR));
                 }
             }
         }
         if now_ns() > until {
-            return Err(StartupRefused { timeout_ms, axes: refused });
+            return Err(StartupError::Refused { timeout_ms, axes: refused });
         }
-        feed_and_wait(buses, axes);
+        feed_and_wait(buses, axes, stop)?;
+    }
+}
+
+/// Every axis to IDLE, on the priority lane (a refused or interrupted start-up, before the
+/// drive that owns the armed state exists).
+pub fn idle_all(buses: &mut [Bus], axes: &[Axis]) {
+    for a in axes {
+        buses[a.bus].discard_queued();
+        buses[a.bus].send_urgent(cansimple::set_input_torque(a.node, 0.0));
+        buses[a.bus].send_urgent(cansimple::set_axis_state(a.node, u32::from(axis_state::IDLE)));
     }
 }

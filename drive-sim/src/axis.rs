@@ -124,8 +124,12 @@ impl SimAxis {
                         self.state = axis_state::IDLE;
                         self.procedure_result = NOT_CALIBRATED;
                     } else if self.error == 0 {
+                        let was = self.state;
                         self.state = axis_state::CLOSED_LOOP_CONTROL;
                         self.procedure_result = SUCCESS;
+                        if was != axis_state::CLOSED_LOOP_CONTROL {
+                            return Some(format!("node {} CLOSED_LOOP_CONTROL (armed by the host)", self.node));
+                        }
                     } else {
                         self.state = axis_state::IDLE;
                         self.procedure_result = DISARMED;

@@ -8,6 +8,8 @@
 //! - 0.6 only: `at=2s axis=2 undervoltage` (its bus voltage falls to 8 V: DC_BUS_UNDER_VOLTAGE
 //!   disarm) and `at=2s axis=2 overtemp` (its FET temperature rises to 125 °C:
 //!   INVERTER_OVER_TEMP disarm);
+//! - `at=2s axis=1 bel`: from `at`, the adapter of that axis's bus refuses every frame the host
+//!   sends with BEL (SLCAN's refusal; as an adapter does in bus-off) and passes none on;
 //! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
 
 use anyhow::{bail, Context, Result};
@@ -21,6 +23,8 @@ pub struct Fault {
     pub refuse: bool,
     pub undervoltage: bool,
     pub overtemp: bool,
+    /// From `at`, the adapter of the axis's bus refuses every host frame (BEL).
+    pub bel: bool,
     /// From `at`, the axis reports this position and velocity instead of its own.
     pub encoder: Option<f32>,
     pub drop_every: u64,
@@ -31,7 +35,7 @@ pub struct Fault {
 impl Fault {
     /// A fault that acts on one axis at a time in the run (the others act from the start).
     pub fn timed(&self) -> bool {
-        self.error != 0 || self.silent || self.encoder.is_some() || self.undervoltage || self.overtemp
+        self.error != 0 || self.silent || self.encoder.is_some() || self.undervoltage || self.overtemp || self.bel
     }
 }
 
@@ -60,10 +64,11 @@ pub fn parse(s: &str, v6: bool) -> Result<Fault> {
                 })
             }
             "refuse" => f.refuse = true,
+            "bel" => f.bel = true,
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, encoder=nan|inf|absurd, undervoltage, overtemp, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, bel, encoder=nan|inf|absurd, undervoltage, overtemp, drop-every=, corrupt-every=)"
             ),
         }
     }

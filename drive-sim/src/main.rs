@@ -67,7 +67,12 @@ struct Args {
     /// the drives' encoder estimates, one per axis and ms, are left out).
     #[arg(long, default_value_t = 0)]
     trace_ms: u64,
-    /// Fault modes, see the `fault` module (repeatable).
+    /// Fault modes (repeatable), words separated by spaces: `at=2s axis=1 error=0x200` (an axis
+    /// error → IDLE), `at=2s axis=2 silent` (the axis stops sending), `axis=1 refuse` (never
+    /// reaches closed loop), `at=1.5s axis=1 encoder=nan|inf|absurd` (its encoder estimates),
+    /// `at=2s axis=1 bel` (the adapter of its bus refuses every host frame), on 0.6 `at=2s
+    /// axis=2 undervoltage|overtemp` (a disarm with its reason), `drop-every=N` and
+    /// `corrupt-every=N` (outgoing frames).
     #[arg(long = "fault")]
     fault: Vec<String>,
     /// Run the emulator's loop at SCHED_FIFO 85 with mlockall on CPU 0 (the drives' own MCUs
@@ -98,6 +103,8 @@ struct Buses {
     trace: Trace,
     /// Frames waiting for the bus, per bus, oldest first.
     backlog: Vec<std::collections::VecDeque<Frame>>,
+    /// Per bus: the adapter refuses every host frame (fault `bel`).
+    refusing: Vec<bool>,
 }
 
 impl Buses {
@@ -116,6 +123,11 @@ impl Buses {
                 self.splitters[bi].feed(&buf[..n], |l| lines.push(l));
                 for l in lines {
                     let Line::Frame(f) = l else { continue };
+                    if self.refusing[bi] {
+                        // the adapter's refusal: BEL, and the frame never reaches the bus
+                        let _ = p.write(b"\x07");
+                        continue;
+                    }
                     self.trace.frame(bi, "host→drive", &f, now);
                     host_bits[bi] += u64::from(frame_bits(if f.rtr { 0 } else { f.len }));
                     let m = decode(fw, &f);
@@ -265,11 +277,14 @@ fn transmit(
 }
 
 /// The timed faults due at plant time `t_s`.
-fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], t_s: f64) {
+fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], refusing: &mut [bool], t_s: f64) {
     for f in faults.iter_mut().filter(|f| !f.done && f.timed() && t_s >= f.at_s) {
         f.done = true;
         let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) else { continue };
-        if let Some(v) = f.encoder {
+        if f.bel {
+            refusing[x.bus] = true;
+            println!("drive-sim: bus {} adapter refuses every host frame (BEL) from t = {t_s:.3} s", x.bus);
+        } else if let Some(v) = f.encoder {
             x.bad_encoder = Some(v);
             println!("drive-sim: node {} encoder estimates {v} from t = {t_s:.3} s", x.node);
         } else if f.silent {
@@ -364,6 +379,7 @@ fn main() -> Result<()> {
     let mut buses = Buses {
         splitters: ptys.iter().map(|_| Splitter::default()).collect(),
         backlog: ptys.iter().map(|_| Default::default()).collect(),
+        refusing: vec![false; ptys.len()],
         trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
         ptys,
     };
@@ -378,7 +394,7 @@ fn main() -> Result<()> {
         let host_bits = buses.receive(fw, &mut axes, now);
         let t_s = t_plant.map_or(0.0, |k| k as f64 * h_s);
         if t_plant.is_some() {
-            apply_faults(&mut faults, &mut axes, t_s);
+            apply_faults(&mut faults, &mut axes, &mut buses.refusing, t_s);
         }
         for x in axes.iter_mut() {
             if let Some(line) = x.protect(now, a.watchdog_ms * 1_000_000) {

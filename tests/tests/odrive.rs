@@ -5,164 +5,9 @@
 //! Micro): drive-sim emulates the one the config names.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, Stdio};
+use wmr_hil_tests::odrive::*;
 use wmr_hil_tests::*;
-
-/// The tests of this file run one at a time: each starts four to five processes that run at
-/// 1 kHz (drive-sim, drive-bridge, supervisor, controller-proc), and eight of those at once on two
-/// cores are a load no real rig sees. A panic in one test must not stop the others: poison is
-/// ignored. They run as a real rig does, with `--rt` (SCHED_FIFO): at normal priority any other
-/// load on the machine starves the 1 kHz chain and a bridge run fails (a bus queue that stays
-/// full, a transient late by tens of ticks), which is not what these tests are about.
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// Both firmware lines, as `[drive] firmware` names them.
-const FIRMWARES: [&str; 2] = ["0.5.6", "0.6"];
-
-/// A bridge config with its devices in `dir`: two buses, two axes each, right side reversed,
-/// for drives of firmware `fw` (0.5.6 has none of 0.6's cyclic telemetry messages).
-fn bridge_config(dir: &Path, fw: &str) -> PathBuf {
-    let mut text = std::fs::read_to_string(repo().join("examples/odrive/bridge.toml")).unwrap();
-    assert!(text.contains("firmware = \"0.6\""), "the example config is a 0.6 rig");
-    text = text.replace("firmware = \"0.6\"", &format!("firmware = \"{fw}\""));
-    if fw == "0.5.6" {
-        text = text.lines().filter(|l| !l.contains("0.6 only")).collect::<Vec<_>>().join("\n");
-    }
-    // generous timeouts: eight processes at 1 kHz share two cores while the tests run in parallel,
-    // and this VM stalls; the faults under test are silence and errors, not their timing
-    let text = text
-        .replace("/tmp/wmr-odrive/", &format!("{}/", dir.display()))
-        .replace("feedback_timeout_ms = 20 ", "feedback_timeout_ms = 250 ")
-        .replace("heartbeat_rate_ms = 100 ", "heartbeat_rate_ms = 100\nheartbeat_timeout_ms = 1000 ");
-    let p = dir.join("bridge.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-struct Sim {
-    child: Child,
-    out: BufReader<ChildStdout>,
-}
-
-impl Sim {
-    /// Starts drive-sim and reads its output until it says `ready` (no sleeps).
-    fn start(cfg: &Path, truth: &Path, faults: &[&str]) -> Sim {
-        Sim::start_with(cfg, truth, faults, &[])
-    }
-    /// With drive-sim's own arguments too (`--firmware`, `--fw-version`, `--motor-limit-nm`).
-    fn start_with(cfg: &Path, truth: &Path, faults: &[&str], extra: &[&str]) -> Sim {
-        let mut c = Command::new(bin_dir().join("drive-sim"));
-        c.args(extra);
-        c.args(["--rt", "--scenario", &scenario("u-shape.toml"), "--watchdog-ms", "500", "--config"])
-            .arg(cfg)
-            .arg("--truth")
-            .arg(truth);
-        for f in faults {
-            c.args(["--fault", f]);
-        }
-        let mut child = c.stdout(Stdio::piped()).spawn().expect("drive-sim");
-        let out = BufReader::new(child.stdout.take().unwrap());
-        // from here on Drop reaps it, whatever happens
-        let mut sim = Sim { child, out };
-        sim.wait_for("drive-sim: ready", 1);
-        sim
-    }
-    /// Reads drive-sim's lines until `n` contain `pat`.
-    fn wait_for(&mut self, pat: &str, n: usize) -> Vec<String> {
-        let mut got = Vec::new();
-        let mut line = String::new();
-        while got.len() < n {
-            line.clear();
-            assert!(self.out.read_line(&mut line).unwrap() > 0, "drive-sim ended; seen {got:?}");
-            if line.contains(pat) {
-                got.push(line.trim().to_string());
-            }
-        }
-        got
-    }
-    fn stop(mut self) -> String {
-        // SAFETY: plain kill(2) on our child.
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-        let mut rest = String::new();
-        std::io::Read::read_to_string(&mut self.out, &mut rest).unwrap();
-        rest
-    }
-}
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn bridge(id: &str, cfg: &Path) -> Child {
-    bridge_with(id, cfg, Path::new(&scenario("u-shape.toml")))
-}
-
-fn bridge_with(id: &str, cfg: &Path, scn: &Path) -> Child {
-    Command::new(bin_dir().join("drive-bridge"))
-        .args(["--rt", "--run-id", id, "--scenario"])
-        .arg(scn)
-        .arg("--config")
-        .arg(cfg)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("drive-bridge")
-}
-
-/// The U-shape scenario for a bridge whose own watchdog must not fire in a test about its data
-/// path: a VM stall of over 100 ms (this VM stalls up to ~165 ms) is 100 ticks without torque,
-/// and the plant's watchdog (`plant_watchdog_ticks` = 100, read by the bridge from its scenario)
-/// rightly safe-stops the robot; the rig tests pass `--plant-watchdog-ticks` for the same reason.
-fn scenario_without_plant_watchdog(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap();
-    let text = text.replacen("[rig]\n", "[rig]\nplant_watchdog_ticks = 1000000000\n", 1);
-    assert!(text.contains("plant_watchdog_ticks = 1000000000"), "u-shape.toml has no [rig] table");
-    let p = dir.join("u-shape-no-plant-watchdog.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-/// `supervisor run --attach --json` keeping the run folder; (exit code, report). The deadline
-/// policy does not escalate (debug builds of eight processes on two cores miss deadlines; the
-/// tests are about faults, and misses are in the report).
-fn run_attached(id: &str, dir: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
-    let out = supervisor()
-        .args([
-            "run",
-            "--run-id",
-            id,
-            "--json",
-            "--no-plots",
-            "--attach",
-            "--rt",
-            "--scenario",
-            &scenario("u-shape.toml"),
-            "--out",
-        ])
-        .arg(dir.join("run"))
-        .args(["--escalate-after", "1000000"])
-        .args(extra)
-        .output()
-        .unwrap();
-    let rep = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
-    assert!(!rep.is_null(), "no report: {}", String::from_utf8_lossy(&out.stderr));
-    (out.status.code().unwrap_or(-1), rep)
-}
-
-fn csv(p: &Path) -> Vec<Vec<f64>> {
-    std::fs::read_to_string(p)
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect())
-        .collect()
-}
 
 /// The tracking transient through the bridge against `simulate`. The bridge adds at most two
 /// ticks of delay (one encoder period of 1 ms, the deadline of 0.5 ms, the pty transit) and
@@ -279,7 +124,7 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     let br = bridge(&id, &cfg);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
     let out = br.wait_with_output().unwrap();
-    assert!(out.status.success(), "drive-bridge ends on STOP");
+    assert_eq!(out.status.code(), Some(7), "drive-bridge ends on STOP with its drive fault's exit code");
     let rest = sim.stop();
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     (code, rep, format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr)))
@@ -349,31 +194,6 @@ fn an_axis_gone_silent_trips_the_feedback_timeout() {
         let what = rep["drive_fault"]["what"].as_str().unwrap();
         assert!(what.contains("axis 2") && what.contains("feedback silent"), "{fw}: {what}");
     }
-}
-
-/// The bridge's start-up alone, against drive-sim with `sim_args`: its exit code and stderr.
-/// A bridge that gets as far as READY (it would wait for a START that never comes) is killed
-/// and the test fails, instead of hanging.
-fn startup_only(fw: &str, faults: &[&str], sim_args: &[&str]) -> (Option<i32>, String) {
-    let dir = temp_dir("ods");
-    let cfg = bridge_config(&dir, fw);
-    let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), faults, sim_args);
-    let mut br = bridge(&run_id("ods"), &cfg);
-    let mut err = BufReader::new(br.stderr.take().unwrap());
-    let (mut all, mut line) = (String::new(), String::new());
-    while err.read_line(&mut line).unwrap() > 0 {
-        if line.contains("axes in CLOSED_LOOP_CONTROL") {
-            let _ = br.kill();
-            let _ = br.wait();
-            sim.stop();
-            panic!("{fw} {sim_args:?}: start-up went through: {all}{line}");
-        }
-        all += &line;
-        line.clear();
-    }
-    let st = br.wait().unwrap();
-    sim.stop();
-    (st.code(), all)
 }
 
 #[test]
@@ -459,36 +279,6 @@ fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
         let _ = contract_clean(&id);
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     }
-}
-
-/// `supervisor run --attach --json` of 10 s into `dir/run`, read until it says the run started
-/// (its stdout piped, for the report; its stderr returned so that it is not closed early).
-fn started_attached_run(id: &str, dir: &Path) -> (Child, std::io::BufReader<std::process::ChildStderr>) {
-    let mut sup = supervisor()
-        .args(["run", "--run-id", id, "--json", "--no-plots", "--attach", "--duration", "10", "--scenario"])
-        .arg(scenario("u-shape.toml"))
-        .arg("--out")
-        .arg(dir.join("run"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = stderr_of(&mut sup);
-    let mut seen = String::new();
-    read_until(&mut err, "started run", &mut seen);
-    (sup, err)
-}
-
-/// A SIGKILLed bridge leaves its iceoryx2 files; the supervisor cleaned the dead node's, and a
-/// frozen one's node is reclaimed once it is killed: sweep what remains of this test's prefix.
-fn contract_clean(id: &str) -> usize {
-    let mut n = 0;
-    for f in residue(id) {
-        if std::fs::remove_file(&f).is_ok() {
-            n += 1;
-        }
-    }
-    n
 }
 
 #[test]

@@ -43,6 +43,8 @@ pub mod fault_kind {
     /// What the drive read is NaN, infinite or out of any physical range; the detail is
     /// [`invalid`]`(quantity, how)`.
     pub const FEEDBACK_INVALID: u16 = 6;
+    /// The bus's CAN adapter refuses frames, sustained (SLCAN BEL); the detail is the bus.
+    pub const ADAPTER_REFUSED: u16 = 7;
     pub const OTHER: u16 = 15;
 }
 
@@ -59,7 +61,9 @@ pub mod invalid {
     /// The quantities: an axis's encoder estimates, then the feedback fields.
     pub const ENCODER_POSITION: u32 = 0;
     pub const ENCODER_VELOCITY: u32 = 1;
-    pub const FIELDS: [&str; 10] = [
+    /// The torque a drive says it applied ([`super::Applied`]).
+    pub const APPLIED_TORQUE: u32 = 10;
+    pub const FIELDS: [&str; 11] = [
         "encoder estimate (position)",
         "encoder estimate (velocity)",
         "x_m",
@@ -70,6 +74,7 @@ pub mod invalid {
         "u_mps",
         "r_radps",
         "disturbance",
+        "applied torque",
     ];
     /// The detail for `quantity` (an index of [`FIELDS`]) wrong in the way `how`.
     pub const fn detail(quantity: u32, how: u32) -> u32 {
@@ -138,6 +143,9 @@ pub fn describe_fault(code: u16) -> String {
         fault_kind::HEARTBEAT_SILENT => "heartbeat silent".to_string(),
         fault_kind::BUS_ERROR => {
             format!("bus error on its bus (bus {detail}: a read or write failed, or the send queue stayed full)")
+        }
+        fault_kind::ADAPTER_REFUSED => {
+            format!("the CAN adapter of its bus (bus {detail}) refuses frames (BEL), sustained")
         }
         fault_kind::FEEDBACK_INVALID => {
             let d = u32::from(detail);

@@ -68,6 +68,15 @@ pub struct Start {
     pub ticks: u64,
 }
 
+/// Why [`PlantEndpoint::wait_start_until`] returned without a START.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoStart {
+    /// A STOP command or the stop flag.
+    Stopped,
+    /// No START by the time given.
+    TimedOut,
+}
+
 /// Why safe-stop was engaged.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SafeStopCause {
@@ -163,26 +172,49 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     /// STOP or the stop flag ends it (`None`). A START with t_0 too far from now or N = 0 is
     /// counted as a violation and ignored.
     pub fn wait_start(&mut self, stop: &AtomicBool) -> Option<Start> {
+        self.wait_start_until(stop, u64::MAX).ok()
+    }
+
+    /// [`wait_start`](Self::wait_start) bounded: no START by `until_ns` (the clock's time) is
+    /// [`NoStart::TimedOut`]. The drive's watchdog is fed at every beat.
+    pub fn wait_start_until(&mut self, stop: &AtomicBool, until_ns: u64) -> Result<Start, NoStart> {
         loop {
             self.beat(phase::READY);
             self.drive.keep_alive();
             if stop.load(Ordering::Relaxed) {
-                return None;
+                return Err(NoStart::Stopped);
             }
             while let Some(c) = self.transport.recv_command() {
                 match c.kind {
                     command_kind::START => {
                         if let Some(s) = self.accept_start(&c) {
-                            return Some(s);
+                            return Ok(s);
                         }
                     }
-                    command_kind::STOP => return None,
+                    command_kind::STOP => return Err(NoStart::Stopped),
                     command_kind::SAFE_STOP => {}
                     _ => self.violation(Violation::CommandUnknownKind, None, Example::Command(c)),
                 }
             }
             let now = self.clock.now_ns();
+            if now >= until_ns {
+                return Err(NoStart::TimedOut);
+            }
             self.clock.sleep_until_ns(now + timing::READY_BEAT_NS);
+        }
+    }
+
+    /// The START lead: sleeps until t_0 in beats of [`timing::READY_BEAT_NS`], feeding the
+    /// drive's watchdog at each (a lead may be up to [`timing::START_MAX_LEAD_NS`], twenty times
+    /// an ODrive's usual 50 ms `watchdog_timeout`).
+    fn lead(&mut self, t0_ns: u64) {
+        loop {
+            self.drive.keep_alive();
+            let now = self.clock.now_ns();
+            if now >= t0_ns {
+                return;
+            }
+            self.clock.sleep_until_ns(t0_ns.min(now + timing::READY_BEAT_NS));
         }
     }
 
@@ -225,6 +257,9 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         let (own0, ipc0) = crate::alloc_count::allocations();
         let beat_every = (timing::HEARTBEAT_PERIOD_NS / self.cfg.h_ns.max(1)).max(1);
         let h_s = self.cfg.h_s;
+        if !self.cfg.lockstep {
+            self.lead(start.t0_ns);
+        }
         self.beat(phase::RUNNING);
         let mut k = 0u64;
         let mut stopped_early = false;
@@ -498,7 +533,25 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         if applied.saturated {
             self.state.saturated_total += 1;
         }
-        self.state.prev_applied_wheel_nm = applied.wheel_nm;
+        // what the drive says it applied goes into the next state: judged like its feedback
+        // (a non-finite torque is a drive fault, and the state carries zero, never the NaN)
+        // (the supervisor's state check allows the same: the scenario's largest torque)
+        let max_nm = self.cfg.max_torque_nm * (1.0 + 1e-9);
+        let wrong = applied.wheel_nm.iter().find_map(|&t| invalid::how(t, max_nm));
+        let applied_ok = wrong.is_none();
+        if let Some(how) = wrong {
+            let fault = DriveFault {
+                code: fault_code(
+                    WHOLE_DRIVE,
+                    fault_kind::FEEDBACK_INVALID,
+                    invalid::detail(invalid::APPLIED_TORQUE, how),
+                ),
+                what: invalid::what(how),
+            };
+            self.next_flags |= state_flags::DRIVE_FAULT;
+            self.engage(k, SafeStopCause::DriveFault(fault));
+        }
+        self.state.prev_applied_wheel_nm = if applied_ok { applied.wheel_nm } else { [0.0; 2] };
         self.state.prev_step_ns = self.clock.now_ns().saturating_sub(t_start);
     }
 }

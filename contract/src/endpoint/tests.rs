@@ -100,8 +100,12 @@ struct RecDrive {
     /// How many writes the drive had seen when each injection came.
     writes_before_inject: Vec<usize>,
     refuse_inject: bool,
+    /// The virtual time of every keep_alive call.
+    keep_alives: Vec<u64>,
+    /// From this tick on, `write` says it applied this torque (a NaN, say).
+    bad_applied_from: Option<(u64, f64)>,
 }
-struct SharedDrive(Rc<RefCell<RecDrive>>);
+struct SharedDrive(Rc<RefCell<RecDrive>>, Shared);
 impl Drive for SharedDrive {
     fn name(&self) -> &str {
         "recording"
@@ -117,6 +121,9 @@ impl Drive for SharedDrive {
     }
     fn write(&mut self, k: u64, _t: f64, w: [f64; 2]) -> Applied {
         self.0.borrow_mut().writes.push((k, w));
+        if let Some((_, t)) = self.0.borrow().bad_applied_from.filter(|(from, _)| k >= *from) {
+            return Applied { wheel_nm: [t, 0.0], saturated: false };
+        }
         Applied { wheel_nm: w, saturated: false }
     }
     fn safe_stop(&mut self, k: u64, _t: f64) -> Applied {
@@ -139,6 +146,10 @@ impl Drive for SharedDrive {
     }
     fn shutdown(&mut self) {
         self.0.borrow_mut().shutdowns += 1;
+    }
+    fn keep_alive(&mut self) {
+        let now = self.1.borrow().now;
+        self.0.borrow_mut().keep_alives.push(now);
     }
 }
 
@@ -167,7 +178,7 @@ fn rig(c: PlantConfig) -> Rig {
     let drive = Rc::new(RefCell::new(RecDrive::default()));
     let ep = PlantEndpoint::new(
         c,
-        SharedDrive(drive.clone()),
+        SharedDrive(drive.clone(), world.clone()),
         VClock(world.clone()),
         VTransport(world.clone()),
         Status { role: crate::payload::role::PLANT, ..Default::default() },
@@ -619,3 +630,5 @@ fn a_feedback_fault_names_the_quantity_and_how() {
     assert_eq!(describe_fault(c), "axis 2: encoder estimate (position) out of any physical range");
     assert!(judge_feedback(&Feedback::default()).is_none());
 }
+
+mod lead;

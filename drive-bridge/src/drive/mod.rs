@@ -1,0 +1,492 @@
+//! The ODrive drive behind the plant endpoint. `read` takes one snapshot of every axis's
+//! feedback per tick, judges it (heartbeat error and state, encoder values, feedback and
+//! heartbeat age, bus errors, sustained adapter refusals) and runs the odometry on it; braking
+//! and `at_rest` use the same judged snapshot, so a value never judged never reaches a frame.
+//! `write` splits each side's wheel torque over that side's axes, divides by the gear ratio,
+//! applies the direction, clamps, and queues one Set_Input_Torque per axis; `safe_stop` brakes
+//! to rest within the contract's limit and then sets IDLE, or, on a drive fault, sends Estop at
+//! once on the priority lane, the torques still queued discarded.
+//! No call blocks: frames go through the bus send queues, feedback comes from atomics.
+//!
+//! The armed state has one owner: this value. Built right after start-up armed the axes, its
+//! `shutdown` (zero torque and IDLE on the priority lane, flushed) runs on every exit: from the
+//! endpoint, and from Drop on an error path or an unwinding panic. An aborting panic (release
+//! builds) is covered by the panic hook's Estop ([`crate::bus::port::install_panic_estop`]).
+//!
+//! On a fault of an axis, a 0.6 bridge asks it for Get_Error so that the disarm reason reaches
+//! the record and the report ([`telemetry`]).
+
+mod telemetry;
+pub use telemetry::TELEMETRY_EVERY;
+
+use crate::bus::{AxisShared, Bus, Encoder, Heartbeat};
+use crate::cansimple::{self, axis_state, cmd, names, Firmware};
+use crate::config::{BridgeConfig, Side};
+use crate::odometry::{Geometry, Odometry};
+use contract::check::limits;
+use contract::endpoint::{fault_code, fault_kind, invalid, Applied, Drive, DriveFault, Feedback};
+use contract::rt::now_ns;
+use contract::telemetry::DriveSample;
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::Arc;
+
+/// One axis as the tick sees it.
+pub struct Axis {
+    pub bus: usize,
+    pub node: u8,
+    pub side: Side,
+    pub direction: f64,
+    pub shared: Arc<AxisShared>,
+    /// This tick's encoder estimate (taken once per `read`, judged before use).
+    pub enc: Encoder,
+    /// This tick's heartbeat.
+    pub hb: Heartbeat,
+    last_pos_rev: f64,
+    /// The motor torque last handed to the bus for this axis [N·m].
+    last_sent_nm: f32,
+    /// Get_Error was asked of this axis (once per fault).
+    error_asked: bool,
+    /// When the Get_Error answer last published arrived [ns].
+    error_published_ns: u64,
+}
+
+/// Adapter refusals (BEL) a bus may have above its allowance before it is a bus fault: one
+/// refusal is a lost frame, ridden out like a dropped one; a sustained run of them (an adapter
+/// that refuses every frame, bus-off) is not.
+pub const REFUSAL_BUDGET: u64 = 20;
+/// The allowance: one refusal per this many ticks drains the budget again.
+pub const REFUSAL_ALLOWANCE_TICKS: u64 = 10;
+
+/// How often the drives' watchdogs are fed while READY and through the START lead [ns]: five
+/// times within the shortest `watchdog_timeout` an ODrive is usually given (50 ms).
+pub const KEEP_ALIVE_NS: u64 = 10_000_000;
+
+pub struct OdriveDrive {
+    pub fw: Firmware,
+    pub buses: Vec<Bus>,
+    pub bus_names: Vec<String>,
+    pub axes: Vec<Axis>,
+    odo: Odometry,
+    motor_limit_nm: f64,
+    feedback_timeout_ns: u64,
+    heartbeat_timeout_ns: u64,
+    /// Braking torque per axis, motor side [N·m], and the speed below which it ramps down.
+    brake_motor_nm: f64,
+    at_rest_mps: f64,
+    n_side: [f64; 2],
+    bus_errors0: Vec<u64>,
+    /// Per bus: adapter refusals seen so far, and the leaky bucket they fill (×10 per refusal,
+    /// −1 per tick).
+    refusals_seen: Vec<u64>,
+    refusal_bucket: Vec<u64>,
+    fault: Option<DriveFault>,
+    /// The faulted axis's error word when the fault was latched (before our Estop adds
+    /// ESTOP_REQUESTED to it).
+    fault_errors: u32,
+    /// Braking began: the torques queued before it were discarded.
+    braking: bool,
+    estop_sent: bool,
+    idle_sent: bool,
+    last_feed_ns: u64,
+    shut_down: bool,
+    telemetry: Option<contract::ipc::Pub<DriveSample>>,
+    /// Samples that could not be sent (the service refused a loan or a send).
+    pub telemetry_failed: u64,
+}
+
+fn side_index(s: Side) -> usize {
+    match s {
+        Side::Left => 0,
+        Side::Right => 1,
+    }
+}
+
+impl OdriveDrive {
+    /// `mass_kg` sizes the braking torque (deceleration × mass over the wheels). Build it as
+    /// soon as the axes are armed: from then on its Drop disarms them.
+    pub fn new(
+        cfg: &BridgeConfig,
+        buses: Vec<Bus>,
+        axes: Vec<Axis>,
+        geo: Geometry,
+        t_pose: [f64; 3],
+        mass_kg: f64,
+    ) -> Self {
+        let n_side = [Side::Left, Side::Right].map(|s| axes.iter().filter(|a| a.side == s).count().max(1) as f64);
+        let n_axes = axes.len().max(1) as f64;
+        let brake_wheel_nm = mass_kg * cfg.drive.brake_decel_mps2 * geo.wheel_radius_m / n_axes;
+        let d = &cfg.drive;
+        let bus_errors0 = buses.iter().map(|b| b.counters.hard_errors()).collect();
+        let refusals_seen = buses.iter().map(|b| b.counters.adapter_errors.load(Relaxed)).collect();
+        OdriveDrive {
+            fw: cfg.firmware(),
+            bus_names: buses.iter().map(|b| b.name.clone()).collect(),
+            refusal_bucket: vec![0; buses.len()],
+            buses,
+            axes,
+            odo: Odometry::new(geo, t_pose),
+            motor_limit_nm: d.motor_torque_limit_nm,
+            feedback_timeout_ns: d.feedback_timeout_ms * 1_000_000,
+            heartbeat_timeout_ns: d.heartbeat_timeout_ms.unwrap_or(3 * d.heartbeat_rate_ms) * 1_000_000,
+            brake_motor_nm: (brake_wheel_nm / geo.gear_ratio).min(d.motor_torque_limit_nm),
+            at_rest_mps: d.at_rest_mps,
+            n_side,
+            bus_errors0,
+            refusals_seen,
+            fault: None,
+            fault_errors: 0,
+            braking: false,
+            estop_sent: false,
+            idle_sent: false,
+            last_feed_ns: 0,
+            shut_down: false,
+            telemetry: None,
+            telemetry_failed: 0,
+        }
+    }
+
+    /// Publishes drive samples on `p` from now on.
+    pub fn with_telemetry(mut self, p: contract::ipc::Pub<DriveSample>) -> Self {
+        self.telemetry = Some(p);
+        self
+    }
+
+    /// On 0.6, asks a faulted axis for Get_Error (once): the answer names the disarm reason.
+    fn ask_why(&mut self, code: u16) {
+        let i = usize::from(code >> 10);
+        if self.fw != Firmware::V0_6 || i >= self.axes.len() || self.axes[i].error_asked {
+            return;
+        }
+        let (bus, node) = (self.axes[i].bus, self.axes[i].node);
+        self.axes[i].error_asked = self.buses[bus].try_send(cansimple::request(node, cmd::GET_ERROR));
+    }
+
+    /// One line of the fault for the bridge's log: the axis, its errors by name and, on 0.6,
+    /// the disarm reason; a bus's fault by the bus's name (off the tick path: it allocates).
+    pub fn fault_words(&self) -> Option<String> {
+        let f = self.fault?;
+        let (kind, detail) = ((f.code >> 6) & 0xF, usize::from(f.code & 0x3F));
+        if kind == fault_kind::BUS_ERROR || kind == fault_kind::ADAPTER_REFUSED {
+            let name = self.bus_names.get(detail).map_or("?", |s| s.as_str());
+            return Some(format!("bus `{name}`: {}", f.what));
+        }
+        let i = usize::from(f.code >> 10);
+        let a = self.axes.get(i)?;
+        let disarm = AxisShared::words(&a.shared.error).map(|(_, d, _)| d);
+        Some(format!(
+            "axis {i} (node {}): state {}, {}",
+            a.node,
+            axis_state::name(a.hb.state),
+            names::describe_fault(self.fw, self.fault_errors, disarm)
+        ))
+    }
+
+    /// Positions now become the odometry's zero (call right before the run).
+    pub fn zero_odometry(&mut self) {
+        self.snapshot();
+        for a in &mut self.axes {
+            a.last_pos_rev = f64::from(a.enc.pos_rev);
+        }
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<DriveFault> {
+        self.fault
+    }
+
+    /// This tick's feedback of every axis, read whole; an axis whose read was torn keeps the
+    /// last one (and its time, which the age checks then judge).
+    fn snapshot(&mut self) {
+        for a in &mut self.axes {
+            if let Some(e) = a.shared.encoder() {
+                a.enc = e;
+            }
+            if let Some(h) = a.shared.heartbeat() {
+                a.hb = h;
+            }
+        }
+    }
+
+    /// An axis whose encoder estimates are NaN, infinite or absurd: a position or a wheel
+    /// speed beyond the contract's physical ranges ([`limits`]). Named by the axis, so the
+    /// report says which encoder lied, before odometry could carry the value into a state.
+    fn judge_encoder(&self, i: usize, a: &Axis) -> Option<DriveFault> {
+        let (pos, vel) = (f64::from(a.enc.pos_rev), f64::from(a.enc.vel_revps));
+        let geo = self.odo.geo;
+        // a wheel's travel or speed, back at the ground
+        let checks = [
+            (invalid::ENCODER_POSITION, pos, geo.wheel_mps(pos, 1.0), limits::POSITION_M),
+            (invalid::ENCODER_VELOCITY, vel, geo.wheel_mps(vel, 1.0), limits::SPEED_MPS),
+        ];
+        checks.iter().find_map(|&(q, raw, at_ground, limit)| {
+            let how = invalid::how(raw, f64::MAX).or_else(|| invalid::how(at_ground, limit))?;
+            let what = match how {
+                invalid::NAN => "encoder estimate NaN",
+                invalid::INFINITE => "encoder estimate infinite",
+                _ => "encoder estimate out of any physical range",
+            };
+            Some(DriveFault { code: fault_code(i, fault_kind::FEEDBACK_INVALID, invalid::detail(q, how)), what })
+        })
+    }
+
+    fn check_axis(&self, i: usize, a: &Axis, now: u64) -> Option<DriveFault> {
+        if let Some(f) = self.judge_encoder(i, a) {
+            return Some(f);
+        }
+        let (err, state) = (a.hb.axis_error, a.hb.state);
+        if err != 0 {
+            return Some(DriveFault {
+                code: fault_code(i, fault_kind::AXIS_ERROR, err.trailing_zeros()),
+                what: names::lowest_error_name(self.fw, err),
+            });
+        }
+        if state != axis_state::CLOSED_LOOP_CONTROL && !self.idle_sent {
+            return Some(DriveFault {
+                code: fault_code(i, fault_kind::AXIS_STATE, u32::from(state)),
+                what: axis_state::name(state),
+            });
+        }
+        if now.saturating_sub(a.enc.at_ns) > self.feedback_timeout_ns {
+            return Some(DriveFault {
+                code: fault_code(i, fault_kind::FEEDBACK_SILENT, 0),
+                what: "encoder estimates silent",
+            });
+        }
+        if now.saturating_sub(a.hb.at_ns) > self.heartbeat_timeout_ns {
+            return Some(DriveFault { code: fault_code(i, fault_kind::HEARTBEAT_SILENT, 0), what: "heartbeat silent" });
+        }
+        None
+    }
+
+    /// Per tick, each bus: a read or write failure or a full queue, and the adapter's refusals
+    /// through the leaky bucket.
+    fn check_buses(&mut self) -> Option<DriveFault> {
+        for i in 0..self.buses.len() {
+            let c = &self.buses[i].counters;
+            // named by the first axis on that bus; the detail is the bus index
+            let axis = self.axes.iter().position(|a| a.bus == i).unwrap_or(0);
+            if c.hard_errors() > self.bus_errors0[i] {
+                return Some(DriveFault { code: fault_code(axis, fault_kind::BUS_ERROR, i as u32), what: "bus error" });
+            }
+            let seen = c.adapter_errors.load(Relaxed);
+            let new = seen.saturating_sub(self.refusals_seen[i]);
+            self.refusals_seen[i] = seen;
+            let b = &mut self.refusal_bucket[i];
+            *b = (*b + new * REFUSAL_ALLOWANCE_TICKS).saturating_sub(1);
+            if *b > REFUSAL_BUDGET * REFUSAL_ALLOWANCE_TICKS {
+                return Some(DriveFault {
+                    code: fault_code(axis, fault_kind::ADAPTER_REFUSED, i as u32),
+                    what: "the CAN adapter refuses frames (BEL), sustained",
+                });
+            }
+        }
+        None
+    }
+
+    fn check(&mut self, now: u64) -> Option<DriveFault> {
+        let axis_fault = self.axes.iter().enumerate().find_map(|(i, a)| self.check_axis(i, a, now));
+        // the buses' refusal buckets are kept every tick, whatever an axis says
+        let bus_fault = self.check_buses();
+        axis_fault.or(bus_fault)
+    }
+
+    fn wheel_speed(&self, a: &Axis) -> f64 {
+        self.odo.geo.wheel_mps(f64::from(a.enc.vel_revps), a.direction)
+    }
+
+    /// Queues one frame per axis without waiting; true if every one was queued.
+    fn send_all(&mut self, f: impl Fn(u8) -> cansimple::Frame) -> bool {
+        let mut all = true;
+        for a in &self.axes {
+            all &= self.buses[a.bus].try_send(f(a.node));
+        }
+        all
+    }
+
+    /// One frame per axis on the priority lane; true if every one was queued.
+    fn urgent_all(&mut self, f: impl Fn(u8) -> cansimple::Frame) -> bool {
+        let mut all = true;
+        for a in &self.axes {
+            all &= self.buses[a.bus].try_urgent(f(a.node));
+        }
+        all
+    }
+
+    /// Every bus forgets the torques it still holds (a fault or a stop was latched).
+    fn discard_queued(&mut self) {
+        for b in &mut self.buses {
+            b.discard_queued();
+        }
+    }
+
+    /// A motor torque to send: clamped to the motor's limit; anything not finite is 0 (the
+    /// endpoint and this drive judge every input before it gets here: this is the last guard).
+    fn motor_nm(&self, want: f64) -> f32 {
+        if want.is_finite() {
+            want.clamp(-self.motor_limit_nm, self.motor_limit_nm) as f32
+        } else {
+            0.0
+        }
+    }
+}
+
+impl Drive for OdriveDrive {
+    fn name(&self) -> &str {
+        "ODrive (CAN Simple)"
+    }
+
+    fn read(&mut self, k: u64, _t_s: f64) -> Result<Feedback, DriveFault> {
+        self.snapshot();
+        if self.fault.is_none() {
+            self.fault = self.check(now_ns());
+            if let Some(a) = self.fault.and_then(|f| self.axes.get(usize::from(f.code >> 10))) {
+                self.fault_errors = a.hb.axis_error;
+            }
+        }
+        self.publish_telemetry(k);
+        if let Some(f) = self.fault {
+            self.ask_why(f.code);
+            return Err(f);
+        }
+        let (mut ds, mut v) = ([0.0f64; 2], [0.0f64; 2]);
+        for a in &mut self.axes {
+            let s = side_index(a.side);
+            let pos = f64::from(a.enc.pos_rev);
+            ds[s] += self.odo.geo.wheel_mps(pos - a.last_pos_rev, a.direction) / self.n_side[s];
+            v[s] += self.odo.geo.wheel_mps(f64::from(a.enc.vel_revps), a.direction) / self.n_side[s];
+            a.last_pos_rev = pos;
+        }
+        let p = self.odo.update(ds[0], ds[1], v[0], v[1]);
+        Ok(Feedback {
+            x_m: p.x_m,
+            y_m: p.y_m,
+            xdot_mps: p.xdot_mps,
+            ydot_mps: p.ydot_mps,
+            theta_rad: p.theta_rad,
+            u_mps: p.u_mps,
+            r_radps: p.r_radps,
+            disturbance: [0.0; 7],
+        })
+    }
+
+    fn write(&mut self, _k: u64, _t_s: f64, wheel_nm: [f64; 2]) -> Applied {
+        let mut applied = Applied::default();
+        let gear = self.odo.geo.gear_ratio;
+        for i in 0..self.axes.len() {
+            let a = &self.axes[i];
+            let s = side_index(a.side);
+            let want = wheel_nm[s] / self.n_side[s] / gear * a.direction;
+            let sent = self.motor_nm(want);
+            // limited by the clamp (not by the f32 the frame carries)
+            applied.saturated |= want.abs() > self.motor_limit_nm;
+            let a = &mut self.axes[i];
+            self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
+            a.last_sent_nm = sent;
+            // what the drive was told, back at the wheel
+            applied.wheel_nm[s] += f64::from(sent) * gear * a.direction;
+        }
+        self.last_feed_ns = now_ns();
+        applied
+    }
+
+    fn safe_stop(&mut self, _k: u64, _t_s: f64) -> Applied {
+        if self.fault.is_some() {
+            // a drive fault: no braking we can trust; every axis to Estop (→ IDLE) at once, on
+            // the priority lane and ahead of every torque still queued (discarded). A full lane
+            // is queued again next tick until every axis's frame is in (Estop is idempotent).
+            if !self.estop_sent {
+                self.idle_sent = true;
+                self.discard_queued();
+                self.estop_sent = self.urgent_all(cansimple::estop);
+            }
+            return Applied::default();
+        }
+        if !self.braking {
+            // the torques the controller asked before the stop are not sent after it
+            self.braking = true;
+            self.discard_queued();
+        }
+        if self.at_rest() {
+            if !self.idle_sent {
+                // again next tick if any frame found the lane full
+                let zero = self.urgent_all(|n| cansimple::set_input_torque(n, 0.0));
+                self.idle_sent = zero & self.urgent_all(|n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE)));
+            }
+            return Applied::default();
+        }
+        // brake: torque against each wheel's motion (this tick's judged snapshot), ramped down
+        // over the last 0.05 m/s
+        let mut applied = Applied::default();
+        let gear = self.odo.geo.gear_ratio;
+        for i in 0..self.axes.len() {
+            let v = self.wheel_speed(&self.axes[i]);
+            let a = &self.axes[i];
+            let sent = self.motor_nm(-(self.brake_motor_nm * (v / 0.05).clamp(-1.0, 1.0)) * a.direction);
+            let a = &mut self.axes[i];
+            self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
+            a.last_sent_nm = sent;
+            applied.wheel_nm[side_index(a.side)] += f64::from(sent) * gear * a.direction;
+        }
+        self.last_feed_ns = now_ns();
+        applied
+    }
+
+    fn at_rest(&self) -> bool {
+        self.axes.iter().all(|a| self.wheel_speed(a).abs() < self.at_rest_mps)
+    }
+
+    fn keep_alive(&mut self) {
+        // feed each axis's watchdog while READY and through the START lead, every
+        // KEEP_ALIVE_NS however often this is called
+        let now = now_ns();
+        if now.saturating_sub(self.last_feed_ns) >= KEEP_ALIVE_NS {
+            self.last_feed_ns = now;
+            self.send_all(|n| cansimple::set_input_torque(n, 0.0));
+        }
+    }
+
+    fn shutdown(&mut self) {
+        // on every exit: every axis to zero torque and IDLE ahead of anything still queued,
+        // and the lanes flushed before the ports close
+        if self.shut_down {
+            return;
+        }
+        self.shut_down = true;
+        self.discard_queued();
+        for a in &self.axes {
+            self.buses[a.bus].send_urgent(cansimple::set_input_torque(a.node, 0.0));
+            self.buses[a.bus].send_urgent(cansimple::set_axis_state(a.node, u32::from(axis_state::IDLE)));
+        }
+        for b in &mut self.buses {
+            b.close();
+        }
+    }
+}
+
+impl Drop for OdriveDrive {
+    /// An error path or an unwinding panic after arming: the axes are disarmed all the same.
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+impl Axis {
+    pub fn new(bus: usize, node: u8, side: Side, direction: i8, shared: Arc<AxisShared>) -> Axis {
+        Axis {
+            bus,
+            node,
+            side,
+            direction: f64::from(direction),
+            shared,
+            enc: Encoder::default(),
+            hb: Heartbeat::default(),
+            last_pos_rev: 0.0,
+            last_sent_nm: 0.0,
+            error_asked: false,
+            error_published_ns: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,235 @@
+//! The drive's stop frames: Estop and the stop's zero torque + IDLE on the priority lane, ahead
+//! of every torque still queued (which is discarded), and queued again until every axis has
+//! them when that lane is full; the armed state idled on Drop; the judgement of each axis's
+//! encoder estimates (one snapshot a tick, used by braking too), the adapter's refusals, and
+//! on 0.6 the Get_Error asked of a faulted axis and the drive samples.
+
+use super::*;
+use crate::bus::TestLanes;
+use crate::cansimple::{self, Frame};
+use crate::stamped::join;
+use contract::endpoint::Drive;
+
+fn drive() -> (OdriveDrive, TestLanes) {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/odrive/bridge.toml");
+    let cfg = BridgeConfig::load(&p).expect("example config");
+    let (bus, rx) = Bus::detached("left");
+    let axes = (0..2).map(|n| Axis::new(0, n, Side::Left, 1, Arc::new(AxisShared::default()))).collect();
+    let geo = Geometry { wheel_radius_m: 0.1, half_track_m: 0.2, t_ahead_m: 0.1, gear_ratio: 10.0 };
+    (OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], 10.0), rx)
+}
+
+fn drain(rx: &mut TestLanes) -> Vec<Frame> {
+    rx.drain()
+}
+
+const FILLER: Frame = Frame { id: 0x7FF, len: 0, data: [0; 8], rtr: false };
+
+#[test]
+fn estop_is_queued_again_until_every_axis_has_it() {
+    let (mut d, mut rx) = drive();
+    // no heartbeat yet: the axes are not in closed-loop control, a drive fault
+    assert!(d.read(0, 0.0).is_err());
+    drain(&mut rx); // the Get_Error asked of axis 0 (0.6)
+    while d.buses[0].try_urgent(FILLER) {}
+    d.safe_stop(0, 0.0);
+    assert!(drain(&mut rx).iter().all(|f| *f == FILLER), "no Estop fits into a full priority lane");
+    d.safe_stop(1, 0.001);
+    let estops = [cansimple::estop(0), cansimple::estop(1)];
+    assert_eq!(drain(&mut rx), estops, "Estop for both axes once there is room");
+    d.safe_stop(2, 0.002);
+    assert!(drain(&mut rx).is_empty(), "and only once");
+}
+
+/// The full send queue: ~1 000 torque frames of before the fault still queued. Estop
+/// goes out first, and not one of them after it.
+#[test]
+fn estop_jumps_a_full_torque_queue_and_the_stale_torques_are_discarded() {
+    let (mut d, mut rx) = drive();
+    let stale = cansimple::set_input_torque(0, 0.9);
+    let mut queued = 0;
+    while d.buses[0].try_send(stale) {
+        queued += 1;
+    }
+    assert!(queued >= 1000, "{queued}");
+    assert!(d.read(0, 0.0).is_err(), "no heartbeat: a fault");
+    d.safe_stop(0, 0.0);
+    let sent = drain(&mut rx);
+    assert_eq!(sent[..2], [cansimple::estop(0), cansimple::estop(1)], "Estop first");
+    assert!(!sent.contains(&stale), "a stale torque after the Estop: {:?}", &sent[..4]);
+    assert_eq!(rx.counters.discarded_stale.load(Relaxed), queued, "every stale torque discarded and counted");
+}
+
+#[test]
+fn idle_at_rest_is_queued_again_until_every_axis_has_it() {
+    let (mut d, mut rx) = drive();
+    while d.buses[0].try_urgent(FILLER) {}
+    // no fault latched (read not called) and the wheels at rest: zero torque, then IDLE
+    d.safe_stop(0, 0.0);
+    assert!(drain(&mut rx).iter().all(|f| *f == FILLER));
+    d.safe_stop(1, 0.001);
+    let idle = |n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE));
+    let zero = |n| cansimple::set_input_torque(n, 0.0);
+    assert_eq!(drain(&mut rx), [zero(0), zero(1), idle(0), idle(1)]);
+    d.safe_stop(2, 0.002);
+    assert!(drain(&mut rx).is_empty());
+}
+
+/// Braking (a commanded safe-stop) discards what the controller asked before it: the first
+/// frames after the stop are the brake's, against each wheel's motion.
+#[test]
+fn braking_discards_the_torques_queued_before_the_stop() {
+    let (mut d, mut rx) = drive();
+    healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
+    assert!(d.read(0, 0.0).is_ok());
+    let before = cansimple::set_input_torque(0, 0.7);
+    for _ in 0..10 {
+        d.buses[0].try_send(before);
+    }
+    d.safe_stop(1, 0.001);
+    let sent = drain(&mut rx);
+    assert_eq!(sent.len(), 2, "{sent:?}");
+    for (n, f) in sent.iter().enumerate() {
+        let want = cansimple::set_input_torque(n as u8, -(d.brake_motor_nm as f32));
+        assert_eq!(*f, want, "axis {n}: full brake against a forward wheel");
+    }
+}
+
+/// An encoder that turns NaN after the last judged read never reaches a frame: braking uses
+/// the tick's judged snapshot, and the next read faults (Estop, no torque at all).
+#[test]
+fn a_nan_encoder_never_reaches_a_brake_frame() {
+    let (mut d, mut rx) = drive();
+    healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
+    assert!(d.read(0, 0.0).is_ok());
+    healthy(&d, &[(0.0, f32::NAN), (0.0, 5.0)]);
+    d.safe_stop(1, 0.001); // the snapshot of tick 0: both wheels forward
+    assert!(d.read(1, 0.001).is_err(), "the NaN is judged at the next read");
+    d.safe_stop(2, 0.002);
+    for f in drain(&mut rx) {
+        if f.id & 0x1F == u16::from(cmd::SET_INPUT_TORQUE) {
+            let t = f32::from_le_bytes([f.data[0], f.data[1], f.data[2], f.data[3]]);
+            assert!(t.is_finite(), "{f:?}");
+        }
+    }
+}
+
+/// The armed state's owner idles every axis when it is dropped: an error path after arming.
+#[test]
+fn dropping_the_drive_sends_zero_torque_and_idle_to_every_axis() {
+    let (mut d, mut rx) = drive();
+    d.buses[0].try_send(cansimple::set_input_torque(0, 0.5));
+    drop(d);
+    let idle = |n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE));
+    let zero = |n| cansimple::set_input_torque(n, 0.0);
+    assert_eq!(drain(&mut rx), [zero(0), idle(0), zero(1), idle(1)], "and the stale torque discarded");
+}
+
+/// One refusal now and then is a lost frame; two a tick (an adapter refusing every frame)
+/// is a bus fault within a few ticks, naming the bus.
+#[test]
+fn sustained_adapter_refusals_are_a_bus_fault_and_sparse_ones_are_not() {
+    let (mut d, _rx) = drive();
+    for k in 0..2000u64 {
+        healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+        if k % 20 == 0 {
+            d.buses[0].counters.adapter_errors.fetch_add(1, Relaxed);
+        }
+        assert!(d.read(k, 0.0).is_ok(), "tick {k}: one refusal every 20 ticks");
+    }
+    let mut faulted_at = None;
+    for k in 0..100u64 {
+        healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+        d.buses[0].counters.adapter_errors.fetch_add(2, Relaxed);
+        if let Err(f) = d.read(k, 0.0) {
+            assert_eq!((f.code >> 6) & 0xF, fault_kind::ADAPTER_REFUSED);
+            faulted_at = Some(k);
+            break;
+        }
+    }
+    // 2 a tick fill the bucket by 19 a tick: over 200 on the 11th tick
+    assert_eq!(faulted_at, Some(10));
+    assert_eq!(d.fault_words().unwrap(), "bus `left`: the CAN adapter refuses frames (BEL), sustained");
+}
+
+/// Every axis fresh, in closed-loop control without error, its encoder at `enc[i]`.
+fn healthy(d: &OdriveDrive, enc: &[(f32, f32)]) {
+    let now = now_ns();
+    for (a, &(pos, vel)) in d.axes.iter().zip(enc) {
+        a.shared.set_encoder(pos, vel, now);
+        a.shared.set_heartbeat(0, axis_state::CLOSED_LOOP_CONTROL, 0, now);
+    }
+}
+
+#[test]
+fn an_encoder_that_reads_nan_inf_or_absurd_is_a_fault_of_its_axis() {
+    use contract::endpoint::describe_fault;
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    assert!(d.read(0, 0.0).is_ok(), "a healthy drive reads");
+    // the geometry: 0.1 m wheels, gear 10: 1e3 m/s at the ground is 15 915 motor turns/s
+    let over = (1e3 / (std::f64::consts::TAU * 0.1) * 10.0 * 1.01) as f32;
+    let cases = [
+        ((1.0, f32::NAN), "axis 1: encoder estimate (velocity) NaN"),
+        ((f32::NEG_INFINITY, 0.0), "axis 1: encoder estimate (position) infinite"),
+        ((0.0, -over), "axis 1: encoder estimate (velocity) out of any physical range"),
+    ];
+    for ((pos, vel), words) in cases {
+        let (mut d, _rx) = drive();
+        healthy(&d, &[(0.0, 0.0), (pos, vel)]);
+        let f = d.read(0, 0.0).expect_err(words);
+        assert_eq!(describe_fault(f.code), words);
+        assert_eq!(d.fault(), Some(f), "latched");
+    }
+    // just inside the range is a fast wheel, not a fault
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, over / 1.02)]);
+    assert!(d.read(0, 0.0).is_ok());
+}
+
+/// On 0.6 a fault of axis 1 asks axis 1, and only it, for Get_Error, once; on 0.5.6 (where 0x03
+/// is Get_Motor_Error) nothing is asked. The answer names the disarm reason in the bridge's log.
+#[test]
+fn a_fault_asks_its_axis_for_get_error_once_on_0_6_only() {
+    let (mut d, mut rx) = drive();
+    assert_eq!(d.fw, Firmware::V0_6, "the example config is a 0.6 rig");
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.axes[1].shared.set_heartbeat(0x200, axis_state::IDLE, 0, now_ns());
+    assert!(d.read(0, 0.0).is_err());
+    assert!(d.read(1, 0.001).is_err());
+    assert_eq!(drain(&mut rx), [cansimple::request(1, cmd::GET_ERROR)]);
+    d.axes[1].shared.error.store(join(0x200, 0x200), now_ns());
+    let w = d.fault_words().unwrap();
+    assert!(w.contains("axis 1") && w.contains("DC_BUS_UNDER_VOLTAGE, disarm reason DC_BUS_UNDER_VOLTAGE"), "{w}");
+    d.fw = Firmware::V0_5_6;
+    d.axes[1].error_asked = false;
+    assert!(d.read(2, 0.002).is_err());
+    assert!(drain(&mut rx).is_empty(), "nothing asked on 0.5.6");
+    assert!(d.fault_words().unwrap().contains("CONTROLLER_FAILED"), "0x200 is CONTROLLER_FAILED on 0.5.6");
+}
+
+/// A sample carries what the drive sent, and leaves out (as absent) what is not finite or not
+/// physical: a NaN estimate never reaches the supervisor.
+#[test]
+fn a_sample_carries_what_the_drive_measured_and_leaves_out_what_is_not_physical() {
+    use contract::telemetry::{fields, DriveSampleChecker};
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.write(0, 0.0, [0.4, 0.0]);
+    let now = now_ns();
+    let sh = &d.axes[0].shared;
+    let fl = |a: f32, b: f32| join(a.to_bits(), b.to_bits());
+    sh.torques.store(fl(0.02, 0.019), now);
+    sh.bus.store(fl(24.0, 1.5), now);
+    sh.temperature.store(fl(f32::NAN, 30.0), now);
+    let s = d.sample(0, 7);
+    assert_eq!((s.seq, s.axis), (7, 0));
+    assert_eq!(s.torque_commanded_nm, 0.02f32, "0.4 N·m over two axes through gear 10");
+    assert_eq!((s.torque_target_nm, s.torque_estimate_nm, s.bus_voltage_v), (0.02, 0.019, 24.0));
+    assert_eq!(s.fields, fields::COMMANDED | fields::TORQUES | fields::BUS, "the NaN temperature left out");
+    assert!(DriveSampleChecker.check(&s, now_ns()).is_empty());
+    let sh = &d.axes[1].shared;
+    sh.torques.store(fl(f32::INFINITY, 0.0), now);
+    sh.bus.store(fl(-3.0, 0.0), now);
+    assert_eq!(d.sample(1, 7).fields, fields::COMMANDED);
+}

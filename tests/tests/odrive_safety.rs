@@ -1,0 +1,155 @@
+//! The bridge leaves no motor energised: what each exit of drive-bridge leaves the drives in,
+//! against drive-sim with the drives' usual 50 ms watchdog (which any gap in the frames trips,
+//! as a real ODrive's does). Each test reads drive-sim's own account of its axes (armed by the
+//! host, IDLE asked by the host, Estop, watchdog expired): no sleeps, no timing thresholds.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::Child;
+use wmr_hil_tests::odrive::*;
+use wmr_hil_tests::*;
+
+/// A bridge config for `fw` with `key = value` lines set under `[drive]`.
+fn config_with(dir: &Path, fw: &str, set: &[(&str, &str)]) -> PathBuf {
+    let p = bridge_config(dir, fw);
+    let mut text = std::fs::read_to_string(&p).unwrap();
+    for (k, v) in set {
+        let line = text.lines().find(|l| l.starts_with(&format!("{k} "))).map(str::to_string);
+        text = match line {
+            Some(l) => text.replace(&l, &format!("{k} = {v}")),
+            None => text.replacen("[drive]\n", &format!("[drive]\n{k} = {v}\n"), 1),
+        };
+    }
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Reads the bridge's stderr until a line contains `pat`; returns all it read.
+fn bridge_until(br: &mut Child, pat: &str) -> (BufReader<std::process::ChildStderr>, String) {
+    let mut err = BufReader::new(br.stderr.take().unwrap());
+    let mut seen = String::new();
+    let mut line = String::new();
+    loop {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "drive-bridge ended before `{pat}`: {seen}");
+        seen += &line;
+        if line.contains(pat) {
+            return (err, seen);
+        }
+    }
+}
+
+fn rest_of(mut err: BufReader<std::process::ChildStderr>) -> String {
+    let mut s = String::new();
+    let _ = std::io::Read::read_to_string(&mut err, &mut s);
+    s
+}
+
+fn sigint(c: &Child) {
+    // SAFETY: plain kill(2) on our child.
+    unsafe { libc::kill(c.id() as i32, libc::SIGINT) };
+}
+
+/// SIGINT while start-up waits for an axis that never arms (axis 1 refuses closed loop): the
+/// bridge ends at once, every axis it armed is set IDLE by the host, none by its watchdog.
+#[test]
+fn ctrl_c_during_start_up_sets_every_armed_axis_idle() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let dir = temp_dir("odi");
+        let cfg = config_with(&dir, fw, &[("startup_timeout_ms", "60000")]);
+        let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &["axis=1 refuse"]);
+        let br = bridge(&run_id("odi"), &cfg);
+        sim.wait_for("armed by the host", 3);
+        sigint(&br);
+        let idle = sim.wait_for("IDLE (asked by the host)", 3);
+        let out = br.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{fw}: {err}");
+        assert!(err.contains("interrupted during start-up: every axis set IDLE"), "{fw}: {err}");
+        let log = sim.log.clone() + &sim.stop();
+        for n in [0, 2, 3] {
+            assert!(idle.iter().any(|l| l.contains(&format!("node {n} IDLE"))), "{fw}: {idle:?}");
+        }
+        assert!(!log.contains("watchdog expired"), "{fw}: {log}");
+    }
+}
+
+/// Armed and READY, and no supervisor ever comes: the watchdogs are fed throughout (50 ms),
+/// and after `ready_timeout_ms` every axis is set IDLE by the host and the bridge exits 4.
+#[test]
+fn a_start_that_never_comes_ends_in_idle_and_not_in_a_watchdog_trip() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let dir = temp_dir("odn");
+        let cfg = config_with(&dir, fw, &[("ready_timeout_ms", "1500")]);
+        let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+        let id = run_id("odn");
+        let br = bridge(&id, &cfg);
+        sim.wait_for("armed by the host", 4);
+        let idle = sim.wait_for("IDLE (asked by the host)", 4);
+        let out = br.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(4), "{fw}: {err}");
+        assert!(err.contains("no START within ready_timeout_ms = 1500: every axis set IDLE"), "{fw}: {err}");
+        assert_eq!(idle.len(), 4);
+        let log = sim.log.clone() + &sim.stop();
+        assert!(!log.contains("watchdog expired"), "{fw}: the drives' watchdog fired while READY: {log}");
+        // a peer alone leaves the run's global management file, which a supervisor removes
+        let _ = contract_clean(&id);
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
+}
+
+/// A second plant on a run id that has one (an error of the IPC set-up): refused before a
+/// single axis is armed, since the bridge opens its services before start-up. The first
+/// bridge, stopped by SIGINT while READY, sets its axes IDLE.
+#[test]
+fn a_second_plant_on_the_run_id_is_refused_before_any_axis_is_armed() {
+    let _serial = one_at_a_time();
+    let id = run_id("od2");
+    let (dir_a, dir_b) = (temp_dir("od2a"), temp_dir("od2b"));
+    let (cfg_a, cfg_b) = (bridge_config(&dir_a, "0.6"), bridge_config(&dir_b, "0.6"));
+    let mut sim_a = Sim::start(&cfg_a, &dir_a.join("truth.csv"), &[]);
+    let sim_b = Sim::start(&cfg_b, &dir_b.join("truth.csv"), &[]);
+    let mut br_a = bridge(&id, &cfg_a);
+    let (err_a, _) = bridge_until(&mut br_a, "axes in CLOSED_LOOP_CONTROL");
+    let out = bridge(&id, &cfg_b).wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(5), "a second plant: {err}");
+    assert!(!err.contains("CLOSED_LOOP_CONTROL"), "{err}");
+    sigint(&br_a);
+    let idle = sim_a.wait_for("IDLE (asked by the host)", 4);
+    assert_eq!(idle.len(), 4);
+    assert!(br_a.wait().unwrap().success(), "{}", rest_of(err_a));
+    let log_a = sim_a.log.clone() + &sim_a.stop();
+    let log_b = sim_b.log.clone() + &sim_b.stop();
+    assert!(!log_b.contains("armed by the host"), "the second bridge armed an axis: {log_b}");
+    assert!(!log_a.contains("watchdog expired"), "{log_a}");
+    let _ = contract_clean(&id);
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
+/// An adapter that refuses every frame (BEL) from t = 1.5 s: a drive fault naming its bus,
+/// the run safe-stopped (exit 7 from the supervisor and from the bridge).
+#[test]
+fn an_adapter_that_refuses_every_frame_is_a_fault_of_its_bus() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let id = run_id("odb");
+        let dir = temp_dir("odb");
+        let cfg = bridge_config(&dir, fw);
+        let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["at=1.5s axis=2 bel"]);
+        let br = bridge(&id, &cfg);
+        let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
+        let out = br.wait_with_output().unwrap();
+        sim.stop();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code, 7, "{fw}: {rep:#}");
+        let what = rep["drive_fault"]["what"].as_str().unwrap();
+        assert!(what.contains("refuses frames (BEL)") && what.contains("bus 1"), "{fw}: {what}");
+        assert!(err.contains("bus `right`: the CAN adapter refuses frames (BEL), sustained"), "{fw}: {err}");
+        assert_eq!(out.status.code(), Some(7), "{fw}: {err}");
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
+}
