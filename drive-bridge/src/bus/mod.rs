@@ -445,4 +445,33 @@ mod tests {
         assert_eq!(got.as_slice(), [stale, estop(0)]);
         assert_eq!(bus.counters.discarded_stale.load(Relaxed), queued - 1);
     }
+
+    /// The panic hook's path: the Estop of every registered axis written straight to the port
+    /// (here a pipe standing for the adapter's serial line), parsed back as SLCAN frames.
+    #[test]
+    fn the_panic_estop_writes_every_axis_estop_to_its_port() {
+        use crate::cansimple::estop;
+        let mut fds = [0i32; 2];
+        // SAFETY: a pipe of our own; both ends closed below.
+        assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+        port::register_estop(fds[1], false, &[4, 5]).unwrap();
+        assert!(port::estop_now() >= 2);
+        let mut buf = [0u8; 256];
+        // SAFETY: reads into our buffer from our pipe.
+        let n = unsafe { libc::read(fds[0], buf.as_mut_ptr().cast(), buf.len()) };
+        assert!(n > 0);
+        let mut frames = Vec::new();
+        let mut split = slcan::Splitter::default();
+        split.feed(&buf[..n as usize], |l| {
+            if let slcan::Line::Frame(f) = l {
+                frames.push(f)
+            }
+        });
+        assert!(frames.contains(&estop(4)) && frames.contains(&estop(5)), "{frames:?}");
+        // SAFETY: closing our pipe's ends (the registered dup stays open, as in the bridge).
+        unsafe {
+            libc::close(fds[0]);
+            libc::close(fds[1]);
+        }
+    }
 }
