@@ -125,7 +125,7 @@ pub mod state_flags {
     pub const PREV_REJECTED: u32 = 1 << 1;
     /// Safe-stop is engaged: zero torque, brake applied.
     pub const SAFE_STOP: u32 = 1 << 2;
-    /// Last message of the run (seq = N, or the tick after a STOP): carries the final state.
+    /// Last message of the run (seq = N, or the tick a STOP's braking ended): the final state.
     pub const FINAL: u32 = 1 << 3;
     /// The run was stopped early by command.
     pub const STOPPED: u32 = 1 << 4;
@@ -142,8 +142,12 @@ pub mod state_flags {
     /// A live injection was refused since the last state (the drive cannot apply it, or one was
     /// still pending, or its arguments were bad).
     pub const INJECT_REFUSED: u32 = 1 << 9;
+    /// The plant is braking after a STOP (or the stop flag): torque is ignored, the robot is
+    /// brought to rest, and FINAL|STOPPED follows at rest or after
+    /// [`crate::timing::STOP_BRAKE_MAX_NS`]. Set on every state from the stop to FINAL.
+    pub const STOPPING: u32 = 1 << 10;
     /// Every bit defined in this version; any other bit set is a contract violation.
-    pub const KNOWN: u32 = (1 << 10) - 1;
+    pub const KNOWN: u32 = (1 << 11) - 1;
 }
 
 /// Torque answering state `seq`, controller → plant and supervisor.
@@ -511,7 +515,8 @@ mod tests {
             | DRIVE_FAULT
             | PEER_VIOLATION
             | INJECTED
-            | INJECT_REFUSED;
+            | INJECT_REFUSED
+            | STOPPING;
         assert_eq!(all, KNOWN);
         use torque_flags as t;
         assert_eq!(t::CLAMP_X | t::CLAMP_Y | t::NONFINITE_INPUT | t::NONFINITE_INTERNAL, t::KNOWN);

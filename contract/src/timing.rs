@@ -57,6 +57,12 @@ pub const FUTURE_SLACK_NS: u64 = 100_000;
 /// lockstep plant may sit in one tick before it reads the command).
 pub const STOP_WAIT_NS: u64 = 2_000_000_000;
 
+/// A stop brakes (IEC 60204-1 stop category 1): after STOP, the stop flag, or the run's last
+/// tick with the robot still moving, the plant brakes as SAFE_STOP does for at most this long
+/// before zero torque and IDLE. FINAL follows the stop, so this is below [`STOP_WAIT_NS`] with
+/// room for a busy machine: 2 m/s² ([`BRAKE_DECEL_MPS2`]) stops 3 m/s within it.
+pub const STOP_BRAKE_MAX_NS: u64 = 1_500_000_000;
+
 /// The controller endpoint's longest single wait for a state (it then looks at its commands and
 /// its heartbeat).
 pub const CONTROLLER_WAIT_NS: u64 = 50_000_000;

@@ -223,6 +223,7 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
     };
     ep.drive.zero_odometry();
     let s = ep.run(start, stop);
+    peer::print_stop("drive-bridge", ep.cfg.h_s, &s);
     Ok(print_end(&ep.drive, &s))
 }
 

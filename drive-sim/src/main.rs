@@ -79,6 +79,11 @@ struct Args {
     /// are real-time; the rig's loops sit on CPU 1 with --rt).
     #[arg(long)]
     rt: bool,
+    /// Print `drive-sim: mark: t = … s, u = … m/s, r = … rad/s` once, at the first tick of the
+    /// robot's time (from its first torque) at or after SECONDS: a moment a test can act on
+    /// (a Ctrl-C while the robot moves) without a sleep.
+    #[arg(long, value_name = "SECONDS")]
+    mark_at: Option<f64>,
 }
 
 fn parse_firmware(s: &str) -> Result<Firmware, String> {
@@ -109,8 +114,10 @@ struct Buses {
 
 impl Buses {
     /// Host → drives: every frame waiting on every bus, handed to its axes. Returns the bits
-    /// the host used on each bus.
-    fn receive(&mut self, fw: Firmware, axes: &mut [SimAxis], now: u64) -> Vec<u64> {
+    /// the host used on each bus. A change of an axis's state is printed with the truth at that
+    /// moment (`truth`: t [s], u [m/s], r [rad/s]), so a test reads how fast the robot went when
+    /// the host let go of it.
+    fn receive(&mut self, fw: Firmware, axes: &mut [SimAxis], now: u64, truth: [f64; 3]) -> Vec<u64> {
         let mut buf = [0u8; 4096];
         let mut host_bits = vec![0u64; self.ptys.len()];
         for (bi, p) in self.ptys.iter().enumerate() {
@@ -133,7 +140,8 @@ impl Buses {
                     let m = decode(fw, &f);
                     for x in axes.iter_mut().filter(|x| x.bus == bi && x.node == f.node()) {
                         if let Some(line) = x.handle(&m, now) {
-                            println!("drive-sim: {line}");
+                            let [t, u, r] = truth;
+                            println!("drive-sim: {line} [truth t = {t:.3} s, u = {u:+.4} m/s, r = {r:+.4} rad/s]");
                         }
                     }
                 }
@@ -304,7 +312,7 @@ fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], refusing: &mut [bool
 }
 
 fn main() -> Result<()> {
-    let a = Args::parse();
+    let mut a = Args::parse();
     let stop = Arc::new(AtomicBool::new(false));
     {
         let s = stop.clone();
@@ -391,8 +399,9 @@ fn main() -> Result<()> {
         next += h_ns;
         sleep_until_ns(next);
         let now = now_ns();
-        let host_bits = buses.receive(fw, &mut axes, now);
         let t_s = t_plant.map_or(0.0, |k| k as f64 * h_s);
+        let z = plant.state();
+        let host_bits = buses.receive(fw, &mut axes, now, [t_s, z[3], z[4]]);
         if t_plant.is_some() {
             apply_faults(&mut faults, &mut axes, &mut buses.refusing, t_s);
         }
@@ -415,6 +424,11 @@ fn main() -> Result<()> {
         }
         let z = plant.state();
         let (u, r) = (z[3], z[4]);
+        let t_robot = t_plant.map_or(0.0, |k| k as f64 * h_s);
+        if let Some(m) = a.mark_at.filter(|&m| t_plant.is_some() && t_robot >= m) {
+            a.mark_at = None;
+            println!("drive-sim: mark: t = {t_robot:.3} s (asked {m} s), u = {u:+.4} m/s, r = {r:+.4} rad/s");
+        }
         for x in axes.iter_mut() {
             let v_wheel = if x.left { u + b_m * r } else { u - b_m * r };
             x.vel_revps = v_wheel / r_m / std::f64::consts::TAU * gear * x.direction;

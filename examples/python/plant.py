@@ -4,7 +4,7 @@ Python binding (pip install iceoryx2==0.10.0).
 
 It speaks the plant side of the contract: READY beats until START, state k at t_k on an absolute
 clock, tau_k taken at t_k + D, late and invalid torques, the hold miss policy, its own watchdog,
-SAFE_STOP with braking to rest, STOP and the FINAL state, status heartbeats. The robot is a
+SAFE_STOP with braking to rest, STOP (braking to rest, then the FINAL state), status heartbeats. The robot is a
 kinematic model of the tracking point T with first-order speed dynamics (no slip, no skid):
 enough to close the loop and to pass `supervisor conform`.
 
@@ -22,7 +22,8 @@ import tomllib
 
 from wmr_contract import (AT_REST, BRAKE_ALPHA_RADPS2, BRAKE_DECEL_MPS2, CONTRACT_VERSION, DONE, FINAL, INJECT,
                           INJECT_REFUSED, PHASE_SAFE_STOP, PREV_MISSED, PREV_REJECTED, READY, ROLE_PLANT, RUNNING,
-                          SAFE_STOP, SAFE_STOP_CMD, START, START_MAX_LEAD_NS, STOP, STOPPED, WATCHDOG_TICKS,
+                          SAFE_STOP, SAFE_STOP_CMD, START, START_MAX_LEAD_NS, STOP, STOP_BRAKE_MAX_NS, STOPPED,
+                          STOPPING, WATCHDOG_TICKS,
                           HEARTBEAT_PERIOD_NS, READY_BEAT_NS, Command, Services, State, Status, Torque, now_ns,
                           sleep_until)
 
@@ -97,6 +98,7 @@ def main():
     robot = Robot(scn["initial"]["pose"])
     st = State()
     last_good, miss_run, safe, flags_next = (0.0, 0.0), 0, False, 0
+    stop_k, stop_in_safe = None, False  # a stop brakes to rest before FINAL (not in a safe-stop)
     beat(RUNNING)
     k = 0
     while True:
@@ -114,9 +116,15 @@ def main():
         st.x_m, st.y_m, st.xdot_mps, st.ydot_mps, st.theta_rad = x, y, xd, yd, th
         st.u_mps, st.r_radps = robot.u, robot.r
         st.flags = flags_next | (SAFE_STOP if safe else 0) | (AT_REST if robot.u == 0.0 and robot.r == 0.0 else 0)
-        last = k >= ticks or stopped
+        if stopped and stop_k is None and k < ticks:
+            stop_k, stop_in_safe = k, safe
+        at_rest = robot.u == 0.0 and robot.r == 0.0
+        stop_done = stop_k is not None and (stop_in_safe or at_rest or (k - stop_k) * h_ns >= STOP_BRAKE_MAX_NS)
+        last = k >= ticks or stop_done
         if last:
-            st.flags |= FINAL | (STOPPED if k < ticks else 0)
+            st.flags |= FINAL | (STOPPED if stop_k is not None and k < ticks else 0)
+        elif stop_k is not None:
+            st.flags |= STOPPING
         if a.bug == "final-seq-1e12" and k == 50:
             st.seq, st.flags = 10**12, st.flags | FINAL
         st.t_publish_ns = now_ns()
@@ -128,7 +136,7 @@ def main():
         sleep_until(t_nom + d_ns)
         tau, rejected = None, False
         while (t := Services.take(svc.torque, Torque)) is not None:
-            if safe:
+            if safe or stop_k is not None:
                 continue
             if t.seq == k:
                 if all(math.isfinite(v) and abs(v) <= max_tau for v in (t.tau_l_nm, t.tau_r_nm)):
@@ -139,7 +147,7 @@ def main():
                 st.late_total += 1
         t_step = now_ns()
         flags_next = 0
-        if safe:
+        if safe or stop_k is not None:
             robot.brake(h_s)
             st.prev_applied_wheel_nm[:] = (0.0, 0.0)
         else:

@@ -117,6 +117,26 @@ pub fn print_violations(name: &str, log: &ViolationLog) {
     }
 }
 
+/// One stderr line on how the plant let go of the robot: how long a stop braked, and whether
+/// it was at rest when torque went to zero (a stop whose bound cut it short says so).
+pub fn print_stop(name: &str, h_s: f64, s: &contract::endpoint::Summary) {
+    let rest = if s.at_rest_at_end { "at rest" } else { "still moving (the braking's bound was reached)" };
+    match s.stop {
+        Some(b) => {
+            let braked_s = (b.final_tick - b.from_tick + s.brake_after_final_ticks) as f64 * h_s;
+            eprintln!(
+                "{name}: stop at tick {}: braked {braked_s:.3} s (FINAL at tick {}), {rest} at zero torque",
+                b.from_tick, b.final_tick
+            );
+        }
+        None if s.brake_after_final_ticks > 0 => eprintln!(
+            "{name}: the run ended moving: braked {:.3} s after FINAL, {rest} at zero torque",
+            s.brake_after_final_ticks as f64 * h_s
+        ),
+        None => {}
+    }
+}
+
 /// The documented exit code of a peer for an error (README, "Exit codes"): 2 a bad
 /// configuration, 6 a contract-version mismatch, 5 anything else.
 pub fn exit_code(e: &(dyn std::error::Error + 'static)) -> u8 {

@@ -151,6 +151,7 @@ fn serve<D: endpoint::Drive, T: PlantTransport>(
         return Ok(());
     };
     let s = ep.run(start, stop);
+    peer::print_stop(NAME, ep.cfg.h_s, &s);
     peer::print_violations(NAME, &s.violations);
     if s.send_failures > 0 {
         eprintln!("plant-proc: warning: {} state/status sends failed (retried)", s.send_failures);

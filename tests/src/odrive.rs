@@ -193,9 +193,19 @@ pub fn startup_only(fw: &str, faults: &[&str], sim_args: &[&str]) -> (Option<i32
 /// `supervisor run --attach --json` of 10 s into `dir/run`, read until it says the run started
 /// (its stdout piped, for the report; its stderr returned so that it is not closed early).
 pub fn started_attached_run(id: &str, dir: &Path) -> (Child, std::io::BufReader<std::process::ChildStderr>) {
+    started_attached_run_with(id, dir, &[])
+}
+
+/// [`started_attached_run`] with more arguments.
+pub fn started_attached_run_with(
+    id: &str,
+    dir: &Path,
+    extra: &[&str],
+) -> (Child, std::io::BufReader<std::process::ChildStderr>) {
     let mut sup = supervisor()
         .args(["run", "--run-id", id, "--json", "--no-plots", "--attach", "--duration", "10", "--scenario"])
         .arg(scenario("u-shape.toml"))
+        .args(extra)
         .arg("--out")
         .arg(dir.join("run"))
         .stdout(Stdio::piped())
@@ -218,4 +228,42 @@ pub fn contract_clean(id: &str) -> usize {
         }
     }
     n
+}
+
+/// The truth's speed at rest, as the tests judge it when the host sets an axis IDLE: |u| below
+/// this [m/s] (four times the bridge's default `at_rest_mps`, which it applies per wheel to its
+/// odometry; the truth includes the slip odometry cannot see).
+pub const TRUTH_AT_REST_MPS: f64 = 0.02;
+/// And |r| below this [rad/s].
+pub const TRUTH_AT_REST_RADPS: f64 = 0.1;
+
+/// (t [s], u [m/s], r [rad/s]) of the truth that drive-sim prints beside an axis's change of
+/// state: `… [truth t = 4.123 s, u = +0.0012 m/s, r = -0.0000 rad/s]`.
+pub fn truth_of(line: &str) -> (f64, f64, f64) {
+    let field = |key: &str| -> f64 {
+        let rest = line.split(key).nth(1).unwrap_or_else(|| panic!("no `{key}` in {line}"));
+        rest.trim_start().split(' ').next().unwrap().parse().unwrap_or_else(|e| panic!("{e}: {line}"))
+    };
+    (field("truth t = "), field("u = "), field("r = "))
+}
+
+/// Asserts that every axis was set IDLE by the host (never by its watchdog or an Estop) with
+/// the truth at rest; returns the latest truth time of those lines [s].
+pub fn idle_at_rest(what: &str, sim_log: &str, lines: &[String]) -> f64 {
+    assert!(!sim_log.contains("watchdog expired") && !sim_log.contains("Estop"), "{what}: {sim_log}");
+    let mut t_last: f64 = 0.0;
+    for l in lines {
+        let (t, u, r) = truth_of(l);
+        assert!(u.abs() < TRUTH_AT_REST_MPS && r.abs() < TRUTH_AT_REST_RADPS, "{what}: moving at IDLE: {l}");
+        t_last = t_last.max(t);
+    }
+    t_last
+}
+
+/// drive-sim's `--mark-at` line says the robot is moving (the stop under test has something to
+/// brake): |u| at least 0.1 m/s.
+pub fn moving_at_mark(line: &str) {
+    let u: f64 =
+        line.split("u = ").nth(1).and_then(|r| r.split(' ').next()).and_then(|x| x.parse().ok()).unwrap_or(0.0);
+    assert!(u.abs() >= 0.1, "the robot is not moving at the mark: {line}");
 }

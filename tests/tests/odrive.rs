@@ -348,28 +348,30 @@ fn a_bus_load_over_80_percent_is_refused_with_the_numbers() {
     }
 }
 
-/// The supervisor itself killed mid-run (issue: nothing lost when the rig dies): its controller
-/// follows it, the bridge's plant watchdog safe-stops the robot, and every drive ends IDLE
-/// (asked by the bridge at rest, or Estop/watchdog). The folder is rebuilt by `supervisor report`.
+/// The supervisor itself killed mid-run (issue: nothing lost when the rig dies) while the robot
+/// moves (t = 1 s): its controller follows it, the bridge's plant watchdog safe-stops the
+/// robot, which brakes to rest, and only then is every axis set IDLE by the bridge (the truth
+/// drive-sim prints beside each IDLE is at rest). The folder is rebuilt by `supervisor report`.
 #[test]
 fn a_killed_supervisor_leaves_the_drives_idle_and_its_folder_readable() {
     let _serial = one_at_a_time();
     let id = run_id("odk9");
     let dir = temp_dir("odk9");
     let cfg = bridge_config(&dir, "0.6");
-    let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--mark-at", "1"]);
     let mut br = bridge(&id, &cfg);
     let (mut sup, _err) = started_attached_run(&id, &dir);
-    // the instant of the kill (not a synchronisation): the robot on its way
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let moving = sim.wait_for("drive-sim: mark", 1);
+    moving_at_mark(&moving[0]);
     // SAFETY: plain kill(2) on our child.
     unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
     sup.wait().unwrap();
-    let idle = sim.wait_for("IDLE", 4);
-    assert_eq!(idle.len(), 4, "{idle:?}");
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
     unsafe { libc::kill(br.id() as i32, libc::SIGTERM) };
     br.wait().unwrap();
-    sim.stop();
+    let log = sim.log.clone() + &sim.stop();
+    let t_idle = idle_at_rest("a killed supervisor", &log, &idle);
+    eprintln!("supervisor killed after `{}`, every axis IDLE at t = {t_idle:.3} s; {idle:?}", moving[0]);
     let out = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("ENDED WITHOUT ITS SUPERVISOR"), "{out:?}");
     let _ = contract_clean(&id);

@@ -153,3 +153,66 @@ fn an_adapter_that_refuses_every_frame_is_a_fault_of_its_bus() {
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     }
 }
+
+/// Every stop brakes (IEC 60204-1 stop category 1): Ctrl-C of the supervisor while the robot
+/// moves at 0.3 m/s. The bridge brakes to rest, FINAL|STOPPED follows, and only then are the
+/// axes set IDLE: the truth drive-sim prints beside each IDLE is at rest.
+#[test]
+fn ctrl_c_mid_run_brakes_to_rest_before_idle() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let id = run_id("odc");
+        let dir = temp_dir("odc");
+        let cfg = bridge_config(&dir, fw);
+        let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--mark-at", "1"]);
+        let br = bridge(&id, &cfg);
+        let (mut sup, err) = started_attached_run_with(&id, &dir, &["--rt", "--escalate-after", "1000000"]);
+        let moving = sim.wait_for("drive-sim: mark", 1);
+        moving_at_mark(&moving[0]);
+        sigint(&sup);
+        let idle = sim.wait_for("IDLE (asked by the host)", 4);
+        let sup_err = rest_of(err);
+        let mut stdout = String::new();
+        std::io::Read::read_to_string(sup.stdout.as_mut().unwrap(), &mut stdout).unwrap();
+        let code = sup.wait().unwrap().code();
+        let out = br.wait_with_output().unwrap();
+        let br_err = String::from_utf8_lossy(&out.stderr);
+        let log = sim.log.clone() + &sim.stop();
+        let t_idle = idle_at_rest(fw, &log, &idle);
+        eprintln!("{fw}: Ctrl-C after `{}`, every axis IDLE at t = {t_idle:.3} s; {idle:?}", moving[0]);
+        assert_eq!(code, Some(130), "{sup_err}");
+        let rep: serde_json::Value = serde_json::from_str(&stdout).expect("report");
+        assert_eq!(rep["run_end"]["ending"], "final", "FINAL after the braking: {rep:#}");
+        assert!(br_err.contains("braked") && br_err.contains("at rest at zero torque"), "{fw}: {br_err}");
+        assert_eq!(out.status.code(), Some(0), "{fw}: {br_err}");
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
+}
+
+/// `--duration 2`, shorter than the scenario: the run ends at tick N with the robot moving at
+/// about 0.5 m/s. FINAL at N (the record is the scenario's), then the bridge brakes to rest
+/// and only then sets the axes IDLE.
+#[test]
+fn a_run_shorter_than_its_scenario_brakes_to_rest_before_idle() {
+    let _serial = one_at_a_time();
+    let fw = "0.5.6";
+    let id = run_id("odd");
+    let dir = temp_dir("odd");
+    let cfg = bridge_config(&dir, fw);
+    let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let br = bridge(&id, &cfg);
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    let out = br.wait_with_output().unwrap();
+    let br_err = String::from_utf8_lossy(&out.stderr);
+    let log = sim.log.clone() + &sim.stop();
+    let t_idle = idle_at_rest(fw, &log, &idle);
+    eprintln!("{fw}: --duration 2 ended at t = 2 s, every axis IDLE at t = {t_idle:.3} s; {idle:?}");
+    assert_eq!(code, 0, "{rep:#}");
+    assert_eq!(rep["run_end"]["ending"], "final");
+    let last_u = rep["final_state"][3].as_f64().unwrap_or(f64::NAN);
+    assert!(last_u.abs() > 0.1, "the test needs a robot moving at N: u = {last_u}");
+    assert!(br_err.contains("the run ended moving: braked") && br_err.contains("at rest at zero torque"), "{br_err}");
+    assert_eq!(out.status.code(), Some(0), "{br_err}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}

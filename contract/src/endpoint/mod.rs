@@ -11,6 +11,7 @@
 
 pub mod drive;
 pub mod io;
+mod stop;
 #[cfg(test)]
 mod tests;
 
@@ -86,12 +87,32 @@ pub enum SafeStopCause {
     PeerViolation(Violation),
 }
 
+/// How a stop braked (a STOP or the stop flag before the run's last tick).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StopBrake {
+    /// The tick the stop was seen at.
+    pub from_tick: u64,
+    /// The FINAL state's tick.
+    pub final_tick: u64,
+    /// Ticks braked after FINAL (the braking ran into the run's last tick).
+    pub after_final_ticks: u64,
+    /// The drive said at rest when the braking ended (false: the bound cut it short).
+    pub at_rest: bool,
+}
+
 /// What a run came to, for the process to print and exit on.
 #[derive(Debug, Clone, Copy)]
 pub struct Summary {
     /// Ticks integrated (the seq of the final state).
     pub ticks_run: u64,
+    /// A STOP or the stop flag ended the run before its last tick.
     pub stopped_early: bool,
+    /// How that stop braked.
+    pub stop: Option<StopBrake>,
+    /// Ticks braked after FINAL (a stop's, or a run whose last tick came with the robot moving)
+    /// and whether the drive said at rest when the plant let go (zero torque, IDLE).
+    pub brake_after_final_ticks: u64,
+    pub at_rest_at_end: bool,
     pub safe_stop: Option<(u64, SafeStopCause)>,
     pub misses: u64,
     pub rejected: u64,
@@ -125,6 +146,10 @@ pub struct PlantEndpoint<D: Drive, C: Clock, T: PlantTransport> {
     /// after this one's INJECTED or INJECT_REFUSED).
     pending_inject: Option<InjectCommand>,
     send_failures: u64,
+    /// The tick at which a STOP (or the stop flag) was first seen: braking to rest from there.
+    stop_tick: Option<u64>,
+    /// That stop came while safe-stopped: its braking was the safe-stop's.
+    stop_in_safe_stop: bool,
     shut_down: bool,
 }
 
@@ -148,6 +173,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             next_flags: 0,
             pending_inject: None,
             send_failures: 0,
+            stop_tick: None,
+            stop_in_safe_stop: false,
             shut_down: false,
         }
     }
@@ -249,20 +276,20 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         }
     }
 
-    /// Runs ticks 0…N−1 and publishes the final state N (or the tick after a STOP). Never
-    /// panics on what a peer sends; returns what happened.
+    /// Runs ticks 0…N−1 and publishes the final state N, or, after a STOP, brakes to rest and
+    /// publishes FINAL|STOPPED then. Never panics on what a peer sends; returns what happened.
     pub fn run(&mut self, start: Start, stop: &AtomicBool) -> Summary {
         self.torques = TorqueChecker::new(start.ticks);
         self.state = State::default();
         let (own0, ipc0) = crate::alloc_count::allocations();
         let beat_every = (timing::HEARTBEAT_PERIOD_NS / self.cfg.h_ns.max(1)).max(1);
+        let brake_ticks = (timing::STOP_BRAKE_MAX_NS / self.cfg.h_ns.max(1)).max(1);
         let h_s = self.cfg.h_s;
         if !self.cfg.lockstep {
             self.lead(start.t0_ns);
         }
         self.beat(phase::RUNNING);
         let mut k = 0u64;
-        let mut stopped_early = false;
         loop {
             let t_nom = if self.cfg.lockstep { 0 } else { start.t0_ns + k * self.cfg.h_ns };
             if !self.cfg.lockstep {
@@ -270,35 +297,15 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 self.clock.sleep_until_ns(t_nom);
             }
             let t_wake = self.clock.now_ns();
-            let mut stopped = stop.load(Ordering::Relaxed);
-            while let Some(c) = self.transport.recv_command() {
-                match c.kind {
-                    command_kind::STOP => stopped = true,
-                    command_kind::SAFE_STOP => self.engage(k, SafeStopCause::Commanded),
-                    command_kind::START => self.violation(Violation::CommandBadStart, Some(k), Example::Command(c)),
-                    command_kind::INJECT => match InjectCommand::from_command(&c) {
-                        Ok(inj) if self.pending_inject.is_none() => self.pending_inject = Some(inj),
-                        Ok(_) => self.next_flags |= state_flags::INJECT_REFUSED,
-                        Err(_) => {
-                            self.next_flags |= state_flags::INJECT_REFUSED;
-                            self.violation(Violation::CommandBadInject, Some(k), Example::Command(c));
-                        }
-                    },
-                    _ => self.violation(Violation::CommandUnknownKind, Some(k), Example::Command(c)),
-                }
+            let stopped = self.take_commands(k) | stop.load(Ordering::Relaxed);
+            if stopped && self.stop_tick.is_none() && k < start.ticks {
+                self.stop_tick = Some(k);
+                // a safe-stop already braked (the supervisor sends STOP at rest, or after its own
+                // bound on the braking): FINAL at once, as before
+                self.stop_in_safe_stop = self.safe_stop.is_some();
             }
             let t_s = k as f64 * h_s;
-            // a live injection for tick j takes effect at that tick boundary: the drive is told
-            // before the step that ends at t_j (its last RK4 stage evaluates t_j, as it does
-            // for a scheduled one), so state j is the first to show it, and is flagged. A late
-            // one goes in for the next tick, the first it can still reach.
-            let mut inject_flag = 0;
-            if let Some(inj) = self.pending_inject.filter(|p| p.k <= k + 1 && k < start.ticks) {
-                self.pending_inject = None;
-                let j = k + 1;
-                let applied = self.safe_stop.is_none() && self.drive.inject(j, j as f64 * h_s, &inj);
-                inject_flag = if applied { state_flags::INJECTED } else { state_flags::INJECT_REFUSED };
-            }
+            let inject_flag = self.take_injection(k, start.ticks);
             // what a drive read is judged before it can reach a state: a NaN or absurd value
             // is a drive fault (safe-stop; the last good feedback is published)
             match self.drive.read(k, t_s).and_then(|f| judge_feedback(&f).map_or(Ok(f), Err)) {
@@ -310,23 +317,21 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             }
             self.fill_state(k, t_nom, t_wake, t_s);
             self.next_flags |= inject_flag;
-            let last = k >= start.ticks || stopped;
+            // a stop brakes: FINAL|STOPPED once the robot is at rest (as this state says) or
+            // the braking's bound is reached, never at the STOP itself while it moves
+            let stop_done = self
+                .stop_tick
+                .is_some_and(|s| self.stop_in_safe_stop || self.drive.at_rest() || k >= s.saturating_add(brake_ticks));
+            let last = k >= start.ticks || stop_done;
             if last {
                 self.state.flags |= state_flags::FINAL;
-                if stopped && k < start.ticks {
+                if self.stop_tick.is_some() && k < start.ticks {
                     self.state.flags |= state_flags::STOPPED;
-                    stopped_early = true;
                 }
+            } else if self.stop_tick.is_some() {
+                self.state.flags |= state_flags::STOPPING;
             }
-            self.state.t_publish_ns = self.clock.now_ns();
-            if !self.transport.send_state(&self.state) {
-                // one retry at once; a state that cannot be sent is counted and reported
-                self.send_failures += 1;
-                // a safe-stop's cause (a drive's fault code) outranks the note of a failed send
-                if !self.transport.send_state(&self.state) && self.safe_stop.is_none() {
-                    self.status.detail = detail::SEND_RETRIED;
-                }
-            }
+            self.publish_state();
             if last {
                 break;
             }
@@ -347,11 +352,22 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         self.status.last_seq = k;
         let (own, ipc) = crate::alloc_count::allocations();
         (self.status.loop_allocations, self.status.loop_allocations_ipc) = (own - own0, ipc - ipc0);
+        let first_brake = self.stop_tick.or(self.safe_stop.map(|s| s.0)).unwrap_or(k);
+        let until = if self.stop_in_safe_stop { k } else { first_brake.saturating_add(brake_ticks).max(k) };
+        let brake = self.brake_after_final(start, k, until);
         self.beat(phase::DONE);
         self.shutdown();
         Summary {
             ticks_run: k,
-            stopped_early,
+            stopped_early: self.stop_tick.is_some(),
+            stop: self.stop_tick.map(|from_tick| StopBrake {
+                from_tick,
+                final_tick: k,
+                after_final_ticks: brake.0,
+                at_rest: brake.1,
+            }),
+            brake_after_final_ticks: brake.0,
+            at_rest_at_end: brake.1,
             safe_stop: self.safe_stop,
             misses: self.state.misses_total,
             rejected: self.state.rejected_total,
@@ -359,6 +375,18 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             violations: self.violations,
             send_failures: self.send_failures,
             loop_allocations: (self.status.loop_allocations, self.status.loop_allocations_ipc),
+        }
+    }
+
+    fn publish_state(&mut self) {
+        self.state.t_publish_ns = self.clock.now_ns();
+        if !self.transport.send_state(&self.state) {
+            // one retry at once; a state that cannot be sent is counted and reported
+            self.send_failures += 1;
+            // a safe-stop's cause (a drive's fault code) outranks the note of a failed send
+            if !self.transport.send_state(&self.state) && self.safe_stop.is_none() {
+                self.status.detail = detail::SEND_RETRIED;
+            }
         }
     }
 
@@ -414,7 +442,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     /// τ_k: at the deadline (real-time) or as soon as it arrives (lockstep). Returns the torque
     /// to apply (None: miss) and whether a τ_k arrived but was rejected.
     fn take_torque(&mut self, k: u64, t_nom: u64) -> (Option<[f64; 2]>, bool) {
-        if self.safe_stop.is_some() {
+        if self.braking() {
             // ignored by design while braking: neither late nor rejected, but still checked
             while let Some(t) = self.transport.recv_torque() {
                 self.screen(&t, k);
@@ -430,7 +458,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                     return r;
                 }
                 let now = self.clock.now_ns();
-                if now >= give_up || self.safe_stop.is_some() {
+                if now >= give_up || self.braking() {
                     return (None, false);
                 }
                 if now < spin_until {
@@ -490,7 +518,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 self.state.late_total += 1;
             }
         }
-        if self.safe_stop.is_some() {
+        if self.braking() {
             return Some((None, false));
         }
         found
@@ -506,7 +534,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     #[inline]
     fn integrate(&mut self, k: u64, t_s: f64, tau: Option<[f64; 2]>, rejected: bool) {
         let t_start = self.clock.now_ns();
-        let applied = if self.safe_stop.is_some() {
+        let applied = if self.braking() {
             self.drive.safe_stop(k, t_s)
         } else {
             let wheel = match tau {

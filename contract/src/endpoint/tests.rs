@@ -104,6 +104,8 @@ struct RecDrive {
     keep_alives: Vec<u64>,
     /// From this tick on, `write` says it applied this torque (a NaN, say).
     bad_applied_from: Option<(u64, f64)>,
+    /// A robot that never comes to rest (a wheel off the ground, a brake that does not hold).
+    never_at_rest: bool,
 }
 struct SharedDrive(Rc<RefCell<RecDrive>>, Shared);
 impl Drive for SharedDrive {
@@ -131,7 +133,8 @@ impl Drive for SharedDrive {
         Applied::default()
     }
     fn at_rest(&self) -> bool {
-        self.0.borrow().brakes.len() >= 3
+        let d = self.0.borrow();
+        !d.never_at_rest && d.brakes.len() >= 3
     }
     fn inject(&mut self, k: u64, t_s: f64, inj: &InjectCommand) -> bool {
         let mut d = self.0.borrow_mut();
@@ -632,3 +635,4 @@ fn a_feedback_fault_names_the_quantity_and_how() {
 }
 
 mod lead;
+mod stop;

@@ -83,13 +83,13 @@ pub enum Msg {
 pub const RECORD_LENGTH_LIMIT: usize = 64 << 20;
 
 /// The descriptor of one of our own channels, from the schema this build writes for it.
-struct Own {
-    name: String,
-    data: Vec<u8>,
-    desc: MessageDescriptor,
+pub(crate) struct Own {
+    pub(crate) name: String,
+    pub(crate) data: Vec<u8>,
+    pub(crate) desc: MessageDescriptor,
 }
 
-fn own<T: foxglove::Encode>() -> Result<Own> {
+pub(crate) fn own<T: foxglove::Encode>() -> Result<Own> {
     let s = T::get_schema().ok_or_else(|| anyhow!("no schema"))?;
     let pool = DescriptorPool::decode(s.data.as_ref()).context("this build's own schema")?;
     let desc = pool.get_message_by_name(&s.name).ok_or_else(|| anyhow!("no {}", s.name))?;
@@ -101,7 +101,7 @@ fn own<T: foxglove::Encode>() -> Result<Own> {
 /// before it reads; the `run_folder` fuzz target found a damaged Header that asked for 4.2 GB.
 /// A file too short to hold a header, or whose first record is something else, is left to the
 /// reader to judge.
-fn check_header(path: &Path) -> Result<()> {
+pub(crate) fn check_header(path: &Path) -> Result<()> {
     use std::io::{Read, Seek, SeekFrom};
     let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut b = [0u8; 21];
@@ -126,8 +126,9 @@ fn check_header(path: &Path) -> Result<()> {
 
 /// Streams every recorded state and torque of `path` to `each`, in file order. A file that ends
 /// early (its writer killed: no footer, a chunk cut short) is read up to its last complete
-/// record: the answer says where the readable part ended and why. A file of which not even the
-/// start can be read is an error.
+/// record: the answer says where the readable part ended and why. One killed before its first
+/// chunk was flushed (in its first [`crate::output::mcap::FLUSH_PERIOD_MS`]) holds its header and part of a
+/// chunk: cut after 0 messages. A file whose start (magic and header) cannot be read is an error.
 pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
     check_header(path)?;
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
@@ -140,8 +141,8 @@ pub fn each_message(path: &Path, mut each: impl FnMut(Msg)) -> Result<Cut> {
     for (read, m) in reader.enumerate() {
         let m = match m {
             Ok(m) => m,
-            Err(e) if read > 0 => return Ok(Cut { after_messages: Some(read as u64), why: Some(e.to_string()) }),
-            Err(e) => return Err(e).with_context(|| format!("{}: not a readable MCAP file", path.display())),
+            // the header was checked: what follows it is a recording cut short, however early
+            Err(e) => return Ok(Cut { after_messages: Some(read as u64), why: Some(e.to_string()) }),
         };
         let topic = m.channel.topic.as_str();
         let is_state = topic == "/wmr/state";
