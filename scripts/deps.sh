@@ -28,4 +28,9 @@ if ! python3 -c "import mcap" >/dev/null 2>&1; then
   echo "deps: installing the MCAP Python reader (pip install mcap==1.6.0)"
   python3 -m pip install --quiet "mcap==1.6.0" </dev/null
 fi
+# an independent JUnit reader, the check of `supervisor test --junit`
+if ! python3 -c "import junitparser" >/dev/null 2>&1; then
+  echo "deps: installing the JUnit reader (pip install junitparser==3.2.0)"
+  python3 -m pip install --quiet "junitparser==3.2.0" </dev/null
+fi
 command -v cargo >/dev/null 2>&1 || { echo "deps: cargo not found: install the Rust toolchain (rustup)" >&2; exit 1; }

@@ -23,6 +23,11 @@ pub const DRIVE_FAULT: u8 = 7;
 /// The run passed, but its recording is incomplete: a write failed (a full disk, an I/O error)
 /// and `run.mcap` stopped; report.json `recording` says from when and what was lost.
 pub const RECORDING_INCOMPLETE: u8 = 8;
+/// `test` / `check`: every case ran, and a criterion failed (the JUnit file says which).
+pub const TEST_FAILED: u8 = 1;
+/// `test` / `check`: a case could not run (no report: a bad scenario, a missing binary, a
+/// plant that never came); an error of the suite, not a failure of the controller.
+pub const TEST_ERROR: u8 = 9;
 /// Stopped by SIGINT/SIGTERM; the report was still written.
 pub const INTERRUPTED: u8 = 130;
 

@@ -4,7 +4,8 @@
 //! Exit codes (documented in README.md): 0 success, 1 a comparison or check found differences
 //! (replay, conform, export, inject), 2 bad configuration or usage, 3 run failed by deadline
 //! policy, 4 a peer was lost, 5 internal error, 6 a peer broke the contract, 7 the plant's drive
-//! failed, 8 passed with its recording incomplete, 130 interrupted.
+//! failed, 8 passed with its recording incomplete, 9 a test case could not run (`test`,
+//! `check`; 1 there: a criterion failed), 130 interrupted.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -41,6 +42,10 @@ enum Cmd {
     Conform(cli::conform::Args),
     /// Summarise a finished run folder and render its plots again.
     Report(cli::report::Args),
+    /// Run a suite's cases in their modes and judge each on its recording (JUnit with --junit).
+    Test(cli::test::Args),
+    /// Judge one case of a suite on a run folder that exists already.
+    Check(cli::check::Args),
     /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
     Bench(cli::bench::Args),
     /// (internal) the bare periodic loop of `bench`.
@@ -66,6 +71,8 @@ fn main() -> ExitCode {
         Cmd::SweepMerge(a) => cli::sweep::merge(a),
         Cmd::Run(a) => cli::run::run(*a),
         Cmd::Report(a) => cli::report::run(a),
+        Cmd::Test(a) => cli::test::run(a),
+        Cmd::Check(a) => cli::check::run(a),
         Cmd::Conform(a) => cli::conform::run(a),
         Cmd::Replay(a) => cli::replay::run(a),
         Cmd::Export(a) => cli::export::run(a),

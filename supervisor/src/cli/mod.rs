@@ -3,6 +3,7 @@
 //! `crate::output::results`, `crate::runfile`, `crate::scenario`).
 
 pub mod bench;
+pub mod check;
 pub mod conform;
 pub mod export;
 pub mod inject;
@@ -11,3 +12,4 @@ pub mod report;
 pub mod run;
 pub mod simulate;
 pub mod sweep;
+pub mod test;

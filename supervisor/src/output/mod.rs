@@ -10,4 +10,5 @@ pub mod plots;
 pub mod present;
 pub mod report;
 pub mod results;
+pub mod verdict;
 pub mod violations;

@@ -45,3 +45,43 @@ impl Progress {
         }
     }
 }
+
+/// A suite's progress: a bar over its case runs on a terminal, one line per finished run
+/// otherwise.
+pub struct SuiteProgress {
+    bar: Option<ProgressBar>,
+}
+
+impl SuiteProgress {
+    pub fn new(runs: u64) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = ProgressBar::new(runs);
+            b.set_style(
+                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} case runs  {msg}")
+                    .expect("valid template")
+                    .progress_chars("=> "),
+            );
+            b
+        });
+        SuiteProgress { bar }
+    }
+    pub fn start(&self, what: &str) {
+        if let Some(b) = &self.bar {
+            b.set_message(what.to_string());
+        }
+    }
+    pub fn done(&self, line: &str) {
+        match &self.bar {
+            Some(b) => {
+                b.println(line);
+                b.inc(1);
+            }
+            None => eprintln!("{line}"),
+        }
+    }
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}

@@ -4,3 +4,4 @@
 pub mod folder;
 pub mod mcap;
 pub mod recover;
+pub mod signals;

@@ -130,6 +130,14 @@ pub(super) fn watch(
         if step.stop && !step.noted().any(|c| c == Cause::Interrupted) && m.end().is_none() {
             event(col, "stop", "STOP sent");
         }
+        // the commands as events of their own, after the causes that sent them (a suite's
+        // response-within criteria time them from a cause: docs/testing.md)
+        if step.safe_stop {
+            event(col, "safe_stop_sent", "SAFE_STOP commanded");
+        }
+        if step.stop {
+            event(col, "stop_sent", "STOP sent");
+        }
     }
     progress.finish();
     m.end().cloned()

@@ -1,0 +1,303 @@
+//! `supervisor test SUITE.toml`: every case of a suite in every mode it names, one run folder
+//! per case and mode under one suite folder, each judged on what it recorded (`verdict`), a
+//! table, `verdict.json` per folder, JUnit XML. Each run is this executable again as a child
+//! (`simulate` for sil, `run` for the rig modes), so a case runs exactly as a user's command
+//! would, and a crash of one is the case's error, not the suite's.
+
+use crate::exit::{self, Outcome, WithCode};
+use crate::output::verdict as out;
+use crate::runfile::signals;
+use anyhow::{anyhow, Context, Result};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Instant;
+use verdict::junit::CaseRun;
+use verdict::{Case, Mode, Suite};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The suite file (TOML; docs/testing.md).
+    pub suite: PathBuf,
+    /// Only these modes (repeatable); a case runs in the modes it names that are given here.
+    #[arg(long, value_parser = parse_mode)]
+    pub mode: Vec<Mode>,
+    /// Only the cases whose name matches this glob (`settles*`).
+    #[arg(long)]
+    pub case: Option<String>,
+    /// Write the verdict as JUnit XML here.
+    #[arg(long)]
+    pub junit: Option<PathBuf>,
+    /// The suite folder (default: runs/suite-NAME-UNIX_TIME); it must not exist yet.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run ids are PREFIX-1, PREFIX-2, … (default: s<pid>); bench's plant command gets its own.
+    #[arg(long)]
+    pub run_id_prefix: Option<String>,
+}
+
+pub fn parse_mode(s: &str) -> Result<Mode, String> {
+    Mode::parse(s).ok_or_else(|| format!("`{s}`: expected sil, lockstep, rt or bench"))
+}
+
+/// The folder name of a case in a mode: the name's letters and digits, dashes elsewhere.
+pub fn slug(case: &str, mode: Mode) -> String {
+    let s: String =
+        case.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect();
+    let s = s.split('-').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("-");
+    format!("{}-{}", if s.is_empty() { "case" } else { &s }, mode.name())
+}
+
+pub fn run(a: Args) -> Outcome {
+    let suite = verdict::load(&a.suite).code(exit::CONFIG)?;
+    let cases = verdict::suite::select(&suite, a.case.as_deref())
+        .map_err(|e| anyhow!("--case {:?}: {e}", a.case.as_deref().unwrap_or("")))
+        .code(exit::CONFIG)?;
+    let plan: Vec<(&Case, Mode)> = cases
+        .iter()
+        .flat_map(|c| c.modes.iter().filter(|m| a.mode.is_empty() || a.mode.contains(m)).map(move |m| (*c, *m)))
+        .collect();
+    if plan.is_empty() {
+        return Err(anyhow!("{}: no case runs in the modes and cases asked for", a.suite.display())).code(exit::CONFIG);
+    }
+    let dir = a.out.clone().unwrap_or_else(|| {
+        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        PathBuf::from("runs").join(format!("suite-{}-{now}", slug(&suite.name, Mode::Sil).trim_end_matches("-sil")))
+    });
+    if dir.exists() {
+        return Err(anyhow!("{}: the suite folder exists already (give another --out)", dir.display()))
+            .code(exit::CONFIG);
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display())).code(exit::INTERNAL)?;
+    let prefix = a.run_id_prefix.clone().unwrap_or_else(|| format!("s{}", std::process::id()));
+    let bar = crate::run::progress::SuiteProgress::new(plan.len() as u64);
+    let mut runs = Vec::new();
+    for (i, (case, mode)) in plan.iter().enumerate() {
+        bar.start(&format!("{} ({})", case.name, mode.name()));
+        let id = format!("{prefix}-{}", i + 1);
+        let r = run_case(&suite, case, *mode, &dir, &id);
+        let word = match &r.error {
+            Some(_) => verdict::Verdict::Error,
+            None => verdict::overall(&r.judgements),
+        };
+        bar.done(&format!(
+            "[{}/{}] {} ({}): {} in {:.1} s",
+            i + 1,
+            plan.len(),
+            case.name,
+            mode.name(),
+            word.name(),
+            r.time_s
+        ));
+        runs.push(r);
+    }
+    bar.finish();
+    finish(&suite, &runs, &dir, a.junit.as_deref())
+}
+
+/// Prints the table and counts, writes JUnit; the exit code of the whole.
+pub fn finish(suite: &Suite, runs: &[CaseRun], dir: &Path, junit: Option<&Path>) -> Outcome {
+    print!("{}", out::table(runs));
+    let [pass, fail, skip, err] = out::counts(runs);
+    println!("suite {}: {pass} passed, {fail} failed, {skip} skipped, {err} errors — {}", suite.name, dir.display());
+    if let Some(p) = junit {
+        std::fs::write(p, verdict::junit::report(&suite.name, runs))
+            .with_context(|| format!("writing {}", p.display()))
+            .code(exit::INTERNAL)?;
+    }
+    Ok(if err > 0 {
+        exit::TEST_ERROR
+    } else if fail > 0 {
+        exit::TEST_FAILED
+    } else {
+        exit::OK
+    })
+}
+
+/// One case in one mode: its folder, the child run, the evaluation. Never fails: what goes
+/// wrong is the run's `error`.
+fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) -> CaseRun {
+    let folder = dir.join(slug(&case.name, mode));
+    let t = Instant::now();
+    let criteria = case.expect.iter().map(|e| e.name.clone()).collect();
+    let mut r = CaseRun {
+        case: case.name.clone(),
+        mode,
+        judgements: Vec::new(),
+        error: None,
+        criteria,
+        time_s: 0.0,
+        folder: folder.clone(),
+        attachments: Vec::new(),
+    };
+    match launch(suite, case, mode, &folder, run_id).and_then(|()| signals::read(&folder, mode)) {
+        Ok(rec) => r.judgements = verdict::evaluate(&case.expect, &rec),
+        Err(e) => r.error = Some(format!("{e:#}")),
+    }
+    r.time_s = t.elapsed().as_secs_f64();
+    r.attachments = attachments(&folder);
+    let v = out::json(&suite.name, &r);
+    let _ = std::fs::write(folder.join("verdict.json"), serde_json::to_string_pretty(&v).unwrap_or_default());
+    r
+}
+
+fn attachments(folder: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(folder)
+        .map(|d| d.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "png")).collect())
+        .unwrap_or_default();
+    v.sort();
+    v.push(folder.join("report.json"));
+    v
+}
+
+/// The case's scenario: the file itself, or (with `set`) a copy with those keys replaced.
+fn scenario_for(case: &Case, folder: &Path) -> Result<PathBuf> {
+    if case.set.is_empty() {
+        return Ok(case.scenario.clone());
+    }
+    let text =
+        std::fs::read_to_string(&case.scenario).with_context(|| format!("reading {}", case.scenario.display()))?;
+    let mut doc: toml::Table = toml::from_str(&text).with_context(|| format!("{}", case.scenario.display()))?;
+    for (path, v) in &case.set {
+        let keys: Vec<&str> = path.split('.').collect();
+        let (last, tables) = keys.split_last().ok_or_else(|| anyhow!("set: an empty key"))?;
+        let mut t = &mut doc;
+        for k in tables {
+            t = t
+                .entry(k.to_string())
+                .or_insert_with(|| toml::Value::Table(Default::default()))
+                .as_table_mut()
+                .ok_or_else(|| anyhow!("set.{path}: `{k}` is not a table in {}", case.scenario.display()))?;
+        }
+        t.insert(last.to_string(), v.clone());
+    }
+    let p = folder.with_extension("scenario.toml");
+    std::fs::write(&p, toml::to_string(&doc)?).with_context(|| format!("writing {}", p.display()))?;
+    Ok(p)
+}
+
+/// The child's arguments for `case` in `mode` into `folder`.
+fn child_args(case: &Case, mode: Mode, scenario: &Path, folder: &Path, run_id: &str) -> Vec<String> {
+    let mut v: Vec<String> = if mode == Mode::Sil { vec!["simulate".into()] } else { vec!["run".into()] };
+    v.extend(["--scenario".into(), scenario.display().to_string(), "--controller".into(), case.controller.clone()]);
+    v.extend(["--json".into(), "--out".into(), folder.display().to_string()]);
+    if let Some([x, y, th]) = case.initial {
+        v.extend(["--initial".into(), format!("{x},{y},{th}")]);
+    }
+    if let Some(d) = case.duration_s {
+        v.extend(["--duration".into(), d.to_string()]);
+    }
+    for i in &case.inject {
+        // SIL has no processes to stall, kill or cut: those faults are the rig's alone (the
+        // case's log says so), the physical ones it applies as the rig does
+        if mode == Mode::Sil && rig_only(i) {
+            eprintln!("supervisor test: {}: sil leaves out the rig fault `{i}`", case.name);
+            continue;
+        }
+        v.extend(["--inject".into(), i.clone()]);
+    }
+    match mode {
+        Mode::Sil => {}
+        Mode::Lockstep => v.push("--lockstep".into()),
+        Mode::Rt => {}
+        Mode::Bench => v.push("--attach".into()),
+    }
+    if mode != Mode::Sil {
+        v.extend(["--run-id".into(), run_id.into()]);
+        v.extend(case.args.iter().cloned());
+    }
+    v
+}
+
+/// An injection of the rig's processes or messages (stall, kill, delay, drop, corrupt).
+fn rig_only(spec: &str) -> bool {
+    spec.split_whitespace()
+        .any(|w| matches!(w, "kind=stall" | "kind=kill" | "kind=delay" | "kind=drop" | "kind=corrupt"))
+}
+
+/// Runs the case's child (and, in bench mode, the suite's plant command) to its end, its
+/// output in `folder.log`. A run that ends with its report is done whatever its exit code (a
+/// negative case expects a failure); one that leaves no report could not run.
+fn launch(suite: &Suite, case: &Case, mode: Mode, folder: &Path, run_id: &str) -> Result<()> {
+    let scenario = scenario_for(case, folder)?;
+    let exe = std::env::current_exe().context("locating the supervisor executable")?;
+    let log_path = folder.with_extension("log");
+    let log = std::fs::File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
+    let mut plant = match (mode, &suite.bench_plant) {
+        (Mode::Bench, Some(cmd)) => Some(BenchPlant::start(cmd, run_id, &log)?),
+        _ => None,
+    };
+    let args = child_args(case, mode, &scenario, folder, run_id);
+    let out = Command::new(&exe)
+        .args(&args)
+        .stdin(Stdio::null())
+        .stderr(log.try_clone()?)
+        .output()
+        .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))?;
+    if let Some(p) = plant.as_mut() {
+        p.finish();
+    }
+    if mode == Mode::Sil && out.status.success() {
+        // simulate prints its result; the folder gets it as its report, with the outcome SIL has
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).context("simulate's JSON")?;
+        v["outcome"] = "passed".into();
+        v["mode"] = "sil".into();
+        std::fs::write(folder.join("report.json"), serde_json::to_string_pretty(&v)?)?;
+    }
+    if !folder.join("report.json").exists() {
+        let tail = std::fs::read_to_string(&log_path).unwrap_or_default();
+        let last: Vec<&str> = tail.lines().rev().take(3).collect();
+        return Err(anyhow!(
+            "`supervisor {}` ended ({}) without a report: {}",
+            args[0],
+            out.status,
+            last.into_iter().rev().collect::<Vec<_>>().join(" / ")
+        ));
+    }
+    Ok(())
+}
+
+/// The bench's plant for one case (a drive bridge): started before the run, `{run_id}` in its
+/// arguments replaced; after the run, given 10 s to end on its own, then killed and reaped.
+struct BenchPlant(std::process::Child);
+
+impl BenchPlant {
+    fn start(cmd: &[String], run_id: &str, log: &std::fs::File) -> Result<BenchPlant> {
+        let words: Vec<String> = cmd.iter().map(|w| w.replace("{run_id}", run_id)).collect();
+        let (prog, rest) = words.split_first().ok_or_else(|| anyhow!("suite.bench_plant is empty"))?;
+        // a bare name is looked for beside this executable first (the workspace's binaries), then
+        // on PATH
+        let beside = std::env::current_exe().ok().and_then(|e| e.parent().map(|d| d.join(prog)));
+        let prog = match beside.filter(|p| !prog.contains('/') && p.exists()) {
+            Some(p) => p,
+            None => PathBuf::from(prog),
+        };
+        let child = Command::new(&prog)
+            .args(rest)
+            .stdin(Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log.try_clone()?)
+            .spawn()
+            .with_context(|| format!("starting the bench plant `{}`", words.join(" ")))?;
+        Ok(BenchPlant(child))
+    }
+    fn finish(&mut self) {
+        let until = Instant::now() + std::time::Duration::from_secs(10);
+        while Instant::now() < until {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for BenchPlant {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}

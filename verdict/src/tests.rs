@@ -1,0 +1,255 @@
+//! The evaluator on synthetic signals and events (windows, edges, an event that never comes,
+//! an empty window, NaN, an absent signal), the suite parser's refusals, and JUnit's shape.
+
+use crate::eval::*;
+use crate::suite::*;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+const HEAD: &str = "[suite]\nname = \"s\"\nmodes = [\"lockstep\"]\n[[case]]\nname = \"c\"\nscenario = \"x.toml\"\n";
+
+fn expect_of(toml_expect: &str) -> Expect {
+    let text = format!("{HEAD}[[case.expect]]\n{toml_expect}\n");
+    let s = parse(&text, Path::new("/suites/t.toml")).unwrap_or_else(|e| panic!("{e}"));
+    s.cases[0].expect[0].clone()
+}
+
+/// A ramp v = t over t = 0, 0.1, …, 1.0 on /wmr/tracking.e_norm_m, plus `extra` events.
+fn rec(mode: Mode, events: &[(&str, f64)]) -> Recording {
+    let t: Vec<f64> = (0..=10).map(|i| i as f64 / 10.0).collect();
+    let mut signals = BTreeMap::new();
+    signals.insert("/wmr/tracking.e_norm_m".to_string(), Signal { t_s: t.clone(), v: t.clone() });
+    Recording {
+        mode,
+        report: serde_json::json!({"outcome": "passed", "settling_time_s_2mm": 0.8, "timing": {"loop_latency_us": {"p99": 42.0}}, "never": null}),
+        signals,
+        topics: BTreeSet::from(["/wmr/tracking".to_string(), "/wmr/state".to_string()]),
+        events: events.iter().map(|(n, t)| Event { name: n.to_string(), t_s: *t }).collect(),
+    }
+}
+
+fn verdict(e: &str, r: &Recording) -> Judgement {
+    evaluate_one(&expect_of(e), r)
+}
+
+#[test]
+fn a_window_includes_both_edges() {
+    let r = rec(Mode::Lockstep, &[]);
+    // samples 0.3 … 0.6 inside [0.3, 0.6]: their max is 0.6, exactly the bound
+    let j = verdict("signal = \"/wmr/tracking.e_norm_m\"\nalways = { max = 0.6 }\nwindow_s = [0.3, 0.6]", &r);
+    assert_eq!(j.verdict, Verdict::Pass, "{j:?}");
+    let j = verdict("signal = \"/wmr/tracking.e_norm_m\"\nalways = { max = 0.59 }\nwindow_s = [0.3, 0.6]", &r);
+    assert_eq!(j.verdict, Verdict::Fail, "{j:?}");
+    assert!(j.why.contains("0.6 at t = 0.600"), "{j:?}");
+}
+
+#[test]
+fn eventually_and_never_over_a_window() {
+    let r = rec(Mode::Lockstep, &[]);
+    let ev = |b: &str| verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\n{b}\nwindow_s = [0.0, 0.5]"), &r).verdict;
+    assert_eq!(ev("eventually = { min = 0.5 }"), Verdict::Pass);
+    assert_eq!(ev("eventually = { min = 0.51 }"), Verdict::Fail);
+    assert_eq!(ev("never = { min = 0.51 }"), Verdict::Pass);
+    assert_eq!(ev("never = { min = 0.5 }"), Verdict::Fail);
+}
+
+#[test]
+fn an_empty_window_never_passes() {
+    let r = rec(Mode::Lockstep, &[]);
+    for b in ["always = { max = 10 }", "never = { min = 10 }", "eventually = { max = 10 }"] {
+        let j = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\n{b}\nwindow_s = [2.0, 3.0]"), &r);
+        assert_eq!(j.verdict, Verdict::Fail, "{b}: {j:?}");
+        assert_eq!(j.measured, "no samples");
+    }
+}
+
+#[test]
+fn nan_in_a_signal_fails_always_and_never_and_is_passed_over_by_eventually() {
+    let mut r = rec(Mode::Lockstep, &[]);
+    r.signals.get_mut("/wmr/tracking.e_norm_m").unwrap().v[4] = f64::NAN;
+    let j = verdict("signal = \"/wmr/tracking.e_norm_m\"\nalways = { max = 10 }", &r);
+    assert_eq!((j.verdict, j.measured.as_str()), (Verdict::Fail, "NaN"), "{j:?}");
+    assert!(j.why.contains("t = 0.400"));
+    let j = verdict("signal = \"/wmr/tracking.e_norm_m\"\nnever = { min = 10 }", &r);
+    assert_eq!(j.verdict, Verdict::Fail);
+    let j = verdict("signal = \"/wmr/tracking.e_norm_m\"\neventually = { min = 0.9 }", &r);
+    assert_eq!(j.verdict, Verdict::Pass);
+}
+
+#[test]
+fn an_absent_signal_is_an_error_and_a_topic_the_mode_cannot_record_a_skip() {
+    let r = rec(Mode::Sil, &[]);
+    let j = verdict("signal = \"/wmr/tracking.nope\"\nalways = { max = 1 }", &r);
+    assert_eq!(j.verdict, Verdict::Error, "{j:?}");
+    let j = verdict("signal = \"/wmr/timing.loop_latency_us\"\nalways = { max = 60 }", &r);
+    assert_eq!(j.verdict, Verdict::Skipped, "{j:?}");
+    assert!(j.why.contains("sil does not record /wmr/timing"), "{j:?}");
+}
+
+#[test]
+fn a_window_after_an_event() {
+    let r = rec(Mode::Lockstep, &[("injection:1", 0.25)]);
+    let j = verdict(
+        "signal = \"/wmr/tracking.e_norm_m\"\nalways = { max = 0.5 }\nwindow = { after = \"injection:1\", for = 0.25 }",
+        &r,
+    );
+    assert_eq!(j.verdict, Verdict::Pass, "{j:?}");
+    let j = verdict(
+        "signal = \"/wmr/tracking.e_norm_m\"\nalways = { max = 0.5 }\nwindow = { after = \"injection:1\", for = 0.36 }",
+        &r,
+    );
+    assert_eq!(j.verdict, Verdict::Fail, "{j:?}");
+    // an anchor that never happened: the case did not run as written
+    let j = verdict("signal = \"/wmr/tracking.e_norm_m\"\nalways = { max = 9 }\nwindow = { after = \"kill\" }", &r);
+    assert_eq!(j.verdict, Verdict::Error, "{j:?}");
+}
+
+#[test]
+fn response_within_counts_only_what_comes_after_the_anchor() {
+    let ev = [("miss", 0.1), ("miss", 0.2), ("miss", 0.3), ("safe_stop_sent", 0.05), ("safe_stop_sent", 0.305)];
+    let r = rec(Mode::Rt, &ev);
+    let j = verdict("event = \"safe_stop_sent\"\nafter = \"miss:3\"\nwithin_ms = 10", &r);
+    assert_eq!(j.verdict, Verdict::Pass, "{j:?}");
+    assert_eq!(j.measured, "5.000 ms");
+    let j = verdict("event = \"safe_stop_sent\"\nafter = \"miss:3\"\nwithin_ms = 4", &r);
+    assert_eq!(j.verdict, Verdict::Fail);
+    // the event that never comes
+    let j = verdict("event = \"plant_lost\"\nafter = \"miss\"\nwithin_ms = 1000", &r);
+    assert_eq!((j.verdict, j.measured.as_str()), (Verdict::Fail, "never"));
+    // at a time
+    let j = verdict("event = \"safe_stop_sent\"\nafter = \"t=0.3\"\nwithin_ms = 5.0001", &r);
+    assert_eq!(j.verdict, Verdict::Pass, "{j:?}");
+    // SIL has no supervisor: skipped, never passed
+    let j = verdict("event = \"safe_stop_sent\"\nafter = \"t=0.3\"\nwithin_ms = 5", &rec(Mode::Sil, &ev));
+    assert_eq!(j.verdict, Verdict::Skipped);
+}
+
+#[test]
+fn metrics_outcomes_and_nulls() {
+    let r = rec(Mode::Lockstep, &[]);
+    assert_eq!(verdict("metric = \"settling_time_s_2mm\"\nmax = 1.0", &r).verdict, Verdict::Pass);
+    assert_eq!(verdict("metric = \"settling_time_s_2mm\"\nmax = 0.5", &r).verdict, Verdict::Fail);
+    assert_eq!(verdict("metric = \"timing.loop_latency_us.p99\"\nmax = 60", &r).verdict, Verdict::Pass);
+    let j = verdict("metric = \"never\"\nmax = 1", &r);
+    assert_eq!((j.verdict, j.measured.as_str()), (Verdict::Fail, "null"));
+    assert_eq!(verdict("metric = \"absent.key\"\nmax = 1", &r).verdict, Verdict::Error);
+    assert_eq!(verdict("metric = \"absent.key\"\nmax = 1", &rec(Mode::Sil, &[])).verdict, Verdict::Skipped);
+    assert_eq!(verdict("outcome = \"passed\"", &r).verdict, Verdict::Pass);
+    assert_eq!(verdict("outcome = \"failed_deadline\"", &r).verdict, Verdict::Fail);
+}
+
+#[test]
+fn the_parser_names_file_key_and_range() {
+    let bad = |e: &str| {
+        let text = format!("{HEAD}[[case.expect]]\n{e}\n");
+        parse(&text, Path::new("/suites/t.toml")).unwrap_err().to_string()
+    };
+    let m = bad("metric = \"x\"");
+    assert!(m.contains("/suites/t.toml") && m.contains("case[0].expect[0].min/max"), "{m}");
+    let m = bad("metric = \"x\"\nsignal = \"/a.b\"\nmax = 1");
+    assert!(m.contains("exactly one of metric, signal, event, outcome"), "{m}");
+    let m = bad("signal = \"/a.b\"\nalways = { max = 1 }\nwindow_s = [3.0, 1.0]");
+    assert!(m.contains("case[0].expect[0].window_s") && m.contains("from < to"), "{m}");
+    let m = bad("event = \"stop\"\nafter = \"t=1\"\nwithin_ms = -1");
+    assert!(m.contains("within_ms") && m.contains("> 0"), "{m}");
+    let m = bad("metric = \"x\"\nmax = 1\ncolour = \"red\"");
+    assert!(m.contains("/suites/t.toml") && m.contains("colour"), "{m}");
+    let m = parse("[suite]\nname = \"s\"\n", Path::new("/suites/t.toml")).unwrap_err().to_string();
+    assert!(m.contains("at least one [[case]]"), "{m}");
+    let m = parse(&format!("{HEAD}controller = \"pid\"\n"), Path::new("t.toml")).unwrap_err().to_string();
+    assert!(m.contains("case[0].controller"), "{m}");
+}
+
+#[test]
+fn relative_scenarios_are_the_suite_files_and_modes_default_from_the_suite() {
+    let s = parse(&format!("{HEAD}[[case.expect]]\noutcome = \"completed\"\n"), Path::new("/a/suites/t.toml")).unwrap();
+    assert_eq!(s.cases[0].scenario, Path::new("/a/suites/x.toml"));
+    assert_eq!(s.cases[0].modes, vec![Mode::Lockstep]);
+    assert_eq!(s.cases[0].expect[0].name, "outcome completed");
+}
+
+#[test]
+fn overall_ranks_error_over_failure_over_pass() {
+    let j = |v| Judgement {
+        name: String::new(),
+        verdict: v,
+        measured: String::new(),
+        limit: String::new(),
+        why: String::new(),
+    };
+    assert_eq!(overall(&[j(Verdict::Pass), j(Verdict::Skipped)]), Verdict::Pass);
+    assert_eq!(overall(&[j(Verdict::Pass), j(Verdict::Fail)]), Verdict::Fail);
+    assert_eq!(overall(&[j(Verdict::Error), j(Verdict::Fail)]), Verdict::Error);
+    assert_eq!(overall(&[j(Verdict::Skipped)]), Verdict::Skipped);
+}
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// `always ≤ m` passes exactly when the window's largest sample is ≤ m; `never ≥ m`
+        /// exactly when it is below m (an independent statement of the same rule).
+        #[test]
+        fn always_and_never_agree_with_the_windows_maximum(
+            v in proptest::collection::vec(-10.0f64..10.0, 1..50), m in -10.0f64..10.0, a in 0usize..50, w in 1usize..50,
+        ) {
+            let t: Vec<f64> = (0..v.len()).map(|i| i as f64).collect();
+            let (from, to) = (a as f64, (a + w) as f64);
+            let inside: Vec<f64> = v.iter().enumerate().filter(|(i, _)| *i >= a && *i <= a + w).map(|(_, x)| *x).collect();
+            let mut r = rec(Mode::Lockstep, &[]);
+            r.signals.insert("/wmr/tracking.e_norm_m".into(), Signal { t_s: t, v });
+            let always = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\nalways = {{ max = {m:?} }}\nwindow_s = [{from:?}, {to:?}]"), &r);
+            let never = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\nnever = {{ min = {m:?} }}\nwindow_s = [{from:?}, {to:?}]"), &r);
+            if inside.is_empty() {
+                prop_assert_eq!(always.verdict, Verdict::Fail);
+                prop_assert_eq!(never.verdict, Verdict::Fail);
+            } else {
+                let max = inside.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                prop_assert_eq!(always.verdict == Verdict::Pass, max <= m);
+                prop_assert_eq!(never.verdict == Verdict::Pass, max < m);
+            }
+        }
+    }
+}
+
+#[test]
+fn junit_has_a_suite_per_mode_and_a_case_per_criterion() {
+    use crate::junit::*;
+    let j = |n: &str, v| Judgement {
+        name: n.into(),
+        verdict: v,
+        measured: "3".into(),
+        limit: "≤ 2".into(),
+        why: String::new(),
+    };
+    let runs = vec![
+        CaseRun {
+            case: "a".into(),
+            mode: Mode::Sil,
+            judgements: vec![j("x", Verdict::Pass), j("y", Verdict::Fail)],
+            error: None,
+            criteria: vec![],
+            time_s: 2.0,
+            folder: "/r/a-sil".into(),
+            attachments: vec![],
+        },
+        CaseRun {
+            case: "a".into(),
+            mode: Mode::Rt,
+            judgements: vec![],
+            error: Some("no binary".into()),
+            criteria: vec!["x".into(), "y".into()],
+            time_s: 0.0,
+            folder: "/r/a-rt".into(),
+            attachments: vec!["/r/a-rt/plots.png".into()],
+        },
+    ];
+    let xml = report("s", &runs);
+    assert_eq!(xml.matches("<testsuite ").count(), 2, "{xml}");
+    assert_eq!(xml.matches("<testcase ").count(), 4, "{xml}");
+    assert!(xml.contains("classname=\"s.a\""), "{xml}");
+    assert!(xml.contains("measured 3, limit ≤ 2"), "{xml}");
+    assert!(xml.contains("the case did not run: no binary"), "{xml}");
+    assert!(xml.contains("[[ATTACHMENT|/r/a-rt/plots.png]]"), "{xml}");
+}
