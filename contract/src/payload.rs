@@ -21,7 +21,7 @@ pub const TORQUE_TYPE_NAME: &str = "wmr::Torque.v1";
 pub const COMMAND_TYPE_NAME: &str = "wmr::Command.v1";
 pub const INJECT_REQUEST_TYPE_NAME: &str = "wmr::InjectRequest.v1";
 /// Unversioned on purpose (bump the suffix only if this layout ever changes).
-pub const STATUS_TYPE_NAME: &str = "wmr::Status.s2";
+pub const STATUS_TYPE_NAME: &str = "wmr::Status.s3";
 
 /// The number after the last ".v" of a type name (0 if none). `const` so it runs at compile time.
 pub const fn version_suffix(name: &str) -> u32 {
@@ -353,6 +353,52 @@ pub struct Status {
     pub rt_flags: u32,
     /// Phase detail ([`detail`]); for a drive fault the drive's own code.
     pub detail: u32,
+    /// What the sender runs, stated with every status (the supervisor compares them before
+    /// START and refuses a mismatch).
+    pub settings: Settings,
+}
+
+/// A peer's settings as it runs them: what must agree between the peers and the supervisor
+/// before START ([`stated`] says which fields the sender filled in; a peer that states
+/// nothing, e.g. an outside peer written to an older text, is reported as unverified).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct Settings {
+    /// SHA-256 of the scenario's model as the sender parsed it (robot, nominal, trajectory,
+    /// disturbances, controller gains: the run's length, initial pose, injections and `[rig]`
+    /// left out, as they are stated or overridden on their own).
+    pub scenario_sha256: [u8; 32],
+    /// Period h [ns].
+    pub h_ns: u64,
+    /// Deadline D after t_k [ns].
+    pub deadline_ns: u64,
+    /// The plant's own watchdog [ticks].
+    pub watchdog_ticks: u64,
+    /// The initial pose of T [m, m, rad].
+    pub initial_pose: [f64; 3],
+    /// 1 warn, 2 hold, 3 zero.
+    pub miss_policy: u32,
+    /// The controller's id (`Torque::controller_id`); 0 from a plant.
+    pub controller_id: u32,
+    /// A drive bridge's drives' firmware line, NUL-padded ("0.6"); zeros otherwise.
+    pub firmware: [u8; 16],
+    /// [`stated`] bits.
+    pub stated: u32,
+    pub _pad: u32,
+}
+
+/// Which [`Settings`] fields a sender filled in.
+pub mod stated {
+    pub const SCENARIO: u32 = 1 << 0;
+    /// The period h.
+    pub const STEP: u32 = 1 << 1;
+    /// The deadline D (a plant's: a controller answers as soon as it can, D is not its).
+    pub const DEADLINE: u32 = 1 << 2;
+    pub const WATCHDOG: u32 = 1 << 3;
+    pub const INITIAL: u32 = 1 << 4;
+    pub const MISS_POLICY: u32 = 1 << 5;
+    pub const CONTROLLER: u32 = 1 << 6;
+    pub const FIRMWARE: u32 = 1 << 7;
 }
 // SAFETY: as for the versioned payloads; the layout is frozen (pinned below).
 unsafe impl ZeroCopySend for Status {
@@ -466,7 +512,7 @@ pin!(
 pin!(Command, 96, seq = 0, kind = 8, _pad = 12, t0_ns = 16, ticks = 24, args = 32);
 pin!(
     Status,
-    64,
+    176,
     role = 0,
     phase = 4,
     pid = 8,
@@ -477,7 +523,22 @@ pin!(
     loop_allocations = 40,
     loop_allocations_ipc = 48,
     rt_flags = 56,
-    detail = 60
+    detail = 60,
+    settings = 64
+);
+pin!(
+    Settings,
+    112,
+    scenario_sha256 = 0,
+    h_ns = 32,
+    deadline_ns = 40,
+    watchdog_ticks = 48,
+    initial_pose = 56,
+    miss_policy = 80,
+    controller_id = 84,
+    firmware = 88,
+    stated = 104,
+    _pad = 108
 );
 
 pin!(InjectRequest, 128, seq = 0, len = 8, _pad = 12, text = 16);
@@ -491,7 +552,7 @@ mod tests {
         assert_eq!(unsafe { <State as ZeroCopySend>::type_name() }, "wmr::State.v1");
         assert_eq!(unsafe { <Torque as ZeroCopySend>::type_name() }, "wmr::Torque.v1");
         assert_eq!(unsafe { <Command as ZeroCopySend>::type_name() }, "wmr::Command.v1");
-        assert_eq!(unsafe { <Status as ZeroCopySend>::type_name() }, "wmr::Status.s2");
+        assert_eq!(unsafe { <Status as ZeroCopySend>::type_name() }, "wmr::Status.s3");
     }
 
     #[test]

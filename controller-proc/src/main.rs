@@ -42,8 +42,9 @@ struct Args {
     /// fpp-nftsmc, smc, nftsmc or ft-nftsmc.
     #[arg(long, default_value = "fpp-nftsmc")]
     controller: ControllerKind,
-    /// How to block for the next state: `listener` (Listener::timed_wait on the state event,
-    /// measured allocation-free) or `waitset` (iceoryx2 WaitSet, 2 allocations per wait).
+    /// How to block for the next state: `listener` (ppoll on the state event's file descriptor,
+    /// then one non-blocking drain; measured allocation-free) or `waitset` (iceoryx2 WaitSet, 2
+    /// allocations per wait).
     #[arg(long, default_value = "listener", value_parser = ["listener", "waitset"])]
     wait: String,
     /// Poll for state instead of blocking (normal priority only: at SCHED_FIFO a busy loop is
@@ -147,6 +148,7 @@ fn run() -> Result<()> {
         pid: std::process::id(),
         contract_version: contract::spoken_version(),
         rt_flags: applied.flags(),
+        settings: peer::settings::controller(&scn, a.controller.id()),
         ..Default::default()
     };
     let cfg = ControllerConfig {

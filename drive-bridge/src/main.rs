@@ -185,6 +185,7 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
         t_ahead_m: r.d_m + r.l_m,
         gear_ratio: cfg.drive.gear_ratio,
     };
+    let fw_label = cfg.firmware().label();
     // the armed state's one owner, from here to the last frame (its Drop idles every axis)
     let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg).with_telemetry(o.telemetry);
     drive.zero_odometry();
@@ -205,6 +206,7 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
         pid: std::process::id(),
         contract_version: contract::spoken_version(),
         rt_flags: o.rt_flags,
+        settings: peer::settings::plant(scn, &pcfg, Some(fw_label)),
         ..Default::default()
     };
     let mut ep = PlantEndpoint::new(pcfg, drive, MonotonicClock, o.transport, status);

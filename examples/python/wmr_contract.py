@@ -73,20 +73,32 @@ class Command(ctypes.Structure):
         return "wmr::Command.v1"
 
 
+class Settings(ctypes.Structure):
+    """What a peer states it runs (docs/contract.md, "Settings"); all zeros: not stated, and the
+    supervisor reports the peer as unverified instead of comparing."""
+    _fields_ = [
+        ("scenario_sha256", ctypes.c_uint8 * 32), ("h_ns", ctypes.c_uint64), ("deadline_ns", ctypes.c_uint64),
+        ("watchdog_ticks", ctypes.c_uint64), ("initial_pose", ctypes.c_double * 3), ("miss_policy", ctypes.c_uint32),
+        ("controller_id", ctypes.c_uint32), ("firmware", ctypes.c_uint8 * 16), ("stated", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+    ]
+
+
 class Status(ctypes.Structure):
     _fields_ = [
         ("role", ctypes.c_uint32), ("phase", ctypes.c_uint32), ("pid", ctypes.c_uint32),
         ("contract_version", ctypes.c_uint32), ("beat", ctypes.c_uint64), ("t_ns", ctypes.c_uint64),
         ("last_seq", ctypes.c_uint64), ("loop_allocations", ctypes.c_uint64),
         ("loop_allocations_ipc", ctypes.c_uint64), ("rt_flags", ctypes.c_uint32), ("detail", ctypes.c_uint32),
+        ("settings", Settings),
     ]
 
     @staticmethod
     def type_name():
-        return "wmr::Status.s2"
+        return "wmr::Status.s3"
 
 
-assert (ctypes.sizeof(State), ctypes.sizeof(Torque), ctypes.sizeof(Command), ctypes.sizeof(Status)) == (216, 64, 96, 64)
+assert (ctypes.sizeof(State), ctypes.sizeof(Torque), ctypes.sizeof(Command), ctypes.sizeof(Status)) == (216, 64, 96, 176)
 
 
 def now_ns():

@@ -7,6 +7,8 @@
 //! `contract` (the endpoints) meet: they never import each other, so what both describe is
 //! plain data mapped here, field by field.
 
+pub mod settings;
+
 use common::scenario::{MissPolicy, RtConfig};
 use contract::check::ViolationLog;
 use contract::endpoint;

@@ -216,3 +216,49 @@ fn a_run_shorter_than_its_scenario_brakes_to_rest_before_idle() {
     assert_eq!(out.status.code(), Some(0), "{br_err}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
+
+/// The settings agreed: a bridge started with another scenario than the supervisor's (a
+/// heavier robot, a shorter deadline) is refused before START, exit 2, each setting named with
+/// both values; the bridge, never started, sets its axes IDLE on SIGINT.
+#[test]
+fn a_bridge_with_another_scenario_is_refused_before_start() {
+    let _serial = one_at_a_time();
+    let id = run_id("ods");
+    let dir = temp_dir("ods");
+    let cfg = bridge_config(&dir, "0.6");
+    let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap();
+    let other = text.replacen("[rig]\n", "[rig]\ndeadline_us = 400\n", 1).replacen("m_kg = 15.0", "m_kg = 18.0", 1);
+    assert!(other.contains("deadline_us = 400") && other.contains("m_kg = 18.0"), "u-shape.toml changed shape");
+    let scn = dir.join("heavier.toml");
+    std::fs::write(&scn, other).unwrap();
+    let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let br = bridge_with(&id, &cfg, &scn);
+    let out = {
+        supervisor()
+            .args([
+                "run",
+                "--run-id",
+                &id,
+                "--attach",
+                "--no-plots",
+                "--json",
+                "--scenario",
+                &scenario("u-shape.toml"),
+                "--out",
+            ])
+            .arg(dir.join("run"))
+            .output()
+            .unwrap()
+    };
+    let (code, rep) = (out.status.code(), String::from_utf8_lossy(&out.stderr).to_string());
+    sigint(&br);
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    assert_eq!(idle.len(), 4);
+    let _ = br.wait_with_output();
+    sim.stop();
+    assert_eq!(code, Some(2), "{rep}");
+    assert!(rep.contains("deadline D: the plant runs 400 µs, the supervisor 500 µs"), "{rep}");
+    assert!(rep.contains("scenario model"), "{rep}");
+    let _ = contract_clean(&id);
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}

@@ -137,3 +137,23 @@ fn cutting_the_link_safe_stops_the_plant_and_the_report_names_the_link() {
     assert!(rep["timing"]["cycles"].as_u64().unwrap() < 20_000);
     let _ = std::fs::remove_dir_all(out);
 }
+
+/// The settings agreed across the link: the far host's controller-proc runs SMC while the bench
+/// asks for FPP-NFTSMC. Its status (through the gateway) says so, and START is refused with
+/// exit 2 naming both, before a single tick.
+#[test]
+fn a_far_controller_that_runs_another_law_is_refused_before_start() {
+    let mut p = Pair::new();
+    let (id, out) = (run_id("tms"), out_dir("tms"));
+    let cp = bin_dir().join("controller-proc");
+    let far = format!("{} --run-id {id} --scenario {} --controller smc", cp.display(), scenario("u-shape.toml"));
+    p.start_controller_side_with(&id, &out, &[], &far);
+    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("START refused") && err.contains("controller: the controller runs smc, the supervisor fpp-nftsmc"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(out);
+}

@@ -245,6 +245,9 @@ pub struct RunReport {
     pub allocations: Allocations,
     /// Real-time settings the OS accepted, per process (empty without --rt or when refused).
     pub rt_in_effect: RtInEffect,
+    /// What each peer stated it runs in its statuses (compared with the supervisor's before
+    /// START; `stated: false` from a peer that states nothing: unverified).
+    pub peer_settings: serde_json::Value,
     pub child_exit: (Option<String>, Option<String>),
     pub stale_runs_cleaned: Vec<String>,
     pub residue_after_cleanup: Vec<String>,
@@ -499,6 +502,10 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
             plant_loop_iceoryx2: info.status_plant.map(|s| s.loop_allocations_ipc),
             controller_loop_iceoryx2: info.status_controller.map(|s| s.loop_allocations_ipc),
         },
+        peer_settings: serde_json::json!({
+            "plant": info.status_plant.map(|s| crate::run::settings::view(&s.settings)),
+            "controller": info.status_controller.map(|s| crate::run::settings::view(&s.settings)),
+        }),
         rt_in_effect: RtInEffect {
             requested: scn.rig.rt.enabled,
             plant: info.status_plant.map(|s| contract::rt::flag_names(s.rt_flags)).unwrap_or_default(),

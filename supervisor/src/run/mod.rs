@@ -16,6 +16,7 @@ pub mod link;
 pub mod live;
 pub mod monitor;
 pub mod progress;
+pub mod settings;
 pub mod ticks;
 
 use crate::exit::{self, Failure, WithCode};

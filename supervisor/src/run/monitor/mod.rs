@@ -16,6 +16,7 @@ use crate::output::report::RunInfo;
 use crate::output::report::SupervisorFault;
 use crate::run::collect::{Collected, Seen};
 use crate::run::launch::{bin_path, Args, ChildProc};
+use crate::run::settings::Expected;
 use anyhow::{anyhow, Context};
 use common::inject::InjectKind;
 use connect::{Connect, ConnectObs, ConnectStep};
@@ -197,6 +198,7 @@ enum Connected {
 fn connect(
     p: Peers,
     scn: &common::scenario::Scenario,
+    exp: &Expected,
     stop: &AtomicU32,
     seen_plant: &mut Seen,
     seen_ctrl: &mut Seen,
@@ -211,7 +213,7 @@ fn connect(
         let obs = ConnectObs {
             now_ns: now_ns(),
             missing: missing.len(),
-            mismatch: mismatch(seen_plant, seen_ctrl).is_some(),
+            mismatch: mismatch(seen_plant, seen_ctrl, exp).is_some(),
             peer_exited: exited.is_some(),
             interrupts: stop.load(Ordering::Relaxed),
         };
@@ -221,7 +223,7 @@ fn connect(
                 sleep_until_ns(now_ns() + 1_000_000);
             }
             ConnectStep::Start => return Ok(Connected::Ready),
-            ConnectStep::Mismatch => return Err(mismatch(seen_plant, seen_ctrl).expect("a mismatch was seen")),
+            ConnectStep::Mismatch => return Err(mismatch(seen_plant, seen_ctrl, exp).expect("a mismatch was seen")),
             ConnectStep::PeerExited => {
                 let (name, st) = exited.expect("a peer exited");
                 if st.code() == Some(i32::from(ipc::EXIT_CONTRACT_MISMATCH)) {
@@ -234,7 +236,7 @@ fn connect(
                 // its last status may say why: read it before giving up
                 drain_seen(&ports.status_plant, seen_plant);
                 drain_seen(&ports.status_ctrl, seen_ctrl);
-                if let Some(f) = mismatch(seen_plant, seen_ctrl) {
+                if let Some(f) = mismatch(seen_plant, seen_ctrl, exp) {
                     return Err(f);
                 }
                 return Err(anyhow!(
@@ -256,8 +258,9 @@ fn connect(
     }
 }
 
-/// A peer whose status speaks another contract version, as the error that names both.
-fn mismatch(seen_plant: &Seen, seen_ctrl: &Seen) -> Option<Failure> {
+/// A peer whose status speaks another contract version, or states settings other than the
+/// supervisor's ([`crate::run::settings`]), as the error that names both.
+fn mismatch(seen_plant: &Seen, seen_ctrl: &Seen, exp: &Expected) -> Option<Failure> {
     for (s, who) in [(seen_plant, "plant-proc"), (seen_ctrl, "controller-proc")] {
         if let Some(v) = s.status.map(|s| s.contract_version).filter(|&v| v != contract::spoken_version()) {
             return Some(Failure {
@@ -268,6 +271,21 @@ fn mismatch(seen_plant: &Seen, seen_ctrl: &Seen) -> Option<Failure> {
                 ),
             });
         }
+    }
+    let mut diffs = Vec::new();
+    for (s, who, e) in [(seen_plant, "plant", &exp.plant), (seen_ctrl, "controller", &exp.controller)] {
+        if let Some(st) = s.status {
+            diffs.extend(crate::run::settings::differences(who, e, &st.settings));
+        }
+    }
+    if !diffs.is_empty() {
+        return Some(Failure {
+            code: exit::CONFIG,
+            error: anyhow!(
+                "START refused: the peers do not run what this supervisor runs:\n  {}\n(start every peer with the supervisor's scenario file and options, or give the supervisor theirs)",
+                diffs.join("\n  ")
+            ),
+        });
     }
     None
 }
@@ -386,7 +404,8 @@ pub fn drive(
     let mut seen_plant = Seen::default();
     let mut seen_ctrl = Seen::default();
     let peers = Peers { ports: &ports, svc: &svc, hb: &mut hb, plant: &mut plant, ctrl: &mut ctrl };
-    if let Connected::Interrupted(missing) = connect(peers, scn, stop, &mut seen_plant, &mut seen_ctrl)? {
+    let exp = crate::run::settings::expected(scn, a.controller);
+    if let Connected::Interrupted(missing) = connect(peers, scn, &exp, stop, &mut seen_plant, &mut seen_ctrl)? {
         // nothing ran: the report says so, and the children are reaped on the way out
         eprintln!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
         info.run_end = Some(Monitor::interrupted_connecting(now_ns()));
