@@ -127,6 +127,11 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     assert_eq!(out.status.code(), Some(7), "drive-bridge ends on STOP with its drive fault's exit code");
     let rest = sim.stop();
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    // `supervisor report` on the folder prints what the run printed: the axis and the error
+    let again = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
+    let text = String::from_utf8_lossy(&again.stdout);
+    let what = rep["drive_fault"]["what"].as_str().unwrap_or("?");
+    assert!(text.contains("DRIVE FAULT at t = ") && text.contains(what), "{what}: {text}");
     (code, rep, format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr)))
 }
 

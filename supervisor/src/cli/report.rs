@@ -17,73 +17,6 @@ pub struct Args {
     pub no_plots: bool,
 }
 
-fn summary(r: &Value) -> String {
-    let t = &r["timing"];
-    let p = |h: &Value| {
-        format!(
-            "p50 {:.1}  p90 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
-            h["p50"].as_f64().unwrap_or(f64::NAN),
-            h["p90"].as_f64().unwrap_or(f64::NAN),
-            h["p99"].as_f64().unwrap_or(f64::NAN),
-            h["p999"].as_f64().unwrap_or(f64::NAN),
-            h["max"].as_f64().unwrap_or(f64::NAN)
-        )
-    };
-    let m = &t["deadline_misses"];
-    let mut s = format!(
-        "run {} — {} {} from {}: {} (exit code {})\n",
-        r["run_id"].as_str().unwrap_or("?"),
-        r["scenario"].as_str().unwrap_or("?"),
-        r["controller"].as_str().unwrap_or("?"),
-        r["initial"],
-        r["outcome"].as_str().unwrap_or("?"),
-        r["exit_code"]
-    );
-    s += &format!(
-        "  {} mode, {} cycles, deadline {} µs: {} misses (longest run {}, rejected {}, late {})\n",
-        t["mode"].as_str().unwrap_or("?"),
-        t["cycles"],
-        t["deadline_us"],
-        m["total"],
-        m["longest_consecutive"],
-        m["rejected"],
-        m["late_discarded"]
-    );
-    s += &format!("  wake-up lateness µs:   {}\n", p(&t["wake_lateness_us"]));
-    s += &format!("  loop latency µs:       {}\n", p(&t["loop_latency_us"]));
-    s += &format!("  controller compute µs: {}\n", p(&t["controller_compute_us"]));
-    s += &format!("  plant step µs:         {}\n", p(&t["plant_step_us"]));
-    s += &format!(
-        "  settling 10 mm / 2 mm: {} / {} s, RMS e after 1 s {:.2e} m, peak torque {:.2} N·m\n",
-        r["settling_time_s_10mm"],
-        r["settling_time_s_2mm"],
-        r["rms_error_m_after_1s"].as_f64().unwrap_or(f64::NAN),
-        r["peak_torque_nm"].as_f64().unwrap_or(f64::NAN)
-    );
-    s += &format!("  trace_sha256 {}\n", r["trace_sha256"].as_str().unwrap_or("(incomplete)"));
-    if !r["loss"].is_null() {
-        s += &format!(
-            "  LOST {}: {} (detected {} µs after its last message)\n",
-            r["loss"]["what"], r["loss"]["how"], r["loss"]["detection_latency_us"]
-        );
-    }
-    if !r["escalation"].is_null() {
-        s += &format!(
-            "  ESCALATED to safe-stop at t = {} s after {} consecutive misses\n",
-            r["escalation"]["at_s"], r["escalation"]["consecutive_misses"]
-        );
-    }
-    for i in r["injections"].as_array().into_iter().flatten() {
-        s += &format!(
-            "  inject {} at {} s: {}\n",
-            i["spec"]["kind"],
-            i["spec"]["at_s"],
-            i["outcome"].as_str().unwrap_or("")
-        );
-    }
-    s
-}
-
 pub fn run(a: Args) -> Outcome {
     // a run that ended without its supervisor: report.json is rebuilt from the folder first
     let recovered = crate::runfile::recover::ensure_report(&a.dir).code(exit::CONFIG)?;
@@ -98,7 +31,7 @@ pub fn run(a: Args) -> Outcome {
             println!("  written: {}", path.display());
         }
     } else {
-        print!("{}", summary(&r));
+        print!("{}", crate::output::present::text(&r));
     }
     if !a.no_plots {
         let per_second: Vec<u64> = r["timing"]["deadline_misses"]["per_second"]

@@ -11,7 +11,7 @@ pub fn run(a: Args) -> Outcome {
     if json {
         println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
     } else {
-        print!("{}", crate::output::present::text(&rep));
+        print!("{}", crate::output::present::text(&serde_json::to_value(&rep).code(exit::INTERNAL)?));
         println!("run folder: {}", out_dir.display());
     }
     Ok(rep.exit_code)

@@ -95,17 +95,3 @@ pub fn reports(log: &ViolationLog) -> Vec<ViolationReport> {
         })
         .collect()
 }
-
-/// Text lines for the run report (empty when there were none).
-pub fn text(list: &[ViolationReport]) -> String {
-    let mut s = String::new();
-    if list.is_empty() {
-        return s;
-    }
-    s += &format!("  CONTRACT VIOLATIONS ({} classes): the rig was safe-stopped and stopped\n", list.len());
-    for v in list {
-        let tick = v.first_tick.map_or("-".to_string(), |t| t.to_string());
-        s += &format!("    {} ×{} (first at tick {}): {}\n", v.class, v.count, tick, v.rule);
-    }
-    s
-}

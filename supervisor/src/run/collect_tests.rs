@@ -203,7 +203,7 @@ proptest! {
         if violating > 0 {
             prop_assert_eq!(rep.exit_code, crate::exit::CONTRACT_VIOLATION);
         }
-        let _ = crate::output::present::text(&rep);
+        let _ = crate::output::present::text(&serde_json::to_value(&rep).unwrap());
     }
 }
 

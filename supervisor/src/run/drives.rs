@@ -179,28 +179,6 @@ impl Drives {
     }
 }
 
-/// One axis as a line of the text report.
-pub fn text(a: &AxisReport) -> String {
-    let mut s = format!("  drive axis {} ({}, {} samples):", a.axis, a.protocol, a.samples);
-    if let (Some(c), Some(t)) = (a.torque_estimate_vs_commanded_nm, a.torque_estimate_vs_target_nm) {
-        s += &format!(
-            " torque estimate vs commanded p50 {:.4} / p99 {:.4} N·m, vs target p99 {:.4} N·m;",
-            c.p50, c.p99, t.p99
-        );
-    }
-    if let Some(v) = a.min_bus_voltage_v {
-        s += &format!(" bus ≥ {v:.2} V;");
-    }
-    if let Some(t) = a.max_fet_temp_c {
-        s += &format!(" FET ≤ {t:.1} °C;");
-    }
-    s += &format!(" {} {}", a.last_state, a.last_errors);
-    if let Some(d) = &a.disarm_reason {
-        s += &format!(", disarm reason {d}");
-    }
-    s + "\n"
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -178,36 +178,6 @@ impl LinkWatch {
     }
 }
 
-/// The report's line for the terminal.
-pub fn text(r: &LinkReport) -> String {
-    let mode = if r.security == "mutual_tls" {
-        "mutual TLS + access control".to_string()
-    } else {
-        format!("{} (NO authentication, NO encryption)", r.security.to_uppercase())
-    };
-    let peers: Vec<String> = r
-        .peers
-        .iter()
-        .map(|p| {
-            let name = p["certificate"].as_str().unwrap_or("no certificate");
-            match p["sha256"].as_str() {
-                Some(fp) => format!("{name} (sha256 {}…)", &fp[..fp.len().min(16)]),
-                None => name.to_string(),
-            }
-        })
-        .collect();
-    let refused: u64 = r.samples_refused.values().sum::<u64>() + r.wrong_direction;
-    format!(
-        "  link {}: {mode}; peer {}; kept out: {} handshakes refused, {} denied by access control, {} second peers; {} samples refused\n",
-        r.endpoint,
-        if peers.is_empty() { "none".to_string() } else { peers.join(", ") },
-        r.handshakes_refused,
-        r.access_denied,
-        r.second_peers_refused,
-        refused
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -223,7 +193,5 @@ mod tests {
         };
         assert_eq!(short(&e), "Put (ingress) on wmr/r/state");
         assert_eq!(static_kind(&e.event), "link_access_denied");
-        let r = LinkReport { security: "insecure_plaintext".into(), endpoint: "tcp/x:1".into(), ..Default::default() };
-        assert!(text(&r).contains("NO authentication"));
     }
 }
