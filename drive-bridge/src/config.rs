@@ -14,7 +14,7 @@ pub struct DriveConfig {
     /// the two speak different CAN Simple protocols, and a wrong guess misreads every error.
     #[serde(default)]
     pub firmware: Option<Firmware>,
-    /// Motor turns per wheel turn (SPEC Table 2: n).
+    /// Motor turns per wheel turn (n in docs/model.md).
     pub gear_ratio: f64,
     /// Motor-side torque clamp before sending [N·m].
     pub motor_torque_limit_nm: f64,

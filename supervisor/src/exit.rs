@@ -60,6 +60,41 @@ pub fn report(r: Outcome) -> ExitCode {
     }
 }
 
-#[allow(dead_code)]
-pub const ALL: [u8; 8] =
-    [OK, CONFIG, DEADLINE_FAILED, PEER_LOST, INTERNAL, CONTRACT_VIOLATION, DRIVE_FAULT, INTERRUPTED];
+/// Every exit code of the supervisor, with its name: the README's table is checked against it
+/// (`tests/tests/docs.rs`).
+pub const ALL: [(u8, &str); 11] = [
+    (OK, "OK"),
+    (REPLAY_DIFFERS, "REPLAY_DIFFERS / TEST_FAILED"),
+    (CONFIG, "CONFIG"),
+    (DEADLINE_FAILED, "DEADLINE_FAILED"),
+    (PEER_LOST, "PEER_LOST"),
+    (INTERNAL, "INTERNAL"),
+    (CONTRACT_VIOLATION, "CONTRACT_VIOLATION"),
+    (DRIVE_FAULT, "DRIVE_FAULT"),
+    (RECORDING_INCOMPLETE, "RECORDING_INCOMPLETE"),
+    (TEST_ERROR, "TEST_ERROR"),
+    (INTERRUPTED, "INTERRUPTED"),
+];
+
+#[cfg(test)]
+mod tests {
+    /// The README's exit-code table lists exactly the codes the supervisor has.
+    #[test]
+    fn the_readme_table_lists_every_code_and_no_other() {
+        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
+        let table = readme
+            .split("## Exit codes")
+            .nth(1)
+            .expect("an exit-code section")
+            .trim_start()
+            .split("\n\n")
+            .next()
+            .unwrap();
+        let mut listed: Vec<u8> =
+            table.lines().filter_map(|l| l.strip_prefix("| ")?.split(" |").next()?.trim().parse().ok()).collect();
+        listed.sort();
+        let mut ours: Vec<u8> = super::ALL.iter().map(|c| c.0).collect();
+        ours.sort();
+        assert_eq!(listed, ours, "README.md's exit-code table against supervisor::exit::ALL");
+    }
+}

@@ -78,7 +78,13 @@ fn a_live_injection_is_recorded_with_its_tick_and_simulate_reproduces_the_run() 
             if seq == tick {
                 px_at_tick = Some(px);
                 let t_s = msg.get_field_by_name("t_s").unwrap().as_f64().unwrap();
-                assert_eq!(live[0]["spec"]["at_s"].as_f64(), Some(t_s), "the spec starts at its tick's time");
+                // within an ulp: serde_json's default float parser (no `float_roundtrip`) may read
+                // the report's 1.5290000000000001 as 1.529 (found in CI at tick 1529)
+                let at_s = live[0]["spec"]["at_s"].as_f64().unwrap();
+                assert!(
+                    (at_s - t_s).abs() <= 4.0 * f64::EPSILON * t_s.abs(),
+                    "the spec starts at its tick's time: {at_s} vs {t_s}"
+                );
             }
         }
     }

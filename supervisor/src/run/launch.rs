@@ -173,7 +173,8 @@ pub fn bin_path(name: &str, over: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
             "{} not found beside the supervisor ({}); build the workspace or pass --{}-bin",
             name,
             p.display(),
-            name.trim_end_matches("-proc")
+            // the flags are --plant-bin, --controller-bin, --gateway-bin (not --wmr-gateway-bin)
+            name.trim_end_matches("-proc").trim_start_matches("wmr-")
         );
     }
     Ok(p)
