@@ -18,9 +18,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use common::scenario::Scenario;
 use contract::alloc_count::CountingAlloc;
-use contract::endpoint::{
-    describe_fault, IpcPlantTransport, MonotonicClock, NoStart, PlantConfig, PlantEndpoint, Summary,
-};
+use contract::endpoint::{describe_fault, IpcPlantTransport, MonotonicClock, NoStart, PlantEndpoint, Summary};
 use contract::ipc::{self, Services};
 use contract::{role, rt, Status};
 use drive_bridge::bus::{port, AxisShared, Bus};
@@ -189,18 +187,7 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
     // the armed state's one owner, from here to the last frame (its Drop idles every axis)
     let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg).with_telemetry(o.telemetry);
     drive.zero_odometry();
-    let h_s = scn.sim.step_s;
-    let pcfg = PlantConfig {
-        h_ns: (h_s * 1e9).round() as u64,
-        h_s,
-        deadline_ns: scn.deadline_ns(),
-        max_torque_nm: scn.rig.max_torque_nm,
-        miss_policy: peer::miss_policy(scn.rig.miss_policy),
-        watchdog_ticks: scn.rig.plant_watchdog_ticks,
-        lockstep: false,
-        lockstep_timeout_ns: contract::timing::LOCKSTEP_TORQUE_TIMEOUT_NS,
-        spin_ns: 0,
-    };
+    let pcfg = peer::plant_config(scn);
     let status = Status {
         role: role::PLANT,
         pid: std::process::id(),

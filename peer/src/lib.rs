@@ -139,6 +139,23 @@ pub fn print_stop(name: &str, h_s: f64, s: &contract::endpoint::Summary) {
     }
 }
 
+/// The plant endpoint's settings as the scenario gives them, on the clock (no lockstep, no
+/// spin): a drive bridge runs these, and the supervisor expects them of a plant.
+pub fn plant_config(scn: &common::scenario::Scenario) -> endpoint::PlantConfig {
+    let h_s = scn.sim.step_s;
+    endpoint::PlantConfig {
+        h_ns: (h_s * 1e9).round() as u64,
+        h_s,
+        deadline_ns: scn.deadline_ns(),
+        max_torque_nm: scn.rig.max_torque_nm,
+        miss_policy: miss_policy(scn.rig.miss_policy),
+        watchdog_ticks: scn.rig.plant_watchdog_ticks,
+        lockstep: false,
+        lockstep_timeout_ns: contract::timing::LOCKSTEP_TORQUE_TIMEOUT_NS,
+        spin_ns: 0,
+    }
+}
+
 /// The documented exit code of a peer for an error (README, "Exit codes"): 2 a bad
 /// configuration, 6 a contract-version mismatch, 5 anything else.
 pub fn exit_code(e: &(dyn std::error::Error + 'static)) -> u8 {

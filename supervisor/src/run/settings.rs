@@ -5,7 +5,6 @@
 
 use common::control::ControllerKind;
 use common::scenario::Scenario;
-use contract::endpoint::PlantConfig;
 use contract::{stated, Settings};
 
 /// What the supervisor expects of the plant and of the controller.
@@ -17,18 +16,7 @@ pub struct Expected {
 
 /// From the scenario the supervisor runs (its overrides resolved into it) and its controller.
 pub fn expected(scn: &Scenario, controller: ControllerKind) -> Expected {
-    let h_s = scn.sim.step_s;
-    let cfg = PlantConfig {
-        h_ns: (h_s * 1e9).round() as u64,
-        h_s,
-        deadline_ns: scn.deadline_ns(),
-        max_torque_nm: scn.rig.max_torque_nm,
-        miss_policy: peer::miss_policy(scn.rig.miss_policy),
-        watchdog_ticks: scn.rig.plant_watchdog_ticks,
-        lockstep: false,
-        lockstep_timeout_ns: 0,
-        spin_ns: 0,
-    };
+    let cfg = peer::plant_config(scn);
     Expected {
         plant: peer::settings::plant(scn, &cfg, None),
         controller: peer::settings::controller(scn, controller.id()),
