@@ -277,3 +277,58 @@ fn a_stalled_monitor_still_joins_every_torque_and_the_replay_is_identical() {
     assert_eq!(v["identical"], true, "{v:#}\n{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(r.status.code(), Some(0));
 }
+
+/// What cannot be delivered is refused before START, exit 2, naming the folder or the port:
+/// a folder that holds a run already, one that cannot take files, a live view's port taken.
+/// Nothing is started (no child, no shared memory).
+#[test]
+fn a_run_that_cannot_have_its_recording_or_its_view_is_refused_before_start() {
+    let dir = temp_dir("refuse");
+    let id = run_id("refuse");
+    let run = |out: &std::path::Path, extra: &[&str]| {
+        supervisor()
+            .args([
+                "run",
+                "--run-id",
+                &id,
+                "--lockstep",
+                "--duration",
+                "1",
+                "--scenario",
+                &scenario("u-shape.toml"),
+                "--out",
+            ])
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    // a folder with a run in it
+    let taken = dir.join("taken");
+    std::fs::create_dir_all(&taken).unwrap();
+    std::fs::write(taken.join("report.json"), "{}").unwrap();
+    let o = run(&taken, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("--out {}", taken.display())) && err.contains("holds a run already (report.json)"),
+        "{err}"
+    );
+    assert!(!taken.join("run.mcap").exists() && !taken.join("scenario.resolved.toml").exists());
+    // a folder below a file: it cannot be made
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let o = run(&file.join("run"), &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("cannot take the run's recording"), "{err}");
+    // the live view's port taken
+    let holder = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = holder.local_addr().unwrap().to_string();
+    let o = run(&dir.join("live"), &["--live", &addr]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("--live {addr}")) && err.contains("cannot be served"), "{err}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -160,6 +160,36 @@ fn apply_overrides(a: &Args, scn: &mut common::scenario::Scenario) -> Result<(),
     Ok(())
 }
 
+/// What the command line asked for must be deliverable before anything starts: a run folder
+/// that holds no run yet and takes files, and a free port for the live view. Otherwise exit 2
+/// naming the folder or the port: never a run without its recording or its view.
+fn deliverable(out_dir: &std::path::Path, live: Option<std::net::SocketAddr>) -> Result<(), Failure> {
+    for f in ["report.json", "run.mcap", "report.partial.json", "scenario.resolved.toml"] {
+        if out_dir.join(f).exists() {
+            return Err(anyhow!(
+                "--out {}: the folder holds a run already ({f}); give a new folder (a run never writes over another's record)",
+                out_dir.display()
+            ))
+            .code(exit::CONFIG);
+        }
+    }
+    std::fs::create_dir_all(out_dir)
+        .and_then(|()| {
+            let probe = out_dir.join(".wmr-write-probe");
+            std::fs::write(&probe, b"")?;
+            std::fs::remove_file(&probe)
+        })
+        .with_context(|| format!("--out {}: the folder cannot take the run's recording", out_dir.display()))
+        .code(exit::CONFIG)?;
+    if let Some(addr) = live {
+        // the view's server binds it later; a port taken now would leave the run without it
+        std::net::TcpListener::bind(addr)
+            .with_context(|| format!("--live {addr}: the port cannot be served (taken, or not this machine's)"))
+            .code(exit::CONFIG)?;
+    }
+    Ok(())
+}
+
 /// One rig run: returns its report, its analysis (the histograms after the warm-up) and its run
 /// folder.
 pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Analysis, PathBuf), Failure> {
@@ -169,9 +199,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     apply_overrides(a, &mut scn)?;
     let ticks = scn.ticks();
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
-    std::fs::create_dir_all(&out_dir)
-        .with_context(|| format!("creating {}", out_dir.display()))
-        .code(exit::INTERNAL)?;
+    deliverable(&out_dir, a.live)?;
     // the children read exactly the scenario the supervisor resolved (CLI overrides included)
     let resolved = out_dir.join("scenario.resolved.toml");
     let text = scn.to_toml().map_err(|e| anyhow!("serialising the resolved scenario: {e}")).code(exit::INTERNAL)?;
