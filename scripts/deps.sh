@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
 # headers (plotters draws its PNG text through them), iproute2 and util-linux (the two-machines
-# tests: ip netns, unshare), iceoryx2's Python binding and the MCAP Python reader. Idempotent; needs root (or sudo) only when
+# tests: ip netns, unshare), Slurm and munge (the cluster test), iceoryx2's Python binding, the
+# MCAP Python reader and junitparser. Idempotent; needs root (or sudo) only when
 # something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 need=()
@@ -11,12 +12,17 @@ pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
 # the two-machines tests: network namespaces and veth pairs (ip), private mounts (unshare)
 command -v ip >/dev/null 2>&1 || need+=(iproute2)
 command -v unshare >/dev/null 2>&1 || need+=(util-linux)
+# the cluster test: a one-node Slurm (scripts/slurm/local-cluster.sh), without systemd
+command -v slurmctld >/dev/null 2>&1 || need+=(slurmctld)
+command -v slurmd >/dev/null 2>&1 || need+=(slurmd)
+command -v sbatch >/dev/null 2>&1 || need+=(slurm-client)
+command -v munged >/dev/null 2>&1 || need+=(munge)
 if [ ${#need[@]} -gt 0 ]; then
   echo "deps: installing ${need[*]}"
   SUDO=""
   [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" </dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need[@]}" </dev/null
 fi
 # iceoryx2's Python binding, for the Python example plant and its test
 if ! python3 -c "import iceoryx2" >/dev/null 2>&1; then

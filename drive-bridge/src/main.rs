@@ -193,7 +193,7 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
         pid: std::process::id(),
         contract_version: contract::spoken_version(),
         rt_flags: o.rt_flags,
-        settings: peer::settings::plant(scn, &pcfg, Some(fw_label)),
+        settings: peer::settings::plant(scn, &pcfg, scn.initial.pose, Some(fw_label)),
         ..Default::default()
     };
     let mut ep = PlantEndpoint::new(pcfg, drive, MonotonicClock, o.transport, status);

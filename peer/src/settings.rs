@@ -33,15 +33,15 @@ pub fn miss_policy_code(p: MissPolicy) -> u32 {
     }
 }
 
-/// A plant's settings: what its endpoint runs (`cfg`), the scenario's model and initial pose,
-/// and a bridge's firmware.
-pub fn plant(scn: &Scenario, cfg: &PlantConfig, firmware: Option<&str>) -> Settings {
+/// A plant's settings: what its endpoint runs (`cfg`), the scenario's model, the initial pose
+/// it starts from (`initial`: the scenario's, or its own override), and a bridge's firmware.
+pub fn plant(scn: &Scenario, cfg: &PlantConfig, initial: [f64; 3], firmware: Option<&str>) -> Settings {
     let mut s = Settings {
         scenario_sha256: scenario_digest(scn),
         h_ns: cfg.h_ns,
         deadline_ns: cfg.deadline_ns,
         watchdog_ticks: cfg.watchdog_ticks,
-        initial_pose: scn.initial.pose,
+        initial_pose: initial,
         miss_policy: miss_policy_code(cfg.miss_policy),
         stated: stated::SCENARIO
             | stated::STEP

@@ -132,7 +132,7 @@ fn run() -> Result<()> {
         pid: std::process::id(),
         contract_version: contract::spoken_version(),
         rt_flags: applied.flags(),
-        settings: peer::settings::plant(&scn, &cfg, None),
+        settings: peer::settings::plant(&scn, &cfg, pose, None),
         ..Default::default()
     };
     match a.test_misbehave {

@@ -8,3 +8,4 @@ pub mod output;
 pub mod run;
 pub mod runfile;
 pub mod scenario;
+pub mod shard;

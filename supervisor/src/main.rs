@@ -44,6 +44,8 @@ enum Cmd {
     Report(cli::report::Args),
     /// Run a suite's cases in their modes and judge each on its recording (JUnit with --junit).
     Test(cli::test::Args),
+    /// Combine the suite folders of `test --shard I/N` into the verdict one unsharded run gives.
+    TestMerge(cli::test::MergeArgs),
     /// Judge one case of a suite on a run folder that exists already.
     Check(cli::check::Args),
     /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
@@ -72,6 +74,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cli::run::run(*a),
         Cmd::Report(a) => cli::report::run(a),
         Cmd::Test(a) => cli::test::run(a),
+        Cmd::TestMerge(a) => cli::test::merge(a),
         Cmd::Check(a) => cli::check::run(a),
         Cmd::Conform(a) => cli::conform::run(a),
         Cmd::Replay(a) => cli::replay::run(a),

@@ -120,6 +120,10 @@ pub fn bridge_with(id: &str, cfg: &Path, scn: &Path) -> Child {
 /// path: a VM stall of over 100 ms (this VM stalls up to ~165 ms) is 100 ticks without torque,
 /// and the plant's watchdog (`plant_watchdog_ticks` = 100, read by the bridge from its scenario)
 /// rightly safe-stops the robot; the rig tests pass `--plant-watchdog-ticks` for the same reason.
+/// The same watchdog for the supervisor (`--plant-watchdog-ticks`): it compares what the bridge
+/// states it runs with its own before START.
+pub const NO_PLANT_WATCHDOG: &str = "1000000000";
+
 pub fn scenario_without_plant_watchdog(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap();
     let text = text.replacen("[rig]\n", "[rig]\nplant_watchdog_ticks = 1000000000\n", 1);

@@ -28,7 +28,8 @@ fn reap(mut p: Child, supervisor_started_run: bool) -> std::process::ExitStatus 
 fn a_plant_sending_final_at_seq_1e12_fails_the_run_with_a_report_and_no_residue() {
     let id = run_id("viol");
     let scn = scenario("u-shape.toml");
-    let p = plant(&id, &scn, &["--test-misbehave", "final-seq1e12"]);
+    // the plant runs what the supervisor is told (the settings are compared before START)
+    let p = plant(&id, &scn, &["--test-misbehave", "final-seq1e12", "--miss-policy", "warn"]);
     // warn: this test is about the contract, not timing; under load a real-time plant (Python,
     // a debug build) can miss five ticks in a row, and the default policy would end the run
     // (exit 3) before the bad FINAL arrives

@@ -30,7 +30,7 @@ fn u_shape_through_the_bridge(fw: &str) {
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
     let mut br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
     let bridge_log = bus_threads_are_fifo(&mut br);
-    let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "4", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
     let bst = br.wait().unwrap();
     let _ = bridge_log.join();
     let rest = sim.stop();
@@ -243,7 +243,7 @@ fn the_torque_estimate_is_the_torque_after_the_motors_limit() {
     let cfg = bridge_config(&dir, "0.6");
     let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--motor-limit-nm", "0.01"]);
     let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
-    let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+    let (code, rep) = run_attached(&id, &dir, &["--duration", "2", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
     let out = br.wait_with_output().unwrap();
     let rest = sim.stop();
     let logs = format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr));
@@ -322,7 +322,7 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
         let cfg = bridge_config(&dir, fw);
         let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["corrupt-every=97", "drop-every=89"]);
         let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
-        let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+        let (code, rep) = run_attached(&id, &dir, &["--duration", "2", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
         let out = br.wait_with_output().unwrap();
         sim.stop();
         assert_eq!(code, 0, "{fw}: {rep:#}");

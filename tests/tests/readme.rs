@@ -97,7 +97,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
     let mut helps = BTreeMap::new();
     let mut folder = None;
     let mut failures = Vec::new();
-    for line in &lines {
+    for (n, line) in lines.iter().enumerate() {
         if let Some((_, why)) = NOT_HERE.iter().find(|(w, _)| line.contains(w)) {
             eprintln!("not here: {line} ({why})");
             continue;
@@ -147,10 +147,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
             words.extend(["--run-id".to_string(), run_id("rdm")]);
         }
         if words.first().is_some_and(|w| w == "run") && !words.iter().any(|w| w == "--out") {
-            words.extend([
-                "--out".to_string(),
-                dir.join(format!("r{}", failures.len() + lines.len())).display().to_string(),
-            ]);
+            words.extend(["--out".to_string(), dir.join(format!("r{n}")).display().to_string()]);
         }
         // a redirect into a shard file: stdout captured into it
         let (words, into) = match words.iter().position(|w| w == ">") {

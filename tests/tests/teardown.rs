@@ -58,9 +58,11 @@ impl Run {
 struct Plant(Child);
 
 impl Plant {
-    fn start(id: &str) -> Plant {
+    /// plant-proc with `extra` (the settings the supervisor is told, which START compares).
+    fn start(id: &str, extra: &[&str]) -> Plant {
         let c = Command::new(bin_dir().join("plant-proc"))
             .args(["--run-id", id, "--scenario", &scenario("u-shape.toml")])
+            .args(extra)
             .stderr(Stdio::null())
             .spawn()
             .expect("plant-proc");
@@ -150,7 +152,7 @@ fn the_attached_plant_leaving_after_a_loss_ends_the_run() {
     for sig in [libc::SIGTERM, libc::SIGKILL] {
         let id = run_id("leave");
         let dir = temp_dir("leave");
-        let plant = Plant::start(&id);
+        let plant = Plant::start(&id, &["--miss-policy", "warn", "--watchdog-ticks", "1000000"]);
         let mut run = Run::start(
             &id,
             &dir,
@@ -196,7 +198,8 @@ fn a_signal_during_a_safe_stop_ends_the_run_with_its_cause_named() {
     for (name, extra, says, sig) in cases {
         let id = run_id("ssint");
         let dir = temp_dir("ssint");
-        let plant = Plant::start(&id);
+        let policy = extra.iter().skip_while(|a| **a != "--miss-policy").nth(1).copied().unwrap_or("hold");
+        let plant = Plant::start(&id, &["--watchdog-ticks", "1000000", "--miss-policy", policy]);
         let mut args = vec!["--attach", "--plant-watchdog-ticks", "1000000"];
         args.extend_from_slice(extra);
         let mut run = Run::start(&id, &dir, &args);
@@ -221,7 +224,7 @@ fn a_signal_during_a_safe_stop_ends_the_run_with_its_cause_named() {
 fn a_second_sigint_ends_at_once_with_what_is_known() {
     let id = run_id("twice");
     let dir = temp_dir("twice");
-    let plant = Plant::start(&id);
+    let plant = Plant::start(&id, &["--miss-policy", "warn", "--watchdog-ticks", "1000000"]);
     let mut run = Run::start(&id, &dir, &["--attach", "--miss-policy", "warn", "--plant-watchdog-ticks", "1000000"]);
     run.wait_for("started run");
     // a plant that will not answer STOP: the first signal alone would wait for it

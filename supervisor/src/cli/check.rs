@@ -76,5 +76,5 @@ pub fn run(a: Args) -> Outcome {
         folder: a.dir.clone(),
         attachments: vec![a.dir.join("report.json")],
     };
-    crate::cli::test::finish(&suite, std::slice::from_ref(&run), &a.dir, a.junit.as_deref())
+    crate::output::verdict::finish(&suite.name, std::slice::from_ref(&run), &a.dir, a.junit.as_deref())
 }

@@ -68,22 +68,7 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Shard I of N.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    pub index: usize,
-    pub count: usize,
-}
-
-pub fn parse_shard(s: &str) -> Result<Shard, String> {
-    let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected I/N, e.g. 0/4"))?;
-    let index: usize = i.trim().parse().map_err(|e| format!("`{s}`: I: {e}"))?;
-    let count: usize = n.trim().parse().map_err(|e| format!("`{s}`: N: {e}"))?;
-    if count == 0 || index >= count {
-        return Err(format!("`{s}`: need 0 <= I < N"));
-    }
-    Ok(Shard { index, count })
-}
+pub use crate::shard::{parse_shard, Shard};
 
 /// SplitMix64: small, seedable, reproducible across platforms.
 struct SplitMix(u64);

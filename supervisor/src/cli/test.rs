@@ -33,6 +33,21 @@ pub struct Args {
     /// Run ids are PREFIX-1, PREFIX-2, … (default: s<pid>); bench's plant command gets its own.
     #[arg(long)]
     pub run_id_prefix: Option<String>,
+    /// Run only shard I of N (the case runs with index ≡ I mod N, in the suite's order) and write
+    /// them to SUITE_FOLDER/shard.json for `test-merge` (one Slurm array task each: docs/cluster.md).
+    #[arg(long, value_parser = crate::shard::parse_shard)]
+    pub shard: Option<crate::shard::Shard>,
+}
+
+/// `supervisor test-merge`: the shard folders of one suite, merged.
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// The suite folders of `test --shard I/N`, all N of them (each holds shard.json).
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Write the merged verdict as JUnit XML here.
+    #[arg(long)]
+    pub junit: Option<PathBuf>,
 }
 
 pub fn parse_mode(s: &str) -> Result<Mode, String> {
@@ -52,11 +67,15 @@ pub fn run(a: Args) -> Outcome {
     let cases = verdict::suite::select(&suite, a.case.as_deref())
         .map_err(|e| anyhow!("--case {:?}: {e}", a.case.as_deref().unwrap_or("")))
         .code(exit::CONFIG)?;
-    let plan: Vec<(&Case, Mode)> = cases
+    let whole: Vec<(&Case, Mode)> = cases
         .iter()
         .flat_map(|c| c.modes.iter().filter(|m| a.mode.is_empty() || a.mode.contains(m)).map(move |m| (*c, *m)))
         .collect();
-    if plan.is_empty() {
+    let shard = a.shard.unwrap_or(crate::shard::Shard { index: 0, count: 1 });
+    // (index in the whole plan, case, mode): a shard keeps its runs' places for the merge
+    let plan: Vec<(usize, &Case, Mode)> =
+        whole.iter().enumerate().filter(|(i, _)| shard.owns(*i)).map(|(i, (c, m))| (i, *c, *m)).collect();
+    if whole.is_empty() {
         return Err(anyhow!("{}: no case runs in the modes and cases asked for", a.suite.display())).code(exit::CONFIG);
     }
     let dir = a.out.clone().unwrap_or_else(|| {
@@ -71,9 +90,9 @@ pub fn run(a: Args) -> Outcome {
     let prefix = a.run_id_prefix.clone().unwrap_or_else(|| format!("s{}", std::process::id()));
     let bar = crate::run::progress::SuiteProgress::new(plan.len() as u64);
     let mut runs = Vec::new();
-    for (i, (case, mode)) in plan.iter().enumerate() {
+    for (i, (index, case, mode)) in plan.iter().enumerate() {
         bar.start(&format!("{} ({})", case.name, mode.name()));
-        let id = format!("{prefix}-{}", i + 1);
+        let id = format!("{prefix}-{}", index + 1);
         let r = run_case(&suite, case, *mode, &dir, &id);
         let word = match &r.error {
             Some(_) => verdict::Verdict::Error,
@@ -91,26 +110,19 @@ pub fn run(a: Args) -> Outcome {
         runs.push(r);
     }
     bar.finish();
-    finish(&suite, &runs, &dir, a.junit.as_deref())
+    if a.shard.is_some() {
+        let indices: Vec<usize> = plan.iter().map(|p| p.0).collect();
+        out::write_shard(&dir, &suite.name, shard, whole.len(), &indices, &runs).code(exit::INTERNAL)?;
+    }
+    out::finish(&suite.name, &runs, &dir, a.junit.as_deref())
 }
 
-/// Prints the table and counts, writes JUnit; the exit code of the whole.
-pub fn finish(suite: &Suite, runs: &[CaseRun], dir: &Path, junit: Option<&Path>) -> Outcome {
-    print!("{}", out::table(runs));
-    let [pass, fail, skip, err] = out::counts(runs);
-    println!("suite {}: {pass} passed, {fail} failed, {skip} skipped, {err} errors — {}", suite.name, dir.display());
-    if let Some(p) = junit {
-        std::fs::write(p, verdict::junit::report(&suite.name, runs))
-            .with_context(|| format!("writing {}", p.display()))
-            .code(exit::INTERNAL)?;
-    }
-    Ok(if err > 0 {
-        exit::TEST_ERROR
-    } else if fail > 0 {
-        exit::TEST_FAILED
-    } else {
-        exit::OK
-    })
+/// `test-merge`: every shard once (a missing or doubled one named), the runs in the suite's
+/// order, the table and the JUnit file as one unsharded `test` gives them.
+pub fn merge(a: MergeArgs) -> Outcome {
+    let (suite, runs) = out::read_shards(&a.shards).code(exit::CONFIG)?;
+    let dir = a.shards.first().and_then(|d| d.parent()).unwrap_or(Path::new("."));
+    out::finish(&suite, &runs, dir, a.junit.as_deref())
 }
 
 /// One case in one mode: its folder, the child run, the evaluation. Never fails: what goes

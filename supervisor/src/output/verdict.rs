@@ -2,6 +2,9 @@
 //! measured, limit, verdict), each case folder's `verdict.json` (what `check` compares), and
 //! the JUnit file (`verdict::junit`).
 
+use crate::exit::{self, Outcome, WithCode};
+use anyhow::Context;
+use std::path::Path;
 use verdict::junit::CaseRun;
 use verdict::Verdict;
 
@@ -84,4 +87,127 @@ pub fn json(suite: &str, r: &CaseRun) -> serde_json::Value {
         "judgements": r.judgements,
         "time_s": r.time_s,
     })
+}
+
+/// Prints the table and counts, writes JUnit; the exit code of the whole.
+pub fn finish(suite: &str, runs: &[CaseRun], dir: &Path, junit: Option<&Path>) -> Outcome {
+    print!("{}", table(runs));
+    let [pass, fail, skip, err] = counts(runs);
+    println!("suite {suite}: {pass} passed, {fail} failed, {skip} skipped, {err} errors — {}", dir.display());
+    if let Some(p) = junit {
+        std::fs::write(p, verdict::junit::report(suite, runs))
+            .with_context(|| format!("writing {}", p.display()))
+            .code(exit::INTERNAL)?;
+    }
+    Ok(if err > 0 {
+        exit::TEST_ERROR
+    } else if fail > 0 {
+        exit::TEST_FAILED
+    } else {
+        exit::OK
+    })
+}
+
+/// A case run as `shard.json` keeps it (its place in the whole plan beside it).
+fn run_json(index: usize, r: &CaseRun) -> serde_json::Value {
+    serde_json::json!({
+        "index": index,
+        "case": r.case,
+        "mode": r.mode.name(),
+        "judgements": r.judgements,
+        "error": r.error,
+        "criteria": r.criteria,
+        "time_s": r.time_s,
+        "folder": r.folder,
+        "attachments": r.attachments,
+    })
+}
+
+/// `DIR/shard.json`: the suite, which shard of how many, how many runs the whole plan has, and
+/// this shard's runs with their places.
+pub fn write_shard(
+    dir: &Path,
+    suite: &str,
+    shard: crate::shard::Shard,
+    plan_len: usize,
+    indices: &[usize],
+    runs: &[CaseRun],
+) -> anyhow::Result<()> {
+    let v = serde_json::json!({
+        "suite": suite,
+        "shard": shard,
+        "plan_len": plan_len,
+        "runs": indices.iter().zip(runs).map(|(i, r)| run_json(*i, r)).collect::<Vec<_>>(),
+    });
+    let p = dir.join("shard.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&v)?).with_context(|| format!("writing {}", p.display()))
+}
+
+#[derive(serde::Deserialize)]
+struct ShardFile {
+    suite: String,
+    shard: crate::shard::Shard,
+    plan_len: usize,
+    runs: Vec<RunFile>,
+}
+
+#[derive(serde::Deserialize)]
+struct RunFile {
+    index: usize,
+    case: String,
+    mode: String,
+    judgements: Vec<verdict::Judgement>,
+    error: Option<String>,
+    criteria: Vec<String>,
+    time_s: f64,
+    folder: std::path::PathBuf,
+    attachments: Vec<std::path::PathBuf>,
+}
+
+/// The shard folders of one suite, checked (one suite, one split, every shard once, every run
+/// of the plan once) and merged in the plan's order.
+pub fn read_shards(dirs: &[std::path::PathBuf]) -> anyhow::Result<(String, Vec<CaseRun>)> {
+    let mut files = Vec::new();
+    for d in dirs {
+        let p = d.join("shard.json");
+        let text = std::fs::read_to_string(&p)
+            .with_context(|| format!("reading {} (a folder of `test --shard`)", p.display()))?;
+        let f: ShardFile = serde_json::from_str(&text).with_context(|| format!("{}: not a shard file", p.display()))?;
+        files.push(f);
+    }
+    let shards: Vec<crate::shard::Shard> = files.iter().map(|f| f.shard).collect();
+    crate::shard::check_complete(&shards).map_err(|e| anyhow::anyhow!("test-merge: {e}"))?;
+    let suite = files[0].suite.clone();
+    if let Some(f) = files.iter().find(|f| f.suite != suite || f.plan_len != files[0].plan_len) {
+        anyhow::bail!(
+            "test-merge: shard {} is of suite {:?} ({} runs), not {suite:?} ({} runs)",
+            f.shard.index,
+            f.suite,
+            f.plan_len,
+            files[0].plan_len
+        );
+    }
+    let plan_len = files[0].plan_len;
+    let mut all: Vec<RunFile> = files.into_iter().flat_map(|f| f.runs).collect();
+    all.sort_by_key(|r| r.index);
+    if all.len() != plan_len || all.iter().enumerate().any(|(i, r)| r.index != i) {
+        anyhow::bail!("test-merge: the shards' runs are not the whole plan once");
+    }
+    let runs = all
+        .into_iter()
+        .map(|r| {
+            let mode = verdict::Mode::parse(&r.mode).ok_or_else(|| anyhow::anyhow!("test-merge: mode {:?}", r.mode))?;
+            Ok(CaseRun {
+                case: r.case,
+                mode,
+                judgements: r.judgements,
+                error: r.error,
+                criteria: r.criteria,
+                time_s: r.time_s,
+                folder: r.folder,
+                attachments: r.attachments,
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok((suite, runs))
 }

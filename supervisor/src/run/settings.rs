@@ -18,7 +18,7 @@ pub struct Expected {
 pub fn expected(scn: &Scenario, controller: ControllerKind) -> Expected {
     let cfg = peer::plant_config(scn);
     Expected {
-        plant: peer::settings::plant(scn, &cfg, None),
+        plant: peer::settings::plant(scn, &cfg, scn.initial.pose, None),
         controller: peer::settings::controller(scn, controller.id()),
     }
 }
