@@ -36,6 +36,8 @@ fn paths_in(text: &str) -> Vec<String> {
     let mut v = Vec::new();
     for raw in text.split(|c: char| c.is_whitespace() || "`()[]|,;:\"'<>*".contains(c)) {
         let t = raw.trim_end_matches('.');
+        // `$PWD/scenarios/x.toml`: a path below a shell variable's folder, checked from the root
+        let t = if t.starts_with('$') { t.split_once('/').map_or(t, |(_, rest)| rest) } else { t };
         let source = [".rs", ".py", ".sh", ".toml"].iter().any(|x| t.ends_with(x));
         // `../x` is relative to an example's own file (a suite's scenario); `config/iceoryx2.toml`
         // is iceoryx2's, not ours
