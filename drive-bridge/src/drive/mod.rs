@@ -44,6 +44,8 @@ pub struct Axis {
     last_pos_rev: f64,
     /// The motor torque last handed to the bus for this axis [N·m].
     last_sent_nm: f32,
+    /// Get_Error is to be asked of this axis (its fault), after the Estop frames.
+    error_wanted: bool,
     /// Get_Error was asked of this axis (once per fault).
     error_asked: bool,
     /// When the Get_Error answer last published arrived [ns].
@@ -151,14 +153,26 @@ impl OdriveDrive {
         self
     }
 
-    /// On 0.6, asks a faulted axis for Get_Error (once): the answer names the disarm reason.
+    /// On 0.6, marks a faulted axis to be asked for Get_Error (once): the answer names the
+    /// disarm reason. The request goes out in the safe-stop, after the Estop frames.
     fn ask_why(&mut self, code: u16) {
         let i = usize::from(code >> 10);
-        if self.fw != Firmware::V0_6 || i >= self.axes.len() || self.axes[i].error_asked {
-            return;
+        if self.fw == Firmware::V0_6 && i < self.axes.len() {
+            self.axes[i].error_wanted = true;
         }
-        let (bus, node) = (self.axes[i].bus, self.axes[i].node);
-        self.axes[i].error_asked = self.buses[bus].try_send(cansimple::request(node, cmd::GET_ERROR));
+    }
+
+    /// The Get_Error requests wanted and not yet sent, on the priority lane behind the Estops:
+    /// on the torque lane the safe-stop's discard of the stale torques would drop them too
+    /// (found in CI: a report without the disarm reason). A full lane is tried again next tick.
+    fn send_asks(&mut self) {
+        for i in 0..self.axes.len() {
+            let a = &self.axes[i];
+            if a.error_wanted && !a.error_asked {
+                let (bus, node) = (a.bus, a.node);
+                self.axes[i].error_asked = self.buses[bus].try_urgent(cansimple::request(node, cmd::GET_ERROR));
+            }
+        }
     }
 
     /// One line of the fault for the bridge's log: the axis, its errors by name and, on 0.6,
@@ -399,6 +413,9 @@ impl Drive for OdriveDrive {
                 self.discard_queued();
                 self.estop_sent = self.urgent_all(cansimple::estop);
             }
+            if self.estop_sent {
+                self.send_asks();
+            }
             return Applied::default();
         }
         if !self.braking {
@@ -482,6 +499,7 @@ impl Axis {
             hb: Heartbeat::default(),
             last_pos_rev: 0.0,
             last_sent_nm: 0.0,
+            error_wanted: false,
             error_asked: false,
             error_published_ns: 0,
         }

@@ -30,13 +30,13 @@ fn estop_is_queued_again_until_every_axis_has_it() {
     let (mut d, mut rx) = drive();
     // no heartbeat yet: the axes are not in closed-loop control, a drive fault
     assert!(d.read(0, 0.0).is_err());
-    drain(&mut rx); // the Get_Error asked of axis 0 (0.6)
+    assert!(drain(&mut rx).is_empty(), "Get_Error waits for the Estops");
     while d.buses[0].try_urgent(FILLER) {}
     d.safe_stop(0, 0.0);
     assert!(drain(&mut rx).iter().all(|f| *f == FILLER), "no Estop fits into a full priority lane");
     d.safe_stop(1, 0.001);
-    let estops = [cansimple::estop(0), cansimple::estop(1)];
-    assert_eq!(drain(&mut rx), estops, "Estop for both axes once there is room");
+    let estops = [cansimple::estop(0), cansimple::estop(1), cansimple::request(0, cmd::GET_ERROR)];
+    assert_eq!(drain(&mut rx), estops, "Estop for both axes once there is room, then axis 0's Get_Error (0.6)");
     d.safe_stop(2, 0.002);
     assert!(drain(&mut rx).is_empty(), "and only once");
 }
@@ -196,16 +196,36 @@ fn a_fault_asks_its_axis_for_get_error_once_on_0_6_only() {
     healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
     d.axes[1].shared.set_heartbeat(0x200, axis_state::IDLE, 0, now_ns());
     assert!(d.read(0, 0.0).is_err());
+    d.safe_stop(0, 0.0);
     assert!(d.read(1, 0.001).is_err());
-    assert_eq!(drain(&mut rx), [cansimple::request(1, cmd::GET_ERROR)]);
+    d.safe_stop(1, 0.001);
+    let sent = drain(&mut rx);
+    let asks: Vec<_> = sent.iter().filter(|f| f.cmd() == cmd::GET_ERROR).collect();
+    assert_eq!(asks, [&cansimple::request(1, cmd::GET_ERROR)], "once, of axis 1: {sent:?}");
     d.axes[1].shared.error.store(join(0x200, 0x200), now_ns());
     let w = d.fault_words().unwrap();
     assert!(w.contains("axis 1") && w.contains("DC_BUS_UNDER_VOLTAGE, disarm reason DC_BUS_UNDER_VOLTAGE"), "{w}");
     d.fw = Firmware::V0_5_6;
-    d.axes[1].error_asked = false;
+    (d.axes[1].error_asked, d.axes[1].error_wanted) = (false, false);
     assert!(d.read(2, 0.002).is_err());
-    assert!(drain(&mut rx).is_empty(), "nothing asked on 0.5.6");
+    d.safe_stop(2, 0.002);
+    assert!(drain(&mut rx).iter().all(|f| f.cmd() != cmd::GET_ERROR), "nothing asked on 0.5.6");
     assert!(d.fault_words().unwrap().contains("CONTROLLER_FAILED"), "0x200 is CONTROLLER_FAILED on 0.5.6");
+}
+
+/// The Get_Error request survives the safe-stop that follows the fault (its discard of the
+/// stale torques): the disarm reason is asked for on the priority lane.
+#[test]
+fn the_get_error_request_is_not_discarded_with_the_stale_torques() {
+    let (mut d, mut rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.axes[1].shared.set_heartbeat(0x200, axis_state::IDLE, 0, now_ns());
+    assert!(d.read(0, 0.0).is_err());
+    d.safe_stop(0, 0.0);
+    let sent = drain(&mut rx);
+    let at = |f: &Frame| sent.iter().position(|x| x == f);
+    let ask = at(&cansimple::request(1, cmd::GET_ERROR)).unwrap_or_else(|| panic!("no Get_Error: {sent:?}"));
+    assert!(sent[..ask].iter().filter(|f| f.cmd() == cmd::ESTOP).count() == d.axes.len(), "Estops first: {sent:?}");
 }
 
 /// A sample carries what the drive sent, and leaves out (as absent) what is not finite or not
