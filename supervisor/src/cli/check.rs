@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long)]
     pub case: String,
     /// The folder's mode (default: as the folder says: its verdict.json, or its report).
-    #[arg(long, value_parser = crate::cli::test::parse_mode)]
+    #[arg(long, value_parser = crate::output::verdict::parse_mode)]
     pub mode: Option<Mode>,
     /// Write the verdict as JUnit XML here.
     #[arg(long)]

@@ -19,7 +19,7 @@ pub struct Args {
     /// The suite file (TOML; docs/testing.md).
     pub suite: PathBuf,
     /// Only these modes (repeatable); a case runs in the modes it names that are given here.
-    #[arg(long, value_parser = parse_mode)]
+    #[arg(long, value_parser = out::parse_mode)]
     pub mode: Vec<Mode>,
     /// Only the cases whose name matches this glob (`settles*`).
     #[arg(long)]
@@ -48,10 +48,6 @@ pub struct MergeArgs {
     /// Write the merged verdict as JUnit XML here.
     #[arg(long)]
     pub junit: Option<PathBuf>,
-}
-
-pub fn parse_mode(s: &str) -> Result<Mode, String> {
-    Mode::parse(s).ok_or_else(|| format!("`{s}`: expected sil, lockstep, rt or bench"))
 }
 
 /// The folder name of a case in a mode: the name's letters and digits, dashes elsewhere.

@@ -8,6 +8,11 @@ use std::path::Path;
 use verdict::junit::CaseRun;
 use verdict::Verdict;
 
+/// `--mode` of `test` and `check`.
+pub fn parse_mode(s: &str) -> Result<verdict::Mode, String> {
+    verdict::Mode::parse(s).ok_or_else(|| format!("`{s}`: expected sil, lockstep, rt or bench"))
+}
+
 /// The table of every criterion of every case run.
 pub fn table(runs: &[CaseRun]) -> String {
     let mut rows = vec![[

@@ -9,18 +9,22 @@ pub struct Progress {
     bar: Option<ProgressBar>,
 }
 
+/// A bar of `len` steps named `unit`, on a terminal only.
+fn terminal_bar(len: u64, unit: &str) -> Option<ProgressBar> {
+    std::io::stderr().is_terminal().then(|| {
+        let b = ProgressBar::new(len);
+        b.set_style(
+            ProgressStyle::with_template(&format!("{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{msg}}"))
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        b
+    })
+}
+
 impl Progress {
     pub fn new(ticks: u64) -> Self {
-        let bar = std::io::stderr().is_terminal().then(|| {
-            let b = ProgressBar::new(ticks);
-            b.set_style(
-                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} ticks  {msg}")
-                    .expect("valid template")
-                    .progress_chars("=> "),
-            );
-            b
-        });
-        Progress { bar }
+        Progress { bar: terminal_bar(ticks, "ticks") }
     }
 
     /// Called every monitor period; redraws at most every 100 ticks.
@@ -54,16 +58,7 @@ pub struct SuiteProgress {
 
 impl SuiteProgress {
     pub fn new(runs: u64) -> Self {
-        let bar = std::io::stderr().is_terminal().then(|| {
-            let b = ProgressBar::new(runs);
-            b.set_style(
-                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} case runs  {msg}")
-                    .expect("valid template")
-                    .progress_chars("=> "),
-            );
-            b
-        });
-        SuiteProgress { bar }
+        SuiteProgress { bar: terminal_bar(runs, "case runs") }
     }
     pub fn start(&self, what: &str) {
         if let Some(b) = &self.bar {
