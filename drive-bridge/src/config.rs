@@ -248,6 +248,17 @@ impl BridgeConfig {
         Ok(())
     }
 
+    /// Frames per second the drives send the host on each bus (encoder estimates,
+    /// heartbeats, and on 0.6 the cyclic telemetry): how fast a backlog on the host side of
+    /// the bus is produced, so how old the frames waiting in it are.
+    pub fn rx_frames_per_s(&self) -> Vec<f64> {
+        let rate = |ms: u64| if ms == 0 { 0.0 } else { 1000.0 / ms as f64 };
+        let per_axis = rate(self.drive.encoder_rate_ms)
+            + rate(self.drive.heartbeat_rate_ms)
+            + self.telemetry_rates_ms().iter().map(|&ms| rate(ms)).sum::<f64>();
+        self.bus.iter().map(|b| per_axis * self.axis.iter().filter(|a| a.bus == b.name).count() as f64).collect()
+    }
+
     /// Axes on each bus at a control period of `h_s`: 1 torque frame per axis and tick, the
     /// encoder estimates and heartbeats at their rates, and on 0.6 the cyclic Get_Torques,
     /// Get_Bus_Voltage_Current and Get_Temperature. (The remote requests — Get_Version at
@@ -348,6 +359,20 @@ mod tests {
         }
         c.drive.torques_rate_ms = Some(0);
         assert!((c.bus_loads(1e-3)[0].frames_per_s - 2.0 * 2030.0).abs() < 1e-6, "0 turns Get_Torques off");
+    }
+
+    /// What the drives send the host: the bus load's frames less the host's torques.
+    #[test]
+    fn the_frames_the_drives_send_are_the_load_less_the_torques() {
+        use Side::*;
+        for fw in [Firmware::V0_5_6, Firmware::V0_6] {
+            let mut c = cfg(&[("l", 0, Left), ("l", 1, Left), ("r", 2, Right)], &["l", "r"]);
+            c.drive.firmware = Some(fw);
+            let (loads, rx) = (c.bus_loads(1e-3), c.rx_frames_per_s());
+            for (b, (l, fps)) in [2.0, 1.0].iter().zip(loads.iter().zip(&rx)) {
+                assert!((l.frames_per_s - b * 1000.0 - fps).abs() < 1e-6, "{fw:?}: {l:?} {fps}");
+            }
+        }
     }
 
     #[test]

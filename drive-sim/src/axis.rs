@@ -39,6 +39,8 @@ pub struct SimAxis {
     pub refuse_closed_loop: bool,
     /// Reported as position and velocity instead of the true ones (a NaN, say).
     pub bad_encoder: Option<f32>,
+    /// Fault `freeze`: the estimate it repeats (position, velocity).
+    pub frozen: Option<(f32, f32)>,
     /// Answers to remote requests, sent with the axis's next frames.
     pub replies: [Option<Frame>; 4],
 }
@@ -78,6 +80,7 @@ impl SimAxis {
             silent: false,
             refuse_closed_loop: false,
             bad_encoder: None,
+            frozen: None,
             replies: [None; 4],
         }
     }

@@ -10,6 +10,10 @@
 //!   INVERTER_OVER_TEMP disarm);
 //! - `at=2s axis=1 bel`: from `at`, the adapter of that axis's bus refuses every frame the host
 //!   sends with BEL (SLCAN's refusal; as an adapter does in bus-off) and passes none on;
+//! - `at=2s axis=1 freeze`: from `at`, the axis repeats its last encoder estimate (frames keep
+//!   coming, their values stand still: a frozen encoder, or a drive that lost its sensor);
+//! - `at=2s axis=1 backlog=50ms`: from `at`, the adapter of the axis's bus holds every frame for
+//!   the host and hands them over at once every 50 ms (a USB-CAN adapter's backlog);
 //! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
 
 use anyhow::{bail, Context, Result};
@@ -27,6 +31,10 @@ pub struct Fault {
     pub bel: bool,
     /// From `at`, the axis reports this position and velocity instead of its own.
     pub encoder: Option<f32>,
+    /// From `at`, the axis repeats its last encoder estimate.
+    pub freeze: bool,
+    /// From `at`, the adapter of the axis's bus hands the host its frames every this many ms.
+    pub backlog_ms: u64,
     pub drop_every: u64,
     pub corrupt_every: u64,
     pub done: bool,
@@ -35,7 +43,14 @@ pub struct Fault {
 impl Fault {
     /// A fault that acts on one axis at a time in the run (the others act from the start).
     pub fn timed(&self) -> bool {
-        self.error != 0 || self.silent || self.encoder.is_some() || self.undervoltage || self.overtemp || self.bel
+        self.error != 0
+            || self.silent
+            || self.encoder.is_some()
+            || self.undervoltage
+            || self.overtemp
+            || self.bel
+            || self.freeze
+            || self.backlog_ms > 0
     }
 }
 
@@ -64,11 +79,18 @@ pub fn parse(s: &str, v6: bool) -> Result<Fault> {
                 })
             }
             "refuse" => f.refuse = true,
+            "freeze" => f.freeze = true,
+            "backlog" => {
+                let ms = v.strip_suffix("ms").unwrap_or(v);
+                f.backlog_ms = ms.parse().ok().filter(|&m| (1..=1000).contains(&m)).with_context(|| {
+                    format!("--fault {s}: backlog={v}: milliseconds 1-1000, e.g. backlog=50ms")
+                })?;
+            }
             "bel" => f.bel = true,
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, bel, encoder=nan|inf|absurd, undervoltage, overtemp, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
             ),
         }
     }

@@ -110,6 +110,36 @@ struct Buses {
     backlog: Vec<std::collections::VecDeque<Frame>>,
     /// Per bus: the adapter refuses every host frame (fault `bel`).
     refusing: Vec<bool>,
+    /// Per bus: the adapter holds the frames for the host (fault `backlog`).
+    held: Vec<Option<Held>>,
+}
+
+/// A backlog in an adapter: the bytes for the host, handed over every `every_ticks`.
+struct Held {
+    every_ticks: u64,
+    bytes: Vec<u8>,
+}
+
+impl Buses {
+    /// Bytes for the host on bus `bi`: written now, or held by an adapter with a backlog.
+    fn to_host(&mut self, bi: usize, b: &[u8]) {
+        match self.held[bi].as_mut() {
+            Some(h) => h.bytes.extend_from_slice(b),
+            None => {
+                let _ = self.ptys[bi].write(b);
+            }
+        }
+    }
+
+    /// An adapter with a backlog hands over what it held, at its period.
+    fn release(&mut self, tick: u64) {
+        for (bi, h) in self.held.iter_mut().enumerate() {
+            if let Some(h) = h.as_mut().filter(|h| tick.is_multiple_of(h.every_ticks)) {
+                let _ = self.ptys[bi].write(&h.bytes);
+                h.bytes.clear();
+            }
+        }
+    }
 }
 
 impl Buses {
@@ -202,7 +232,8 @@ fn frames_of(x: &mut SimAxis, tick: u64, r: Rates) -> Vec<Frame> {
     let due = |every: u64| every > 0 && tick.is_multiple_of(every);
     let mut out: Vec<Frame> = x.replies.iter_mut().filter_map(Option::take).collect();
     if due(r.encoder) {
-        let (pos, vel) = x.bad_encoder.map_or((x.pos_rev as f32, x.vel_revps as f32), |v| (v, v));
+        let live = (x.pos_rev as f32, x.vel_revps as f32);
+        let (pos, vel) = x.bad_encoder.map(|v| (v, v)).or(x.frozen).unwrap_or(live);
         out.push(cansimple::encoder_estimates(x.node, pos, vel));
     }
     if due(r.heartbeat) {
@@ -277,21 +308,32 @@ fn transmit(
             if every(|f| f.corrupt_every) {
                 out[5] = b'G'; // not a hex digit: the frame is corrupted on the line
             }
-            let _ = buses.ptys[bi].write(&out[..n]);
+            buses.to_host(bi, &out[..n]);
             buses.trace.frame(bi, "drive→host", &f, now_ns());
         }
         buses.backlog[bi] = waiting;
     }
+    buses.release(tick);
 }
 
 /// The timed faults due at plant time `t_s`.
-fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], refusing: &mut [bool], t_s: f64) {
+fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], buses: &mut Buses, t_s: f64, h_ns: u64) {
+    let (refusing, held) = (&mut buses.refusing, &mut buses.held);
     for f in faults.iter_mut().filter(|f| !f.done && f.timed() && t_s >= f.at_s) {
         f.done = true;
         let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) else { continue };
         if f.bel {
             refusing[x.bus] = true;
             println!("drive-sim: bus {} adapter refuses every host frame (BEL) from t = {t_s:.3} s", x.bus);
+        } else if f.freeze {
+            x.frozen = Some((x.pos_rev as f32, x.vel_revps as f32));
+            println!("drive-sim: node {} encoder estimates frozen from t = {t_s:.3} s", x.node);
+        } else if f.backlog_ms > 0 {
+            held[x.bus] = Some(Held { every_ticks: (f.backlog_ms * 1_000_000 / h_ns).max(1), bytes: Vec::new() });
+            println!(
+                "drive-sim: bus {} adapter holds the host's frames for {} ms at a time from t = {t_s:.3} s",
+                x.bus, f.backlog_ms
+            );
         } else if let Some(v) = f.encoder {
             x.bad_encoder = Some(v);
             println!("drive-sim: node {} encoder estimates {v} from t = {t_s:.3} s", x.node);
@@ -388,6 +430,7 @@ fn main() -> Result<()> {
         splitters: ptys.iter().map(|_| Splitter::default()).collect(),
         backlog: ptys.iter().map(|_| Default::default()).collect(),
         refusing: vec![false; ptys.len()],
+        held: ptys.iter().map(|_| None).collect(),
         trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
         ptys,
     };
@@ -403,7 +446,7 @@ fn main() -> Result<()> {
         let z = plant.state();
         let host_bits = buses.receive(fw, &mut axes, now, [t_s, z[3], z[4]]);
         if t_plant.is_some() {
-            apply_faults(&mut faults, &mut axes, &mut buses.refusing, t_s);
+            apply_faults(&mut faults, &mut axes, &mut buses, t_s, h_ns);
         }
         for x in axes.iter_mut() {
             if let Some(line) = x.protect(now, a.watchdog_ms * 1_000_000) {

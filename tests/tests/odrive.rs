@@ -124,8 +124,13 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     let br = bridge(&id, &cfg);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
     let out = br.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(7), "drive-bridge ends on STOP with its drive fault's exit code");
     let rest = sim.stop();
+    assert_eq!(
+        out.status.code(),
+        Some(7),
+        "drive-bridge ends on STOP with its drive fault's exit code; drive-sim: {rest}\nreport: {}",
+        rep["run_end"]
+    );
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     // `supervisor report` on the folder prints what the run printed: the axis and the error
     let again = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
@@ -199,6 +204,33 @@ fn an_axis_gone_silent_trips_the_feedback_timeout() {
         let what = rep["drive_fault"]["what"].as_str().unwrap();
         assert!(what.contains("axis 2") && what.contains("feedback silent"), "{fw}: {what}");
     }
+}
+
+/// Stale feedback (issue 33): axis 1's estimates keep coming with their values frozen while the
+/// robot moves, or the right bus's adapter hands the host its frames 400 ms at a time. Either is
+/// a drive fault that names the axis (exit 7, Estop), never a run steered on old odometry.
+#[test]
+fn frozen_or_backlogged_encoder_estimates_are_a_stale_fault_of_the_axis() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let (code, rep, logs) = fault_run(fw, "at=1.5s axis=1 freeze");
+        assert_eq!(code, 7, "{fw} freeze: {rep:#}");
+        let what = rep["drive_fault"]["what"].as_str().unwrap();
+        assert_eq!(what, "axis 1: encoder estimates stale (frozen while the wheel moves)", "{fw}");
+        assert!(
+            logs.contains("axis 1 (node 1): encoder estimates stale (frozen while the wheel moves) for "),
+            "{logs}"
+        );
+        assert!(logs.contains("Estop"), "{fw}: {logs}");
+    }
+    // a backlog in the adapter beyond the tests' 250 ms feedback timeout: the tick sees the
+    // silence while the frames are held (or, held up itself, the gap after them)
+    let (code, rep, logs) = fault_run("0.6", "at=1.5s axis=2 backlog=400ms");
+    assert_eq!(code, 7, "backlog: {rep:#}");
+    let what = rep["drive_fault"]["what"].as_str().unwrap();
+    let named = ["axis 2: feedback silent", "axis 2: encoder estimates stale (a gap"];
+    assert!(named.iter().any(|n| what.starts_with(n)), "{what}");
+    assert!(logs.contains("holds the host's frames for 400 ms"), "{logs}");
 }
 
 #[test]

@@ -45,7 +45,34 @@ pub mod fault_kind {
     pub const FEEDBACK_INVALID: u16 = 6;
     /// The bus's CAN adapter refuses frames, sustained (SLCAN BEL); the detail is the bus.
     pub const ADAPTER_REFUSED: u16 = 7;
+    /// An axis's encoder estimates arrive but are old; the detail is a [`stale`] reason.
+    pub const FEEDBACK_STALE: u16 = 8;
     pub const OTHER: u16 = 15;
+}
+
+/// The detail of a [`fault_kind::FEEDBACK_STALE`] fault: how the estimates were found old.
+/// Each is judged against the same bound as silence (the drive's feedback timeout): an
+/// estimate that is old is as bad as one that never came.
+pub mod stale {
+    /// The values stopped changing while they say the wheel moves (a frozen encoder, or a
+    /// drive that repeats its last estimate).
+    pub const FROZEN: u32 = 1;
+    /// A gap longer than the bound between two estimates, then a burst: the tick did not see
+    /// the silence (it was held up as well), but what arrived after it had waited.
+    pub const GAP: u32 = 2;
+    /// More frames were waiting on the host side of the bus (the adapter's serial buffer)
+    /// than the bus carries within the bound: every value read is at least that old.
+    pub const QUEUED: u32 = 3;
+
+    /// Words for a detail.
+    pub fn what(detail: u32) -> &'static str {
+        match detail {
+            FROZEN => "encoder estimates stale (frozen while the wheel moves)",
+            GAP => "encoder estimates stale (a gap beyond the feedback timeout, then a backlog)",
+            QUEUED => "encoder estimates stale (a backlog on the bus older than the feedback timeout)",
+            _ => "encoder estimates stale",
+        }
+    }
 }
 
 /// The axis number of a fault of the drive as a whole (not of one axis): the endpoint's own
@@ -140,6 +167,7 @@ pub fn describe_fault(code: u16) -> String {
         fault_kind::AXIS_ERROR => format!("axis error (lowest error bit {detail}: 0x{:X})", 1u64 << detail),
         fault_kind::AXIS_STATE => format!("axis left closed-loop control (state {detail})"),
         fault_kind::FEEDBACK_SILENT => "feedback silent (encoder estimates timed out)".to_string(),
+        fault_kind::FEEDBACK_STALE => stale::what(u32::from(detail)).to_string(),
         fault_kind::HEARTBEAT_SILENT => "heartbeat silent".to_string(),
         fault_kind::BUS_ERROR => {
             format!("bus error on its bus (bus {detail}: a read or write failed, or the send queue stayed full)")

@@ -16,7 +16,8 @@ mod stop;
 mod tests;
 
 pub use drive::{
-    describe_fault, fault_code, fault_kind, invalid, judge_feedback, Applied, Drive, DriveFault, Feedback, WHOLE_DRIVE,
+    describe_fault, fault_code, fault_kind, invalid, judge_feedback, stale, Applied, Drive, DriveFault, Feedback,
+    WHOLE_DRIVE,
 };
 pub use io::{Clock, IpcPlantTransport, MonotonicClock, PlantTransport};
 

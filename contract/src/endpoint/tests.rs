@@ -514,6 +514,10 @@ fn a_fault_code_says_which_axis_and_what() {
     let d = describe_fault(c);
     assert!(d.starts_with("axis 3:") && d.contains("0x200"), "{d}");
     assert!(describe_fault(fault_code(2, fault_kind::FEEDBACK_SILENT, 0)).contains("axis 2: feedback silent"));
+    assert_eq!(
+        describe_fault(fault_code(1, fault_kind::FEEDBACK_STALE, stale::FROZEN)),
+        "axis 1: encoder estimates stale (frozen while the wheel moves)"
+    );
     assert!(describe_fault(fault_code(1, fault_kind::AXIS_STATE, 1)).contains("state 1"));
     // out-of-range parts are masked, never spill into the neighbour field
     assert_eq!(fault_code(64 + 5, 1, 999) >> 10, 5);

@@ -41,6 +41,9 @@ pub struct BusCounters {
     pub read_errors: AtomicU64,
     /// Torque frames discarded by the send thread: queued before a latched fault or stop.
     pub discarded_stale: AtomicU64,
+    /// The most bytes found still waiting in the serial port after a read, since the tick
+    /// last took it (SLCAN only: a backlog on the host side of the adapter).
+    pub pending_max_bytes: AtomicU64,
 }
 
 impl BusCounters {

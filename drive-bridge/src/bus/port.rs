@@ -120,7 +120,15 @@ pub(super) fn receive(
             let mut split = slcan::Splitter::default();
             let mut buf = [0u8; 512];
             while !stop.load(Relaxed) {
-                match p.read(&mut buf) {
+                let got = p.read(&mut buf);
+                if matches!(got, Ok(n) if n > 0) {
+                    // what is still waiting behind this read: a backlog makes every value
+                    // read old, however fresh its arrival time looks
+                    if let Ok(waiting) = p.bytes_to_read() {
+                        c.pending_max_bytes.fetch_max(u64::from(waiting), Relaxed);
+                    }
+                }
+                match got {
                     Ok(0) => {}
                     Ok(n) => split.feed(&buf[..n], |l| match l {
                         slcan::Line::Frame(f) => {

@@ -3,6 +3,8 @@
 
 use crate::cansimple::{self, Firmware, Frame, Msg};
 use crate::stamped::{join, split, Stamped};
+use std::sync::atomic::AtomicU64;
+use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 
 /// One encoder estimate as it arrived.
@@ -42,6 +44,11 @@ pub struct AxisShared {
     pub bus: Stamped,
     /// 0.6 Get_Temperature: FET, motor [°C].
     pub temperature: Stamped,
+    /// When the last encoder estimate arrived [ns] (the receive thread's alone).
+    encoder_last_ns: AtomicU64,
+    /// The longest gap between two encoder estimates since the tick last took it [ns]: a gap
+    /// the tick never saw as silence (it was held up too) still shows here.
+    encoder_gap_max_ns: AtomicU64,
 }
 
 /// The two f32 of a value (as [`join`]ed bits).
@@ -79,6 +86,14 @@ impl AxisShared {
     /// Test helper and drive-sim-free set-up: an encoder estimate as if it had arrived at `now`.
     pub fn set_encoder(&self, pos_rev: f32, vel_revps: f32, now_ns: u64) {
         self.encoder.store(join(pos_rev.to_bits(), vel_revps.to_bits()), now_ns);
+        let before = self.encoder_last_ns.swap(now_ns, Relaxed);
+        if before != 0 {
+            self.encoder_gap_max_ns.fetch_max(now_ns.saturating_sub(before), Relaxed);
+        }
+    }
+    /// The longest gap between two encoder estimates since the last call [ns] (0: none).
+    pub fn take_encoder_gap_ns(&self) -> u64 {
+        self.encoder_gap_max_ns.swap(0, Relaxed)
     }
     /// A heartbeat as if it had arrived at `now`.
     pub fn set_heartbeat(&self, axis_error: u32, state: u8, procedure_result: u8, now_ns: u64) {

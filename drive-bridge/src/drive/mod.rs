@@ -16,6 +16,7 @@
 //! On a fault of an axis, a 0.6 bridge asks it for Get_Error so that the disarm reason reaches
 //! the record and the report ([`telemetry`]).
 
+mod judge;
 mod telemetry;
 pub use telemetry::TELEMETRY_EVERY;
 
@@ -23,8 +24,7 @@ use crate::bus::{AxisShared, Bus, Encoder, Heartbeat};
 use crate::cansimple::{self, axis_state, cmd, names, Firmware};
 use crate::config::{BridgeConfig, Side};
 use crate::odometry::{Geometry, Odometry};
-use contract::check::limits;
-use contract::endpoint::{fault_code, fault_kind, invalid, Applied, Drive, DriveFault, Feedback};
+use contract::endpoint::{fault_kind, Applied, Drive, DriveFault, Feedback};
 use contract::rt::now_ns;
 use contract::telemetry::DriveSample;
 use std::sync::atomic::Ordering::Relaxed;
@@ -50,6 +50,10 @@ pub struct Axis {
     error_asked: bool,
     /// When the Get_Error answer last published arrived [ns].
     error_published_ns: u64,
+    /// The encoder estimate's bits as last judged, and when a value that differed from the one
+    /// before it arrived [ns]: how long the values have stood still.
+    enc_bits: (u32, u32),
+    enc_changed_ns: u64,
 }
 
 /// Adapter refusals (BEL) a bus may have above its allowance before it is a bus fault: one
@@ -63,6 +67,16 @@ pub const REFUSAL_ALLOWANCE_TICKS: u64 = 10;
 /// times within the shortest `watchdog_timeout` an ODrive is usually given (50 ms).
 pub const KEEP_ALIVE_NS: u64 = 10_000_000;
 
+/// The bytes of one SLCAN line of an 8-byte standard frame (`t`, 3 id, 1 DLC, 16 data, CR):
+/// how many frames a serial backlog of so many bytes holds.
+pub const SLCAN_LINE_BYTES: f64 = 21.0;
+
+/// Encoder estimates in a row with the same values, while they say the wheel moves, that make
+/// an axis's feedback frozen: 20 ms at the usual 1 ms rate. (A moving wheel's position changes
+/// at every estimate; the f32 position resolves 0.005 m/s at the ground over 20 ms up to
+/// ~5 000 motor turns from zero with 0.1 m wheels and gear 10.)
+pub const FROZEN_ESTIMATES: u64 = 20;
+
 pub struct OdriveDrive {
     pub fw: Firmware,
     pub buses: Vec<Bus>,
@@ -72,6 +86,12 @@ pub struct OdriveDrive {
     motor_limit_nm: f64,
     feedback_timeout_ns: u64,
     heartbeat_timeout_ns: u64,
+    /// Per bus: the frames per second the drives send the host (a backlog's age per frame).
+    rx_frames_per_s: Vec<f64>,
+    /// [`FROZEN_ESTIMATES`] encoder periods [ns].
+    frozen_bound_ns: u64,
+    /// How old the estimates were found when a stale fault was latched [ms] (for the log).
+    stale_ms: f64,
     /// Braking torque per axis, motor side [N·m], and the speed below which it ramps down.
     brake_motor_nm: f64,
     at_rest_mps: f64,
@@ -130,6 +150,9 @@ impl OdriveDrive {
             motor_limit_nm: d.motor_torque_limit_nm,
             feedback_timeout_ns: d.feedback_timeout_ms * 1_000_000,
             heartbeat_timeout_ns: d.heartbeat_timeout_ms.unwrap_or(3 * d.heartbeat_rate_ms) * 1_000_000,
+            rx_frames_per_s: cfg.rx_frames_per_s(),
+            frozen_bound_ns: FROZEN_ESTIMATES * d.encoder_rate_ms * 1_000_000,
+            stale_ms: 0.0,
             brake_motor_nm: (brake_wheel_nm / geo.gear_ratio).min(d.motor_torque_limit_nm),
             at_rest_mps: d.at_rest_mps,
             n_side,
@@ -187,6 +210,9 @@ impl OdriveDrive {
         let i = usize::from(f.code >> 10);
         let a = self.axes.get(i)?;
         let disarm = AxisShared::words(&a.shared.error).map(|(_, d, _)| d);
+        if kind == fault_kind::FEEDBACK_STALE {
+            return Some(format!("axis {i} (node {}): {} for {:.0} ms", a.node, f.what, self.stale_ms));
+        }
         Some(format!(
             "axis {i} (node {}): state {}, {}",
             a.node,
@@ -200,6 +226,11 @@ impl OdriveDrive {
         self.snapshot();
         for a in &mut self.axes {
             a.last_pos_rev = f64::from(a.enc.pos_rev);
+            // judged from the run on: the gaps of start-up are not the run's
+            a.shared.take_encoder_gap_ns();
+        }
+        for b in &self.buses {
+            b.counters.pending_max_bytes.swap(0, Relaxed);
         }
     }
 
@@ -213,95 +244,17 @@ impl OdriveDrive {
     fn snapshot(&mut self) {
         for a in &mut self.axes {
             if let Some(e) = a.shared.encoder() {
+                let bits = (e.pos_rev.to_bits(), e.vel_revps.to_bits());
+                if bits != a.enc_bits || a.enc_changed_ns == 0 {
+                    a.enc_bits = bits;
+                    a.enc_changed_ns = e.at_ns;
+                }
                 a.enc = e;
             }
             if let Some(h) = a.shared.heartbeat() {
                 a.hb = h;
             }
         }
-    }
-
-    /// An axis whose encoder estimates are NaN, infinite or absurd: a position or a wheel
-    /// speed beyond the contract's physical ranges ([`limits`]). Named by the axis, so the
-    /// report says which encoder lied, before odometry could carry the value into a state.
-    fn judge_encoder(&self, i: usize, a: &Axis) -> Option<DriveFault> {
-        let (pos, vel) = (f64::from(a.enc.pos_rev), f64::from(a.enc.vel_revps));
-        let geo = self.odo.geo;
-        // a wheel's travel or speed, back at the ground
-        let checks = [
-            (invalid::ENCODER_POSITION, pos, geo.wheel_mps(pos, 1.0), limits::POSITION_M),
-            (invalid::ENCODER_VELOCITY, vel, geo.wheel_mps(vel, 1.0), limits::SPEED_MPS),
-        ];
-        checks.iter().find_map(|&(q, raw, at_ground, limit)| {
-            let how = invalid::how(raw, f64::MAX).or_else(|| invalid::how(at_ground, limit))?;
-            let what = match how {
-                invalid::NAN => "encoder estimate NaN",
-                invalid::INFINITE => "encoder estimate infinite",
-                _ => "encoder estimate out of any physical range",
-            };
-            Some(DriveFault { code: fault_code(i, fault_kind::FEEDBACK_INVALID, invalid::detail(q, how)), what })
-        })
-    }
-
-    fn check_axis(&self, i: usize, a: &Axis, now: u64) -> Option<DriveFault> {
-        if let Some(f) = self.judge_encoder(i, a) {
-            return Some(f);
-        }
-        let (err, state) = (a.hb.axis_error, a.hb.state);
-        if err != 0 {
-            return Some(DriveFault {
-                code: fault_code(i, fault_kind::AXIS_ERROR, err.trailing_zeros()),
-                what: names::lowest_error_name(self.fw, err),
-            });
-        }
-        if state != axis_state::CLOSED_LOOP_CONTROL && !self.idle_sent {
-            return Some(DriveFault {
-                code: fault_code(i, fault_kind::AXIS_STATE, u32::from(state)),
-                what: axis_state::name(state),
-            });
-        }
-        if now.saturating_sub(a.enc.at_ns) > self.feedback_timeout_ns {
-            return Some(DriveFault {
-                code: fault_code(i, fault_kind::FEEDBACK_SILENT, 0),
-                what: "encoder estimates silent",
-            });
-        }
-        if now.saturating_sub(a.hb.at_ns) > self.heartbeat_timeout_ns {
-            return Some(DriveFault { code: fault_code(i, fault_kind::HEARTBEAT_SILENT, 0), what: "heartbeat silent" });
-        }
-        None
-    }
-
-    /// Per tick, each bus: a read or write failure or a full queue, and the adapter's refusals
-    /// through the leaky bucket.
-    fn check_buses(&mut self) -> Option<DriveFault> {
-        for i in 0..self.buses.len() {
-            let c = &self.buses[i].counters;
-            // named by the first axis on that bus; the detail is the bus index
-            let axis = self.axes.iter().position(|a| a.bus == i).unwrap_or(0);
-            if c.hard_errors() > self.bus_errors0[i] {
-                return Some(DriveFault { code: fault_code(axis, fault_kind::BUS_ERROR, i as u32), what: "bus error" });
-            }
-            let seen = c.adapter_errors.load(Relaxed);
-            let new = seen.saturating_sub(self.refusals_seen[i]);
-            self.refusals_seen[i] = seen;
-            let b = &mut self.refusal_bucket[i];
-            *b = (*b + new * REFUSAL_ALLOWANCE_TICKS).saturating_sub(1);
-            if *b > REFUSAL_BUDGET * REFUSAL_ALLOWANCE_TICKS {
-                return Some(DriveFault {
-                    code: fault_code(axis, fault_kind::ADAPTER_REFUSED, i as u32),
-                    what: "the CAN adapter refuses frames (BEL), sustained",
-                });
-            }
-        }
-        None
-    }
-
-    fn check(&mut self, now: u64) -> Option<DriveFault> {
-        let axis_fault = self.axes.iter().enumerate().find_map(|(i, a)| self.check_axis(i, a, now));
-        // the buses' refusal buckets are kept every tick, whatever an axis says
-        let bus_fault = self.check_buses();
-        axis_fault.or(bus_fault)
     }
 
     fn wheel_speed(&self, a: &Axis) -> f64 {
@@ -456,6 +409,14 @@ impl Drive for OdriveDrive {
         // feed each axis's watchdog while READY and through the START lead, every
         // KEEP_ALIVE_NS however often this is called
         let now = now_ns();
+        // the run's staleness is judged from its first tick: gaps and backlogs while READY
+        // steer nothing
+        for a in &self.axes {
+            a.shared.take_encoder_gap_ns();
+        }
+        for b in &self.buses {
+            b.counters.pending_max_bytes.swap(0, Relaxed);
+        }
         if now.saturating_sub(self.last_feed_ns) >= KEEP_ALIVE_NS {
             self.last_feed_ns = now;
             self.send_all(|n| cansimple::set_input_torque(n, 0.0));
@@ -502,6 +463,8 @@ impl Axis {
             error_wanted: false,
             error_asked: false,
             error_published_ns: 0,
+            enc_bits: (0, 0),
+            enc_changed_ns: 0,
         }
     }
 }

@@ -8,6 +8,7 @@ use super::*;
 use crate::bus::TestLanes;
 use crate::cansimple::{self, Frame};
 use crate::stamped::join;
+use contract::endpoint::fault_code;
 use contract::endpoint::Drive;
 
 fn drive() -> (OdriveDrive, TestLanes) {
@@ -252,4 +253,85 @@ fn a_sample_carries_what_the_drive_measured_and_leaves_out_what_is_not_physical(
     sh.torques.store(fl(f32::INFINITY, 0.0), now);
     sh.bus.store(fl(-3.0, 0.0), now);
     assert_eq!(d.sample(1, 7).fields, fields::COMMANDED);
+}
+
+/// Stale estimates, on a clock of the test's own (ms): each kind against the example config's
+/// 20 ms feedback timeout, and what is not stale left alone.
+mod stale_feedback {
+    use super::*;
+    use contract::endpoint::{describe_fault, stale};
+
+    const MS: u64 = 1_000_000;
+
+    fn arrive(d: &OdriveDrive, axis: usize, pos: f32, vel: f32, at_ms: u64) {
+        d.axes[axis].shared.set_encoder(pos, vel, at_ms * MS);
+        for a in &d.axes {
+            a.shared.set_heartbeat(0, axis_state::CLOSED_LOOP_CONTROL, 0, at_ms * MS);
+        }
+    }
+
+    /// Every axis's estimate arrives at `at_ms`; axis 0's values are `axis0`, the other's move.
+    fn tick(d: &mut OdriveDrive, axis0: (f32, f32), at_ms: u64) -> Option<DriveFault> {
+        arrive(d, 0, axis0.0, axis0.1, at_ms);
+        arrive(d, 1, at_ms as f32 * 1e-3, 1.0, at_ms);
+        d.snapshot();
+        d.check(at_ms * MS)
+    }
+
+    #[test]
+    fn values_that_stand_still_while_they_say_the_wheel_moves_are_stale() {
+        let (mut d, _rx) = drive();
+        for ms in [1000, 1010, 1020] {
+            assert_eq!(tick(&mut d, (2.0, 5.0), ms), None, "{ms} ms: not yet beyond 20 ms");
+        }
+        let f = tick(&mut d, (2.0, 5.0), 1021).expect("21 ms frozen at 5 rev/s");
+        assert_eq!(f.code, fault_code(0, fault_kind::FEEDBACK_STALE, stale::FROZEN));
+        assert_eq!(describe_fault(f.code), "axis 0: encoder estimates stale (frozen while the wheel moves)");
+        assert!((d.stale_ms - 21.0).abs() < 1e-9, "{}", d.stale_ms);
+    }
+
+    #[test]
+    fn a_wheel_at_rest_or_values_that_change_are_not_stale() {
+        let (mut d, _rx) = drive();
+        // at rest: the same position and a zero speed for a second
+        for ms in (1000..2000).step_by(5) {
+            assert_eq!(tick(&mut d, (2.0, 0.0), ms), None, "{ms} ms at rest");
+        }
+        // moving: the position changes at every estimate
+        for ms in (2000..3000).step_by(5) {
+            assert_eq!(tick(&mut d, (ms as f32 * 5e-3, 5.0), ms), None, "{ms} ms moving");
+        }
+    }
+
+    #[test]
+    fn a_gap_beyond_the_bound_then_a_burst_is_stale_though_the_tick_saw_no_silence() {
+        let (mut d, _rx) = drive();
+        assert_eq!(tick(&mut d, (1.0, 5.0), 1000), None);
+        // the next estimates come 30 ms later, and the tick runs only then
+        arrive(&d, 0, 1.1, 5.0, 1030);
+        let f = tick(&mut d, (1.2, 5.0), 1030).expect("a 30 ms gap");
+        assert_eq!(f.code, fault_code(0, fault_kind::FEEDBACK_STALE, stale::GAP));
+        assert!((d.stale_ms - 30.0).abs() < 1e-9, "{}", d.stale_ms);
+        // a gap within the bound is not
+        let (mut d, _rx) = drive();
+        for ms in [1000, 1019, 1038] {
+            assert_eq!(tick(&mut d, (ms as f32, 5.0), ms), None, "{ms}");
+        }
+    }
+
+    #[test]
+    fn a_backlog_on_the_host_side_older_than_the_bound_is_stale_and_names_the_bus_s_first_axis() {
+        let (mut d, _rx) = drive();
+        // the example's left bus: 2 axes × (1000 encoder + 10 heartbeat + 100 + 10 + 10) frames/s
+        let fps = 2.0 * 1130.0;
+        assert!((d.rx_frames_per_s[0] - fps).abs() < 1e-9, "{:?}", d.rx_frames_per_s);
+        let bytes = |ms: f64| (ms * 1e-3 * fps * SLCAN_LINE_BYTES) as u64;
+        d.buses[0].counters.pending_max_bytes.store(bytes(15.0), Relaxed);
+        assert_eq!(tick(&mut d, (1.0, 5.0), 1000), None, "15 ms waiting");
+        d.buses[0].counters.pending_max_bytes.store(bytes(35.0), Relaxed);
+        let f = tick(&mut d, (1.1, 5.0), 1001).expect("35 ms waiting");
+        assert_eq!(f.code, fault_code(0, fault_kind::FEEDBACK_STALE, stale::QUEUED));
+        assert!((d.stale_ms - 35.0).abs() < 0.1, "{}", d.stale_ms);
+        assert_eq!(d.buses[0].counters.pending_max_bytes.load(Relaxed), 0, "taken once per tick");
+    }
 }
