@@ -206,7 +206,7 @@ impl Trace {
         let text = String::from_utf8_lossy(&out[..n - 1]);
         let what = match decode(self.fw, f) {
             cansimple::Msg::Other { .. } => String::new(),
-            m => format!("  {m:?}"),
+            m => format!("  {}", m.words(self.fw)),
         };
         println!(
             "drive-sim: frame {:>9.3} ms bus {bus} {dir} node {:>2} cmd 0x{:02X} {text}{what}",

@@ -5,10 +5,11 @@
 //! counted [`LinkEvent`]; a thread polls the session's links for the peer that is connected and
 //! by which certificate. Events are printed as JSON lines on stdout, where the supervisor reads
 //! them into `run.mcap` and the report. Nothing here touches the data path: the layer formats
-//! into a fixed buffer, and only a refusal (rare) allocates its detail.
+//! into a fixed buffer, an access-control record only the first time its call site writes
+//! (after that the call site tells what it is), and only a refusal (rare) allocates its detail.
 
 use std::fmt::Write as _;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicU8, AtomicUsize, Ordering};
 use std::sync::mpsc::SyncSender;
 use std::sync::Arc;
 use tracing::field::{Field, Visit};
@@ -51,17 +52,19 @@ pub struct Counters {
     pub events_dropped: AtomicU64,
 }
 
-/// Zenoh's access control precomputes, for each key it meets, its decision for each of 9
-/// message kinds (`compute_keyexpr_cache`), logging each one with the same words as a decision
-/// on a real message; the 9 records after its "caching permissions" record, on the same thread,
-/// are that precomputation and not a denial of anything.
-const PRECOMPUTED_DECISIONS: u8 = 9;
-
 thread_local! {
-    static PRECOMPUTING: std::cell::Cell<u8> = const { std::cell::Cell::new(0) };
+    /// Zenoh's access control precomputes, for each key it meets, its decision for each of 9
+    /// message kinds (`compute_keyexpr_cache`), one record per kind and per subject it holds
+    /// for the peer (one subject per network interface of the link: 9 × k records on a host
+    /// bound to k interfaces), in the same words as a decision on a real message. Every
+    /// decision record after its "caching permissions" record, on the same thread, up to the
+    /// next record of another kind (the message that asked for the cache, answered from it),
+    /// is that precomputation and not a denial of anything.
+    static PRECOMPUTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-/// What one access-control record is.
+/// What one access-control record is. A record's kind is fixed by its call site in Zenoh (each
+/// `tracing::trace!` has one format string), so it is read once per call site ([`Callsites`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum AclRecord {
     /// "caching permissions for …": the precomputation starts.
@@ -74,6 +77,8 @@ enum AclRecord {
     Cached {
         denied: bool,
     },
+    /// "… did not match any configured ACL subject": a certificate that names no role.
+    NoSubject,
     Other,
 }
 
@@ -84,26 +89,101 @@ fn acl_record(message: &str) -> AclRecord {
         AclRecord::Cached { denied: message.contains(" is unauthorized to ") }
     } else if message.contains(" is unauthorized to ") || message.contains(" is authorized to ") {
         AclRecord::Decision { denied: message.contains(" is unauthorized to ") }
+    } else if message.contains("did not match any configured ACL subject") {
+        AclRecord::NoSubject
     } else {
         AclRecord::Other
     }
 }
 
-/// Whether an access-control record (on this thread, in order) denied a real message.
-fn acl_denial(message: &str) -> bool {
-    PRECOMPUTING.with(|left| match acl_record(message) {
+/// Whether an access-control record of kind `r` (on this thread, in order) denied a real
+/// message. (A decision outside a precomputation — a message Zenoh found no cache for — is one
+/// record per subject; with several subjects one may deny and the next allow. Zenoh 1.10 caches
+/// every key our services use, so that path is not met in a run.)
+fn acl_denial(r: AclRecord) -> bool {
+    PRECOMPUTING.with(|pre| match r {
         AclRecord::Caching => {
-            left.set(PRECOMPUTED_DECISIONS);
+            pre.set(true);
             false
         }
-        AclRecord::Decision { .. } if left.get() > 0 => {
-            left.set(left.get() - 1);
+        AclRecord::Decision { .. } if pre.get() => false,
+        AclRecord::Decision { denied } | AclRecord::Cached { denied } => {
+            pre.set(false);
+            denied
+        }
+        AclRecord::NoSubject => {
+            pre.set(false);
+            true
+        }
+        AclRecord::Other => {
+            pre.set(false);
             false
         }
-        AclRecord::Decision { denied } | AclRecord::Cached { denied } => denied,
-        AclRecord::Other => message.contains("did not match any configured ACL subject"),
     })
 }
+
+/// The kind of record each access-control call site writes, learnt from its first record: the
+/// records after it are told apart by the call site alone, never formatted. (Zenoh writes one
+/// "authorized" record per message on the link's data path at TRACE.) A fixed table, filled
+/// without a lock; a call site beyond it is read by its words each time.
+struct Callsites {
+    keys: [AtomicUsize; CALLSITES],
+    kinds: [AtomicU8; CALLSITES],
+}
+
+const CALLSITES: usize = 64;
+
+static ACL_CALLSITES: Callsites =
+    Callsites { keys: [const { AtomicUsize::new(0) }; CALLSITES], kinds: [const { AtomicU8::new(0) }; CALLSITES] };
+
+impl AclRecord {
+    fn code(self) -> u8 {
+        match self {
+            AclRecord::Caching => 1,
+            AclRecord::Decision { denied: false } => 2,
+            AclRecord::Decision { denied: true } => 3,
+            AclRecord::Cached { denied: false } => 4,
+            AclRecord::Cached { denied: true } => 5,
+            AclRecord::NoSubject => 6,
+            AclRecord::Other => 7,
+        }
+    }
+    fn from_code(c: u8) -> Option<AclRecord> {
+        Some(match c {
+            1 => AclRecord::Caching,
+            2 => AclRecord::Decision { denied: false },
+            3 => AclRecord::Decision { denied: true },
+            4 => AclRecord::Cached { denied: false },
+            5 => AclRecord::Cached { denied: true },
+            6 => AclRecord::NoSubject,
+            7 => AclRecord::Other,
+            _ => return None,
+        })
+    }
+}
+
+impl Callsites {
+    /// The kind learnt for call site `key` (the address of its static metadata), if any.
+    fn get(&self, key: usize) -> Option<AclRecord> {
+        let i = self.keys.iter().position(|k| k.load(Ordering::Acquire) == key)?;
+        AclRecord::from_code(self.kinds[i].load(Ordering::Acquire))
+    }
+    /// Learns the kind of `key`; a full table learns nothing.
+    fn learn(&self, key: usize, r: AclRecord) {
+        for (k, kind) in self.keys.iter().zip(&self.kinds) {
+            match k.compare_exchange(0, key, Ordering::AcqRel, Ordering::Acquire) {
+                Ok(_) => {
+                    kind.store(r.code(), Ordering::Release);
+                    return;
+                }
+                Err(old) if old == key => return,
+                Err(_) => {}
+            }
+        }
+    }
+}
+
+const ACL_TARGET: &str = "zenoh::net::routing::interceptor::access_control";
 
 /// The records of Zenoh 1.10 that mean a refusal, by target and words. Access-control records
 /// go through [`acl_denial`] (it keeps the precomputation apart), so call this in their order.
@@ -114,8 +194,8 @@ pub fn classify(target: &str, message: &str) -> Option<EventKind> {
         // acceptor failed: …")
         return Some(EventKind::HandshakeRefused);
     }
-    if target.starts_with("zenoh::net::routing::interceptor::access_control") {
-        return acl_denial(message).then_some(EventKind::AccessDenied);
+    if target.starts_with(ACL_TARGET) {
+        return acl_denial(acl_record(message)).then_some(EventKind::AccessDenied);
     }
     if target.starts_with("zenoh_transport") && message.starts_with("Max transports reached") {
         return Some(EventKind::SecondPeerRefused);
@@ -191,13 +271,44 @@ pub struct Watch(pub Sink);
 
 impl<S: tracing::Subscriber> Layer<S> for Watch {
     fn on_event(&self, ev: &tracing::Event<'_>, _ctx: Context<'_, S>) {
-        let mut buf = Buf { b: [0; 384], n: 0 };
-        ev.record(&mut buf);
+        let meta = ev.metadata();
+        if meta.target().starts_with(ACL_TARGET) {
+            // an access-control record is told by its call site once that is known: the
+            // per-message records on the data path are never formatted
+            let site = meta as *const _ as usize;
+            if let Some(r) = ACL_CALLSITES.get(site) {
+                if !acl_denial(r) {
+                    return;
+                }
+                let text = Self::text(ev);
+                let detail = std::str::from_utf8(&text.b[..text.n]).unwrap_or("").to_string();
+                self.0.emit(EventKind::AccessDenied, detail);
+                return;
+            }
+            let buf = Self::text(ev);
+            let text = std::str::from_utf8(&buf.b[..buf.n]).unwrap_or("");
+            let r = acl_record(text);
+            ACL_CALLSITES.learn(site, r);
+            if acl_denial(r) {
+                self.0.emit(EventKind::AccessDenied, text.to_string());
+            }
+            return;
+        }
+        let buf = Self::text(ev);
         let text = std::str::from_utf8(&buf.b[..buf.n]).unwrap_or("");
-        if let Some(kind) = classify(ev.metadata().target(), text) {
+        if let Some(kind) = classify(meta.target(), text) {
             let detail = text.split(" Hint:").next().unwrap_or(text).trim_end_matches('.').to_string();
             self.0.emit(kind, detail);
         }
+    }
+}
+
+impl Watch {
+    /// The record's message, formatted into a fixed buffer.
+    fn text(ev: &tracing::Event<'_>) -> Buf {
+        let mut buf = Buf { b: [0; 384], n: 0 };
+        ev.record(&mut buf);
+        buf
     }
 }
 
@@ -309,11 +420,13 @@ mod tests {
             classify(acl, "a1b2 on subject(cert wmr-controller-side) is unauthorized to put on wmr/r/state"),
             Some(EventKind::AccessDenied)
         );
-        // the precomputation of a key's 9 decisions denies nothing; the decision after it does
+        // the precomputation of a key's 9 decisions, one per subject (3 interfaces here: the
+        // connecting side's 180 of issue 33), denies nothing; a decision after another record does
         assert_eq!(classify(acl, "ACL (ingress): caching permissions for `wmr/r/state` ..."), None);
-        for _ in 0..PRECOMPUTED_DECISIONS {
+        for _ in 0..9 * 3 {
             assert_eq!(classify(acl, "a1b2 on S is unauthorized to Query (ingress) on wmr/r/state"), None);
         }
+        assert_eq!(classify(acl, "Using cached result: a1b2 is authorized to put on wmr/r/state"), None);
         assert_eq!(
             classify(acl, "a1b2 on S is unauthorized to Put (ingress) on wmr/r/state"),
             Some(EventKind::AccessDenied)
@@ -332,6 +445,38 @@ mod tests {
             Some(EventKind::SecondPeerRefused)
         );
         assert_eq!(classify("zenoh_transport::unicast::manager", "New transport opened"), None);
+    }
+
+    /// Zenoh writes an "authorized" record per message on the link at TRACE: after the first
+    /// of a call site, the layer tells its kind by the call site and formats nothing; a denial
+    /// is still counted (and formatted, for its detail) every time.
+    #[test]
+    fn an_access_control_call_site_is_formatted_once_and_denials_still_count() {
+        use std::sync::atomic::AtomicUsize;
+        use tracing_subscriber::layer::SubscriberExt;
+        static FORMATTED: AtomicUsize = AtomicUsize::new(0);
+        struct Zid;
+        impl std::fmt::Display for Zid {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                FORMATTED.fetch_add(1, Ordering::Relaxed);
+                f.write_str("a1b2")
+            }
+        }
+        let (tx, _rx) = std::sync::mpsc::sync_channel(64);
+        let sink = Sink::new(tx);
+        let sub = tracing_subscriber::registry().with(Watch(sink.clone()));
+        tracing::subscriber::with_default(sub, || {
+            for _ in 0..1000 {
+                tracing::trace!(target: "zenoh::net::routing::interceptor::access_control",
+                    "Using cached result: {} is authorized to Put (egress) on wmr/r/state", Zid);
+            }
+            assert_eq!(FORMATTED.load(Ordering::Relaxed), 1, "the per-message records, formatted once");
+            for _ in 0..3 {
+                tracing::trace!(target: "zenoh::net::routing::interceptor::access_control",
+                    "Using cached result: {} is unauthorized to Put (ingress) on wmr/r/command", Zid);
+            }
+        });
+        assert_eq!(sink.counters.access_denied.load(Ordering::Relaxed), 3);
     }
 
     #[test]

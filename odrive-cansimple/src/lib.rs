@@ -15,6 +15,7 @@
 
 pub mod decode;
 pub mod names;
+pub mod words;
 
 pub use decode::{decode, Msg, Version};
 pub use names::{axis_error, axis_state};

@@ -151,6 +151,27 @@ impl Pair {
         self.on(&self.a, &script)
     }
 
+    /// The far side's gateway summary (`{"summary": …}` on its stdout), once every process of
+    /// the far namespace has ended (the gateway ends after the run's FINAL); None if they are
+    /// still there after `within_s` or it printed none.
+    pub fn far_summary(&self, out: &Path, within_s: u64) -> Option<serde_json::Value> {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(within_s);
+        loop {
+            let o = Command::new("ip").args(["netns", "pids", &self.b]).output().ok()?;
+            if o.stdout.iter().all(u8::is_ascii_whitespace) {
+                break;
+            }
+            if std::time::Instant::now() > until {
+                return None;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let text = std::fs::read_to_string(out.join("gateway-b.out")).ok()?;
+        text.lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .find_map(|v| v.get("summary").cloned())
+    }
+
     pub fn link(&self, up: bool) {
         ip(&["-n", &self.a, "link", "set", &self.veth_a, if up { "up" } else { "down" }]);
     }

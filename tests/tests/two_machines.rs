@@ -36,6 +36,13 @@ fn lockstep_across_the_pair_equals_simulate() {
     for k in ["handshakes_refused", "access_denied", "second_peers_refused", "wrong_direction"] {
         assert_eq!(link[k], 0, "{k}: {link:#}");
     }
+    // and the side that connects, bound to several interfaces (its ACL holds a subject for
+    // each), keeps no one out either (issue 33: it counted Zenoh's precomputation)
+    let far = p.far_summary(&out, 30).expect("the far gateway's summary");
+    for k in ["handshakes_refused", "access_denied", "second_peers_refused", "wrong_direction", "events_dropped"] {
+        assert_eq!(far[k], 0, "far side {k}: {far:#}");
+    }
+    assert_eq!(far["refused"], serde_json::json!({}), "{far:#}");
     let _ = std::fs::remove_dir_all(out);
 }
 
