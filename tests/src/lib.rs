@@ -4,6 +4,7 @@
 //! The binaries are the workspace's own, built beside this test (`cargo build --workspace` before
 //! `cargo test --workspace`, as the README's test command does).
 
+pub mod debug_text;
 pub mod odrive;
 pub mod pair;
 

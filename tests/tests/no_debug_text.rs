@@ -5,56 +5,9 @@
 
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
+use wmr_hil_tests::debug_text::{assert_clean_text, debug_text};
+use wmr_hil_tests::odrive::*;
 use wmr_hil_tests::*;
-
-/// Debug renderings that no output of ours may contain: `Some(`, `Ok(`, `Err(`, a word `None`,
-/// and a struct's `Name { field: ` form.
-fn debug_text(s: &str) -> Option<String> {
-    for pat in ["Some(", "Ok(", "Err("] {
-        if let Some(i) = s.find(pat) {
-            return Some(around(s, i));
-        }
-    }
-    let b = s.as_bytes();
-    for (i, _) in s.match_indices("None") {
-        let before = i.checked_sub(1).map(|j| b[j]);
-        let after = b.get(i + 4).copied();
-        let word = |c: Option<u8>| c.is_some_and(|c| c.is_ascii_alphanumeric() || c == b'_');
-        if !word(before) && !word(after) {
-            return Some(around(s, i));
-        }
-    }
-    // `Name { field: ` — a capitalised word, " { ", a lower-case field and a colon
-    for (i, _) in s.match_indices(" { ") {
-        let name_ok = s[..i].rsplit(|c: char| !c.is_alphanumeric()).next().is_some_and(|w| {
-            w.chars().next().is_some_and(|c| c.is_ascii_uppercase()) && w.chars().all(|c| c.is_alphanumeric())
-        });
-        let field = s[i + 3..].split(':').next().unwrap_or("");
-        let field_ok = !field.is_empty() && field.chars().all(|c| c.is_ascii_lowercase() || c == '_');
-        if name_ok && field_ok && s[i + 3..].contains(':') {
-            return Some(around(s, i));
-        }
-    }
-    None
-}
-
-fn around(s: &str, i: usize) -> String {
-    let mut lo = i.saturating_sub(60);
-    while !s.is_char_boundary(lo) {
-        lo -= 1;
-    }
-    let mut hi = (i + 60).min(s.len());
-    while !s.is_char_boundary(hi) {
-        hi += 1;
-    }
-    s[lo..hi].to_string()
-}
-
-fn assert_clean_text(what: &str, text: &str) {
-    if let Some(hit) = debug_text(text) {
-        panic!("{what} shows Debug text: …{hit}…");
-    }
-}
 
 fn check(what: &str, out: &Output) {
     assert_clean_text(&format!("{what} (stdout)"), &String::from_utf8_lossy(&out.stdout));
@@ -180,5 +133,31 @@ fn conform_shows_no_debug_text_in_either_role() {
         assert!(st.success(), "{peer}: {st}");
         check(&format!("conform --role {role}"), &c.wait_with_output().unwrap());
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
+}
+
+/// drive-sim (its frame trace included: the start-up exchange in ODrive's words), drive-bridge
+/// and the supervisor of an attached run that ends on a drive fault: nothing any of them prints
+/// is Debug text.
+#[test]
+fn drive_sim_and_drive_bridge_show_no_debug_text() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let id = run_id("nodebugo");
+        let dir = temp_dir("nodebugo");
+        let cfg = bridge_config(&dir, fw);
+        let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &["at=1s axis=1 error=0x200"], &["--trace-ms", "300"]);
+        let br = bridge(&id, &cfg);
+        let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
+        assert_eq!(code, 7, "{fw}: {rep:#}");
+        let out = br.wait_with_output().unwrap();
+        check(&format!("drive-bridge {fw}"), &out);
+        let seen = sim.log.clone();
+        let text = format!("{seen}{}", sim.stop());
+        assert!(text.contains("drive-sim: frame ") && text.contains("Set_Axis_State node 0"), "{fw}: {text}");
+        assert_clean_text(&format!("drive-sim {fw}"), &text);
+        check_folder(&dir.join("run"));
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+        let _ = std::fs::remove_dir_all(dir);
     }
 }

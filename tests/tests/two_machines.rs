@@ -43,6 +43,10 @@ fn lockstep_across_the_pair_equals_simulate() {
         assert_eq!(far[k], 0, "far side {k}: {far:#}");
     }
     assert_eq!(far["refused"], serde_json::json!({}), "{far:#}");
+    for f in ["gateway-b.out", "gateway-b.err"] {
+        let text = std::fs::read_to_string(out.join(f)).unwrap_or_default();
+        wmr_hil_tests::debug_text::assert_clean_text(f, &text);
+    }
     let _ = std::fs::remove_dir_all(out);
 }
 
