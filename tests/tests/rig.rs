@@ -446,6 +446,14 @@ fn bench_measures_floor_and_rig_side_by_side() {
         let got = r["pingpong"]["ratio_rig_loop_to_one_way"][p].as_f64().unwrap();
         assert!((want - got).abs() <= 1e-9 * want.abs().max(1.0), "loop/one-way {p}: {got} != {want}");
     }
+    // the lockstep floor: as many back-to-back rounds as the rig's lockstep ticks (1 s at 1 ms
+    // after the warm-up), and the ratio is the rig's rate over the floor's
+    let ls = &r["lockstep"];
+    assert_eq!(ls["floor_rounds"], 1000, "{ls:#}");
+    assert!(ls["rig_ticks"].as_u64().unwrap() >= 1000, "{ls:#}");
+    let (rig, floor) = (ls["rig_ticks_per_s"].as_f64().unwrap(), ls["floor_rounds_per_s"].as_f64().unwrap());
+    assert!(rig > 0.0 && floor > 0.0, "{ls:#}");
+    assert!((ls["ratio_rig_to_floor"].as_f64().unwrap() - rig / floor).abs() <= 1e-9 * (rig / floor), "{ls:#}");
     // each rate: the rig's miss rate beside the floor's share late by more than the same D
     let rates = r["rates"].as_array().unwrap();
     assert_eq!(rates.len(), 2);

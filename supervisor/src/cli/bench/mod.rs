@@ -8,18 +8,17 @@
 pub mod compare;
 pub mod floor;
 pub mod pingpong;
+mod rounds;
 
-use crate::cli::bench::floor::{cyclictest, hist, run_floor};
+use crate::cli::bench::floor::hist;
 use crate::exit::{self, Failure, Outcome, WithCode};
-use anyhow::{anyhow, Context};
+use anyhow::anyhow;
 use clap::Parser;
-use common::scenario::Scenario;
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 #[derive(clap::Args)]
@@ -177,6 +176,22 @@ pub struct BenchReport {
     pub compare: Option<crate::cli::bench::compare::CompareSide>,
     /// The highest rate whose miss rate stayed below 1e-4.
     pub highest_rate_below_1e4_misses: Option<u32>,
+    /// The rig in lockstep against its floor, the bare ping-pong back to back.
+    pub lockstep: Lockstep,
+}
+
+/// Lockstep throughput against its floor: a back-to-back iceoryx2 ping-pong of two processes
+/// (state-sized payloads, two hops a round, the rig's wait mechanism, no period) beside the
+/// rig's lockstep run with its recording on, measured in the same rounds. An absolute ticks/s
+/// says more about the VM of the day than about the rig; the ratio does not.
+#[derive(Debug, Clone, Serialize)]
+pub struct Lockstep {
+    pub floor_rounds: u64,
+    pub floor_rounds_per_s: f64,
+    pub rig_ticks: u64,
+    pub rig_ticks_per_s: f64,
+    /// rig ticks/s ÷ floor rounds/s (the goal: ≥ 0.8).
+    pub ratio_rig_to_floor: f64,
 }
 
 fn machine() -> Machine {
@@ -221,249 +236,36 @@ impl Default for RateAcc {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let scn = Scenario::load(&a.scenario).code(exit::CONFIG)?;
-    if !(a.seconds > 0.0 && a.rounds >= 1) {
-        return Err(anyhow!("--seconds must be > 0 and --rounds >= 1")).code(exit::CONFIG);
-    }
-    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("bench-{}", crate::run::utc_stamp())));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display())).code(exit::INTERNAL)?;
-    let h_ns = (scn.sim.step_s * 1e9).round() as u64;
-    let d_ns = scn.deadline_ns();
-    let per_round = a.seconds / f64::from(a.rounds);
-    let ticks = (per_round * 1e9 / h_ns as f64).round() as u64;
-    let warmup = ((scn.rig.warmup_s * 1e9) / h_ns as f64).round() as u64;
-    let cfg = scn.rig.rt;
-    let exe = std::env::current_exe().context("locating the supervisor").code(exit::INTERNAL)?;
+    let plan = rounds::Plan::new(&a)?;
     let stop = crate::run::stop_flag()?;
-
-    // --load: one burner on the core the loops are not pinned to (or CPU 0)
-    let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
-    let other = match loop_cpu {
-        Some(1) | None => 0,
-        Some(_) => 1,
-    };
-    let mut burner = if a.load {
-        let total = 3.0 * a.seconds
-            + 30.0 * f64::from(a.rounds)
-            + a.rates.len() as f64 * (2.0 * a.rate_seconds.unwrap_or(a.seconds) + 10.0 * f64::from(a.rounds));
-        Some(crate::run::ChildProc {
-            name: "burn",
-            child: Command::new(&exe)
-                .args(["burn", "--cpu", &other.to_string(), "--seconds", &total.to_string()])
-                .stdout(Stdio::null())
-                .spawn()
-                .context("starting the CPU burner")
-                .code(exit::INTERNAL)?,
-            exit: None,
-        })
-    } else {
-        None
-    };
-
-    let mut floor_h = hist();
-    let mut rig_late = hist();
-    let mut rig_loop = hist();
-    let mut cyc_h: Option<Histogram<u64>> = None;
-    let mut pp_h = hist();
-    let mut compare = a.compare_controller_bin.clone().map(crate::cli::bench::compare::Compare::new);
-    if a.rates.contains(&0) || a.rates.iter().any(|&hz| hz > 1_000_000) {
-        return Err(anyhow!("--rates: each rate must be 1..=1000000 Hz")).code(exit::CONFIG);
-    }
-    let rate_secs = a.rate_seconds.unwrap_or(a.seconds);
-    let mut rate_acc: Vec<RateAcc> = a.rates.iter().map(|_| RateAcc::default()).collect();
-    let mut cyc_note = String::new();
-    let (mut cycles, mut misses) = (0u64, 0u64);
-    let mut intervals: Vec<(&'static str, u32, Histogram<u64>)> = Vec::new();
-    let base_args = |extra: &[String]| -> Vec<String> {
-        let mut v = vec![
-            "--scenario".to_string(),
-            a.scenario.display().to_string(),
-            "--miss-policy".into(),
-            "warn".into(),
-            // a measurement, not a pass/fail: no safe-stop, whatever the machine does
-            "--plant-watchdog-ticks".into(),
-            "1000000000".into(),
-            "--no-plots".into(),
-        ];
-        if a.rt {
-            v.push("--rt".into());
-        }
-        if let Some(c) = &a.controller {
-            v.push("--controller".into());
-            v.push(c.clone());
-        }
-        v.extend_from_slice(extra);
-        v
-    };
+    let mut burner = plan.burner(&a)?;
+    let mut acc = rounds::Acc::new(&a);
     for r in 0..a.rounds {
         if stop.load(std::sync::atomic::Ordering::Relaxed) > 0 {
             break;
         }
-        // (a) the floor, as its own process
-        let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
-        let h = run_floor(&exe, &out, &r.to_string(), ticks, h_ns, warmup, a.rt, cfg.plant_priority, loop_cpu)
-            .code(exit::INTERNAL)?;
-        floor_h.add(&h).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-        intervals.push(("floor_lateness", r, h));
-
-        // (b) the rig, for as long plus its warm-up (and the other controller's, in turn first)
-        let dur = per_round + scn.rig.warmup_s;
-        let sides: &[bool] = match (&compare, r % 2) {
-            (None, _) => &[false],
-            (Some(_), 0) => &[false, true],
-            (Some(_), _) => &[true, false],
-        };
-        for &other in sides {
-            let mut extra = vec![
-                "--duration".into(),
-                dur.to_string(),
-                "--out".into(),
-                out.join(format!("rig-{}round-{r}", if other { "other-" } else { "" })).display().to_string(),
-            ];
-            if let (true, Some(c)) = (other, &compare) {
-                extra.extend(["--controller-bin".into(), c.bin.display().to_string()]);
-            }
-            let (_, an, _) = crate::run::execute(&rig_args(&base_args(&extra))?)?;
-            let (hl, hp, n, m) = rig_hists(&an);
-            if let (true, Some(c)) = (other, compare.as_mut()) {
-                c.add(&hl, &hp, n, m)?;
-                continue;
-            }
-            cycles += n;
-            misses += m;
-            rig_late.add(&hl).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-            rig_loop.add(&hp).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-            intervals.push(("rig_lateness", r, hl));
-            intervals.push(("rig_loop_latency", r, hp));
-        }
-
-        // (c) cyclictest, if it is there
-        match cyclictest(ticks, h_ns / 1000, cfg.plant_priority, if a.rt { cfg.plant_cpu } else { None }, a.rt) {
-            Some(h) => {
-                cyc_h.get_or_insert_with(hist).add(&h).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-                intervals.push(("cyclictest", r, h));
-            }
-            None => {
-                cyc_note = "cyclictest not found: install it with `apt-get install rt-tests` for a third column".into()
-            }
-        }
-
-        // (d) the IPC floor: ping-pong with the plant's and the controller's settings
-        let h =
-            crate::cli::bench::pingpong::round(&exe, &out, r, ticks, h_ns, warmup, a.rt, &cfg).code(exit::INTERNAL)?;
-        pp_h.add(&h).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-        intervals.push(("pingpong_one_way", r, h));
-
-        // (e) each --rates rate: the floor, then the rig, at that rate
-        for (i, &hz) in a.rates.iter().enumerate() {
+        plan.floor_and_rig(&a, r, &mut acc)?;
+        plan.cyclictest_and_pingpong(&a, r, &mut acc)?;
+        plan.lockstep(&a, r, &mut acc)?;
+        for i in 0..a.rates.len() {
             if stop.load(std::sync::atomic::Ordering::Relaxed) > 0 {
                 break;
             }
-            let step_ns = 1_000_000_000 / u64::from(hz);
-            let step_us = step_ns / 1000;
-            let w = ((scn.rig.warmup_s * 1e9) / step_ns as f64).round() as u64;
-            let n = ((rate_secs / f64::from(a.rounds)) * 1e9 / step_ns as f64).round() as u64;
-            let loop_cpu = if a.rt { cfg.plant_cpu } else { None };
-            let tag = format!("{hz}-{r}");
-            let fh =
-                run_floor(&exe, &out, &tag, n, step_ns, w, a.rt, cfg.plant_priority, loop_cpu).code(exit::INTERNAL)?;
-            let ra = rig_args(&base_args(&[
-                "--duration".into(),
-                (n as f64 * step_ns as f64 / 1e9 + scn.rig.warmup_s).to_string(),
-                "--step-us".into(),
-                step_us.to_string(),
-                "--out".into(),
-                out.join(format!("rig-rate-{hz}-round-{r}")).display().to_string(),
-            ]))?;
-            let (rep, an, _) = crate::run::execute(&ra)?;
-            let (hl, hp, nc, m) = rig_hists(&an);
-            let acc = &mut rate_acc[i];
-            acc.deadline_ns = (rep.timing.deadline_us * 1000.0).round() as u64;
-            acc.cycles += nc;
-            acc.misses += m;
-            acc.late.add(&hl).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-            acc.lp.add(&hp).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-            acc.floor.add(&fh).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+            plan.rate(&a, r, i, &mut acc)?;
         }
     }
-
-    let rates: Vec<RateResult> = a
-        .rates
-        .iter()
-        .zip(&rate_acc)
-        .map(|(&hz, acc)| {
-            let miss_rate = if acc.cycles > 0 { acc.misses as f64 / acc.cycles as f64 } else { f64::NAN };
-            let floor_share = share_above(&acc.floor, acc.deadline_ns);
-            RateResult {
-                rate_hz: hz,
-                deadline_us: acc.deadline_ns as f64 / 1000.0,
-                cycles: acc.cycles,
-                deadline_misses: acc.misses,
-                miss_rate,
-                wake_lateness_us: pct(&acc.late),
-                loop_latency_us: pct(&acc.lp),
-                floor_late_over_deadline_share: floor_share,
-                floor_wake_lateness_us: pct(&acc.floor),
-                ratio_rig_to_floor: if floor_share > 0.0 { miss_rate / floor_share } else { f64::NAN },
-            }
-        })
-        .collect();
     if let Some(b) = burner.as_mut() {
         let _ = b.child.kill();
         b.finish(1000);
     }
-    let fl = pct(&floor_h);
-    let rl = pct(&rig_late);
-    let pp = pct(&pp_h);
-    let lp = pct(&rig_loop);
-    let ratio = |x: f64, y: f64| if y > 0.0 { x / y } else { f64::NAN };
-    let rep = BenchReport {
-        machine: machine(),
-        seconds_per_side: a.seconds,
-        rounds: a.rounds,
-        rt: a.rt,
-        load: a.load,
-        period_us: h_ns as f64 / 1000.0,
-        deadline_us: d_ns as f64 / 1000.0,
-        floor: Side { wake_lateness_us: fl, late_over_deadline_share: share_above(&floor_h, d_ns) },
-        rig: RigSide {
-            side: Side { wake_lateness_us: rl, late_over_deadline_share: share_above(&rig_late, d_ns) },
-            loop_latency_us: lp,
-            cycles,
-            deadline_misses: misses,
-            miss_rate: if cycles > 0 { misses as f64 / cycles as f64 } else { f64::NAN },
-        },
-        cyclictest: cyc_h
-            .as_ref()
-            .map(|h| Side { wake_lateness_us: pct(h), late_over_deadline_share: share_above(h, d_ns) }),
-        cyclictest_note: cyc_note,
-        ratio_rig_to_floor: Ratios {
-            p50: ratio(rl.p50, fl.p50),
-            p99: ratio(rl.p99, fl.p99),
-            p999: ratio(rl.p999, fl.p999),
-            p9999: ratio(rl.p9999, fl.p9999),
-            max: ratio(rl.max, fl.max),
-        },
-        pingpong: PingPong {
-            one_way_latency_us: pp,
-            ratio_rig_loop_to_one_way: Ratios {
-                p50: ratio(lp.p50, pp.p50),
-                p99: ratio(lp.p99, pp.p99),
-                p999: ratio(lp.p999, pp.p999),
-                p9999: ratio(lp.p9999, pp.p9999),
-                max: ratio(lp.max, pp.max),
-            },
-        },
-        highest_rate_below_1e4_misses: rates.iter().filter(|r| r.miss_rate < 1e-4).map(|r| r.rate_hz).max(),
-        rates,
-        compare: compare.as_ref().map(|c| c.result(&pp, &lp)),
-    };
-    write_outputs(&out, &rep, &intervals, &floor_h, &rig_late, &rig_loop, cyc_h.as_ref()).code(exit::INTERNAL)?;
+    let rep = acc.report(&a, &plan);
+    write_outputs(&plan.out, &rep, &acc.intervals, &acc.floor_h, &acc.rig_late, &acc.rig_loop, acc.cyc_h.as_ref())
+        .code(exit::INTERNAL)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rep).code(exit::INTERNAL)?);
     } else {
         print!("{}", text(&rep));
-        println!("bench folder: {}", out.display());
+        println!("bench folder: {}", plan.out.display());
     }
     Ok(exit::OK)
 }
@@ -548,6 +350,11 @@ fn text(r: &BenchReport) -> String {
     s += &format!(
         "rig: {} cycles, {} deadline misses (miss rate {:.2e})\n",
         r.rig.cycles, r.rig.deadline_misses, r.rig.miss_rate
+    );
+    let ls = &r.lockstep;
+    s += &format!(
+        "lockstep: rig {:.0} ticks/s (recording on) against its floor, a back-to-back ping-pong, {:.0} rounds/s: ratio {:.2}\n",
+        ls.rig_ticks_per_s, ls.floor_rounds_per_s, ls.ratio_rig_to_floor
     );
     if let Some(c) = &r.compare {
         s += &crate::cli::bench::compare::text(c, l, q.p50, q.p99);

@@ -4,6 +4,11 @@
 //! runs the plant's absolute 1/h clock and priority/CPU; the ponger the controller's. What the
 //! rig's loop latency (state published → torque sent) adds over this one-way latency is the
 //! rig's own cost.
+//!
+//! With `--period-ns 0` the two go back to back (the lockstep floor): each ping is sent the
+//! moment the pong of the one before arrives, with no clock at all, so its rounds per second
+//! are the most state→torque exchanges two processes can make on this machine with this wait
+//! mechanism; the rig's lockstep ticks per second are measured against it (`bench`).
 
 use crate::exit::{self, Outcome, WithCode};
 use anyhow::{anyhow, Context};
@@ -16,14 +21,25 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-/// One ping or pong: when it was sent, and (pong) when the ping arrived.
-#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+/// The bytes of a ping beyond its three stamps: a ping is as large as the rig's state.
+const PAD: usize = std::mem::size_of::<contract::payload::State>() - 24;
+
+/// One ping or pong: when it was sent, and (pong) when the ping arrived; padded to the size of
+/// a state (what the rig's plant sends each tick).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
-#[type_name("wmr::bench::Ping.v1")]
+#[type_name("wmr::bench::Ping.v2")]
 pub struct Ping {
     pub seq: u64,
     pub t_send_ns: u64,
     pub t_recv_ns: u64,
+    pub pad: [u8; PAD],
+}
+
+impl Ping {
+    fn new(seq: u64, t_send_ns: u64, t_recv_ns: u64) -> Ping {
+        Ping { seq, t_send_ns, t_recv_ns, pad: [0; PAD] }
+    }
 }
 
 /// Hidden: one side of the ping-pong.
@@ -97,7 +113,7 @@ pub fn run(a: PingPongArgs) -> Outcome {
             if let Some(m) = ipc::receive(&p.rx) {
                 let t = now_ns();
                 last_seen = t;
-                let _ = ipc::send(&p.tx, Ping { seq: m.seq, t_send_ns: now_ns(), t_recv_ns: t });
+                let _ = ipc::send(&p.tx, Ping::new(m.seq, now_ns(), t));
                 ipc::notify(&p.tx_event);
                 if m.seq + 1 >= a.l.ticks {
                     return Ok(exit::OK);
@@ -116,11 +132,20 @@ pub fn run(a: PingPongArgs) -> Outcome {
         sleep_until_ns(now_ns() + 1_000_000);
     }
     let mut one_way = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("bounds");
+    let out = a.out.clone().ok_or_else(|| anyhow!("ping needs --out")).code(exit::CONFIG)?;
+    if a.l.period_ns == 0 {
+        let (rounds, wall_ns) = back_to_back(&p, &a.l, &mut one_way)?;
+        let rate = out.with_extension("rate");
+        std::fs::write(&rate, format!("{rounds} {wall_ns}\n"))
+            .with_context(|| format!("writing {}", rate.display()))
+            .code(exit::INTERNAL)?;
+        return write_hist(&one_way, &out);
+    }
     let t0 = now_ns() + 20_000_000;
     for k in 0..a.l.ticks {
         sleep_until_ns(t0 + k * a.l.period_ns);
         let t_send = now_ns();
-        let _ = ipc::send(&p.tx, Ping { seq: k, t_send_ns: t_send, t_recv_ns: 0 });
+        let _ = ipc::send(&p.tx, Ping::new(k, t_send, 0));
         ipc::notify(&p.tx_event);
         // the pong of this ping, within one period (a late one is counted at its own seq)
         let until = t0 + (k + 1) * a.l.period_ns;
@@ -143,6 +168,52 @@ pub fn run(a: PingPongArgs) -> Outcome {
             ipc::wait(&p.rx_event, Duration::from_nanos(until - now));
         }
     }
+    print_one_way(&one_way);
+    write_hist(&one_way, &out)
+}
+
+/// Back-to-back rounds and their wall time [ns].
+pub type Rounds = (u64, u64);
+
+/// How long the pinger waits for one pong back to back before it gives up [ns].
+const PONG_WAIT_NS: u64 = 1_000_000_000;
+
+/// Back to back: each ping as soon as the pong before it is in. Returns the rounds after the
+/// warm-up and their wall time [ns].
+fn back_to_back(
+    p: &Ports,
+    l: &crate::cli::bench::floor::LoopArgs,
+    one_way: &mut Histogram<u64>,
+) -> Result<(u64, u64), crate::exit::Failure> {
+    let mut t_start = now_ns();
+    for k in 0..l.ticks {
+        if k == l.warmup_ticks {
+            t_start = now_ns();
+        }
+        let t_send = now_ns();
+        let _ = ipc::send(&p.tx, Ping::new(k, t_send, 0));
+        ipc::notify(&p.tx_event);
+        let give_up = t_send + PONG_WAIT_NS;
+        loop {
+            if let Some(m) = ipc::receive(&p.rx) {
+                if m.seq == k {
+                    if k >= l.warmup_ticks {
+                        one_way.saturating_record(m.t_recv_ns.saturating_sub(t_send).max(1));
+                    }
+                    break;
+                }
+            }
+            let now = now_ns();
+            if now >= give_up {
+                return Err(anyhow!("ping: no pong of round {k} within 1 s")).code(exit::INTERNAL);
+            }
+            ipc::wait(&p.rx_event, Duration::from_nanos(give_up - now));
+        }
+    }
+    Ok((l.ticks.saturating_sub(l.warmup_ticks), now_ns().saturating_sub(t_start)))
+}
+
+fn print_one_way(one_way: &Histogram<u64>) {
     eprintln!(
         "pingpong: {} pongs, one-way p50 {:.1} µs p99 {:.1} µs p99.9 {:.1} µs",
         one_way.len(),
@@ -150,15 +221,18 @@ pub fn run(a: PingPongArgs) -> Outcome {
         one_way.value_at_quantile(0.99) as f64 / 1e3,
         one_way.value_at_quantile(0.999) as f64 / 1e3
     );
-    let out = a.out.ok_or_else(|| anyhow!("ping needs --out")).code(exit::CONFIG)?;
+}
+
+fn write_hist(one_way: &Histogram<u64>, out: &Path) -> Outcome {
     let mut buf = Vec::new();
-    V2Serializer::new().serialize(&one_way, &mut buf).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
-    std::fs::write(&out, buf).with_context(|| format!("writing {}", out.display())).code(exit::INTERNAL)?;
+    V2Serializer::new().serialize(one_way, &mut buf).map_err(|e| anyhow!("{e}")).code(exit::INTERNAL)?;
+    std::fs::write(out, buf).with_context(|| format!("writing {}", out.display())).code(exit::INTERNAL)?;
     Ok(exit::OK)
 }
 
 /// One round of the ping-pong: the ponger with the controller's settings, the pinger with the
-/// plant's; returns the one-way latency histogram. Its shared memory is removed after.
+/// plant's; returns the one-way latency histogram and, back to back (`period_ns` 0), the rounds
+/// and their wall time [ns]. Its shared memory is removed after.
 #[allow(clippy::too_many_arguments)]
 pub fn round(
     exe: &Path,
@@ -169,9 +243,9 @@ pub fn round(
     warmup: u64,
     rt_on: bool,
     cfg: &common::scenario::RtConfig,
-) -> anyhow::Result<Histogram<u64>> {
-    let id = format!("benchpp-{}-{round}", std::process::id());
-    let f = dir.join(format!("pingpong-{round}.hist"));
+) -> anyhow::Result<(Histogram<u64>, Option<Rounds>)> {
+    let id = format!("benchpp-{}-{round}-{period_ns}", std::process::id());
+    let f = dir.join(format!("pingpong-{round}{}.hist", if period_ns == 0 { "-b2b" } else { "" }));
     let side = |role: &str, prio: u8, cpu: Option<usize>| {
         let mut c = Command::new(exe);
         c.args(["pingpong", "--role", role, "--run-id", &id, "--ticks", &(ticks + warmup).to_string()]);
@@ -199,5 +273,15 @@ pub fn round(
     if !st.success() {
         return Err(anyhow!("ping-pong failed: {st}"));
     }
-    crate::cli::bench::floor::read_hist(&f)
+    let h = crate::cli::bench::floor::read_hist(&f)?;
+    if period_ns > 0 {
+        return Ok((h, None));
+    }
+    let rate = f.with_extension("rate");
+    let text = std::fs::read_to_string(&rate).with_context(|| format!("reading {}", rate.display()))?;
+    let mut w = text.split_whitespace().map(str::parse::<u64>);
+    match (w.next(), w.next()) {
+        (Some(Ok(n)), Some(Ok(ns))) => Ok((h, Some((n, ns)))),
+        _ => Err(anyhow!("{}: not `rounds wall_ns`", rate.display())),
+    }
 }
