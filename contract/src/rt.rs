@@ -206,13 +206,30 @@ pub fn flag_names(flags: u32) -> Vec<&'static str> {
     .collect()
 }
 
+/// The environment variable a parent sets to its own pid for a child that is to die with it
+/// ([`die_with_parent`]).
+pub const PARENT_PID_ENV: &str = "WMR_PARENT_PID";
+
 /// For a process started by the supervisor: ask the kernel for SIGTERM when the parent dies,
-/// so no child outlives it. Returns false if the parent is already gone.
+/// so no child outlives it. Returns false if the parent is already gone: the parent pid is no
+/// longer the one the parent gave ([`PARENT_PID_ENV`]). A dead parent's child is adopted by
+/// the nearest subreaper (systemd, tini, a CI runner), not always by pid 1, so comparing with
+/// 1 misses it; without the variable that is all there is to compare with.
 pub fn die_with_parent() -> bool {
     // SAFETY: plain prctl/getppid calls.
-    unsafe {
+    let ppid = unsafe {
         libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-        libc::getppid() != 1
+        libc::getppid()
+    };
+    let given = std::env::var(PARENT_PID_ENV).ok().and_then(|v| v.parse::<i32>().ok());
+    parent_alive(ppid, given)
+}
+
+/// Whether the parent of pid `ppid` now is the one that started us (`given`, else: not init).
+fn parent_alive(ppid: i32, given: Option<i32>) -> bool {
+    match given {
+        Some(p) => ppid == p,
+        None => ppid != 1,
     }
 }
 
@@ -231,6 +248,15 @@ pub fn prefault_stack(bytes: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Adopted by a subreaper (not pid 1) after the parent died: gone all the same.
+    #[test]
+    fn a_parent_is_the_one_that_gave_its_pid() {
+        assert!(parent_alive(4242, Some(4242)));
+        assert!(!parent_alive(777, Some(4242)), "a subreaper adopted us");
+        assert!(!parent_alive(1, Some(4242)));
+        assert!(parent_alive(777, None) && !parent_alive(1, None));
+    }
 
     #[test]
     fn sleep_until_is_absolute() {

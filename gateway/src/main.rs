@@ -141,6 +141,16 @@ struct Summary {
     publish_failures: u64,
 }
 
+impl Summary {
+    /// The link watch's counts.
+    fn count(&mut self, c: &watch::Counters) {
+        self.handshakes_refused = c.handshakes_refused.load(Ordering::Relaxed);
+        self.access_denied = c.access_denied.load(Ordering::Relaxed);
+        self.second_peers_refused = c.second_peers_refused.load(Ordering::Relaxed);
+        self.events_dropped = c.events_dropped.load(Ordering::Relaxed);
+    }
+}
+
 /// A sample as copied out of Zenoh's callback (no allocation of ours per sample).
 #[derive(Clone, Copy)]
 struct Frame {
@@ -193,23 +203,7 @@ fn run(a: Args) -> Result<()> {
     }
     let plant_side = side == "plant";
     let role = if plant_side { certs::Role::Plant } else { certs::Role::Controller };
-    let sec = match (&a.certs, a.insecure_plaintext) {
-        (_, true) => {
-            eprintln!(
-                "wmr-gateway: WARNING: --insecure-plaintext: the link is neither authenticated nor encrypted, and has no \
-                 access control; anyone who reaches the port can read the run and drive the motors"
-            );
-            security::Security::InsecurePlaintext
-        }
-        (Some(dir), false) => security::Security::MutualTls(
-            certs::RoleFiles::open(dir, role).with_context(|| format!("--certs {}", dir.display()))?,
-        ),
-        (None, false) => {
-            return Err(anyhow!(
-                "give --certs DIR (made by `wmr-gateway certs --out DIR`) for mutual TLS, or --insecure-plaintext"
-            ))
-        }
-    };
+    let sec = security_of(&a, role)?;
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     ctrlc::set_handler(move || s2.store(true, Ordering::Relaxed)).context("installing the signal handler")?;
@@ -226,62 +220,15 @@ fn run(a: Args) -> Result<()> {
     // Zenoh's refusals (handshake, access control, a second peer) become link events
     let (ev_tx, ev_rx) = sync_channel::<watch::LinkEvent>(256);
     let sink = watch::Sink::new(ev_tx);
-    {
-        use tracing_subscriber::layer::SubscriberExt;
-        use tracing_subscriber::Layer;
-        let layer = watch::Watch(sink.clone()).with_filter(watch::targets());
-        // Zenoh's own warnings (and more with WMR_LOG, e.g. WMR_LOG=zenoh_transport=debug) on stderr
-        let filter = tracing_subscriber::EnvFilter::try_from_env("WMR_LOG").unwrap_or_else(|_| "warn".into());
-        let log = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(filter);
-        tracing::subscriber::set_global_default(tracing_subscriber::registry().with(layer).with(log))
-            .context("installing the link watch")?;
-    }
+    install_watch(&sink)?;
     let config = security::zenoh_config(&run_id, role, &a.listen, &a.connect, &sec)?;
     let session = zenoh::open(config).wait().map_err(|e| anyhow!("opening the zenoh session: {e}"))?;
     let send_kinds = security::sent_by(role);
     let recv_kinds = security::sent_by(role.other());
-    let key = |k: Kind| security::key(&run_id, k);
-    let mut publishers = BTreeMap::new();
-    for &k in send_kinds {
-        let p = session
-            .declare_publisher(key(k))
-            // for the far side only (our own subscribers refuse our samples anyway), and so
-            // its matching status says whether the far side subscribes
-            .allowed_destination(Locality::Remote)
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::RealTime)
-            .express(true)
-            .wait()
-            .map_err(|e| anyhow!("declaring the zenoh publisher {}: {e}", key(k)))?;
-        publishers.insert(k, p);
-    }
+    let publishers = declare_publishers(&session, &run_id, send_kinds)?;
     let (tx, rx) = sync_channel::<Frame>(4096);
     let dropped_full = Arc::new(AtomicU64::new(0));
-    // a subscriber for every kind of the run, for the far side's samples only (our own
-    // publications would otherwise come back through the session): what the far side may not
-    // send is then refused where it can be seen — by access control, or as the wrong direction
-    let mut subs = Vec::new();
-    for k in wire::KINDS {
-        let (tx, d2) = (tx.clone(), dropped_full.clone());
-        let sub = session
-            .declare_subscriber(key(k))
-            .allowed_origin(Locality::Remote)
-            .callback(move |sample| {
-                let b = sample.payload().to_bytes();
-                let mut f = Frame { len: 0, arrived_ns: rt::now_ns(), buf: [0; 256] };
-                // a sample too long for any message is refused by length on the other side of the
-                // channel: truncating keeps its length wrong
-                let n = b.len().min(f.buf.len());
-                f.buf[..n].copy_from_slice(&b[..n]);
-                f.len = if b.len() > f.buf.len() { u16::MAX } else { n as u16 };
-                if tx.try_send(f).is_err() {
-                    d2.fetch_add(1, Ordering::Relaxed);
-                }
-            })
-            .wait()
-            .map_err(|e| anyhow!("declaring the zenoh subscriber {}: {e}", key(k)))?;
-        subs.push(sub);
-    }
+    let _subs = declare_subscribers(&session, &run_id, &tx, &dropped_full)?;
     drop(tx);
 
     let final_at = Arc::new(AtomicU64::new(0));
@@ -316,11 +263,7 @@ fn run(a: Args) -> Result<()> {
             p.sha256 = certs::fingerprint_of(&issued).ok();
         }
     }
-    let c = &sink.counters;
-    summary.handshakes_refused = c.handshakes_refused.load(Ordering::Relaxed);
-    summary.access_denied = c.access_denied.load(Ordering::Relaxed);
-    summary.second_peers_refused = c.second_peers_refused.load(Ordering::Relaxed);
-    summary.events_dropped = c.events_dropped.load(Ordering::Relaxed);
+    summary.count(&sink.counters);
     summary.delivered = delivered;
     summary.refused = refused;
     summary.wrong_direction = wrong;
@@ -332,6 +275,102 @@ fn run(a: Args) -> Result<()> {
     drop(publishers);
     let _ = session.close().wait();
     r
+}
+
+/// The link's security from the command line: mutual TLS with the role's files, or plaintext
+/// when asked for by name (warned).
+fn security_of(a: &Args, role: certs::Role) -> Result<security::Security> {
+    Ok(match (&a.certs, a.insecure_plaintext) {
+        (_, true) => {
+            eprintln!(
+                "wmr-gateway: WARNING: --insecure-plaintext: the link is neither authenticated nor encrypted, and has no \
+                 access control; anyone who reaches the port can read the run and drive the motors"
+            );
+            security::Security::InsecurePlaintext
+        }
+        (Some(dir), false) => security::Security::MutualTls(
+            certs::RoleFiles::open(dir, role).with_context(|| format!("--certs {}", dir.display()))?,
+        ),
+        (None, false) => {
+            return Err(anyhow!(
+                "give --certs DIR (made by `wmr-gateway certs --out DIR`) for mutual TLS, or --insecure-plaintext"
+            ))
+        }
+    })
+}
+
+/// The tracing subscriber: the link watch's layer (Zenoh's refusal records → events) and
+/// Zenoh's own warnings on stderr (more with WMR_LOG).
+fn install_watch(sink: &watch::Sink) -> Result<()> {
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::Layer;
+    let layer = watch::Watch(sink.clone()).with_filter(watch::targets());
+    // Zenoh's own warnings (and more with WMR_LOG, e.g. WMR_LOG=zenoh_transport=debug) on stderr
+    let filter = tracing_subscriber::EnvFilter::try_from_env("WMR_LOG").unwrap_or_else(|_| "warn".into());
+    let log = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(filter);
+    tracing::subscriber::set_global_default(tracing_subscriber::registry().with(layer).with(log))
+        .context("installing the link watch")
+}
+
+/// A publisher for every kind this side sends, for the far side only.
+fn declare_publishers(
+    session: &zenoh::Session,
+    run_id: &str,
+    send_kinds: &[Kind],
+) -> Result<BTreeMap<Kind, zenoh::pubsub::Publisher<'static>>> {
+    let key = |k: Kind| security::key(run_id, k);
+    let mut publishers = BTreeMap::new();
+    for &k in send_kinds {
+        let p = session
+            .declare_publisher(key(k))
+            // for the far side only (our own subscribers refuse our samples anyway), and so
+            // its matching status says whether the far side subscribes
+            .allowed_destination(Locality::Remote)
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::RealTime)
+            .express(true)
+            .wait()
+            .map_err(|e| anyhow!("declaring the zenoh publisher {}: {e}", key(k)))?;
+        publishers.insert(k, p);
+    }
+    Ok(publishers)
+}
+
+/// A subscriber for every kind of the run, copying each sample of the far side into a frame
+/// for the delivery thread (a full channel drops and counts).
+fn declare_subscribers(
+    session: &zenoh::Session,
+    run_id: &str,
+    tx: &std::sync::mpsc::SyncSender<Frame>,
+    dropped_full: &Arc<AtomicU64>,
+) -> Result<Vec<zenoh::pubsub::Subscriber<()>>> {
+    let key = |k: Kind| security::key(run_id, k);
+    // a subscriber for every kind of the run, for the far side's samples only (our own
+    // publications would otherwise come back through the session): what the far side may not
+    // send is then refused where it can be seen — by access control, or as the wrong direction
+    let mut subs = Vec::new();
+    for k in wire::KINDS {
+        let (tx, d2) = (tx.clone(), dropped_full.clone());
+        let sub = session
+            .declare_subscriber(key(k))
+            .allowed_origin(Locality::Remote)
+            .callback(move |sample| {
+                let b = sample.payload().to_bytes();
+                let mut f = Frame { len: 0, arrived_ns: rt::now_ns(), buf: [0; 256] };
+                // a sample too long for any message is refused by length on the other side of the
+                // channel: truncating keeps its length wrong
+                let n = b.len().min(f.buf.len());
+                f.buf[..n].copy_from_slice(&b[..n]);
+                f.len = if b.len() > f.buf.len() { u16::MAX } else { n as u16 };
+                if tx.try_send(f).is_err() {
+                    d2.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("declaring the zenoh subscriber {}: {e}", key(k)))?;
+        subs.push(sub);
+    }
+    Ok(subs)
 }
 
 /// Waits until the far side subscribes to each of `kinds` (Zenoh's matching status), or until

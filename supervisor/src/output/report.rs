@@ -354,7 +354,6 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let an = &col.analysis;
     let n = an.ticks;
     let warmup_ticks = warmup_ticks(scn, info);
-    let [lateness, loop_lat, compute, step] = &an.hists;
     // safe-stop the supervisor did not command: the plant's watchdog fired. A drive fault
     // safe-stops the plant at its own tick; a safe-stop before it was the watchdog's (e.g. a
     // stall, then a drive that failed while braking), and both are reported
@@ -368,37 +367,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
     let last = col.final_state.or(col.last_state).unwrap_or_default();
     let m = an.metrics(last.saturated_total);
     let wall_s = col.last_state_ns.saturating_sub(col.first_state_ns) as f64 / 1e9;
-    use crate::run::monitor::machine::Cause;
-    // the cause the run's state machine noted first leads; the flags below only decide what
-    // it did not see (a violation in the last drain, after the FINAL state)
-    let primary = info.run_end.as_ref().and_then(|e| e.primary());
-    let (outcome, code) = if info.interrupted {
-        ("interrupted", crate::exit::INTERRUPTED)
-    } else if let Some(c) = primary {
-        match c {
-            Cause::ContractViolation => ("contract_violation", crate::exit::CONTRACT_VIOLATION),
-            Cause::DriveFault => ("drive_fault", crate::exit::DRIVE_FAULT),
-            Cause::ControllerLost | Cause::PlantLost => ("peer_lost", crate::exit::PEER_LOST),
-            Cause::Deadline => ("failed_deadline", crate::exit::DEADLINE_FAILED),
-            Cause::Interrupted => ("interrupted", crate::exit::INTERRUPTED),
-        }
-    } else if !col.violations.is_empty() {
-        ("contract_violation", crate::exit::CONTRACT_VIOLATION)
-    } else if info.drive_fault_at_s.is_some() {
-        ("drive_fault", crate::exit::DRIVE_FAULT)
-    } else if info.loss.is_some() {
-        ("peer_lost", crate::exit::PEER_LOST)
-    } else if info.escalated.is_some() || plant_safe_stop.is_some() {
-        // the supervisor escalated, or the plant's own watchdog had to stop the robot
-        ("failed_deadline", crate::exit::DEADLINE_FAILED)
-    } else if col.final_state.is_none() {
-        ("incomplete", crate::exit::INTERNAL)
-    } else if info.recording.as_ref().is_some_and(|r| r.stopped_at_s.is_some()) {
-        // the robot's run passed; only the record of it is short
-        ("passed_recording_incomplete", crate::exit::RECORDING_INCOMPLETE)
-    } else {
-        ("passed", crate::exit::OK)
-    };
+    let (outcome, code) = outcome(info, col, plant_safe_stop);
     RunReport {
         control: ControlResult {
             controller: if info.controller_attached {
@@ -419,58 +388,10 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         run_end: info.run_end.as_ref().map(|e| RunEndReport::new(e, info.t0_ns)),
         trace_complete: complete,
         samples: an.samples,
-        timing: Timing {
-            mode: if info.lockstep { "lockstep" } else { "real-time" },
-            cycles: n,
-            step_us: info.h_ns as f64 / 1000.0,
-            deadline_us: info.deadline_ns as f64 / 1000.0,
-            deadline_misses: Misses {
-                total: last.misses_total,
-                safe_stop_ticks: an.safe_stop_ticks,
-                longest_consecutive: an.longest_miss_run,
-                rejected: last.rejected_total,
-                late_discarded: last.late_total,
-                per_second: an.per_second(),
-            },
-            wake_lateness_us: lateness.percentiles(),
-            loop_latency_us: loop_lat.percentiles(),
-            controller_compute_us: compute.percentiles(),
-            plant_step_us: step.percentiles(),
-            wall_s,
-            ticks_per_s: if wall_s > 0.0 { n as f64 / wall_s } else { 0.0 },
-            torques_after_join: col.join.torques_unjoined,
-        },
+        timing: timing(info, col, &last, wall_s),
         pids: info.pids,
-        loss: info.loss.clone().map(|mut l| {
-            l.safe_stop_after_detection_us =
-                l.safe_stop_commanded_ns.map(|t| t.saturating_sub(l.detected_ns) as f64 / 1000.0);
-            l.detected_after_kill_us = info
-                .faults
-                .iter()
-                .filter(|f| f.spec.kind == common::inject::InjectKind::Kill)
-                .find_map(|f| f.applied_ns)
-                .map(|t| l.detected_ns.saturating_sub(t) as f64 / 1000.0);
-            l
-        }),
-        drive_fault: info.drive_fault_at_s.map(|at_s| {
-            let detail = info.plant_fault_detail.unwrap_or_else(|| info.status_plant.map_or(0, |s| s.detail));
-            let what = if detail & contract::detail::DRIVE_FAULT_BASE != 0 {
-                let code = (detail & 0xFFFF) as u16;
-                // the drive's own words belong to an error or a state it reported, not to a
-                // silence or a value the bridge judged
-                let kind = (code >> 6) & 0xF;
-                use contract::endpoint::fault_kind::{AXIS_ERROR, AXIS_STATE};
-                let words = [AXIS_ERROR, AXIS_STATE]
-                    .contains(&kind)
-                    .then(|| col.drives.fault_words(usize::from(code >> 10)))
-                    .flatten();
-                let base = contract::endpoint::describe_fault(code);
-                words.map_or(base.clone(), |w| format!("{base}: {w}"))
-            } else {
-                "drive fault (the plant's status gave no code)".to_string()
-            };
-            DriveFaultReport { at_s, status_detail: detail, what }
-        }),
+        loss: loss(info),
+        drive_fault: drive_fault(info, col),
         drives: col.drives.report(),
         command_send_retries: info.command_send_retries,
         contract_violations: crate::output::violations::reports(&col.violations),
@@ -521,6 +442,108 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         scenario_file: info.scenario_file.clone(),
         scenario_resolved: scn.clone(),
     }
+}
+
+/// The run's outcome and exit code: the cause its state machine noted first leads.
+fn outcome(info: &RunInfo, col: &Collected, plant_safe_stop: Option<f64>) -> (&'static str, u8) {
+    use crate::run::monitor::machine::Cause;
+    // the cause the run's state machine noted first leads; the flags below only decide what
+    // it did not see (a violation in the last drain, after the FINAL state)
+    let primary = info.run_end.as_ref().and_then(|e| e.primary());
+    if info.interrupted {
+        ("interrupted", crate::exit::INTERRUPTED)
+    } else if let Some(c) = primary {
+        match c {
+            Cause::ContractViolation => ("contract_violation", crate::exit::CONTRACT_VIOLATION),
+            Cause::DriveFault => ("drive_fault", crate::exit::DRIVE_FAULT),
+            Cause::ControllerLost | Cause::PlantLost => ("peer_lost", crate::exit::PEER_LOST),
+            Cause::Deadline => ("failed_deadline", crate::exit::DEADLINE_FAILED),
+            Cause::Interrupted => ("interrupted", crate::exit::INTERRUPTED),
+        }
+    } else if !col.violations.is_empty() {
+        ("contract_violation", crate::exit::CONTRACT_VIOLATION)
+    } else if info.drive_fault_at_s.is_some() {
+        ("drive_fault", crate::exit::DRIVE_FAULT)
+    } else if info.loss.is_some() {
+        ("peer_lost", crate::exit::PEER_LOST)
+    } else if info.escalated.is_some() || plant_safe_stop.is_some() {
+        // the supervisor escalated, or the plant's own watchdog had to stop the robot
+        ("failed_deadline", crate::exit::DEADLINE_FAILED)
+    } else if col.final_state.is_none() {
+        ("incomplete", crate::exit::INTERNAL)
+    } else if info.recording.as_ref().is_some_and(|r| r.stopped_at_s.is_some()) {
+        // the robot's run passed; only the record of it is short
+        ("passed_recording_incomplete", crate::exit::RECORDING_INCOMPLETE)
+    } else {
+        ("passed", crate::exit::OK)
+    }
+}
+
+/// The run's timing: misses, the latency histograms' percentiles, the wall time.
+fn timing(info: &RunInfo, col: &Collected, last: &contract::payload::State, wall_s: f64) -> Timing {
+    let an = &col.analysis;
+    let n = an.ticks;
+    let [lateness, loop_lat, compute, step] = &an.hists;
+    Timing {
+        mode: if info.lockstep { "lockstep" } else { "real-time" },
+        cycles: n,
+        step_us: info.h_ns as f64 / 1000.0,
+        deadline_us: info.deadline_ns as f64 / 1000.0,
+        deadline_misses: Misses {
+            total: last.misses_total,
+            safe_stop_ticks: an.safe_stop_ticks,
+            longest_consecutive: an.longest_miss_run,
+            rejected: last.rejected_total,
+            late_discarded: last.late_total,
+            per_second: an.per_second(),
+        },
+        wake_lateness_us: lateness.percentiles(),
+        loop_latency_us: loop_lat.percentiles(),
+        controller_compute_us: compute.percentiles(),
+        plant_step_us: step.percentiles(),
+        wall_s,
+        ticks_per_s: if wall_s > 0.0 { n as f64 / wall_s } else { 0.0 },
+        torques_after_join: col.join.torques_unjoined,
+    }
+}
+
+/// The drive fault, named: the axis, the kind and, for an error or a state the drive
+/// reported, its own words from the drive samples.
+fn drive_fault(info: &RunInfo, col: &Collected) -> Option<DriveFaultReport> {
+    info.drive_fault_at_s.map(|at_s| {
+        let detail = info.plant_fault_detail.unwrap_or_else(|| info.status_plant.map_or(0, |s| s.detail));
+        let what = if detail & contract::detail::DRIVE_FAULT_BASE != 0 {
+            let code = (detail & 0xFFFF) as u16;
+            // the drive's own words belong to an error or a state it reported, not to a
+            // silence or a value the bridge judged
+            let kind = (code >> 6) & 0xF;
+            use contract::endpoint::fault_kind::{AXIS_ERROR, AXIS_STATE};
+            let words = [AXIS_ERROR, AXIS_STATE]
+                .contains(&kind)
+                .then(|| col.drives.fault_words(usize::from(code >> 10)))
+                .flatten();
+            let base = contract::endpoint::describe_fault(code);
+            words.map_or(base.clone(), |w| format!("{base}: {w}"))
+        } else {
+            "drive fault (the plant's status gave no code)".to_string()
+        };
+        DriveFaultReport { at_s, status_detail: detail, what }
+    })
+}
+
+/// The lost peer, with how soon it was seen and stopped for.
+fn loss(info: &RunInfo) -> Option<Loss> {
+    info.loss.clone().map(|mut l| {
+        l.safe_stop_after_detection_us =
+            l.safe_stop_commanded_ns.map(|t| t.saturating_sub(l.detected_ns) as f64 / 1000.0);
+        l.detected_after_kill_us = info
+            .faults
+            .iter()
+            .filter(|f| f.spec.kind == common::inject::InjectKind::Kill)
+            .find_map(|f| f.applied_ns)
+            .map(|t| l.detected_ns.saturating_sub(t) as f64 / 1000.0);
+        l
+    })
 }
 
 /// A fault the supervisor itself carries out (stall, kill), and what became of it.

@@ -126,6 +126,8 @@ fn spawn_peers(
     let spawn = |name: &'static str, bin: PathBuf, extra: Vec<String>| -> Result<ChildProc, Failure> {
         let mut cmd = Proc::new(&bin);
         cmd.arg("--run-id").arg(run_id).arg("--scenario").arg(&scenario).arg("--supervised").args(extra);
+        // so the child can tell its parent died before it asked to die with it
+        cmd.env(contract::rt::PARENT_PID_ENV, std::process::id().to_string());
         // own process group: a terminal's Ctrl-C reaches the supervisor only, which stops the rig
         use std::os::unix::process::CommandExt;
         // the gateway's stdout carries its link events to us; the rest print nothing we need
