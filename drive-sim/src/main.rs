@@ -122,7 +122,7 @@ struct Held {
 
 impl Buses {
     /// Bytes for the host on bus `bi`: written now, or held by an adapter with a backlog.
-    fn to_host(&mut self, bi: usize, b: &[u8]) {
+    fn host_bytes(&mut self, bi: usize, b: &[u8]) {
         match self.held[bi].as_mut() {
             Some(h) => h.bytes.extend_from_slice(b),
             None => {
@@ -308,7 +308,7 @@ fn transmit(
             if every(|f| f.corrupt_every) {
                 out[5] = b'G'; // not a hex digit: the frame is corrupted on the line
             }
-            buses.to_host(bi, &out[..n]);
+            buses.host_bytes(bi, &out[..n]);
             buses.trace.frame(bi, "drive→host", &f, now_ns());
         }
         buses.backlog[bi] = waiting;
