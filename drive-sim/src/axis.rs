@@ -56,6 +56,14 @@ pub const UNDER_VOLTAGE_V: f32 = 10.0;
 pub const FET_TRIP_C: f32 = 110.0;
 
 impl SimAxis {
+    /// The encoder follows the robot: this axis's wheel speed at the ground (u ± b·r), as motor
+    /// turns, integrated over the tick `h_s`.
+    pub fn follow(&mut self, u_mps: f64, r_radps: f64, wheel_r_m: f64, half_track_m: f64, gear: f64, h_s: f64) {
+        let v_wheel = if self.left { u_mps + half_track_m * r_radps } else { u_mps - half_track_m * r_radps };
+        self.vel_revps = v_wheel / wheel_r_m / std::f64::consts::TAU * gear * self.direction;
+        self.pos_rev += self.vel_revps * h_s;
+    }
+
     pub fn new(fw: Firmware, version: Version, node: u8, bus: usize, left: bool, direction: f64) -> SimAxis {
         SimAxis {
             fw,

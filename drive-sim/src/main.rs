@@ -353,6 +353,74 @@ fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], buses: &mut Buses, t
     }
 }
 
+/// The axes of the config, as the firmware `fw` answering `version`; `refuse` faults set.
+fn sim_axes(
+    cfg: &BridgeConfig,
+    fw: Firmware,
+    version: Version,
+    limit_nm: Option<f32>,
+    faults: &mut [Fault],
+) -> Vec<SimAxis> {
+    let mut axes: Vec<SimAxis> = cfg
+        .axis
+        .iter()
+        .map(|x| {
+            let bus = cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0);
+            let mut s = SimAxis::new(fw, version, x.node_id, bus, x.side == Side::Left, f64::from(x.direction));
+            s.motor_limit_nm = limit_nm.unwrap_or(f32::INFINITY);
+            s
+        })
+        .collect();
+    for f in faults.iter_mut().filter(|f| f.refuse) {
+        if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
+            x.refuse_closed_loop = true;
+        }
+        f.done = true;
+    }
+    axes
+}
+
+/// The truth CSV, its header written.
+fn truth_file(p: &std::path::Path) -> Result<std::io::BufWriter<std::fs::File>> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?);
+    writeln!(w, "t_s,x_m,y_m,theta_rad,u_mps,r_radps,moving")?;
+    Ok(w)
+}
+
+/// `--rt`: SCHED_FIFO 85 and mlockall on CPU 0, held for the process's life.
+fn real_time() {
+    let p = contract::rt::RtProfile { enabled: true, plant_cpu: Some(0), ..Default::default() };
+    let applied = contract::rt::apply(&p, 85, Some(0));
+    for w in &applied.warnings {
+        eprintln!("drive-sim: warning: {w}");
+    }
+    std::mem::forget(applied); // keeps /dev/cpu_dma_latency held for the process's life
+}
+
+/// Each side's wheel torque, summed over its axes.
+fn wheel_torques(axes: &[SimAxis], gear: f64) -> [f64; 2] {
+    let mut wheel = [0.0f64; 2];
+    for x in axes {
+        wheel[usize::from(!x.left)] += x.torque() * gear * x.direction;
+    }
+    wheel
+}
+
+impl Rates {
+    /// The config's rates in ticks (the 0.6 telemetry off on 0.5.6).
+    fn of(cfg: &BridgeConfig, v6: bool) -> Rates {
+        let [torques, bus, temperature] =
+            if v6 { cfg.telemetry_rates_ms().map(|ms| if ms == 0 { 0 } else { ms.max(1) }) } else { [0; 3] };
+        Rates {
+            encoder: cfg.drive.encoder_rate_ms.max(1),
+            heartbeat: cfg.drive.heartbeat_rate_ms.max(1),
+            torques,
+            bus,
+            temperature,
+        }
+    }
+}
+
 fn main() -> Result<()> {
     let mut a = Args::parse();
     let stop = Arc::new(AtomicBool::new(false));
@@ -371,44 +439,16 @@ fn main() -> Result<()> {
         p.link(&b.device)?;
         println!("drive-sim: bus {}: {} linked at {} ({} bit/s)", b.name, p.slave_path, b.device, b.bitrate);
     }
-    let mut axes: Vec<SimAxis> = cfg
-        .axis
-        .iter()
-        .map(|x| {
-            let bus = cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0);
-            let mut s = SimAxis::new(fw, version, x.node_id, bus, x.side == Side::Left, f64::from(x.direction));
-            s.motor_limit_nm = a.motor_limit_nm.unwrap_or(f32::INFINITY);
-            s
-        })
-        .collect();
-    for f in faults.iter_mut().filter(|f| f.refuse) {
-        if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
-            x.refuse_closed_loop = true;
-        }
-        f.done = true;
-    }
+    let mut axes = sim_axes(&cfg, fw, version, a.motor_limit_nm, &mut faults);
     let injections = scn.physical_injections();
     let dist = WithInjections { base: &scn.disturbance, injections: &injections };
     let mut plant = Plant::new(scn.robot, scn.initial.pose, scn.sim.plant_substeps);
     let (h_s, gear) = (scn.sim.step_s, cfg.drive.gear_ratio);
     let h_ns = (h_s * 1e9).round() as u64;
     let (r_m, b_m) = (scn.robot.r_m, scn.robot.b_m);
-    let mut truth = match &a.truth {
-        Some(p) => {
-            let mut w =
-                std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?);
-            writeln!(w, "t_s,x_m,y_m,theta_rad,u_mps,r_radps,moving")?;
-            Some(w)
-        }
-        None => None,
-    };
+    let mut truth = a.truth.as_deref().map(truth_file).transpose()?;
     if a.rt {
-        let p = contract::rt::RtProfile { enabled: true, plant_cpu: Some(0), ..Default::default() };
-        let applied = contract::rt::apply(&p, 85, Some(0));
-        for w in &applied.warnings {
-            eprintln!("drive-sim: warning: {w}");
-        }
-        std::mem::forget(applied); // keeps /dev/cpu_dma_latency held for the process's life
+        real_time();
     }
     println!(
         "drive-sim: ready (firmware {}{})",
@@ -417,15 +457,7 @@ fn main() -> Result<()> {
     );
     std::io::stdout().flush()?;
 
-    let [tq, bus, temp] =
-        if v6 { cfg.telemetry_rates_ms().map(|ms| if ms == 0 { 0 } else { ms.max(1) }) } else { [0; 3] };
-    let rates = Rates {
-        encoder: cfg.drive.encoder_rate_ms.max(1),
-        heartbeat: cfg.drive.heartbeat_rate_ms.max(1),
-        torques: tq,
-        bus,
-        temperature: temp,
-    };
+    let rates = Rates::of(&cfg, v6);
     let mut buses = Buses {
         splitters: ptys.iter().map(|_| Splitter::default()).collect(),
         backlog: ptys.iter().map(|_| Default::default()).collect(),
@@ -453,11 +485,7 @@ fn main() -> Result<()> {
                 println!("drive-sim: {line}");
             }
         }
-        // the plant, with each side's wheel torque summed over its axes
-        let mut wheel = [0.0f64; 2];
-        for x in &axes {
-            wheel[usize::from(!x.left)] += x.torque() * gear * x.direction;
-        }
+        let wheel = wheel_torques(&axes, gear);
         if t_plant.is_none() && (wheel[0] != 0.0 || wheel[1] != 0.0) {
             t_plant = Some(0);
         }
@@ -473,9 +501,7 @@ fn main() -> Result<()> {
             println!("drive-sim: mark: t = {t_robot:.3} s (asked {m} s), u = {u:+.4} m/s, r = {r:+.4} rad/s");
         }
         for x in axes.iter_mut() {
-            let v_wheel = if x.left { u + b_m * r } else { u - b_m * r };
-            x.vel_revps = v_wheel / r_m / std::f64::consts::TAU * gear * x.direction;
-            x.pos_rev += x.vel_revps * h_s;
+            x.follow(u, r, r_m, b_m, gear, h_s);
         }
         if let Some(w) = truth.as_mut() {
             let t = t_plant.map_or(0.0, |k| k as f64 * h_s);

@@ -52,6 +52,12 @@ struct DeadlineTimer {
     armed_ns: u64,
 }
 
+/// A poll timeout [ms] that ends at or after `t_ns` (rounded up, at least 1, finite).
+fn poll_timeout_ms(t_ns: u64) -> i32 {
+    let left_ns = t_ns.saturating_sub(crate::rt::now_ns());
+    (left_ns.div_ceil(1_000_000).max(1)).min(i32::MAX as u64) as i32
+}
+
 impl DeadlineTimer {
     fn new() -> Option<Self> {
         // SAFETY: plain timerfd_create; the fd is owned by the value and closed on drop.
@@ -152,15 +158,19 @@ impl PlantTransport for IpcPlantTransport {
             return;
         };
         d.arm(t_ns);
+        // the armed timerfd is the deadline, so the poll needs no timeout of its own (one would
+        // program a timer between the state's notify and the controller's turn: see
+        // docs/performance.md); if arming failed, the poll's own timeout bounds the wait
+        let timeout_ms = if d.armed_ns == t_ns { -1 } else { poll_timeout_ms(t_ns) };
         // SAFETY: the listener's fd lives as long as the listener, which we own.
         let event_fd = unsafe { self.torque_event.file_descriptor().native_handle() };
         let mut fds = [
             libc::pollfd { fd: event_fd, events: libc::POLLIN, revents: 0 },
             libc::pollfd { fd: d.fd, events: libc::POLLIN, revents: 0 },
         ];
-        // no timeout: the armed timerfd is the deadline (EINTR just returns; the caller loops)
+        // EINTR just returns; the caller loops
         // SAFETY: two valid pollfds.
-        unsafe { libc::poll(fds.as_mut_ptr(), 2, -1) };
+        unsafe { libc::poll(fds.as_mut_ptr(), 2, timeout_ms) };
         if fds[1].revents & libc::POLLIN != 0 {
             d.clear();
         }

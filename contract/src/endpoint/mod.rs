@@ -26,6 +26,11 @@ use crate::payload::{command_kind, detail, phase, state_flags, Command, InjectCo
 use crate::timing;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// Messages (torques, commands) one drain of the endpoint takes at most: a peer that publishes
+/// as fast as the plant reads never keeps it from its tick (what is left is read next time,
+/// and a wait is bounded by the deadline or the lockstep timeout either way).
+pub const DRAIN_MAX: usize = 64;
+
 /// What the plant does with a tick whose torque missed its deadline (or was rejected).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MissPolicy {
@@ -212,7 +217,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             if stop.load(Ordering::Relaxed) {
                 return Err(NoStart::Stopped);
             }
-            while let Some(c) = self.transport.recv_command() {
+            for _ in 0..DRAIN_MAX {
+                let Some(c) = self.transport.recv_command() else { break };
                 match c.kind {
                     command_kind::START => {
                         if let Some(s) = self.accept_start(&c) {
@@ -445,7 +451,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     fn take_torque(&mut self, k: u64, t_nom: u64) -> (Option<[f64; 2]>, bool) {
         if self.braking() {
             // ignored by design while braking: neither late nor rejected, but still checked
-            while let Some(t) = self.transport.recv_torque() {
+            for _ in 0..DRAIN_MAX {
+                let Some(t) = self.transport.recv_torque() else { break };
                 self.screen(&t, k);
             }
             return (None, false);
@@ -504,7 +511,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     /// rejected = true. Older seqs are late: discarded, never applied to a later step.
     fn drain_torques(&mut self, k: u64) -> Option<(Option<[f64; 2]>, bool)> {
         let mut found = None;
-        while let Some(t) = self.transport.recv_torque() {
+        for _ in 0..DRAIN_MAX {
+            let Some(t) = self.transport.recv_torque() else { break };
             if !self.screen(&t, k) {
                 continue;
             }

@@ -8,7 +8,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     /// The commands waiting at tick k; returns whether a STOP was among them.
     pub(super) fn take_commands(&mut self, k: u64) -> bool {
         let mut stopped = false;
-        while let Some(c) = self.transport.recv_command() {
+        for _ in 0..DRAIN_MAX {
+            let Some(c) = self.transport.recv_command() else { break };
             match c.kind {
                 command_kind::STOP => stopped = true,
                 command_kind::SAFE_STOP => self.engage(k, SafeStopCause::Commanded),

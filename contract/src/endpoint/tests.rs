@@ -21,7 +21,14 @@ struct World {
     /// Virtual time each clock read takes (a spinning loop must see time pass).
     ns_per_read: u64,
     torque_waits: u32,
+    /// A flooding controller: this torque is waiting again at every read, for ever.
+    flood: Option<Torque>,
+    /// Reads of the flood (a read loop that never ends stops at FLOOD_GUARD, failing the test
+    /// instead of hanging it).
+    flood_reads: u64,
 }
+
+const FLOOD_GUARD: u64 = 1_000_000;
 type Shared = Rc<RefCell<World>>;
 
 struct VClock(Shared);
@@ -50,6 +57,10 @@ impl PlantTransport for VTransport {
     }
     fn recv_torque(&mut self) -> Option<Torque> {
         let mut w = self.0.borrow_mut();
+        if let Some(t) = w.flood.filter(|_| w.flood_reads < FLOOD_GUARD) {
+            w.flood_reads += 1;
+            return Some(t);
+        }
         match w.torques.front() {
             Some(&(at, t)) if at <= w.now => {
                 w.torques.pop_front();
@@ -75,6 +86,11 @@ impl PlantTransport for VTransport {
     fn arm_deadline(&mut self, _t_ns: u64) {}
     fn wait_torque_until(&mut self, t_ns: u64) {
         let mut w = self.0.borrow_mut();
+        if w.flood.is_some() {
+            // a flood wakes the plant at once, again and again; time still passes
+            w.now = (w.now + 100_000).min(t_ns).max(w.now);
+            return;
+        }
         let next = w.torques.front().map_or(u64::MAX, |&(at, _)| at);
         w.now = next.min(t_ns).max(w.now);
     }
@@ -640,3 +656,20 @@ fn a_feedback_fault_names_the_quantity_and_how() {
 
 mod lead;
 mod stop;
+
+/// A controller that publishes as fast as the plant reads (here: a torque waiting at every
+/// read, for ever) cannot keep the plant from its ticks: each drain takes at most DRAIN_MAX,
+/// the plant keeps its schedule, publishes every state and the final one (issue 33).
+#[test]
+fn a_flooding_controller_never_stops_the_plants_clock() {
+    let mut r = rig(cfg());
+    r.world.borrow_mut().flood = Some(tq(0, 1.0));
+    start(&mut r, 20);
+    let st = states(&r);
+    assert_eq!(st.len(), 21, "every state and the final one");
+    assert_eq!(st[20].flags & state_flags::FINAL, state_flags::FINAL);
+    let reads = r.world.borrow().flood_reads;
+    assert!(reads < FLOOD_GUARD, "a drain read the flood until the guard: {reads}");
+    // at most DRAIN_MAX a drain, a few drains a tick (one per wake-up before the deadline)
+    assert!(reads <= 21 * 8 * DRAIN_MAX as u64, "{reads} reads for 21 ticks");
+}

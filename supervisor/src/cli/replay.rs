@@ -140,13 +140,7 @@ pub fn run(a: Args) -> Outcome {
     crate::runfile::recover::ensure_report(&a.run_dir).code(exit::CONFIG)?;
     let scn = scenario_with(&a.run_dir, &a.set)?;
     let rep_path = a.run_dir.join("report.json");
-    let rep: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&rep_path)
-            .with_context(|| format!("reading {}", rep_path.display()))
-            .code(exit::CONFIG)?,
-    )
-    .with_context(|| format!("{}", rep_path.display()))
-    .code(exit::CONFIG)?;
+    let rep = report_json(&rep_path)?;
     let recorded = rep["controller"]
         .as_str()
         .and_then(|s| parse_kind(s).ok())
@@ -162,25 +156,7 @@ pub fn run(a: Args) -> Outcome {
         .with_context(|| format!("creating {}", csv_path.display()))
         .code(exit::INTERNAL)?;
     let mut csv = std::io::BufWriter::new(file);
-    let mut r = ReplayReport {
-        run_dir: a.run_dir.display().to_string(),
-        recorded_controller: recorded,
-        replayed_controller: kind,
-        overrides: a.set.clone(),
-        states: 0,
-        ticks_compared: 0,
-        identical_ticks: 0,
-        identical: true,
-        first_divergent_tick: None,
-        max_abs_delta_nm: 0.0,
-        max_abs_delta_tick: None,
-        states_skipped: 0,
-        states_assumed_dropped: 0,
-        torques_without_state: 0,
-        why: Vec::new(),
-        csv: csv_path.display().to_string(),
-        plots: None,
-    };
+    let mut r = ReplayReport::new(&a, recorded, kind, &csv_path);
     // the plots' series: every compared tick up to PLOT_POINTS, then one in `stride` (bounded)
     let stride = ticks.div_ceil(crate::run::analyse::PLOT_POINTS).max(1);
     let mut rows: Vec<(f64, [f64; 4])> = Vec::new();
@@ -216,22 +192,9 @@ pub fn run(a: Args) -> Outcome {
             w = [v, v];
         }
         let Some(rec) = recorded_tau else { return };
-        r.ticks_compared += 1;
+        r.compare(s.seq, rec, w);
         if s.seq.is_multiple_of(stride) {
             rows.push((s.t_s, [rec[0], rec[1], w[0], w[1]]));
-        }
-        let same = w[0].to_bits() == rec[0].to_bits() && w[1].to_bits() == rec[1].to_bits();
-        if same {
-            r.identical_ticks += 1;
-        } else {
-            r.identical = false;
-            r.first_divergent_tick.get_or_insert(s.seq);
-        }
-        // over finite pairs (a corrupt NaN torque differs in bits, not in size)
-        let d = (w[0] - rec[0]).abs().max((w[1] - rec[1]).abs());
-        if d > r.max_abs_delta_nm {
-            r.max_abs_delta_nm = d;
-            r.max_abs_delta_tick = Some(s.seq);
         }
         if io.is_ok() {
             io = writeln!(csv, "{},{},{},{},{},{}", s.seq, s.t_s, rec[0], rec[1], w[0], w[1]);
@@ -259,27 +222,82 @@ pub fn run(a: Args) -> Outcome {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r).code(exit::INTERNAL)?);
     } else {
-        println!(
-            "replay of {} ({} recorded) through {}{}: {} ticks compared, {} identical{}",
-            r.run_dir,
-            recorded.name(),
-            kind.name(),
-            if a.set.is_empty() { String::new() } else { format!(" with {}", a.set.join(" ")) },
-            r.ticks_compared,
-            r.identical_ticks,
-            match r.first_divergent_tick {
-                None => " (bit for bit)".to_string(),
-                Some(k) => format!(
-                    "; first divergent tick {k}, max |Δτ| {:.3e} N·m at tick {}",
-                    r.max_abs_delta_nm,
-                    r.max_abs_delta_tick.unwrap_or(0)
-                ),
-            }
-        );
-        println!("per tick: {}", r.csv);
-        if let Some(p) = &r.plots {
-            println!("plots: {p}, replay-delta.png");
-        }
+        print_text(&r, &a.set);
     }
     Ok(if r.identical { exit::OK } else { exit::REPLAY_DIFFERS })
+}
+
+fn report_json(rep_path: &std::path::Path) -> Result<serde_json::Value, crate::exit::Failure> {
+    let text = std::fs::read_to_string(rep_path)
+        .with_context(|| format!("reading {}", rep_path.display()))
+        .code(exit::CONFIG)?;
+    serde_json::from_str(&text).with_context(|| format!("{}", rep_path.display())).code(exit::CONFIG)
+}
+
+/// The replay's verdict for a person: what was compared and where it first differed.
+fn print_text(r: &ReplayReport, set: &[String]) {
+    println!(
+        "replay of {} ({} recorded) through {}{}: {} ticks compared, {} identical{}",
+        r.run_dir,
+        r.recorded_controller.name(),
+        r.replayed_controller.name(),
+        if set.is_empty() { String::new() } else { format!(" with {}", set.join(" ")) },
+        r.ticks_compared,
+        r.identical_ticks,
+        match r.first_divergent_tick {
+            None => " (bit for bit)".to_string(),
+            Some(k) => format!(
+                "; first divergent tick {k}, max |Δτ| {:.3e} N·m at tick {}",
+                r.max_abs_delta_nm,
+                r.max_abs_delta_tick.unwrap_or(0)
+            ),
+        }
+    );
+    println!("per tick: {}", r.csv);
+    if let Some(p) = &r.plots {
+        println!("plots: {p}, replay-delta.png");
+    }
+}
+
+impl ReplayReport {
+    fn new(a: &Args, recorded: ControllerKind, kind: ControllerKind, csv_path: &std::path::Path) -> ReplayReport {
+        ReplayReport {
+            run_dir: a.run_dir.display().to_string(),
+            recorded_controller: recorded,
+            replayed_controller: kind,
+            overrides: a.set.clone(),
+            states: 0,
+            ticks_compared: 0,
+            identical_ticks: 0,
+            identical: true,
+            first_divergent_tick: None,
+            max_abs_delta_nm: 0.0,
+            max_abs_delta_tick: None,
+            states_skipped: 0,
+            states_assumed_dropped: 0,
+            torques_without_state: 0,
+            why: Vec::new(),
+            csv: csv_path.display().to_string(),
+            plots: None,
+        }
+    }
+
+    /// One compared tick: the recorded torques against the replayed, bit for bit, and the
+    /// largest difference.
+    fn compare(&mut self, seq: u64, rec: [f64; 2], w: [f64; 2]) {
+        self.ticks_compared += 1;
+        let same = w[0].to_bits() == rec[0].to_bits() && w[1].to_bits() == rec[1].to_bits();
+        if same {
+            self.identical_ticks += 1;
+        } else {
+            self.identical = false;
+            self.first_divergent_tick.get_or_insert(seq);
+        }
+        // over finite pairs (a corrupt NaN torque differs in bits, not in size)
+        let d = (w[0] - rec[0]).abs().max((w[1] - rec[1]).abs());
+        if d > self.max_abs_delta_nm {
+            self.max_abs_delta_nm = d;
+            self.max_abs_delta_tick = Some(seq);
+        }
+    }
 }

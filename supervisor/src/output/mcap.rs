@@ -126,7 +126,7 @@ fn record_until_closed<W: std::io::Write + std::io::Seek + Send + 'static>(
                 }),
             };
             if let Some(why) = failed {
-                eprintln!("supervisor: warning: {why} (the run goes on; the report says what was lost)");
+                crate::say!("supervisor: warning: {why} (the run goes on; the report says what was lost)");
                 st.error = Some(why);
                 st.stopped_at_s = Some(contract::rt::now_ns().saturating_sub(t_start_ns) as f64 / 1e9);
             }
@@ -227,7 +227,7 @@ impl Recorder {
                         .start_blocking()
                     {
                         Ok(h) => {
-                            eprintln!(
+                            crate::say!(
                                 "supervisor: live view on ws://{}:{} (Foxglove: Open connection → Foxglove WebSocket)",
                                 addr.ip(),
                                 h.port()
@@ -235,7 +235,7 @@ impl Recorder {
                             Some(h)
                         }
                         Err(e) => {
-                            eprintln!("supervisor: warning: no live view on {addr}: {e}");
+                            crate::say!("supervisor: warning: no live view on {addr}: {e}");
                             None
                         }
                     }

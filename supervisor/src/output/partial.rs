@@ -64,7 +64,7 @@ impl Partial {
             for s in rx {
                 if let Err(e) = write_atomically(&p, &s) {
                     if !warned {
-                        eprintln!("supervisor: warning: {}: {e}", p.display());
+                        crate::say!("supervisor: warning: {}: {e}", p.display());
                         warned = true;
                     }
                 }

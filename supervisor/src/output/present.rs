@@ -59,6 +59,16 @@ pub fn text(r: &Value) -> String {
         s += &format!("  SAFE-STOP by the plant's watchdog at t = {t:.3} s (no valid torque for too long)\n");
     }
     s += &violations(&r["contract_violations"]);
+    let o = &r["monitor"]["overruns"];
+    if o["events"].as_u64().unwrap_or(0) > 0 {
+        s += &format!(
+            "  MONITOR OVERRUN: the supervisor was held up and lost {} states in {} overruns (the trace is incomplete; not the plant's doing)\n",
+            o["states_lost"], o["events"]
+        );
+    }
+    if let Some(n) = r["monitor"]["terminal_lines_dropped"].as_u64().filter(|&n| n > 0) {
+        s += &format!("  {n} terminal lines dropped: stderr was not read (a paused terminal?)\n");
+    }
     for d in r["drives"].as_array().into_iter().flatten() {
         s += &drive(d);
     }

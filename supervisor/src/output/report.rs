@@ -219,6 +219,10 @@ pub struct RunReport {
     pub contract_violations: Vec<crate::output::violations::ViolationReport>,
     /// Messages received from the peers, used, and refused for breaking the contract.
     pub messages: crate::output::violations::Messages,
+    /// The supervisor's own shortfalls, never a peer's: states its monitor lost while it was
+    /// held up (its buffer overflowed: the trace is incomplete, the robot was not affected),
+    /// and terminal lines dropped because stderr was not read (a paused terminal).
+    pub monitor: MonitorReport,
     /// `run.mcap`: its size, messages per channel and records dropped (0 in a healthy run).
     pub recording: Option<crate::output::mcap::RecordingSummary>,
     /// The controller on another host (`--remote-controller`), and how its timing is measured.
@@ -340,6 +344,12 @@ pub struct RtInEffect {
 }
 
 #[derive(Debug, Clone, Serialize)]
+pub struct MonitorReport {
+    pub overruns: crate::run::overrun::Overruns,
+    pub terminal_lines_dropped: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
 pub struct Versions {
     pub wmr_hil: &'static str,
     pub contract: u32,
@@ -395,6 +405,7 @@ pub fn build(scn: &Scenario, info: &RunInfo, col: &Collected) -> RunReport {
         drives: col.drives.report(),
         command_send_retries: info.command_send_retries,
         contract_violations: crate::output::violations::reports(&col.violations),
+        monitor: MonitorReport { overruns: col.overruns, terminal_lines_dropped: crate::run::printer::dropped() },
         messages: crate::output::violations::Messages {
             states: col.state_tally,
             torques: col.torque_tally,

@@ -8,7 +8,7 @@
 
 use crate::run::analyse::Analysis;
 use crate::run::join::{TickJoin, JOIN_LAG};
-use contract::check::{Example, RunShape, StateChecker, StatusChecker, TorqueChecker, ViolationLog};
+use contract::check::{Broken, Example, RunShape, StateChecker, StatusChecker, TorqueChecker, Violation, ViolationLog};
 use contract::{ipc, state_flags, State, Status, Torque};
 
 /// Latest status of a peer, and when its heartbeat last changed.
@@ -56,6 +56,14 @@ impl Tally {
 
 /// States (and then torques) taken per turn of [`Collected::drain`]: well below the join's lag.
 pub const DRAIN_TURN: usize = 64;
+/// States (and torques) one drain reads at most: the monitor's whole buffer, so a period
+/// empties it when the peers keep to the contract (at 100 000 lockstep ticks/s a 1 ms period
+/// brings ~100).
+pub const DRAIN_MAX: usize = contract::names::MONITOR_BUFFER;
+/// Statuses of each peer one drain reads at most (a status is a heartbeat: 10 a second).
+pub const STATUS_DRAIN_MAX: usize = 64;
+/// Drive samples one drain reads at most (a bridge sends one per axis every 10 ticks).
+pub const DRIVE_DRAIN_MAX: usize = 1024;
 const _: () = assert!((DRAIN_TURN as u64) * 2 < crate::run::join::JOIN_LAG);
 
 /// What the supervisor accepted and refused, and the online analysis of the accepted.
@@ -93,6 +101,9 @@ pub struct Collected {
     /// What the plant's drives measured (a drive bridge's `wmr/drive` samples).
     pub drives: crate::run::drives::Drives,
     pub drive_tally: Tally,
+    /// States the monitor itself lost (its buffer overflowed while it was held up).
+    pub overruns: crate::run::overrun::Overruns,
+    shape: RunShape,
     state_check: StateChecker,
     torque_check: TorqueChecker,
     plant_check: StatusChecker,
@@ -126,6 +137,8 @@ impl Collected {
             live: crate::run::live::Live::default(),
             drives: crate::run::drives::Drives::new(shape.ticks),
             drive_tally: Tally::default(),
+            overruns: Default::default(),
+            shape,
             state_check: StateChecker::new(shape),
             torque_check: TorqueChecker::new(shape.ticks),
             plant_check: StatusChecker::new(contract::role::PLANT, version),
@@ -135,7 +148,15 @@ impl Collected {
 
     /// One state as it arrived at `now_ns`. Returns whether it was used.
     pub fn ingest_state(&mut self, s: State, now_ns: u64) -> bool {
-        let broken = self.state_check.check(&s, now_ns);
+        let mut broken = self.state_check.check(&s, now_ns);
+        if broken == Broken::only(Violation::StateSeqGap) {
+            // the monitor's own overflow is its overrun, not the plant's gap
+            let prev = self.last_state.map_or(0, |l| l.seq);
+            let accepted = (self.state_tally.used, self.first_state_ns);
+            if self.overruns.excuse(&self.shape, prev, s.seq, now_ns, accepted) {
+                broken.remove(Violation::StateSeqGap);
+            }
+        }
         let used = !self.violations.record(broken, Some(s.seq), now_ns, Example::State(s));
         self.state_tally.count(used);
         if !used {
@@ -223,8 +244,10 @@ impl Collected {
     /// many. Draining all states first did, after a monitor stall of a few ms in a lockstep run
     /// at ~100 000 ticks/s (4 096 states queued): their torques were then "unjoined", and a
     /// replay of that run stepped its controller over states it could not know were answered.
+    /// At most [`DRAIN_MAX`] of each a call: a peer that publishes as fast as this reads never
+    /// keeps the monitor from the rest of its period (what is left is read next period).
     pub fn drain(&mut self, states: &ipc::Sub<State>, torques: &ipc::Sub<Torque>) {
-        loop {
+        for _ in 0..DRAIN_MAX / DRAIN_TURN {
             let mut any = false;
             for _ in 0..DRAIN_TURN {
                 let Some(s) = ipc::receive(states) else { break };
@@ -237,25 +260,27 @@ impl Collected {
                 any = true;
             }
             if !any {
-                return;
+                break;
             }
         }
+        self.overruns.drained(contract::rt::now_ns());
     }
 
-    /// Drains both status services.
+    /// Drains both status services, at most [`STATUS_DRAIN_MAX`] of each a call.
     pub fn drain_status(&mut self, plant: &ipc::Sub<Status>, controller: &ipc::Sub<Status>) {
-        while let Some(s) = ipc::receive(plant) {
-            self.ingest_status(true, s, contract::rt::now_ns());
-        }
-        while let Some(s) = ipc::receive(controller) {
-            self.ingest_status(false, s, contract::rt::now_ns());
+        for (is_plant, sub) in [(true, plant), (false, controller)] {
+            for _ in 0..STATUS_DRAIN_MAX {
+                let Some(s) = ipc::receive(sub) else { break };
+                self.ingest_status(is_plant, s, contract::rt::now_ns());
+            }
         }
     }
 
     /// Drains the drive samples waiting (a plant without drives sends none).
     pub fn drain_drive(&mut self, sub: Option<&ipc::Sub<contract::telemetry::DriveSample>>) {
         let Some(sub) = sub else { return };
-        while let Some(d) = ipc::receive(sub) {
+        for _ in 0..DRIVE_DRAIN_MAX {
+            let Some(d) = ipc::receive(sub) else { break };
             let now = contract::rt::now_ns();
             let used = self.drives.ingest(d, now, &mut self.violations);
             self.drive_tally.count(used);

@@ -3,31 +3,67 @@
 //! against the drive's own target, bus voltage and current, temperatures, and the error words
 //! that name a drive fault.
 //!
-//! Sized by the scenario, never by a peer: at most [`MAX_AXES`] axes, and per axis at most as
-//! many torque samples as the run has ticks (more are counted, not kept).
+//! Fixed memory, whatever a peer sends and however long the run: at most [`MAX_AXES`] axes, and
+//! per axis two histograms of the torque errors (HdrHistogram, 3 significant digits over
+//! 1 µN·m – 10 kN·m: a few tens of KB each), not the samples themselves.
 
 use contract::check::{Example, ViolationLog};
 use contract::telemetry::{fields, protocol, DriveSample, DriveSampleChecker, MAX_AXES};
+use hdrhistogram::Histogram;
 use odrive_cansimple::{axis_state, names, Firmware};
 use serde::Serialize;
 
 /// One axis, as far as its samples went.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct AxisDrive {
     pub samples: u64,
     pub last: DriveSample,
     /// The first non-zero error word seen: the errors of the fault itself, before the Estop the
     /// bridge answers it with adds ESTOP_REQUESTED.
     first_errors: u32,
-    /// |estimate − commanded| and |estimate − target| of every sample with torques [N·m].
-    err_commanded_nm: Vec<f32>,
-    err_target_nm: Vec<f32>,
+    /// |estimate − commanded| and |estimate − target| of every sample with torques [µN·m].
+    err_commanded: Histogram<u64>,
+    err_target: Histogram<u64>,
+    /// Errors beyond the histograms' range (counted at its top).
     pub over_cap: u64,
     min_bus_v: Option<f32>,
     max_bus_a: Option<f32>,
     max_fet_c: Option<f32>,
     max_motor_c: Option<f32>,
     max_abs_estimate_nm: Option<f32>,
+}
+
+/// The histograms' range [µN·m]: 1 µN·m to 10 kN·m (the check bounds torques far below).
+const ERR_MAX_UNM: u64 = 10_000_000_000;
+
+fn err_hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, ERR_MAX_UNM, 3).expect("valid bounds")
+}
+
+impl Default for AxisDrive {
+    fn default() -> Self {
+        AxisDrive {
+            samples: 0,
+            last: DriveSample::default(),
+            first_errors: 0,
+            err_commanded: err_hist(),
+            err_target: err_hist(),
+            over_cap: 0,
+            min_bus_v: None,
+            max_bus_a: None,
+            max_fet_c: None,
+            max_motor_c: None,
+            max_abs_estimate_nm: None,
+        }
+    }
+}
+
+/// Records |e| [N·m] in µN·m (0 as 1, the histogram's floor); true if beyond its range.
+fn record(h: &mut Histogram<u64>, e_nm: f32) -> bool {
+    let unm = (f64::from(e_nm.abs()) * 1e6).round();
+    let over = unm > ERR_MAX_UNM as f64;
+    h.saturating_record((unm as u64).clamp(1, ERR_MAX_UNM));
+    over
 }
 
 fn max_of(o: &mut Option<f32>, v: f32) {
@@ -38,13 +74,11 @@ fn max_of(o: &mut Option<f32>, v: f32) {
 #[derive(Debug, Clone, Default)]
 pub struct Drives {
     pub axes: Vec<Option<AxisDrive>>,
-    /// Per-axis torque samples kept at most (the run's ticks).
-    cap: usize,
 }
 
 impl Drives {
-    pub fn new(ticks: u64) -> Drives {
-        Drives { axes: vec![None; MAX_AXES as usize], cap: ticks.min(10_000_000) as usize }
+    pub fn new(_ticks: u64) -> Drives {
+        Drives { axes: vec![None; MAX_AXES as usize] }
     }
 
     /// One sample as it arrived: checked, then used; returns whether it was used.
@@ -63,15 +97,9 @@ impl Drives {
         }
         let has = |f: u32| d.fields & f != 0;
         if has(fields::TORQUES) {
-            if a.err_target_nm.len() < self.cap {
-                if a.err_target_nm.capacity() == 0 {
-                    a.err_target_nm.reserve(self.cap.min(1 << 16));
-                }
-                a.err_target_nm.push((d.torque_estimate_nm - d.torque_target_nm).abs());
-                a.err_commanded_nm.push((d.torque_estimate_nm - d.torque_commanded_nm).abs());
-            } else {
-                a.over_cap += 1;
-            }
+            let over_t = record(&mut a.err_target, d.torque_estimate_nm - d.torque_target_nm);
+            let over_c = record(&mut a.err_commanded, d.torque_estimate_nm - d.torque_commanded_nm);
+            a.over_cap += u64::from(over_t || over_c);
             max_of(&mut a.max_abs_estimate_nm, d.torque_estimate_nm.abs());
         }
         if has(fields::BUS) {
@@ -114,14 +142,13 @@ pub struct ErrorSummary {
     pub max: f64,
 }
 
-fn summary(v: &[f32]) -> Option<ErrorSummary> {
-    if v.is_empty() {
+/// p50, p99 and max of a histogram [µN·m] in N·m (to the histogram's 3 significant digits).
+fn summary(h: &Histogram<u64>) -> Option<ErrorSummary> {
+    if h.is_empty() {
         return None;
     }
-    let mut s = v.to_vec();
-    s.sort_by(f32::total_cmp);
-    let q = |p: f64| f64::from(s[((s.len() - 1) as f64 * p).round() as usize]);
-    Some(ErrorSummary { p50: q(0.5), p99: q(0.99), max: q(1.0) })
+    let nm = |unm: u64| if unm <= 1 { 0.0 } else { unm as f64 / 1e6 };
+    Some(ErrorSummary { p50: nm(h.value_at_quantile(0.5)), p99: nm(h.value_at_quantile(0.99)), max: nm(h.max()) })
 }
 
 /// One axis in the report.
@@ -136,6 +163,7 @@ pub struct AxisReport {
     /// |torque estimate − the drive's own torque target| [N·m]: the motor's limits alone.
     pub torque_estimate_vs_target_nm: Option<ErrorSummary>,
     pub max_abs_torque_estimate_nm: Option<f32>,
+    /// Torque errors beyond the histograms' range (10 kN·m), counted at its top.
     pub torque_samples_not_kept: u64,
     pub min_bus_voltage_v: Option<f32>,
     pub max_bus_current_a: Option<f32>,
@@ -161,8 +189,8 @@ impl Drives {
                     axis: i,
                     protocol: protocol::name(d.protocol),
                     samples: a.samples,
-                    torque_estimate_vs_commanded_nm: summary(&a.err_commanded_nm),
-                    torque_estimate_vs_target_nm: summary(&a.err_target_nm),
+                    torque_estimate_vs_commanded_nm: summary(&a.err_commanded),
+                    torque_estimate_vs_target_nm: summary(&a.err_target),
                     max_abs_torque_estimate_nm: a.max_abs_estimate_nm,
                     torque_samples_not_kept: a.over_cap,
                     min_bus_voltage_v: a.min_bus_v,
@@ -210,11 +238,12 @@ mod tests {
         }
         let r = d.report();
         assert_eq!(r.len(), 1);
-        assert_eq!((r[0].axis, r[0].samples, r[0].torque_samples_not_kept), (2, 101, 1));
+        assert_eq!((r[0].axis, r[0].samples, r[0].torque_samples_not_kept), (2, 101, 0));
+        // to the histograms' 3 significant digits
         let t = r[0].torque_estimate_vs_target_nm.unwrap();
-        assert!((t.p50 - 0.1).abs() < 1e-5 && (t.max - 0.1).abs() < 1e-5, "{t:?}");
+        assert!((t.p50 - 0.1).abs() < 1e-3 * 0.1 && (t.max - 0.1).abs() < 1e-3 * 0.1, "{t:?}");
         let c = r[0].torque_estimate_vs_commanded_nm.unwrap();
-        assert!((c.p99 - 0.15).abs() < 1e-5, "{c:?}");
+        assert!((c.p99 - 0.15).abs() < 1e-3 * 0.15, "{c:?}");
         assert!((r[0].min_bus_voltage_v.unwrap() - 23.0).abs() < 1e-5, "the lowest of 24 − 0..1 V");
         assert!(log.is_empty());
     }
@@ -246,5 +275,25 @@ mod tests {
         d.ingest(s, 10, &mut log);
         assert_eq!(d.fault_words(2).unwrap(), "DC_BUS_UNDER_VOLTAGE, disarm reason DC_BUS_UNDER_VOLTAGE");
         assert_eq!(d.fault_words(1), None);
+    }
+
+    /// However many samples come (an hour of a hostile bridge), an axis's summary stays the
+    /// same size: two histograms, no list that grows.
+    #[test]
+    fn an_axis_summary_is_fixed_memory() {
+        let mut d = Drives::new(100);
+        let mut log = ViolationLog::default();
+        assert!(d.ingest(sample(0, 0.0, 0.0, 0.0), 10, &mut log));
+        let size = |d: &Drives| {
+            let a = d.axes[0].as_ref().unwrap();
+            (a.err_commanded.distinct_values(), a.err_target.distinct_values())
+        };
+        let before = size(&d);
+        for i in 0..200_000u32 {
+            let e = (i % 1000) as f32 * 1e-3;
+            assert!(d.ingest(sample(0, 0.0, 0.0, e), 10, &mut log));
+        }
+        assert_eq!(size(&d), before, "the histograms never grow");
+        assert_eq!(d.axes[0].as_ref().unwrap().samples, 200_001);
     }
 }

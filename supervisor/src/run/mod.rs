@@ -15,6 +15,8 @@ pub mod launch;
 pub mod link;
 pub mod live;
 pub mod monitor;
+pub mod overrun;
+pub mod printer;
 pub mod progress;
 pub mod settings;
 pub mod ticks;
@@ -86,7 +88,7 @@ fn check_link(a: &Args) -> Result<(), Failure> {
         (true, _) if tls => Err(anyhow!("--remote-controller {ep} with --insecure-plaintext: give a tcp/ or udp/ endpoint")),
         (true, Some(_)) => Err(anyhow!("--link-certs with --insecure-plaintext: choose one")),
         (true, None) => {
-            eprintln!("supervisor: WARNING: --insecure-plaintext: the link to the controller is neither authenticated nor encrypted; anyone who reaches {ep} can read the run and drive the motors");
+            crate::say!("supervisor: WARNING: --insecure-plaintext: the link to the controller is neither authenticated nor encrypted; anyone who reaches {ep} can read the run and drive the motors");
             Ok(())
         }
         (false, None) => Err(anyhow!(
@@ -193,6 +195,8 @@ fn deliverable(out_dir: &std::path::Path, live: Option<std::net::SocketAddr>) ->
 /// One rig run: returns its report, its analysis (the histograms after the warm-up) and its run
 /// folder.
 pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Analysis, PathBuf), Failure> {
+    // terminal output from here on never waits for the terminal
+    crate::run::printer::start();
     let (mut scn, pose) = load_scenario(&a.scenario, a.initial, a.duration, &a.inject)?;
     let run_id = a.run_id.clone().unwrap_or_else(generated_run_id);
     contract::names::validate_run_id(&run_id).map_err(|e| anyhow!("--run-id: {e}")).code(exit::CONFIG)?;
@@ -256,7 +260,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     if let Some(p) = collected.partial.as_mut() {
         p.finish();
     }
-    eprintln!("supervisor: run {run_id} ended ({}): writing {}", rep.outcome, out_dir.display());
+    crate::say!("supervisor: run {run_id} ended ({}): writing {}", rep.outcome, out_dir.display());
     crate::output::folder::write_folder(&out_dir, &info, &rep, &collected, plots)
         .with_context(|| format!("writing the run folder {}", out_dir.display()))
         .code(exit::INTERNAL)?;
@@ -264,5 +268,8 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     if let Some(p) = collected.partial.take() {
         p.remove();
     }
+    // what the printer holds goes out before the caller prints the report (bounded: a stderr
+    // nobody reads holds up nothing)
+    crate::run::printer::flush(std::time::Duration::from_secs(1));
     Ok((rep, collected.analysis, out_dir))
 }

@@ -1,12 +1,36 @@
 //! Live progress of a run on a terminal (indicatif): elapsed, ticks, misses, live p99 of the
-//! wake-up lateness (from the online analysis). Nothing at all when stderr is not a terminal.
+//! wake-up lateness (from the online analysis), drawn by the printer thread
+//! ([`crate::run::printer`]). Nothing at all when stderr is not a terminal.
 
 use crate::run::collect::Collected;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 
 pub struct Progress {
-    bar: Option<ProgressBar>,
+    ticks: u64,
+}
+
+impl Progress {
+    pub fn new(ticks: u64) -> Self {
+        Progress { ticks }
+    }
+
+    /// Called every monitor period; redraws at most every 100 ticks, on the printer thread
+    /// (a paused terminal never holds up the watch loop).
+    pub fn update(&self, col: &Collected) {
+        let Some(last) = col.last_state else { return };
+        if last.seq % 100 == 0 {
+            // the analysis' whole-run lateness histogram (after the warm-up; joined ticks only)
+            let h = &col.analysis.hists[0].h;
+            let p99_us = if h.is_empty() { 0.0 } else { h.value_at_quantile(0.99) as f64 / 1000.0 };
+            let msg = format!("misses {}  lateness p99 {p99_us:.0} µs", last.misses_total);
+            crate::run::printer::bar(self.ticks, last.seq, msg);
+        }
+    }
+
+    pub fn finish(&self) {
+        crate::run::printer::bar_done();
+    }
 }
 
 /// A bar of `len` steps named `unit`, on a terminal only.
@@ -20,34 +44,6 @@ fn terminal_bar(len: u64, unit: &str) -> Option<ProgressBar> {
         );
         b
     })
-}
-
-impl Progress {
-    pub fn new(ticks: u64) -> Self {
-        Progress { bar: terminal_bar(ticks, "ticks") }
-    }
-
-    /// Called every monitor period; redraws at most every 100 ticks.
-    pub fn update(&self, col: &Collected) {
-        let Some(bar) = &self.bar else { return };
-        let Some(last) = col.last_state else { return };
-        if last.seq % 100 == 0 {
-            // the analysis' whole-run lateness histogram (after the warm-up; joined ticks only)
-            let h = &col.analysis.hists[0].h;
-            bar.set_position(last.seq);
-            bar.set_message(format!(
-                "misses {}  lateness p99 {:.0} µs",
-                last.misses_total,
-                if h.is_empty() { 0.0 } else { h.value_at_quantile(0.99) as f64 / 1000.0 }
-            ));
-        }
-    }
-
-    pub fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
-    }
 }
 
 /// A suite's progress: a bar over its case runs on a terminal, one line per finished run

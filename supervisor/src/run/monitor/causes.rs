@@ -124,18 +124,18 @@ pub(super) fn record_cause(cause: Cause, n: &Noted, info: &mut RunInfo) {
             loss.safe_stop_commanded_ns = n.safe_stop_ns;
             // the robot was protected first; cleaning the dead node's resources takes milliseconds
             loss.stale_nodes_cleaned = ipc::clean_dead_nodes(n.run_id).unwrap_or_default();
-            eprintln!("supervisor: controller lost ({how}): SAFE_STOP commanded");
+            crate::say!("supervisor: controller lost ({how}): SAFE_STOP commanded");
             info.loss.get_or_insert(loss);
         }
         Cause::PlantLost => {
             let how = plant_how(n.step.plant_gone.unwrap_or(Gone::NodeDead), n.plant_exit, n.col.last_state_ns > 0);
             let mut loss = Loss::new("plant", &how, n.now, n.col.last_state_published_ns.max(info.t0_ns));
             loss.stale_nodes_cleaned = ipc::clean_dead_nodes(n.run_id).unwrap_or_default();
-            eprintln!("supervisor: plant lost ({how}): STOP sent, the run ends");
+            crate::say!("supervisor: plant lost ({how}): STOP sent, the run ends");
             info.loss.get_or_insert(loss);
         }
         Cause::Deadline => {
-            eprintln!("supervisor: {} misses in a row: SAFE_STOP commanded", n.col.miss_run);
+            crate::say!("supervisor: {} misses in a row: SAFE_STOP commanded", n.col.miss_run);
             let escalation = report::Escalation {
                 at_s: last.map_or(0.0, |s| s.t_s),
                 consecutive_misses: n.col.miss_run,
@@ -145,12 +145,12 @@ pub(super) fn record_cause(cause: Cause, n: &Noted, info: &mut RunInfo) {
         }
         Cause::DriveFault => {
             let at_s = *info.drive_fault_at_s.get_or_insert(last.map_or(0.0, |s| s.t_s));
-            eprintln!("supervisor: the plant's drive failed at t = {at_s:.3} s: SAFE_STOP commanded");
+            crate::say!("supervisor: the plant's drive failed at t = {at_s:.3} s: SAFE_STOP commanded");
         }
         Cause::ContractViolation => {
             let what = n.col.violations.first().map_or("?", |(v, _)| v.name());
-            eprintln!("supervisor: contract violation ({what}): SAFE_STOP commanded");
+            crate::say!("supervisor: contract violation ({what}): SAFE_STOP commanded");
         }
-        Cause::Interrupted => eprintln!("supervisor: interrupted: STOP sent (a second signal ends at once)"),
+        Cause::Interrupted => crate::say!("supervisor: interrupted: STOP sent (a second signal ends at once)"),
     }
 }

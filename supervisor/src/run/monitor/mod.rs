@@ -88,7 +88,7 @@ fn monitor_priority(prio: u8) -> String {
     match contract::rt::set_fifo(prio) {
         Ok(()) => format!("SCHED_FIFO {prio}"),
         Err(e) => {
-            eprintln!("supervisor: warning: SCHED_FIFO {prio} refused ({e}): monitor at normal priority");
+            crate::say!("supervisor: warning: SCHED_FIFO {prio} refused ({e}): monitor at normal priority");
             "normal".to_string()
         }
     }
@@ -107,7 +107,7 @@ fn start_recorder(
     match crate::output::mcap::Recorder::start(&crate::output::mcap::path_in(dir), scn, clock, a.live) {
         Ok(r) => Some(r),
         Err(e) => {
-            eprintln!("supervisor: warning: no run.mcap for this run: {e:#}");
+            crate::say!("supervisor: warning: no run.mcap for this run: {e:#}");
             None
         }
     }
@@ -132,8 +132,12 @@ fn spawn_peers(
         use std::os::unix::process::CommandExt;
         // the gateway's stdout carries its link events to us; the rest print nothing we need
         let out = if name == "wmr-gateway" { Stdio::piped() } else { Stdio::null() };
-        cmd.process_group(0).stdin(Stdio::null()).stdout(out).stderr(Stdio::inherit());
-        let child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
+        // its stderr reaches ours through the printer: a paused terminal holds up no peer
+        cmd.process_group(0).stdin(Stdio::null()).stdout(out).stderr(Stdio::piped());
+        let mut child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
+        if let Some(err) = child.stderr.take() {
+            crate::run::printer::forward(err);
+        }
         Ok(ChildProc { name, child, exit: None })
     };
     let plant = if a.attach {
@@ -328,11 +332,11 @@ fn drive_subscriber(
     match svc.as_ref().map(|svc| ipc::subscriber(svc, names::MONITOR_BUFFER, s::DRIVE)) {
         Ok(Ok(sub)) => Some(sub),
         Ok(Err(e)) => {
-            eprintln!("supervisor: warning: no drive telemetry: {e}");
+            crate::say!("supervisor: warning: no drive telemetry: {e}");
             None
         }
         Err(e) => {
-            eprintln!("supervisor: warning: no drive telemetry: {e}");
+            crate::say!("supervisor: warning: no drive telemetry: {e}");
             None
         }
     }
@@ -343,7 +347,7 @@ fn start_partial(dir: &std::path::Path) -> Option<crate::output::partial::Partia
     match crate::output::partial::Partial::start(dir) {
         Ok(p) => Some(p),
         Err(e) => {
-            eprintln!("supervisor: warning: no {}: {e}", crate::output::partial::FILE);
+            crate::say!("supervisor: warning: no {}: {e}", crate::output::partial::FILE);
             None
         }
     }
@@ -384,9 +388,9 @@ pub fn drive(
     match &inject_svc {
         Ok(svc) => match ipc::subscriber(svc, 16, s::INJECT) {
             Ok(sub) => ports.inject_sub = Some(sub),
-            Err(e) => eprintln!("supervisor: warning: no live injection: {e}"),
+            Err(e) => crate::say!("supervisor: warning: no live injection: {e}"),
         },
-        Err(e) => eprintln!("supervisor: warning: no live injection: {e}"),
+        Err(e) => crate::say!("supervisor: warning: no live injection: {e}"),
     }
     let mut retries_n = 0u64;
     let retries = &mut retries_n;
@@ -402,14 +406,14 @@ pub fn drive(
     info.pids.controller = ctrl.as_ref().map(|c| c.pid());
 
     // Connect: both peers READY, every endpoint present.
-    eprintln!("supervisor: run {run_id}: connecting (up to {} ms)", scn.rig.connect_timeout_ms);
+    crate::say!("supervisor: run {run_id}: connecting (up to {} ms)", scn.rig.connect_timeout_ms);
     let mut seen_plant = Seen::default();
     let mut seen_ctrl = Seen::default();
     let peers = Peers { ports: &ports, svc: &svc, hb: &mut hb, plant: &mut plant, ctrl: &mut ctrl };
     let exp = crate::run::settings::expected(scn, a.controller);
     if let Connected::Interrupted(missing) = connect(peers, scn, &exp, stop, &mut seen_plant, &mut seen_ctrl)? {
         // nothing ran: the report says so, and the children are reaped on the way out
-        eprintln!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
+        crate::say!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
         info.run_end = Some(Monitor::interrupted_connecting(now_ns()));
         info.interrupted = true;
         let shape = RunShape { ticks, h_ns: info.h_ns, t0_ns: None, max_torque_nm: scn.rig.max_torque_nm };
@@ -435,7 +439,7 @@ pub fn drive(
         return Err(anyhow!("START could not be sent on {}", s::COMMAND)).code(exit::INTERNAL);
     }
     hb.beat(phase::RUNNING);
-    eprintln!(
+    crate::say!(
         "supervisor: started run {run_id}: {ticks} ticks, plant pid {}, controller pid {}",
         info.pids.plant.map_or("attached".to_string(), |p| p.to_string()),
         info.pids.controller.map_or("attached".to_string(), |p| p.to_string()),
