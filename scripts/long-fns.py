@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Lists the Rust functions longer than N lines (default 100) in the workspace's sources:
-`scripts/long-fns.py [N]`. A function's length runs from its `fn` line to its closing brace
+`scripts/long-fns.py [N]`; exits 1 if there is one (CI runs it: no function over 100 lines). A function's length runs from its `fn` line to its closing brace
 (found by brace depth; braces in strings and comments are skipped roughly, which is enough for
 a style check)."""
 import pathlib
@@ -38,3 +38,4 @@ for path in sorted(root.glob("*/src/**/*.rs")) + sorted(root.glob("*/tests/**/*.
 for n, where, name in sorted(found, reverse=True):
     print(f"{n:5} {where} {name}")
 print(f"{len(found)} functions over {limit} lines")
+sys.exit(1 if found else 0)

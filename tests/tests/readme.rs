@@ -89,6 +89,35 @@ fn shell_words(l: &str) -> Vec<String> {
     out
 }
 
+/// A lockstep run's folder, for the commands that read one.
+fn a_run_folder(dir: &std::path::Path) -> String {
+    let f = dir.join("run");
+    let out = supervisor()
+        .args(["run", "--scenario", &scenario("u-shape.toml"), "--lockstep", "--duration", "1"])
+        .args(["--run-id", &run_id("rdm"), "--out"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    f.display().to_string()
+}
+
+/// Shard files into the test's folder, scenarios from the repository.
+fn with_paths(words: Vec<String>, dir: &std::path::Path) -> Vec<String> {
+    words
+        .into_iter()
+        .map(|w| {
+            if w.ends_with(".json") && w.starts_with('s') {
+                dir.join(&w).display().to_string()
+            } else if w.starts_with("scenarios/") {
+                repo().join(&w).display().to_string()
+            } else {
+                w
+            }
+        })
+        .collect()
+}
+
 #[test]
 fn every_readme_command_runs_as_written_or_says_why_not() {
     let dir = temp_dir("readme");
@@ -122,26 +151,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
             }
         }
         // a folder for the commands that read one: the first lockstep run's
-        let folder_path = folder.get_or_insert_with(|| {
-            let f = dir.join("run");
-            let out = supervisor()
-                .args([
-                    "run",
-                    "--scenario",
-                    &scenario("u-shape.toml"),
-                    "--lockstep",
-                    "--duration",
-                    "1",
-                    "--run-id",
-                    &run_id("rdm"),
-                    "--out",
-                ])
-                .arg(&f)
-                .output()
-                .unwrap();
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-            f.display().to_string()
-        });
+        let folder_path = folder.get_or_insert_with(|| a_run_folder(&dir));
         let mut words = short_form(line, &dir, folder_path);
         if words.first().is_some_and(|w| w == "run") && !words.iter().any(|w| w == "--run-id") {
             words.extend(["--run-id".to_string(), run_id("rdm")]);
@@ -154,21 +164,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
             Some(i) => (words[..i].to_vec(), Some(dir.join(&words[i + 1]))),
             None => (words, None),
         };
-        let words: Vec<String> =
-            words
-                .iter()
-                .map(|w| {
-                    if w.ends_with(".json") && w.starts_with('s') {
-                        dir.join(w).display().to_string()
-                    } else {
-                        w.clone()
-                    }
-                })
-                .collect();
-        let words: Vec<String> = words
-            .into_iter()
-            .map(|w| if w.starts_with("scenarios/") { repo().join(&w).display().to_string() } else { w })
-            .collect();
+        let words = with_paths(words, &dir);
         let out = supervisor().args(&words).output().unwrap();
         if let Some(p) = into {
             std::fs::write(p, &out.stdout).unwrap();

@@ -381,11 +381,15 @@ impl Play {
                 self.sup_hb.beat(phase::RUNNING);
             }
         }
-        // DONE within a second of the end (FINAL, or STOP)
+        self.await_done(st.t_publish_ns);
+    }
+
+    /// DONE within a second of the end (FINAL, or STOP), reading what still comes.
+    fn await_done(&mut self, t_publish_ns: u64) {
         let until = now_ns() + 1_000_000_000;
         while self.seen.done_ns.is_none() && now_ns() < until {
             sleep_until_ns(now_ns() + 2_000_000);
-            self.torques(now_ns(), st.t_publish_ns);
+            self.torques(now_ns(), t_publish_ns);
             self.statuses(now_ns());
         }
         self.plant_hb.beat(phase::DONE);

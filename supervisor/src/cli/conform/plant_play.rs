@@ -104,18 +104,7 @@ impl Phase {
                 if !stop_phase && k == late_k + 1 && !o.lockstep {
                     // τ_(late_k), late on purpose: sent only once state late_k+1 is out, so it is
                     // late whatever the scheduler does
-                    let t = now_ns();
-                    let late = Torque {
-                        seq: late_k,
-                        tau_l_nm: late_value,
-                        tau_r_nm: late_value,
-                        t_receive_ns: t,
-                        t_send_ns: t,
-                        ..Default::default()
-                    };
-                    if ipc::send(&self.torque, late).is_ok() {
-                        ipc::notify(&self.torque_notify);
-                    }
+                    self.send_torque(late_k, [late_value, late_value]);
                 }
                 if !stop_phase && k == late_k && !o.lockstep {
                     prev = Some(st);
@@ -123,17 +112,7 @@ impl Phase {
                 } else if !stop_phase && k == nan_k {
                     w = [f64::NAN, f64::NAN];
                 }
-                let t = now_ns();
-                let tq = Torque {
-                    seq: k,
-                    tau_l_nm: w[0],
-                    tau_r_nm: w[1],
-                    t_receive_ns: t,
-                    t_send_ns: t,
-                    ..Default::default()
-                };
-                if ipc::send(&self.torque, tq).is_ok() {
-                    ipc::notify(&self.torque_notify);
+                if self.send_torque(k, w) {
                     if let Some(slot) = sent.get_mut(k as usize) {
                         *slot = (k != late_k || o.lockstep || stop_phase).then_some(w);
                     }
@@ -141,6 +120,24 @@ impl Phase {
                 prev = Some(st);
             }
         }
+        self.wait_done(&mut o);
+        self.hb.beat(phase::DONE);
+        verdicts(&mut o, n, stop_phase, rules);
+    }
+
+    /// τ_seq = `w` sent as the controller, stamped now; false if the send failed.
+    fn send_torque(&self, seq: u64, w: [f64; 2]) -> bool {
+        let t = now_ns();
+        let tq = Torque { seq, tau_l_nm: w[0], tau_r_nm: w[1], t_receive_ns: t, t_send_ns: t, ..Default::default() };
+        let ok = ipc::send(&self.torque, tq).is_ok();
+        if ok {
+            ipc::notify(&self.torque_notify);
+        }
+        ok
+    }
+
+    /// Up to 1 s for the plant's status to say DONE.
+    fn wait_done(&mut self, o: &mut Seen) {
         let until = now_ns() + 1_000_000_000;
         while !o.done && now_ns() < until {
             while let Some(s) = ipc::receive(&self.status) {
@@ -148,8 +145,6 @@ impl Phase {
             }
             sleep_until_ns(now_ns() + 2_000_000);
         }
-        self.hb.beat(phase::DONE);
-        verdicts(&mut o, n, stop_phase, rules);
     }
 
     #[allow(clippy::too_many_arguments)]

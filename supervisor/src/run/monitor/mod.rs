@@ -353,6 +353,34 @@ fn start_partial(dir: &std::path::Path) -> Option<crate::output::partial::Partia
     }
 }
 
+/// The faults the supervisor carries out itself (stall, kill), from the scenario's list.
+fn supervisor_faults(scn: &common::scenario::Scenario) -> Vec<SupervisorFault> {
+    scn.inject
+        .iter()
+        .enumerate()
+        .filter(|(_, i)| matches!(i.kind, InjectKind::Stall | InjectKind::Kill))
+        .map(|(index, &spec)| SupervisorFault { index, spec, applied_ns: None, resumed_ns: None })
+        .collect()
+}
+
+impl Ports {
+    /// The supervisor's ends of the run's services (the optional ones, inject and drive, are
+    /// added by the caller, who owns their services).
+    fn open(svc: &Services) -> Result<Ports, Failure> {
+        Ok(Ports {
+            state_sub: ipc::subscriber(&svc.state, names::MONITOR_BUFFER, s::STATE).code(exit::INTERNAL)?,
+            torque_sub: ipc::subscriber(&svc.torque, names::MONITOR_BUFFER, s::TORQUE).code(exit::INTERNAL)?,
+            status_plant: ipc::subscriber(&svc.status_plant, 16, s::STATUS_PLANT).code(exit::INTERNAL)?,
+            status_ctrl: ipc::subscriber(&svc.status_controller, 16, s::STATUS_CONTROLLER).code(exit::INTERNAL)?,
+            cmd_pub: ipc::publisher(&svc.command, s::COMMAND).code(exit::INTERNAL)?,
+            cmd_notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT).code(exit::INTERNAL)?,
+            cmd_seq: 0,
+            inject_sub: None,
+            drive_sub: None,
+        })
+    }
+}
+
 /// Spawns, connects, runs and stops; returns what was collected. Children are reaped on every path.
 pub fn drive(
     a: &Args,
@@ -367,17 +395,7 @@ pub fn drive(
     let svc = Services::open(&node, "supervisor").code(exit::INTERNAL)?;
     let mut hb = Heartbeat::new(&svc.status_supervisor, role::SUPERVISOR, s::STATUS_SUPERVISOR).code(exit::INTERNAL)?;
     hb.beat(phase::READY);
-    let mut ports = Ports {
-        state_sub: ipc::subscriber(&svc.state, names::MONITOR_BUFFER, s::STATE).code(exit::INTERNAL)?,
-        torque_sub: ipc::subscriber(&svc.torque, names::MONITOR_BUFFER, s::TORQUE).code(exit::INTERNAL)?,
-        status_plant: ipc::subscriber(&svc.status_plant, 16, s::STATUS_PLANT).code(exit::INTERNAL)?,
-        status_ctrl: ipc::subscriber(&svc.status_controller, 16, s::STATUS_CONTROLLER).code(exit::INTERNAL)?,
-        cmd_pub: ipc::publisher(&svc.command, s::COMMAND).code(exit::INTERNAL)?,
-        cmd_notify: ipc::notifier(&svc.command_event, s::COMMAND_EVENT).code(exit::INTERNAL)?,
-        cmd_seq: 0,
-        inject_sub: None,
-        drive_sub: None,
-    };
+    let mut ports = Ports::open(&svc)?;
     // the drive-telemetry service, for as long as this scope (a plant without drives never
     // publishes on it)
     let drive_svc = ipc::drive_service(&node, "supervisor");
@@ -445,13 +463,7 @@ pub fn drive(
         info.pids.controller.map_or("attached".to_string(), |p| p.to_string()),
     );
 
-    let mut faults: Vec<SupervisorFault> = scn
-        .inject
-        .iter()
-        .enumerate()
-        .filter(|(_, i)| matches!(i.kind, InjectKind::Stall | InjectKind::Kill))
-        .map(|(index, &spec)| SupervisorFault { index, spec, applied_ns: None, resumed_ns: None })
-        .collect();
+    let mut faults = supervisor_faults(scn);
     let shape =
         RunShape { ticks, h_ns: info.h_ns, t0_ns: (!a.lockstep).then_some(t0), max_torque_nm: scn.rig.max_torque_nm };
     let warmup = crate::output::report::warmup_ticks(scn, info) as u64;

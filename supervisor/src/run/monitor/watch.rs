@@ -127,20 +127,24 @@ pub(super) fn watch(
             };
             event(col, cause.name(), &detail);
         }
-        if step.stop && !step.noted().any(|c| c == Cause::Interrupted) && m.end().is_none() {
-            event(col, "stop", "STOP sent");
-        }
-        // the commands as events of their own, after the causes that sent them (a suite's
-        // response-within criteria time them from a cause: docs/testing.md)
-        if step.safe_stop {
-            event(col, "safe_stop_sent", "SAFE_STOP commanded");
-        }
-        if step.stop {
-            event(col, "stop_sent", "STOP sent");
-        }
+        command_events(col, &step, m.end().is_none());
     }
     progress.finish();
     m.end().cloned()
+}
+
+/// The commands a step sent, as events of their own after the causes that sent them (a
+/// suite's response-within criteria time them from a cause: docs/testing.md).
+fn command_events(col: &Collected, step: &machine::Step, going_on: bool) {
+    if step.stop && !step.noted().any(|c| c == Cause::Interrupted) && going_on {
+        event(col, "stop", "STOP sent");
+    }
+    if step.safe_stop {
+        event(col, "safe_stop_sent", "SAFE_STOP commanded");
+    }
+    if step.stop {
+        event(col, "stop_sent", "STOP sent");
+    }
 }
 
 /// What the run's folder says of it while it goes (`report.partial.json`): once `next` has
