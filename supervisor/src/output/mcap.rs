@@ -2,7 +2,7 @@
 //!
 //! The monitor hands every message it accepted to a [`Tap`] (a bounded channel: a full channel
 //! drops the record and counts it, it never blocks the monitor); the recorder thread turns them
-//! into Foxglove channels through the `foxglove` SDK's MCAP writer (zstd-compressed chunks):
+//! into Foxglove channels through the `foxglove` SDK's MCAP writer (LZ4-compressed chunks):
 //! the contract's own messages with their field names and units (protobuf schemas derived from
 //! the structs below), the per-tick timing, the tracking error inside the funnel ±P(t), events,
 //! and Foxglove's well-known schemas for the 3D panel (`foxglove.PoseInFrame` for the robot and
