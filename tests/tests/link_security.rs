@@ -86,7 +86,16 @@ fn mcap_events(run: &Path) -> Vec<String> {
 /// the genuine controller kept (no lost peer). The run passes — or, seen once in ~15 runs with
 /// the whole suite loading both cores, ended as a drive fault of the simulated plant (the report
 /// names it); that is not the link's doing, and the link's properties are asserted either way.
-fn run_held(code: i32, rep: &serde_json::Value, stderr: &str) {
+/// Such a drive fault is not explained yet (issue 33, docs/two-machines.md "A drive fault under
+/// load"): its run folder is kept under target/two-machines/kept/ and its words printed, so the
+/// next one is shown, not guessed.
+fn run_held(code: i32, rep: &serde_json::Value, stderr: &str, run: &Path) {
+    if code == 7 {
+        let kept = repo().join("target/two-machines/kept").join(run_id("drivefault"));
+        let _ = std::fs::create_dir_all(&kept);
+        let copied = std::process::Command::new("cp").arg("-a").arg(run).arg(&kept).status();
+        eprintln!("drive fault in a knock test: {:#}; folder kept in {} ({copied:?})", rep["drive_fault"], kept.display());
+    }
     let why = format!("exit {code}\n{stderr}\n{:#}\n{:#}\n{:#}", rep["link"], rep["drive_fault"], rep["run_end"]);
     assert!(code == 0 || (code == 7 && rep["outcome"] == "drive_fault"), "{why}");
     assert_eq!(rep["contract_violations"], serde_json::json!([]), "{why}");
@@ -136,7 +145,7 @@ fn outsiders_without_the_benchs_certificate_are_refused_and_the_run_passes() {
         assert_eq!(o["forged_torques"], 0, "{what}");
     }
     let (code, rep, stderr) = finish(sup, err);
-    run_held(code, &rep, &stderr);
+    run_held(code, &rep, &stderr, &out.join("run"));
     let link = &rep["link"];
     assert_eq!(link["security"], "mutual_tls");
     // (plain TCP finds nothing listening: refused by the kernel, not a handshake)
@@ -192,7 +201,7 @@ fn the_controllers_certificate_is_held_to_its_role_and_to_one_peer() {
     let o = outsider(&p.b, &args);
     assert_eq!(o["connected"], false, "a second peer is refused: {o}");
     let (code, rep, stderr) = finish(sup, err);
-    run_held(code, &rep, &stderr);
+    run_held(code, &rep, &stderr, &out.join("run"));
     let link = &rep["link"];
     assert!(link["access_denied"].as_u64().unwrap() >= 1, "{link:#}");
     let denied: Vec<&str> = link["events"]
