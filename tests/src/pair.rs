@@ -76,11 +76,19 @@ impl Pair {
     }
 
     /// `sh -c script` in namespace `ns` with private /dev/shm and /tmp. The repository (with the
-    /// binaries and scenarios) may itself live under /tmp (a CI clone), so it is held at /mnt of
-    /// the private mount namespace while /tmp is replaced, and bound back at its own path.
+    /// scenarios, and the binaries unless CI's build cache holds them) may itself live under
+    /// /tmp (a CI clone), so it is held at /mnt of the private mount namespace while /tmp is
+    /// replaced, and bound back at its own path.
     pub fn on(&self, ns: &str, script: &str) -> Command {
         let r = repo();
-        assert!(bin_dir().starts_with(&r), "the binaries must be inside the repository: {}", bin_dir().display());
+        // the binaries are seen there if they are in the repository or outside the /tmp the
+        // namespace replaces (a build cache under /var/cache)
+        let bins = bin_dir();
+        assert!(
+            bins.starts_with(&r) || !bins.starts_with("/tmp"),
+            "the binaries must be inside the repository or outside /tmp: {}",
+            bins.display()
+        );
         let r = r.display();
         let mut c = Command::new("ip");
         c.args(["netns", "exec", ns, "unshare", "-m", "--propagation", "private", "sh", "-c"])
