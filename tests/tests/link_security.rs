@@ -93,8 +93,10 @@ fn run_held(code: i32, rep: &serde_json::Value, stderr: &str, run: &Path) {
     if code == 7 {
         let kept = repo().join("target/two-machines/kept").join(run_id("drivefault"));
         let _ = std::fs::create_dir_all(&kept);
-        let copied = std::process::Command::new("cp").arg("-a").arg(run).arg(&kept).status();
-        eprintln!("drive fault in a knock test: {:#}; folder kept in {} ({copied:?})", rep["drive_fault"], kept.display());
+        let copied = std::process::Command::new("cp").arg("-a").arg(run).arg(&kept).status().is_ok_and(|s| s.success());
+        let whither =
+            if copied { format!("folder kept in {}", kept.display()) } else { "the folder could not be kept".into() };
+        eprintln!("drive fault in a knock test: {:#}; {whither}", rep["drive_fault"]);
     }
     let why = format!("exit {code}\n{stderr}\n{:#}\n{:#}\n{:#}", rep["link"], rep["drive_fault"], rep["run_end"]);
     assert!(code == 0 || (code == 7 && rep["outcome"] == "drive_fault"), "{why}");

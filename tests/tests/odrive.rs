@@ -32,15 +32,23 @@ fn u_shape_through_the_bridge(fw: &str) {
     let bridge_log = bus_threads_are_fifo(&mut br);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
     let bst = br.wait().unwrap();
-    let _ = bridge_log.join();
     let rest = sim.stop();
     assert_eq!(code, 0, "{fw}: {rep:#}");
     assert!(bst.success());
     assert_eq!(rep["trace_complete"], true);
     let sim_ref = simulate(&scenario("u-shape.toml"), "fpp-nftsmc", &["--duration", "4"]);
-    let ts = rep["settling_time_s_10mm"].as_f64().expect("settles");
+    // what the run went through, for a failure's message: misses, the loop's timing, the drives
+    let seen = format!(
+        "misses {:#}\nloop latency {:#}\nwake lateness {:#}\ndrives {:#}\nbridge: {}",
+        rep["timing"]["deadline_misses"],
+        rep["timing"]["loop_latency_us"],
+        rep["timing"]["wake_lateness_us"],
+        rep["drives"],
+        bridge_log.join().unwrap_or_default()
+    );
+    let ts = rep["settling_time_s_10mm"].as_f64().unwrap_or_else(|| panic!("{fw}: no settling; {seen}"));
     let ts_ref = sim_ref["settling_time_s_10mm"].as_f64().unwrap();
-    assert!((ts - ts_ref).abs() <= 0.010, "{fw}: t_s 10 mm {ts} against simulate {ts_ref}");
+    assert!((ts - ts_ref).abs() <= 0.010, "{fw}: t_s 10 mm {ts} against simulate {ts_ref}; {seen}");
     assert!(rep["max_error_to_bound_ratio"].as_f64().unwrap() < 1.0);
     // the truth inside the funnel around the reference, tick by tick
     let trace = csv(&dir.join("run/trace.csv"));
