@@ -2,7 +2,8 @@
 # Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
 # headers (plotters draws its PNG text through them), iproute2 and util-linux (the two-machines
 # tests: ip netns, unshare), Slurm and munge (the cluster test), iceoryx2's Python binding, the
-# MCAP Python reader and junitparser. Idempotent; needs root (or sudo) only when
+# MCAP Python reader and junitparser, SQLite's library (the run index) and Chromium (the
+# pages' test, in a headless browser). Idempotent; needs root (or sudo) only when
 # something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 need=()
@@ -17,6 +18,10 @@ command -v slurmctld >/dev/null 2>&1 || need+=(slurmctld)
 command -v slurmd >/dev/null 2>&1 || need+=(slurmd)
 command -v sbatch >/dev/null 2>&1 || need+=(slurm-client)
 command -v munged >/dev/null 2>&1 || need+=(munge)
+# the run index: rusqlite links the system's SQLite (no C build of a bundled copy)
+pkg-config --exists sqlite3 2>/dev/null || need+=(libsqlite3-dev)
+# the pages' test: report.html and suite.html opened by a real browser, headless, offline
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
 if [ ${#need[@]} -gt 0 ]; then
   echo "deps: installing ${need[*]}"
   SUDO=""

@@ -6,4 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
 cargo build --workspace --bins --examples
+# the tests' own runs stay out of the user's run index (runs/index.sqlite); the tests of the
+# index and the pages give each run an index of its own
+export WMR_RUN_INDEX=
 cargo test --workspace

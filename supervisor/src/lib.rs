@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod exit;
+pub mod index;
 pub mod output;
 pub mod run;
 pub mod runfile;

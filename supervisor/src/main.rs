@@ -48,6 +48,9 @@ enum Cmd {
     TestMerge(cli::test::MergeArgs),
     /// Judge one case of a suite on a run folder that exists already.
     Check(cli::check::Args),
+    /// List the run index (runs, or a case's verdicts); `runs trend CASE CRITERION` for one
+    /// criterion across builds, regressions flagged.
+    Runs(cli::runs::Args),
     /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
     Bench(cli::bench::Args),
     /// (internal) the bare periodic loop of `bench`.
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
         Cmd::Test(a) => cli::test::run(a),
         Cmd::TestMerge(a) => cli::test::merge(a),
         Cmd::Check(a) => cli::check::run(a),
+        Cmd::Runs(a) => cli::runs::run(a),
         Cmd::Conform(a) => cli::conform::run(a),
         Cmd::Replay(a) => cli::replay::run(a),
         Cmd::Export(a) => cli::export::run(a),

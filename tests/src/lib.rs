@@ -4,6 +4,7 @@
 //! The binaries are the workspace's own, built beside this test (`cargo build --workspace` before
 //! `cargo test --workspace`, as the README's test command does).
 
+pub mod browser;
 pub mod debug_text;
 pub mod odrive;
 pub mod pair;
@@ -29,9 +30,11 @@ pub fn bin_dir() -> PathBuf {
     dir
 }
 
+/// The supervisor, run from the repository root, with no run index (a test that wants one sets
+/// WMR_RUN_INDEX on the command: the user's runs/index.sqlite never gets the tests' runs).
 pub fn supervisor() -> Command {
     let mut c = Command::new(bin_dir().join("supervisor"));
-    c.current_dir(repo());
+    c.current_dir(repo()).env("WMR_RUN_INDEX", "");
     c
 }
 

@@ -140,11 +140,15 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
         rep["run_end"]
     );
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
-    // `supervisor report` on the folder prints what the run printed: the axis and the error
-    let again = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
+    // `supervisor report` on the folder prints what the run printed: the axis and the error;
+    // its page, opened by a browser, names them too and draws the drives' samples per axis
+    let again = supervisor().args(["report"]).arg(dir.join("run")).output().unwrap();
     let text = String::from_utf8_lossy(&again.stdout);
     let what = rep["drive_fault"]["what"].as_str().unwrap_or("?");
     assert!(text.contains("DRIVE FAULT at t = ") && text.contains(what), "{what}: {text}");
+    let page = dir.join("run").join("report.html");
+    let outcome = format!("id=\"outcome\">{}<", rep["outcome"].as_str().unwrap_or("?"));
+    wmr_hil_tests::browser::assert_renders(&page, &[&outcome, "drive fault", "axis 0: motor torque"]);
     (code, rep, format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr)))
 }
 

@@ -156,7 +156,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
         if words.first().is_some_and(|w| w == "run") && !words.iter().any(|w| w == "--run-id") {
             words.extend(["--run-id".to_string(), run_id("rdm")]);
         }
-        if words.first().is_some_and(|w| w == "run") && !words.iter().any(|w| w == "--out") {
+        if words.first().is_some_and(|w| w == "run" || w == "test") && !words.iter().any(|w| w == "--out") {
             words.extend(["--out".to_string(), dir.join(format!("r{n}")).display().to_string()]);
         }
         // a redirect into a shard file: stdout captured into it
@@ -165,7 +165,8 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
             None => (words, None),
         };
         let words = with_paths(words, &dir);
-        let out = supervisor().args(&words).output().unwrap();
+        // the README's commands share one run index (`runs` reads what the runs before it wrote)
+        let out = supervisor().env("WMR_RUN_INDEX", dir.join("index.sqlite")).args(&words).output().unwrap();
         if let Some(p) = into {
             std::fs::write(p, &out.stdout).unwrap();
         }

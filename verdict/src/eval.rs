@@ -67,10 +67,49 @@ pub struct Judgement {
     pub limit: String,
     /// Why, for a skip, an error, or a failure that is not a number.
     pub why: String,
+    /// The measured value as a number, where there is one (a metric; the sample nearest the
+    /// bound; an event's delay in ms): what the run index keeps for the trends.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+    /// The window judged [s from t_0], where the criterion has one (a signal's; an event's from
+    /// its anchor to the limit): what the suite page draws.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_s: Option<[f64; 2]>,
+    /// The bound `value` is held to (an event's: `max` = its `within_ms`): which way is worse.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bound: Option<Bound>,
+    /// The signal a signal criterion judged (`/topic.field`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal: Option<String>,
 }
 
 fn judged(e: &Expect, verdict: Verdict, measured: String, limit: String, why: String) -> Judgement {
-    Judgement { name: e.name.clone(), verdict, measured, limit, why }
+    Judgement {
+        name: e.name.clone(),
+        verdict,
+        measured,
+        limit,
+        why,
+        value: None,
+        window_s: None,
+        bound: None,
+        signal: None,
+    }
+}
+
+impl Judgement {
+    fn with_value(mut self, v: Option<f64>) -> Self {
+        self.value = v.filter(|v| v.is_finite());
+        self
+    }
+    fn with_bound(mut self, b: Bound) -> Self {
+        self.bound = Some(b);
+        self
+    }
+    fn with_window(mut self, from_s: f64, to_s: f64) -> Self {
+        self.window_s = Some([from_s, to_s]);
+        self
+    }
 }
 
 /// Every criterion of `expect` on `rec`, in order.
@@ -125,7 +164,7 @@ fn metric(e: &Expect, rec: &Recording, path: &str, b: &Bound, unit: Option<&str>
         }
     };
     let verdict = if b.holds(x) { Verdict::Pass } else { Verdict::Fail };
-    judged(e, verdict, format!("{x}"), limit, String::new())
+    judged(e, verdict, format!("{x}"), limit, String::new()).with_value(Some(x)).with_bound(*b)
 }
 
 /// The time of an anchor: `t=SECONDS`, or the first event named so (`name:K`: its K-th).
@@ -166,10 +205,12 @@ fn event_within(e: &Expect, rec: &Recording, event: &str, after: &str, within_ms
         Some(t) => {
             let ms = (t - t_a) * 1e3;
             let v = if ms <= within_ms { Verdict::Pass } else { Verdict::Fail };
-            judged(e, v, format!("{ms:.3} ms"), limit, String::new())
+            judged(e, v, format!("{ms:.3} ms"), limit, String::new()).with_value(Some(ms))
         }
         None => judged(e, Verdict::Fail, "never".into(), limit, format!("no `{event}` after {after} (t = {t_a:.3} s)")),
     }
+    .with_window(t_a, t_a + within_ms / 1e3)
+    .with_bound(Bound { min: None, max: Some(within_ms) })
 }
 
 fn topic_of(signal: &str) -> &str {
@@ -217,7 +258,9 @@ fn signal_criterion(e: &Expect, rec: &Recording, name: &str, temporal: Temporal,
         }
     }
     let n = inside.len();
-    match temporal {
+    let nearest = extreme_sample(&inside, b).map(|(_, v)| v);
+    let (first, last) = (inside[0].0, inside[n - 1].0);
+    let j = match temporal {
         Temporal::Always => match inside.iter().find(|(_, v)| !b.holds(*v)) {
             None => judged(e, Verdict::Pass, extreme(&inside, b), limit, format!("{n} samples")),
             Some((t, v)) => {
@@ -225,23 +268,39 @@ fn signal_criterion(e: &Expect, rec: &Recording, name: &str, temporal: Temporal,
             }
         },
         Temporal::Eventually => match inside.iter().find(|(_, v)| b.holds(*v)) {
-            Some((t, v)) => judged(e, Verdict::Pass, format!("{v} at t = {t:.3} s"), limit, String::new()),
+            Some((t, v)) => {
+                judged(e, Verdict::Pass, format!("{v} at t = {t:.3} s"), limit, String::new()).with_value(Some(*v))
+            }
             None => judged(e, Verdict::Fail, extreme(&inside, b), limit, format!("none of {n} samples within")),
         },
         Temporal::Never => match inside.iter().find(|(_, v)| b.holds(*v)) {
             None => judged(e, Verdict::Pass, extreme(&inside, b), limit, format!("{n} samples")),
             Some((t, v)) => judged(e, Verdict::Fail, format!("{v} at t = {t:.3} s"), limit, "within the bound".into()),
         },
-    }
+    };
+    let j = if j.value.is_none() { j.with_value(nearest) } else { j };
+    let mut j = j.with_window(first, last).with_bound(*b);
+    j.signal = Some(name.to_string());
+    j
 }
 
 /// The sample nearest to breaking the bound: the largest for a max, the smallest for a min.
 fn extreme(s: &[(f64, f64)], b: &Bound) -> String {
+    extreme_sample(s, b).map_or("NaN".into(), |(t, v)| {
+        format!("{} {v:.6} at t = {t:.3} s", if b.max.is_some() { "max" } else { "min" })
+    })
+}
+
+/// The sample of `s` nearest to breaking `b` (NaN left out).
+fn extreme_sample(s: &[(f64, f64)], b: &Bound) -> Option<(f64, f64)> {
     let pick = |better: fn(f64, f64) -> bool| {
         s.iter().copied().filter(|(_, v)| !v.is_nan()).reduce(|a, x| if better(x.1, a.1) { x } else { a })
     };
-    let m = if b.max.is_some() { pick(|x, a| x > a) } else { pick(|x, a| x < a) };
-    m.map_or("NaN".into(), |(t, v)| format!("{} {v:.6} at t = {t:.3} s", if b.max.is_some() { "max" } else { "min" }))
+    if b.max.is_some() {
+        pick(|x, a| x > a)
+    } else {
+        pick(|x, a| x < a)
+    }
 }
 
 /// A case's verdict: an error outranks a failure, a failure a pass; skips alone are a skip.

@@ -26,6 +26,27 @@ pub struct CaseRun {
     pub attachments: Vec<PathBuf>,
 }
 
+/// Counts of (pass, fail, skipped, error) over every criterion; a case that did not run counts
+/// each of its criteria as an error.
+pub fn counts(runs: &[CaseRun]) -> [usize; 4] {
+    let mut c = [0; 4];
+    for r in runs {
+        if r.error.is_some() {
+            c[3] += r.criteria.len();
+            continue;
+        }
+        for j in &r.judgements {
+            c[match j.verdict {
+                Verdict::Pass => 0,
+                Verdict::Fail => 1,
+                Verdict::Skipped => 2,
+                Verdict::Error => 3,
+            }] += 1;
+        }
+    }
+    c
+}
+
 /// The JUnit document of `runs` of suite `suite`.
 pub fn report(suite: &str, runs: &[CaseRun]) -> String {
     let mut rep = Report::new(suite);

@@ -8,7 +8,7 @@ pub mod junit;
 pub mod suite;
 
 pub use eval::{evaluate, overall, Event, Judgement, Recording, Signal, Verdict};
-pub use suite::{load, Case, Criterion, Expect, Mode, Suite, SuiteError};
+pub use suite::{load, Bound, Case, Criterion, Expect, Mode, Suite, SuiteError};
 
 #[cfg(test)]
 mod tests;

@@ -64,7 +64,7 @@ pub enum SuiteError {
 }
 
 /// Bounds on a value; either may be absent, not both.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bound {
     pub min: Option<f64>,
@@ -74,6 +74,13 @@ pub struct Bound {
 impl Bound {
     pub fn holds(&self, v: f64) -> bool {
         !v.is_nan() && self.min.is_none_or(|m| v >= m) && self.max.is_none_or(|m| v <= m)
+    }
+    /// How far `v` is inside the bound (negative: outside): the nearer edge's distance. A
+    /// smaller margin is a worse value, whichever way the bound points.
+    pub fn margin(&self, v: f64) -> f64 {
+        let to_max = self.max.map_or(f64::INFINITY, |m| m - v);
+        let to_min = self.min.map_or(f64::INFINITY, |m| v - m);
+        to_max.min(to_min)
     }
     /// `≤ 0.002`, `≥ 1`, `in [a, b]`.
     pub fn describe(&self) -> String {

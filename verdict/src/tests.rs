@@ -111,6 +111,10 @@ fn response_within_counts_only_what_comes_after_the_anchor() {
     let j = verdict("event = \"safe_stop_sent\"\nafter = \"miss:3\"\nwithin_ms = 10", &r);
     assert_eq!(j.verdict, Verdict::Pass, "{j:?}");
     assert_eq!(j.measured, "5.000 ms");
+    // the number kept is the delay in ms; the window drawn runs from the anchor to the limit
+    assert!((j.value.unwrap() - 5.0).abs() < 1e-9, "{j:?}");
+    assert_eq!(j.window_s.map(|w| w[0]), Some(0.3));
+    assert!((j.window_s.unwrap()[1] - 0.31).abs() < 1e-12, "{j:?}");
     let j = verdict("event = \"safe_stop_sent\"\nafter = \"miss:3\"\nwithin_ms = 4", &r);
     assert_eq!(j.verdict, Verdict::Fail);
     // the event that never comes
@@ -127,11 +131,12 @@ fn response_within_counts_only_what_comes_after_the_anchor() {
 #[test]
 fn metrics_outcomes_and_nulls() {
     let r = rec(Mode::Lockstep, &[]);
-    assert_eq!(verdict("metric = \"settling_time_s_2mm\"\nmax = 1.0", &r).verdict, Verdict::Pass);
+    let j = verdict("metric = \"settling_time_s_2mm\"\nmax = 1.0", &r);
+    assert_eq!((j.verdict, j.value, j.window_s), (Verdict::Pass, Some(0.8), None));
     assert_eq!(verdict("metric = \"settling_time_s_2mm\"\nmax = 0.5", &r).verdict, Verdict::Fail);
     assert_eq!(verdict("metric = \"timing.loop_latency_us.p99\"\nmax = 60", &r).verdict, Verdict::Pass);
     let j = verdict("metric = \"never\"\nmax = 1", &r);
-    assert_eq!((j.verdict, j.measured.as_str()), (Verdict::Fail, "null"));
+    assert_eq!((j.verdict, j.measured.as_str(), j.value), (Verdict::Fail, "null", None));
     assert_eq!(verdict("metric = \"absent.key\"\nmax = 1", &r).verdict, Verdict::Error);
     assert_eq!(verdict("metric = \"absent.key\"\nmax = 1", &rec(Mode::Sil, &[])).verdict, Verdict::Skipped);
     assert_eq!(verdict("outcome = \"passed\"", &r).verdict, Verdict::Pass);
@@ -169,6 +174,16 @@ fn relative_scenarios_are_the_suite_files_and_modes_default_from_the_suite() {
 }
 
 #[test]
+fn a_margin_is_the_distance_to_the_nearer_edge() {
+    let max = Bound { min: None, max: Some(2.0) };
+    let min = Bound { min: Some(1.0), max: None };
+    let both = Bound { min: Some(0.0), max: Some(10.0) };
+    assert_eq!((max.margin(1.5), max.margin(2.5)), (0.5, -0.5));
+    assert_eq!((min.margin(1.5), min.margin(0.0)), (0.5, -1.0));
+    assert_eq!((both.margin(3.0), both.margin(8.0)), (3.0, 2.0));
+}
+
+#[test]
 fn overall_ranks_error_over_failure_over_pass() {
     let j = |v| Judgement {
         name: String::new(),
@@ -176,6 +191,10 @@ fn overall_ranks_error_over_failure_over_pass() {
         measured: String::new(),
         limit: String::new(),
         why: String::new(),
+        value: None,
+        window_s: None,
+        bound: None,
+        signal: None,
     };
     assert_eq!(overall(&[j(Verdict::Pass), j(Verdict::Skipped)]), Verdict::Pass);
     assert_eq!(overall(&[j(Verdict::Pass), j(Verdict::Fail)]), Verdict::Fail);
@@ -198,7 +217,7 @@ mod props {
             let (from, to) = (a as f64, (a + w) as f64);
             let inside: Vec<f64> = v.iter().enumerate().filter(|(i, _)| *i >= a && *i <= a + w).map(|(_, x)| *x).collect();
             let mut r = rec(Mode::Lockstep, &[]);
-            r.signals.insert("/wmr/tracking.e_norm_m".into(), Signal { t_s: t, v });
+            r.signals.insert("/wmr/tracking.e_norm_m".into(), Signal { t_s: t, v: v.clone() });
             let always = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\nalways = {{ max = {m:?} }}\nwindow_s = [{from:?}, {to:?}]"), &r);
             let never = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\nnever = {{ min = {m:?} }}\nwindow_s = [{from:?}, {to:?}]"), &r);
             if inside.is_empty() {
@@ -208,6 +227,12 @@ mod props {
                 let max = inside.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
                 prop_assert_eq!(always.verdict == Verdict::Pass, max <= m);
                 prop_assert_eq!(never.verdict == Verdict::Pass, max < m);
+                // the number kept for the trends is the window's maximum (the sample nearest
+                // `max = m`), and the window judged is the samples' first and last time
+                prop_assert_eq!(always.value, Some(max));
+                let last = (a + w).min(v.len() - 1) as f64;
+                prop_assert_eq!(always.window_s, Some([from, last]));
+                prop_assert_eq!(always.signal.as_deref(), Some("/wmr/tracking.e_norm_m"));
             }
         }
     }
@@ -222,6 +247,10 @@ fn junit_has_a_suite_per_mode_and_a_case_per_criterion() {
         measured: "3".into(),
         limit: "≤ 2".into(),
         why: String::new(),
+        value: Some(3.0),
+        window_s: None,
+        bound: Some(Bound { min: None, max: Some(2.0) }),
+        signal: None,
     };
     let runs = vec![
         CaseRun {

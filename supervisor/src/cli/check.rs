@@ -76,5 +76,12 @@ pub fn run(a: Args) -> Outcome {
         folder: a.dir.clone(),
         attachments: vec![a.dir.join("report.json")],
     };
-    crate::output::verdict::finish(&suite.name, std::slice::from_ref(&run), &a.dir, a.junit.as_deref())
+    let s = crate::output::verdict::SuiteRun {
+        name: &suite.name,
+        file: &a.suite,
+        dir: &a.dir,
+        started_unix_s: crate::index::now_unix_s(),
+        publish: false,
+    };
+    crate::output::verdict::finish(&s, std::slice::from_ref(&run), a.junit.as_deref())
 }

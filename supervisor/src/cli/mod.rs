@@ -10,6 +10,7 @@ pub mod inject;
 pub mod replay;
 pub mod report;
 pub mod run;
+pub mod runs;
 pub mod simulate;
 pub mod sweep;
 pub mod test;

@@ -1,6 +1,6 @@
-//! `supervisor report DIR`: a human summary of a finished run folder, and its plots rendered
-//! again from the files in it (report.json and run.mcap, or trace.csv and timing.csv) — no rig
-//! needed.
+//! `supervisor report DIR`: a human summary of a finished run folder, its plots and report.html
+//! rendered again from the files in it (report.json and run.mcap, or trace.csv and timing.csv) —
+//! no rig needed — and the folder registered in the run index if no run did (a recovered one).
 
 use crate::exit::{self, Outcome, WithCode};
 use crate::runfile::folder::{load_timing, load_trace};
@@ -73,6 +73,9 @@ pub fn run(a: Args) -> Outcome {
             crate::output::plots::run_plots(&a.dir, &info, &samples, &ticks, hists.each_ref()).code(exit::INTERNAL)?;
         }
         println!("plots written to {}", a.dir.display());
+        crate::output::html::run_page::publish(&a.dir);
     }
+    // a folder no run registered (its supervisor died) joins the index now
+    crate::index::register_run_folder(&a.dir);
     Ok(exit::OK)
 }

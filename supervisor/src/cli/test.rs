@@ -83,6 +83,7 @@ pub fn run(a: Args) -> Outcome {
             .code(exit::CONFIG);
     }
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display())).code(exit::INTERNAL)?;
+    let started_unix_s = crate::index::now_unix_s();
     let prefix = a.run_id_prefix.clone().unwrap_or_else(|| format!("s{}", std::process::id()));
     let bar = crate::run::progress::SuiteProgress::new(plan.len() as u64);
     let mut runs = Vec::new();
@@ -110,7 +111,8 @@ pub fn run(a: Args) -> Outcome {
         let indices: Vec<usize> = plan.iter().map(|p| p.0).collect();
         out::write_shard(&dir, &suite.name, shard, whole.len(), &indices, &runs).code(exit::INTERNAL)?;
     }
-    out::finish(&suite.name, &runs, &dir, a.junit.as_deref())
+    let s = out::SuiteRun { name: &suite.name, file: &a.suite, dir: &dir, started_unix_s, publish: true };
+    out::finish(&s, &runs, a.junit.as_deref())
 }
 
 /// `test-merge`: every shard once (a missing or doubled one named), the runs in the suite's
@@ -118,7 +120,14 @@ pub fn run(a: Args) -> Outcome {
 pub fn merge(a: MergeArgs) -> Outcome {
     let (suite, runs) = out::read_shards(&a.shards).code(exit::CONFIG)?;
     let dir = a.shards.first().and_then(|d| d.parent()).unwrap_or(Path::new("."));
-    out::finish(&suite, &runs, dir, a.junit.as_deref())
+    let s = out::SuiteRun {
+        name: &suite,
+        file: &a.shards[0],
+        dir,
+        started_unix_s: crate::index::now_unix_s(),
+        publish: true,
+    };
+    out::finish(&s, &runs, a.junit.as_deref())
 }
 
 /// One case in one mode: its folder, the child run, the evaluation. Never fails: what goes
@@ -138,7 +147,16 @@ fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) ->
         attachments: Vec::new(),
     };
     match launch(suite, case, mode, &folder, run_id).and_then(|()| signals::read(&folder, mode)) {
-        Ok(rec) => r.judgements = verdict::evaluate(&case.expect, &rec),
+        Ok(rec) => {
+            r.judgements = verdict::evaluate(&case.expect, &rec);
+            // a rig run wrote its own page; a SIL case's folder gets one here
+            if mode == Mode::Sil {
+                let html = crate::output::html::run_page::render(&rec);
+                if let Err(e) = std::fs::write(folder.join("report.html"), html) {
+                    eprintln!("supervisor test: no report.html in {}: {e}", folder.display());
+                }
+            }
+        }
         Err(e) => r.error = Some(format!("{e:#}")),
     }
     r.time_s = t.elapsed().as_secs_f64();

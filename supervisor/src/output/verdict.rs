@@ -61,27 +61,6 @@ pub fn table(runs: &[CaseRun]) -> String {
     s
 }
 
-/// Counts of (pass, fail, skipped, error) over every criterion; a case that did not run counts
-/// each of its criteria as an error.
-pub fn counts(runs: &[CaseRun]) -> [usize; 4] {
-    let mut c = [0; 4];
-    for r in runs {
-        if r.error.is_some() {
-            c[3] += r.criteria.len();
-            continue;
-        }
-        for j in &r.judgements {
-            c[match j.verdict {
-                Verdict::Pass => 0,
-                Verdict::Fail => 1,
-                Verdict::Skipped => 2,
-                Verdict::Error => 3,
-            }] += 1;
-        }
-    }
-    c
-}
-
 /// `verdict.json` of one case run: suite, case, mode and every judgement.
 pub fn json(suite: &str, r: &CaseRun) -> serde_json::Value {
     serde_json::json!({
@@ -94,23 +73,75 @@ pub fn json(suite: &str, r: &CaseRun) -> serde_json::Value {
     })
 }
 
-/// Prints the table and counts, writes JUnit; the exit code of the whole.
-pub fn finish(suite: &str, runs: &[CaseRun], dir: &Path, junit: Option<&Path>) -> Outcome {
+/// What a suite run was, beside its runs.
+pub struct SuiteRun<'a> {
+    pub name: &'a str,
+    /// The suite file (for a merge: the first shard's folder).
+    pub file: &'a Path,
+    /// The suite folder.
+    pub dir: &'a Path,
+    pub started_unix_s: f64,
+    /// Register it and write suite.html (`test`, `test-merge`; not `check`, which judges a
+    /// folder again).
+    pub publish: bool,
+}
+
+/// Prints the table and counts, writes JUnit, registers the suite in the run index and writes
+/// `suite.html` (those two said, never fatal); the exit code of the whole.
+pub fn finish(s: &SuiteRun, runs: &[CaseRun], junit: Option<&Path>) -> Outcome {
     print!("{}", table(runs));
-    let [pass, fail, skip, err] = counts(runs);
-    println!("suite {suite}: {pass} passed, {fail} failed, {skip} skipped, {err} errors — {}", dir.display());
+    let [pass, fail, skip, err] = verdict::junit::counts(runs);
+    println!("suite {}: {pass} passed, {fail} failed, {skip} skipped, {err} errors — {}", s.name, s.dir.display());
     if let Some(p) = junit {
-        std::fs::write(p, verdict::junit::report(suite, runs))
+        std::fs::write(p, verdict::junit::report(s.name, runs))
             .with_context(|| format!("writing {}", p.display()))
             .code(exit::INTERNAL)?;
     }
-    Ok(if err > 0 {
+    let code = if err > 0 {
         exit::TEST_ERROR
     } else if fail > 0 {
         exit::TEST_FAILED
     } else {
         exit::OK
-    })
+    };
+    if !s.publish {
+        return Ok(code);
+    }
+    let index = crate::index::default_path().and_then(|path| {
+        let row = crate::index::record::SuiteRow {
+            name: s.name,
+            file: s.file,
+            folder: s.dir,
+            started_unix_s: s.started_unix_s,
+            exit_code: code,
+            build: crate::index::build(),
+        };
+        let go = || -> anyhow::Result<rusqlite::Connection> {
+            let mut c = crate::index::open(&path)?;
+            crate::index::record::suite(&mut c, &row, runs)?;
+            Ok(c)
+        };
+        go().map_err(|e| eprintln!("supervisor: the suite is not in the index {}: {e:#}", path.display())).ok()
+    });
+    let t = std::time::Instant::now();
+    let info = crate::output::html::suite_page::SuiteInfo {
+        name: s.name,
+        dir: s.dir,
+        index: index.as_ref(),
+        tolerance: crate::output::html::suite_page::TOLERANCE,
+    };
+    let html = crate::output::html::suite_page::render(&info, runs);
+    let page = s.dir.join("suite.html");
+    match std::fs::write(&page, &html) {
+        Ok(()) => eprintln!(
+            "supervisor: {} ({:.0} kB in {:.0} ms)",
+            page.display(),
+            html.len() as f64 / 1024.0,
+            t.elapsed().as_secs_f64() * 1e3
+        ),
+        Err(e) => eprintln!("supervisor: no suite.html: writing {}: {e}", page.display()),
+    }
+    Ok(code)
 }
 
 /// A case run as `shard.json` keeps it (its place in the whole plan beside it).

@@ -268,6 +268,11 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     if let Some(p) = collected.partial.take() {
         p.remove();
     }
+    // the page and the index come after the report and never fail the run: each says why not
+    if plots {
+        crate::output::html::run_page::publish(&out_dir);
+    }
+    crate::index::register_run_folder(&out_dir);
     // what the printer holds goes out before the caller prints the report (bounded: a stderr
     // nobody reads holds up nothing)
     crate::run::printer::flush(std::time::Duration::from_secs(1));
