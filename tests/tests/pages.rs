@@ -160,3 +160,42 @@ fn the_run_pages_of_a_passing_a_failed_and_a_recovered_run_render_and_are_indexe
     assert!(String::from_utf8_lossy(&failed.stdout).contains("1 runs"), "{failed:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Two rigs writing to one index at once: four suites started together (each its own process,
+/// its own connection), every one of their case runs and criteria in the index afterwards.
+#[test]
+fn suites_written_at_once_into_one_index_lose_nothing() {
+    let dir = temp_dir("pages-many");
+    let index = dir.join("index.sqlite");
+    let file = dir.join("gains.toml");
+    let text = SUITE.replace("SCENARIO", &scenario("u-shape.toml")).replace("GAIN", "1.5");
+    std::fs::write(&file, text.replace("duration_s = 6.0", "duration_s = 1.0")).unwrap();
+    let children: Vec<_> = (0..4)
+        .map(|k| {
+            supervisor()
+                .env("WMR_RUN_INDEX", &index)
+                .env("WMR_BUILD", format!("w{k}"))
+                .arg("test")
+                .arg(&file)
+                .arg("--out")
+                .arg(dir.join(format!("s{k}")))
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for c in children {
+        let out = c.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("not in the index"), "{err}");
+    }
+    let out = runs_cmd(&index, &["trend", "smc settles", "settling", "--json"]);
+    let pts: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut builds: Vec<&str> = pts.as_array().unwrap().iter().filter_map(|p| p["build"].as_str()).collect();
+    builds.sort_unstable();
+    assert_eq!(builds, ["w0", "w1", "w2", "w3"]);
+    let listed = runs_cmd(&index, &["--case", "smc settles"]);
+    assert!(String::from_utf8_lossy(&listed.stdout).contains("4 case runs"), "{listed:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
