@@ -9,7 +9,9 @@
 //! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
 //! mismatch (the message names both versions).
 
-use anyhow::{bail, Result};
+mod fmu_law;
+
+use anyhow::{bail, Context, Result};
 use clap::Parser;
 use common::control::{AnyController, Controller, ControllerKind, Measurement};
 use common::inject::ControllerFaults;
@@ -55,6 +57,12 @@ struct Args {
     /// state event (bounded; normal priority only, refused with the real-time profile).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
     spin_us: u64,
+    /// An FMI 2.0 co-simulation FMU as the controller, instead of a built-in law (docs/fmu.md).
+    #[arg(long, requires = "map")]
+    fmu: Option<std::path::PathBuf>,
+    /// The mapping of the FMU's variables to the contract's signals (TOML, docs/fmu.md).
+    #[arg(long, requires = "fmu")]
+    map: Option<std::path::PathBuf>,
     /// Test hook: speak another contract version, as a build from other sources would.
     #[arg(long, hide = true)]
     speak_contract_version: Option<u32>,
@@ -106,6 +114,25 @@ impl ControlLaw for Law {
     }
 }
 
+fn law_file(a: &Args) -> String {
+    a.fmu.as_ref().map_or(String::new(), |f| f.display().to_string())
+}
+
+/// The FMU controller, loaded, checked and mapped; a refusal is a configuration error (exit 2).
+/// Its torques carry the id of `--controller` (the law the settings agreement names).
+fn fmu_controller(file: &std::path::Path, map: &std::path::Path, scn: &Scenario, id: u32) -> Result<fmu_law::FmuLaw> {
+    let config = |flag: &str, message: String| common::ConfigError::Parse { file: flag.into(), message };
+    let fmu = fmu::Fmu::open(file, scn.sim.step_s).map_err(|e| config("--fmu", e.to_string()))?;
+    let text = std::fs::read_to_string(map).with_context(|| format!("reading {}", map.display()))?;
+    let mapping = fmu::mapping::resolve(&text, &fmu.description)
+        .map_err(|e| config("--map", format!("{} (for {}): {e}", map.display(), file.display())))?;
+    if mapping.role != fmu::mapping::Role::Controller {
+        return Err(config("--map", format!("{}: role is not \"controller\"", map.display())).into());
+    }
+    fmu_law::FmuLaw::new(fmu, mapping, scn.trajectory.build(), scn.sim.step_s, id)
+        .map_err(|e| config("--fmu", e.to_string()).into())
+}
+
 fn run() -> Result<()> {
     let a = Args::parse();
     if !peer::follow_parent(&a.peer) {
@@ -120,11 +147,11 @@ fn run() -> Result<()> {
     if (a.busy_poll || a.spin_us > 0) && rt_on {
         bail!("--busy-poll and --spin-us are refused with the real-time profile: a busy loop at SCHED_FIFO is throttled and starves the plant");
     }
-    let law = Law {
-        ctrl: build_controller(&scn, a.controller),
-        traj: scn.trajectory.build(),
-        faults: ControllerFaults::of(&scn.inject),
-        id: a.controller.id(),
+    // an FMU is loaded, checked and mapped before anything opens: one that cannot serve is a
+    // configuration error (exit 2) naming the file, the variable and the reason
+    let fmu_law = match (&a.fmu, &a.map) {
+        (Some(file), Some(map)) => Some(fmu_controller(file, map, &scn, a.controller.id())?),
+        _ => None,
     };
     let node = ipc::node(&a.peer.run_id, contract::names::node_name::CONTROLLER)?;
     let svc = match Services::open(&node, "controller-proc") {
@@ -158,8 +185,24 @@ fn run() -> Result<()> {
         busy_poll: a.busy_poll,
         give_up_ns: timing::CONTROLLER_GIVE_UP_NS,
     };
-    let mut ep = ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status);
-    let sum = ep.run(&stop);
+    let sum = match fmu_law {
+        Some(law) => {
+            eprintln!("controller-proc: the controller is the FMU {}", law_file(&a));
+            let mut ep = ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status);
+            let sum = ep.run(&stop);
+            eprintln!("{}", ep.law.summary());
+            sum
+        }
+        None => {
+            let law = Law {
+                ctrl: build_controller(&scn, a.controller),
+                traj: scn.trajectory.build(),
+                faults: ControllerFaults::of(&scn.inject),
+                id: a.controller.id(),
+            };
+            ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status).run(&stop)
+        }
+    };
     peer::print_violations(NAME, &sum.violations);
     if sum.before_start > 0 {
         eprintln!("controller-proc: warning: {} states came before START (answered; START was late)", sum.before_start);

@@ -5,6 +5,7 @@
 //! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
 //! mismatch (the message names both versions).
 
+mod fmu_drive;
 mod misbehave;
 mod sim_drive;
 
@@ -53,6 +54,12 @@ struct Args {
     /// torque event. Normal priority only: refused with the real-time profile.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
     spin_us: u64,
+    /// An FMI 2.0 co-simulation FMU as the plant, instead of the built-in model (docs/fmu.md).
+    #[arg(long, requires = "map")]
+    fmu: Option<std::path::PathBuf>,
+    /// The mapping of the FMU's variables to the contract's signals (TOML, docs/fmu.md).
+    #[arg(long, requires = "fmu")]
+    map: Option<std::path::PathBuf>,
     /// Test hook: break one rule of the contract on purpose.
     #[arg(long, hide = true, value_enum)]
     test_misbehave: Option<misbehave::Mode>,
@@ -135,6 +142,13 @@ fn run() -> Result<()> {
         settings: peer::settings::plant(&scn, &cfg, pose, None),
         ..Default::default()
     };
+    if let (Some(file), Some(map)) = (&a.fmu, &a.map) {
+        // the FMU is loaded, checked and mapped before READY: a model that cannot serve is a
+        // configuration error (exit 2) naming the file, the variable and the reason
+        let drive = fmu_plant(file, map, h_s, pose)?;
+        eprintln!("plant-proc: the plant is the FMU {} (doStep timed as the plant step)", file.display());
+        return serve(PlantEndpoint::new(cfg, drive, MonotonicClock, transport, status), &stop);
+    }
     match a.test_misbehave {
         None => serve(PlantEndpoint::new(cfg, drive, MonotonicClock, transport, status), &stop),
         Some(m) => serve(
@@ -142,6 +156,19 @@ fn run() -> Result<()> {
             &stop,
         ),
     }
+}
+
+/// The FMU plant, loaded, checked and mapped; a refusal is a configuration error (exit 2).
+fn fmu_plant(file: &std::path::Path, map: &std::path::Path, h_s: f64, pose: [f64; 3]) -> Result<fmu_drive::FmuDrive> {
+    let config = |flag: &str, message: String| common::ConfigError::Parse { file: flag.into(), message };
+    let fmu = fmu::Fmu::open(file, h_s).map_err(|e| config("--fmu", e.to_string()))?;
+    let text = std::fs::read_to_string(map).with_context(|| format!("reading {}", map.display()))?;
+    let mapping = fmu::mapping::resolve(&text, &fmu.description)
+        .map_err(|e| config("--map", format!("{} (for {}): {e}", map.display(), file.display())))?;
+    if mapping.role != fmu::mapping::Role::Plant {
+        return Err(config("--map", format!("{}: role is not \"plant\"", map.display())).into());
+    }
+    Ok(fmu_drive::FmuDrive::new(fmu, mapping, h_s, pose).map_err(|e| config("--fmu", e.to_string()))?)
 }
 
 fn serve<D: endpoint::Drive, T: PlantTransport>(

@@ -51,6 +51,9 @@ enum Cmd {
     /// List the run index (runs, or a case's verdicts); `runs trend CASE CRITERION` for one
     /// criterion across builds, regressions flagged.
     Runs(cli::runs::Args),
+    /// The paper's plant or a controller as an FMI 2.0 co-simulation FMU (`fmu export`).
+    #[command(subcommand)]
+    Fmu(cli::fmu::Sub),
     /// Measure the rig against this machine's floor (a bare periodic loop, and cyclictest).
     Bench(cli::bench::Args),
     /// (internal) the bare periodic loop of `bench`.
@@ -80,6 +83,7 @@ fn main() -> ExitCode {
         Cmd::TestMerge(a) => cli::test::merge(a),
         Cmd::Check(a) => cli::check::run(a),
         Cmd::Runs(a) => cli::runs::run(a),
+        Cmd::Fmu(s) => cli::fmu::run(s),
         Cmd::Conform(a) => cli::conform::run(a),
         Cmd::Replay(a) => cli::replay::run(a),
         Cmd::Export(a) => cli::export::run(a),

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod check;
 pub mod conform;
 pub mod export;
+pub mod fmu;
 pub mod inject;
 pub mod replay;
 pub mod report;

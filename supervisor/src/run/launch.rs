@@ -66,6 +66,19 @@ pub struct Args {
     /// peers. With --remote-controller the far host's controller is always outside.
     #[arg(long)]
     pub attach_controller: bool,
+    /// An FMI 2.0 co-simulation FMU as the plant (plant-proc --fmu; with --plant-map).
+    #[arg(long, requires = "plant_map")]
+    pub plant_fmu: Option<PathBuf>,
+    /// The plant FMU's mapping file (docs/fmu.md).
+    #[arg(long, requires = "plant_fmu")]
+    pub plant_map: Option<PathBuf>,
+    /// An FMI 2.0 co-simulation FMU as the controller (controller-proc --fmu; with
+    /// --controller-map). Its torques carry --controller's id.
+    #[arg(long, requires = "controller_map")]
+    pub controller_fmu: Option<PathBuf>,
+    /// The controller FMU's mapping file (docs/fmu.md).
+    #[arg(long, requires = "controller_fmu")]
+    pub controller_map: Option<PathBuf>,
     #[arg(long)]
     pub plant_bin: Option<PathBuf>,
     #[arg(long)]

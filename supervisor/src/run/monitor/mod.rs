@@ -147,6 +147,7 @@ fn spawn_peers(
         if a.lockstep && a.spin_us > 0 {
             extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
         }
+        fmu_args(&mut extra, &a.plant_fmu, &a.plant_map);
         Some(spawn("plant-proc", bin_path("plant-proc", &a.plant_bin).code(exit::INTERNAL)?, extra)?)
     };
     let mut extra =
@@ -154,6 +155,7 @@ fn spawn_peers(
     if a.spin_us > 0 {
         extra.extend(["--spin-us".to_string(), a.spin_us.to_string()]);
     }
+    fmu_args(&mut extra, &a.controller_fmu, &a.controller_map);
     if let Some(v) = a.controller_contract_version {
         extra.push("--speak-contract-version".into());
         extra.push(v.to_string());
@@ -481,4 +483,11 @@ pub fn drive(
     teardown(ends, &mut col, faults, &mut ports, scn, info, retries_n);
     hb.beat(phase::DONE);
     Ok(col)
+}
+
+/// `--fmu FILE --map MAP` for a child, when the run gives them.
+fn fmu_args(extra: &mut Vec<String>, fmu: &Option<PathBuf>, map: &Option<PathBuf>) {
+    if let (Some(f), Some(m)) = (fmu, map) {
+        extra.extend(["--fmu".into(), f.display().to_string(), "--map".into(), m.display().to_string()]);
+    }
 }
