@@ -257,6 +257,7 @@ impl<L: ControlLaw, C: Clock, T: ControllerTransport> ControllerEndpoint<L, C, T
         self.beat(phase::READY);
         let mut last_beat = self.clock.now_ns();
         let mut last_state = last_beat;
+        let mut last_seq: Option<u64> = None;
         let ending = loop {
             if stop.load(Ordering::Relaxed) {
                 break Ending::Interrupted;
@@ -278,6 +279,16 @@ impl<L: ControlLaw, C: Clock, T: ControllerTransport> ControllerEndpoint<L, C, T
             let now = self.clock.now_ns();
             if let Some(st) = self.transport.recv_state() {
                 last_state = now;
+                // a state more than one tick past the last one: this controller fell behind (it
+                // was not scheduled for ticks), and a STOP may have come meanwhile — commands
+                // first then, so nothing is answered after it (on time, the poll stays after)
+                let behind = last_seq.is_some_and(|l: u64| st.seq > l.saturating_add(1));
+                last_seq = Some(st.seq);
+                if running && behind {
+                    if let Some(e) = self.commands() {
+                        break e;
+                    }
+                }
                 if let Some(e) = self.state(st, now) {
                     break e;
                 }

@@ -19,6 +19,9 @@ struct World {
     torques: Vec<Torque>,
     statuses: Vec<Status>,
     fail_sends: u32,
+    /// A wait that starts in [from, until) returns no earlier than until (the process not
+    /// scheduled meanwhile).
+    asleep: (u64, u64),
 }
 
 #[derive(Clone, Default)]
@@ -40,7 +43,9 @@ impl ControllerTransport for Shared {
         let mut w = self.0.borrow_mut();
         let next = w.states.front().map(|s| s.0).into_iter().chain(w.commands.front().map(|c| c.0)).min();
         let until = w.now + timeout_ns;
-        w.now = next.map_or(until, |n| n.clamp(w.now, until));
+        let woke = next.map_or(until, |n| n.clamp(w.now, until));
+        let (from, until) = w.asleep;
+        w.now = if (from..until).contains(&w.now) { woke.max(until) } else { woke };
     }
     fn recv_state(&mut self) -> Option<State> {
         let mut w = self.0.borrow_mut();
@@ -252,6 +257,24 @@ fn stop_ends_the_run_safe_stop_does_not() {
     let s = r.run();
     assert_eq!(s.ending, Ending::Stopped);
     assert_eq!(r.torques().last().unwrap().seq, 29, "answered through the safe-stop, up to STOP");
+}
+
+/// A controller not scheduled for three ticks wakes to find STOP and newer states waiting: it
+/// reads the command before answering the newest state (it answers nothing after STOP).
+#[test]
+fn a_controller_that_fell_behind_reads_stop_before_it_answers() {
+    let mut r = rig(vec![]);
+    r.start(100);
+    r.states(0..50, 100);
+    {
+        let mut w = r.w.0.borrow_mut();
+        w.commands.push_back((T0 + 30 * H + 10, cmd(command_kind::STOP, 0)));
+        // asleep from tick 29's answer to tick 33's delivery
+        w.asleep = (T0 + 29 * H + 50, T0 + 33 * H + 60);
+    }
+    let s = r.run();
+    assert_eq!(s.ending, Ending::Stopped);
+    assert_eq!(r.torques().last().unwrap().seq, 29, "nothing answered after STOP: {:?}", r.torques().last());
 }
 
 /// Across a link START may come late (or be lost): the states before it are answered, still
