@@ -122,8 +122,10 @@ fn law_file(a: &Args) -> String {
 /// Its torques carry the id of `--controller` (the law the settings agreement names).
 fn fmu_controller(file: &std::path::Path, map: &std::path::Path, scn: &Scenario, id: u32) -> Result<fmu_law::FmuLaw> {
     let config = |flag: &str, message: String| common::ConfigError::Parse { file: flag.into(), message };
-    let fmu = fmu::Fmu::open(file, scn.sim.step_s).map_err(|e| config("--fmu", e.to_string()))?;
     let text = std::fs::read_to_string(map).with_context(|| format!("reading {}", map.display()))?;
+    let tool =
+        fmu::mapping::execution_tool_provided(&text).map_err(|e| config("--map", format!("{}: {e}", map.display())))?;
+    let fmu = fmu::Fmu::open(file, scn.sim.step_s, tool).map_err(|e| config("--fmu", e.to_string()))?;
     let mapping = fmu::mapping::resolve(&text, &fmu.description)
         .map_err(|e| config("--map", format!("{} (for {}): {e}", map.display(), file.display())))?;
     if mapping.role != fmu::mapping::Role::Controller {

@@ -105,12 +105,12 @@ pub fn resource_dir(uri: &str) -> Option<std::path::PathBuf> {
 }
 
 /// The model an FMU's resources describe: wmr.toml and scenario.toml.
-pub fn load(dir: &std::path::Path) -> Result<(What, common::scenario::Scenario), String> {
+pub fn load(dir: &std::path::Path) -> Result<(What, [f64; 2], common::scenario::Scenario), String> {
     let read = |f: &str| std::fs::read_to_string(dir.join(f)).map_err(|e| format!("{}: {e}", dir.join(f).display()));
-    let what = model::what_of(&read("wmr.toml")?)?;
+    let (what, brake) = model::what_and_brake(&read("wmr.toml")?)?;
     let file = dir.join("scenario.toml").display().to_string();
     let scn = common::scenario::Scenario::from_toml(&read("scenario.toml")?, &file).map_err(|e| e.to_string())?;
-    Ok((what, scn))
+    Ok((what, brake, scn))
 }
 
 #[no_mangle]
@@ -148,12 +148,12 @@ pub unsafe extern "C" fn fmi2Instantiate(
     let Some(dir) = unsafe { text(resources) }.and_then(resource_dir) else {
         return fail("no resource location (file:// URI) given".into());
     };
-    let (what, scn) = match load(&dir) {
+    let (what, brake, scn) = match load(&dir) {
         Ok(x) => x,
         Err(e) => return fail(e),
     };
     let model = match what {
-        What::Plant => Model::Plant(Box::new(PlantModel::new(scn))),
+        What::Plant => Model::Plant(Box::new(PlantModel::new(scn, brake))),
         What::Controller(k) => Model::Controller(Box::new(ControllerModel::new(&scn, k))),
     };
     Box::into_raw(Box::new(Instance { model, phase: Phase::Instantiated, name, logger, env, t0_s: 0.0 })) as *mut c_void

@@ -36,11 +36,14 @@ pub struct PlantModel {
     pose0: [f64; 3],
     tau_in_nm: [f64; 2],
     applied_nm: [f64; 2],
+    brake: bool,
+    /// The braking limits (decel [m/s²], yaw [rad/s²]): the rig's, from the FMU's wmr.toml.
+    brake_limits: [f64; 2],
     t_s: f64,
 }
 
 impl PlantModel {
-    pub fn new(scn: Scenario) -> PlantModel {
+    pub fn new(scn: Scenario, brake_limits: [f64; 2]) -> PlantModel {
         let pose0 = scn.initial.pose;
         let plant = Plant::new(scn.robot, pose0, scn.sim.plant_substeps);
         PlantModel {
@@ -50,6 +53,8 @@ impl PlantModel {
             pose0,
             tau_in_nm: [0.0; 2],
             applied_nm: [0.0; 2],
+            brake: false,
+            brake_limits,
             t_s: 0.0,
             scn,
         }
@@ -70,6 +75,7 @@ impl PlantModel {
         match vr {
             20 => self.tau_in_nm[0] = v,
             21 => self.tau_in_nm[1] = v,
+            22 => self.brake = v > 0.5,
             30..=32 => self.pose0[(vr - 30) as usize] = v,
             _ => return Err(format!("value reference {vr} is not an input or parameter of the plant")),
         }
@@ -94,6 +100,7 @@ impl PlantModel {
             14 => self.applied_nm[1],
             20 => self.tau_in_nm[0],
             21 => self.tau_in_nm[1],
+            22 => f64::from(u8::from(self.brake)),
             30..=32 => self.pose0[(vr - 30) as usize],
             _ => return Err(format!("no variable of the plant has value reference {vr}")),
         })
@@ -105,9 +112,14 @@ impl PlantModel {
         if !(h_s > 0.0 && h_s.is_finite()) {
             return Err(format!("communication step {h_s} s: expected a positive step"));
         }
-        let dist = WithInjections { base: &self.scn.disturbance, injections: &self.injections };
-        let info = self.plant.step(t_s, h_s, self.tau_in_nm, &dist);
-        self.applied_nm = info.applied_wheel_nm;
+        if self.brake {
+            // as the rig's own plant brakes (plant-proc's safe-stop): no drive torque
+            self.plant.brake_step(h_s, self.brake_limits[0], self.brake_limits[1]);
+            self.applied_nm = [0.0; 2];
+        } else {
+            let dist = WithInjections { base: &self.scn.disturbance, injections: &self.injections };
+            self.applied_nm = self.plant.step(t_s, h_s, self.tau_in_nm, &dist).applied_wheel_nm;
+        }
         self.t_s = next_time(t_s, h_s, self.scn.sim.step_s);
         common::sim::apply_payload(&mut self.plant, &self.scn.robot, &self.injections, self.t_s);
         let z = self.plant.state();
@@ -212,7 +224,7 @@ impl ControllerModel {
 }
 
 /// What an FMU's resources say it is (`resources/wmr.toml`).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum What {
     Plant,
     Controller(ControllerKind),
@@ -220,17 +232,31 @@ pub enum What {
 
 /// Reads `wmr.toml` (`what = "plant"` or `what = "controller"`, `controller = "smc"`).
 pub fn what_of(text: &str) -> Result<What, Refusal> {
+    what_and_brake(text).map(|w| w.0)
+}
+
+/// `wmr.toml`'s model and the plant's braking limits (`brake_decel_mps2`, `brake_alpha_radps2`;
+/// both required of a plant: the packager writes the rig's).
+pub fn what_and_brake(text: &str) -> Result<(What, [f64; 2]), Refusal> {
     let t: toml::Table = toml::from_str(text).map_err(|e| format!("wmr.toml: {e}"))?;
-    match t.get("what").and_then(|v| v.as_str()) {
-        Some("plant") => Ok(What::Plant),
-        Some("controller") => {
-            let name = t.get("controller").and_then(|v| v.as_str()).unwrap_or("");
-            name.parse::<ControllerKind>()
-                .map(What::Controller)
-                .map_err(|e| format!("wmr.toml: controller {name:?}: {e}"))
+    let limit = |k: &str| -> Result<f64, Refusal> {
+        let v = t.get(k).and_then(|v| v.as_float()).ok_or_else(|| format!("wmr.toml: `{k}` missing (a number)"))?;
+        if v > 0.0 && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("wmr.toml: `{k}` = {v}: expected a positive number"))
         }
+    };
+    match t.get("what").and_then(|v| v.as_str()) {
+        Some("plant") => Ok((What::Plant, [limit("brake_decel_mps2")?, limit("brake_alpha_radps2")?])),
+        Some("controller") => what_controller(&t).map(|w| (w, [0.0; 2])),
         other => Err(format!("wmr.toml: what = {other:?}: expected \"plant\" or \"controller\"")),
     }
+}
+
+fn what_controller(t: &toml::Table) -> Result<What, Refusal> {
+    let name = t.get("controller").and_then(|v| v.as_str()).unwrap_or("");
+    name.parse::<ControllerKind>().map(What::Controller).map_err(|e| format!("wmr.toml: controller {name:?}: {e}"))
 }
 
 /// The variable table of a model.

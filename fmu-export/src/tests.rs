@@ -20,7 +20,7 @@ fn plant_and_controller_wired_as_a_master_wires_them_are_simulate_bit_for_bit() 
     let scn = scenario();
     for kind in [ControllerKind::FppNftsmc, ControllerKind::Smc] {
         let sim = common::sim::simulate(&scn, kind, scn.initial.pose);
-        let mut p = PlantModel::new(scn.clone());
+        let mut p = PlantModel::new(scn.clone(), [2.0, 8.0]);
         let mut c = ControllerModel::new(&scn, kind);
         p.start(0.0);
         c.start(0.0);
@@ -79,7 +79,7 @@ fn communication_points_stay_on_the_simulators_grid() {
 #[test]
 fn refusals_name_the_reference_and_the_step() {
     let scn = scenario();
-    let mut p = PlantModel::new(scn.clone());
+    let mut p = PlantModel::new(scn.clone(), [2.0, 8.0]);
     assert!(p.get(99).unwrap_err().contains("99"));
     assert!(p.set(0, 1.0).unwrap_err().contains("not an input"));
     assert!(p.step(0.0, 0.0).unwrap_err().contains("positive step"));
@@ -87,8 +87,32 @@ fn refusals_name_the_reference_and_the_step() {
     let mut c = ControllerModel::new(&scn, ControllerKind::Smc);
     assert!(c.set(20, 1.0).is_err(), "an output is not set");
     assert!(what_of("what = \"robot\"").unwrap_err().contains("expected \"plant\" or \"controller\""));
+    assert!(what_of("what = \"plant\"").unwrap_err().contains("brake_decel_mps2"), "a plant needs its braking limits");
     assert!(what_of("what = \"controller\"\ncontroller = \"pid\"").is_err());
     assert_eq!(what_of("what = \"controller\"\ncontroller = \"smc\"").unwrap(), What::Controller(ControllerKind::Smc));
+}
+
+/// With the brake engaged the plant brakes to rest as plant-proc's own plant does (no torque).
+#[test]
+fn the_brake_input_brings_the_robot_to_rest() {
+    let scn = scenario();
+    let mut p = PlantModel::new(scn.clone(), [2.0, 8.0]);
+    p.start(0.0);
+    p.set(20, 3.0).unwrap();
+    p.set(21, 3.0).unwrap();
+    for k in 0..300 {
+        p.step(k as f64 * 0.001, 0.001).unwrap();
+    }
+    let u0 = p.get(3).unwrap();
+    assert!(u0 > 0.05, "moving");
+    p.set(22, 1.0).unwrap();
+    let mut k = 300;
+    while p.get(3).unwrap() != 0.0 || p.get(4).unwrap() != 0.0 {
+        p.step(k as f64 * 0.001, 0.001).unwrap();
+        k += 1;
+        assert!(k < 300 + 10_000, "at rest within 10 s (from u = {u0} m/s)");
+    }
+    assert_eq!([p.get(13).unwrap(), p.get(14).unwrap()], [0.0, 0.0], "no drive torque while braking");
 }
 
 #[test]
@@ -108,7 +132,8 @@ fn the_c_api_refuses_what_it_cannot_serve_and_steps_what_it_can() {
     use crate::api::*;
     let dir = std::env::temp_dir().join(format!("wmr-fmu-api-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("wmr.toml"), "what = \"plant\"\n").unwrap();
+    std::fs::write(dir.join("wmr.toml"), "what = \"plant\"\nbrake_decel_mps2 = 2.0\nbrake_alpha_radps2 = 8.0\n")
+        .unwrap();
     std::fs::write(dir.join("scenario.toml"), include_str!("../../scenarios/u-shape.toml")).unwrap();
     let uri = std::ffi::CString::new(format!("file://{}", dir.display())).unwrap();
     unsafe {

@@ -45,6 +45,13 @@ pub const PLANT: &[Var] = &[
     v("tau_r_applied_nm", 14, O, "N.m", "right wheel torque integrated over the last step (after the limit)"),
     v("tau_l_nm", 20, I, "N.m", "left wheel torque commanded"),
     v("tau_r_nm", 21, I, "N.m", "right wheel torque commanded"),
+    v(
+        "brake",
+        22,
+        I,
+        "",
+        "above 0.5: the brake is engaged (no drive torque; u and r brought to zero at the rig's braking limits)",
+    ),
     v("x0_m", 30, P, "m", "initial X of T"),
     v("y0_m", 31, P, "m", "initial Y of T"),
     v("theta0_rad", 32, P, "rad", "initial heading"),

@@ -107,16 +107,20 @@ impl Description {
     }
 }
 
-/// Whether an FMU described by `d` can run at the step `h_s`; the reason it cannot.
-pub fn check(d: &Description, h_s: f64, binary_present: bool) -> Result<(), String> {
+/// Whether an FMU described by `d` can run at the step `h_s`; the reason it cannot. An FMU that
+/// needs its execution tool is refused unless the user says the tool is there (`tool_provided`:
+/// the mapping's `execution_tool = "provided"`, e.g. a pythonfmu FMU with libpython preloaded).
+pub fn check(d: &Description, h_s: f64, binary_present: bool, tool_provided: bool) -> Result<(), String> {
     if !d.fmi_version.starts_with("2.") {
         return Err(format!("FMI {}: this importer takes FMI 2.0 co-simulation FMUs", d.fmi_version));
     }
     let Some(id) = &d.cs_model_identifier else {
         return Err("Model Exchange only: the rig runs co-simulation FMUs (the FMU brings its own solver)".into());
     };
-    if d.needs_execution_tool {
-        return Err(format!("{id} needs its execution tool (needsExecutionTool=\"true\"): it cannot run alone"));
+    if d.needs_execution_tool && !tool_provided {
+        return Err(format!(
+            "{id} needs its execution tool (needsExecutionTool=\"true\"): it cannot run alone (if the tool is there, say so in the mapping: execution_tool = \"provided\")"
+        ));
     }
     if !binary_present {
         return Err(format!("no binary for this platform: binaries/linux64/{id}.so is missing"));
@@ -154,7 +158,7 @@ pub struct Fmu {
 
 impl Fmu {
     /// Loads `file`, checks it can run at `h_s` and instantiates it (not initialised yet).
-    pub fn open(file: &Path, h_s: f64) -> Result<Fmu, FmuError> {
+    pub fn open(file: &Path, h_s: f64, tool_provided: bool) -> Result<Fmu, FmuError> {
         let err = |reason: String| FmuError::Refused { file: file.to_path_buf(), reason };
         let import: Fmi2Import = fmi::import::from_path(file).map_err(|source| {
             // an FMI 3.0 FMU fails FMI 2.0's parse: say which version it is when it can be told
@@ -169,7 +173,7 @@ impl Fmu {
         let description = Description::from_schema(import.model_description());
         let id = description.cs_model_identifier.clone().unwrap_or_default();
         let binary = import.archive_path().join("binaries/linux64").join(format!("{id}.so"));
-        check(&description, h_s, binary.exists()).map_err(err)?;
+        check(&description, h_s, binary.exists(), tool_provided).map_err(err)?;
         let name = file.file_stem().map_or("fmu".into(), |s| s.to_string_lossy().to_string());
         let instance = import
             .instantiate_cs(&name, false, false)

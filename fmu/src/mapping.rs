@@ -47,6 +47,8 @@ struct RawHead {
     pose: Option<[String; 3]>,
     #[serde(default)]
     read_outputs: ReadOutputs,
+    /// `"provided"`: the FMU's execution tool is there (needsExecutionTool="true" accepted).
+    execution_tool: Option<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -80,6 +82,8 @@ pub fn signals(role: Role) -> &'static [(&'static str, bool, bool)] {
         Role::Plant => &[
             ("tau_l_nm", true, true),
             ("tau_r_nm", true, true),
+            // 1 while the rig safe-stops (the model's own brake), 0 else
+            ("brake", true, false),
             ("x_m", false, true),
             ("y_m", false, true),
             ("theta_rad", false, true),
@@ -161,6 +165,17 @@ pub struct Mapping {
 impl Mapping {
     pub fn link(&self, signal: &str) -> Option<&Link> {
         self.links.iter().find(|l| l.signal == signal)
+    }
+}
+
+/// Whether the mapping says the FMU's execution tool is provided (read before the FMU is
+/// opened: the load-time check needs it). A value other than "provided" is an error.
+pub fn execution_tool_provided(text: &str) -> Result<bool, String> {
+    let raw: Raw = toml::from_str(text).map_err(|e| e.to_string())?;
+    match raw.fmu.execution_tool.as_deref() {
+        None => Ok(false),
+        Some("provided") => Ok(true),
+        Some(other) => Err(format!("fmu.execution_tool = {other:?}: expected \"provided\" (or leave it out)")),
     }
 }
 

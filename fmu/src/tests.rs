@@ -120,6 +120,16 @@ fn every_mapping_refusal_names_what_is_wrong() {
 }
 
 #[test]
+fn the_execution_tool_is_provided_only_in_so_many_words() {
+    use crate::mapping::execution_tool_provided;
+    assert_eq!(execution_tool_provided(PLANT_MAP), Ok(false));
+    let yes = PLANT_MAP.replacen("role = \"plant\"", "role = \"plant\"\nexecution_tool = \"provided\"", 1);
+    assert_eq!(execution_tool_provided(&yes), Ok(true));
+    let what = PLANT_MAP.replacen("role = \"plant\"", "role = \"plant\"\nexecution_tool = \"python\"", 1);
+    assert!(execution_tool_provided(&what).unwrap_err().contains("expected \"provided\""));
+}
+
+#[test]
 fn a_controller_needs_only_its_torques_mapped() {
     let d = Description {
         variables: vec![
@@ -142,15 +152,16 @@ fn a_controller_needs_only_its_torques_mapped() {
 #[test]
 fn an_fmu_that_cannot_serve_is_refused_at_load_with_the_reason() {
     let ok = plant_description();
-    assert_eq!(check(&ok, 0.001, true), Ok(()));
+    assert_eq!(check(&ok, 0.001, true, false), Ok(()));
     let me_only = Description { cs_model_identifier: None, ..ok.clone() };
-    assert!(check(&me_only, 0.001, true).unwrap_err().contains("Model Exchange only"));
+    assert!(check(&me_only, 0.001, true, false).unwrap_err().contains("Model Exchange only"));
     let tool = Description { needs_execution_tool: true, ..ok.clone() };
-    assert!(check(&tool, 0.001, true).unwrap_err().contains("needs its execution tool"));
-    assert!(check(&ok, 0.001, false).unwrap_err().contains("binaries/linux64/m.so is missing"));
-    assert!(check(&ok, 0.002, true).unwrap_err().contains("fixed at 0.001 s"));
+    assert!(check(&tool, 0.001, true, false).unwrap_err().contains("needs its execution tool"));
+    assert_eq!(check(&tool, 0.001, true, true), Ok(()), "the mapping says the tool is there");
+    assert!(check(&ok, 0.001, false, false).unwrap_err().contains("binaries/linux64/m.so is missing"));
+    assert!(check(&ok, 0.002, true, false).unwrap_err().contains("fixed at 0.001 s"));
     let variable = Description { can_handle_variable_step: true, ..ok.clone() };
-    assert_eq!(check(&variable, 0.002, true), Ok(()), "a variable step takes the scenario's");
+    assert_eq!(check(&variable, 0.002, true, false), Ok(()), "a variable step takes the scenario's");
     let fmi3 = Description { fmi_version: "3.0".into(), ..ok };
-    assert!(check(&fmi3, 0.001, true).unwrap_err().contains("FMI 3.0"));
+    assert!(check(&fmi3, 0.001, true, false).unwrap_err().contains("FMI 3.0"));
 }

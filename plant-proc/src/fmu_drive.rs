@@ -2,9 +2,9 @@
 //! endpoint's [`Drive`] over `fmu`. `read` gets the mapped outputs at t_k (a NaN or an absurd
 //! value is the endpoint's FEEDBACK_INVALID fault, as for any drive), `write` sets the torques
 //! and calls doStep(t_k, h) — its wall time is the report's plant step — and an FMU call that
-//! fails is a drive fault naming the FMU and the call. Safe-stop zeroes the torques and steps:
-//! an FMU plant brakes only as its model does under zero torque (it has no brake input), and is
-//! at rest when |u| and |r| are below 1 mm/s and 1 mrad/s.
+//! fails is a drive fault naming the FMU and the call. Safe-stop zeroes the torques and sets the
+//! mapped `brake` input to 1 (the model's own brake; an FMU without one only coasts, and the
+//! endpoint's braking bound says so); the robot is at rest when u and r read exactly 0.
 
 use contract::endpoint::drive::{fault_code, fault_kind, WHOLE_DRIVE};
 use contract::endpoint::{Applied, Drive, DriveFault, Feedback};
@@ -38,6 +38,7 @@ pub struct FmuDrive {
     out_buf: Vec<f64>,
     torque: [Link; 2],
     torque_vr: [u32; 2],
+    brake: Option<Link>,
     h_s: f64,
     /// A failed call, reported by the next `read` (write cannot return one).
     failed: Option<DriveFault>,
@@ -68,6 +69,7 @@ impl FmuDrive {
             outputs,
             torque_vr: [torque[0].vr, torque[1].vr],
             torque,
+            brake: map.link("brake").cloned(),
             h_s,
             failed: None,
             last: Feedback::default(),
@@ -82,9 +84,13 @@ impl FmuDrive {
         DriveFault { code: fault_code(WHOLE_DRIVE, fault_kind::OTHER, 0), what }
     }
 
-    fn step(&mut self, t_s: f64, wheel_nm: [f64; 2]) {
+    fn step(&mut self, t_s: f64, wheel_nm: [f64; 2], brake: bool) {
         let v = [self.torque[0].to_fmu_value(wheel_nm[0]), self.torque[1].to_fmu_value(wheel_nm[1])];
-        let ok = self.fmu.set_real(&self.torque_vr, &v).is_ok() && self.fmu.do_step(t_s, self.h_s).is_ok();
+        let mut ok = self.fmu.set_real(&self.torque_vr, &v).is_ok();
+        if let Some(b) = &self.brake {
+            ok &= self.fmu.set_real(&[b.vr], &[b.to_fmu_value(f64::from(u8::from(brake)))]).is_ok();
+        }
+        ok = ok && self.fmu.do_step(t_s, self.h_s).is_ok();
         if !ok && self.failed.is_none() {
             self.failed = Some(Self::fault(self.what_step));
         }
@@ -123,16 +129,16 @@ impl Drive for FmuDrive {
     }
 
     fn write(&mut self, _k: u64, t_s: f64, wheel_nm: [f64; 2]) -> Applied {
-        self.step(t_s, wheel_nm);
+        self.step(t_s, wheel_nm, false);
         Applied { wheel_nm, saturated: false }
     }
 
     fn safe_stop(&mut self, _k: u64, t_s: f64) -> Applied {
-        self.step(t_s, [0.0; 2]);
+        self.step(t_s, [0.0; 2], true);
         Applied::default()
     }
 
     fn at_rest(&self) -> bool {
-        self.last.u_mps.abs() < 1e-3 && self.last.r_radps.abs() < 1e-3
+        self.last.u_mps == 0.0 && self.last.r_radps == 0.0
     }
 }

@@ -14,7 +14,9 @@ use clap::Parser;
 use common::plant::Plant;
 use common::scenario::{MissPolicy, Scenario};
 use contract::alloc_count::CountingAlloc;
-use contract::endpoint::{self, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint, PlantTransport};
+use contract::endpoint::{
+    self, Drive as _, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint, PlantTransport,
+};
 use contract::ipc::{self, Services};
 use contract::{role, Status};
 use peer::PeerArgs;
@@ -128,6 +130,12 @@ fn run() -> Result<()> {
         h_s,
     );
 
+    // an FMU is loaded, checked and mapped before anything opens: a model that cannot serve is a
+    // configuration error (exit 2) naming the file, the variable and the reason
+    let fmu_drive = match (&a.fmu, &a.map) {
+        (Some(file), Some(map)) => Some(fmu_plant(file, map, h_s, pose)?),
+        _ => None,
+    };
     let node = ipc::node(&a.peer.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "plant-proc")?;
     let transport = IpcPlantTransport::open(&svc)?;
@@ -142,11 +150,8 @@ fn run() -> Result<()> {
         settings: peer::settings::plant(&scn, &cfg, pose, None),
         ..Default::default()
     };
-    if let (Some(file), Some(map)) = (&a.fmu, &a.map) {
-        // the FMU is loaded, checked and mapped before READY: a model that cannot serve is a
-        // configuration error (exit 2) naming the file, the variable and the reason
-        let drive = fmu_plant(file, map, h_s, pose)?;
-        eprintln!("plant-proc: the plant is the FMU {} (doStep timed as the plant step)", file.display());
+    if let Some(drive) = fmu_drive {
+        eprintln!("plant-proc: the plant is the FMU {} (doStep timed as the plant step)", drive.name());
         return serve(PlantEndpoint::new(cfg, drive, MonotonicClock, transport, status), &stop);
     }
     match a.test_misbehave {
@@ -161,8 +166,10 @@ fn run() -> Result<()> {
 /// The FMU plant, loaded, checked and mapped; a refusal is a configuration error (exit 2).
 fn fmu_plant(file: &std::path::Path, map: &std::path::Path, h_s: f64, pose: [f64; 3]) -> Result<fmu_drive::FmuDrive> {
     let config = |flag: &str, message: String| common::ConfigError::Parse { file: flag.into(), message };
-    let fmu = fmu::Fmu::open(file, h_s).map_err(|e| config("--fmu", e.to_string()))?;
     let text = std::fs::read_to_string(map).with_context(|| format!("reading {}", map.display()))?;
+    let tool =
+        fmu::mapping::execution_tool_provided(&text).map_err(|e| config("--map", format!("{}: {e}", map.display())))?;
+    let fmu = fmu::Fmu::open(file, h_s, tool).map_err(|e| config("--fmu", e.to_string()))?;
     let mapping = fmu::mapping::resolve(&text, &fmu.description)
         .map_err(|e| config("--map", format!("{} (for {}): {e}", map.display(), file.display())))?;
     if mapping.role != fmu::mapping::Role::Plant {

@@ -93,7 +93,12 @@ fn export(a: ExportArgs) -> Outcome {
 fn package(what: &What, scn: &common::scenario::Scenario, so: &Path, out: &Path) -> Result<u64> {
     let scenario_toml = scn.to_toml().map_err(|e| anyhow!("the scenario as TOML: {e}"))?;
     let wmr_toml = match what {
-        What::Plant => "what = \"plant\"\n".to_string(),
+        // the brake brings the robot to rest within the rig's limits, as plant-proc's safe-stop does
+        What::Plant => format!(
+            "what = \"plant\"\nbrake_decel_mps2 = {:?}\nbrake_alpha_radps2 = {:?}\n",
+            contract::timing::BRAKE_DECEL_MPS2,
+            contract::timing::BRAKE_ALPHA_RADPS2
+        ),
         What::Controller(k) => format!("what = \"controller\"\ncontroller = \"{}\"\n", k.name()),
     };
     // the same scenario and model give the same GUID (a master may cache by it)
