@@ -1,27 +1,36 @@
 #!/usr/bin/env bash
-# Installs what the build needs beyond the Rust toolchain: pkg-config and fontconfig/freetype
-# headers (plotters draws its PNG text through them), iproute2 and util-linux (the two-machines
-# tests: ip netns, unshare), Slurm and munge (the cluster test), iceoryx2's Python binding, the
-# MCAP Python reader and junitparser, SQLite's library (the run index) and Chromium (the
-# pages' test, in a headless browser). Idempotent; needs root (or sudo) only when
-# something is missing. cyclictest (rt-tests) is optional and only used by `supervisor bench`.
+# Installs what the build needs beyond the Rust toolchain: pkg-config, fontconfig/freetype headers
+# (plotters draws its PNG text through them), SQLite's library (the run index) and libclang (the
+# fmi crate's bindgen build: FMU import). With --tests (scripts/test.sh, CI) also what only the
+# tests use: iproute2 and util-linux (the two-machines tests: ip netns, unshare), Slurm and munge
+# (the cluster test), Chromium (the pages' test, headless), iceoryx2's Python binding, the MCAP
+# Python reader, junitparser, FMPy and pythonfmu (the FMU tests' independent importer, validator
+# and exporter). Idempotent; needs root (or sudo) only when something is missing. cyclictest
+# (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
+# --tests: also what only the test suite uses (scripts/test.sh and CI pass it; main.sh does not)
+tests=0
+[ "${1:-}" = "--tests" ] && tests=1
 need=()
 command -v pkg-config >/dev/null 2>&1 || need+=(pkg-config)
 pkg-config --exists fontconfig 2>/dev/null || need+=(libfontconfig1-dev)
 pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
-# the two-machines tests: network namespaces and veth pairs (ip), private mounts (unshare)
-command -v ip >/dev/null 2>&1 || need+=(iproute2)
-command -v unshare >/dev/null 2>&1 || need+=(util-linux)
-# the cluster test: a one-node Slurm (scripts/slurm/local-cluster.sh), without systemd
-command -v slurmctld >/dev/null 2>&1 || need+=(slurmctld)
-command -v slurmd >/dev/null 2>&1 || need+=(slurmd)
-command -v sbatch >/dev/null 2>&1 || need+=(slurm-client)
-command -v munged >/dev/null 2>&1 || need+=(munge)
 # the run index: rusqlite links the system's SQLite (no C build of a bundled copy)
 pkg-config --exists sqlite3 2>/dev/null || need+=(libsqlite3-dev)
-# the pages' test: report.html and suite.html opened by a real browser, headless, offline
-command -v chromium >/dev/null 2>&1 || need+=(chromium)
+# FMU import: fmi-sys generates its FMI bindings with bindgen, which loads libclang
+dpkg -s libclang-dev >/dev/null 2>&1 || need+=(libclang-dev)
+if [ "$tests" = 1 ]; then
+  # the two-machines tests: network namespaces and veth pairs (ip), private mounts (unshare)
+  command -v ip >/dev/null 2>&1 || need+=(iproute2)
+  command -v unshare >/dev/null 2>&1 || need+=(util-linux)
+  # the cluster test: a one-node Slurm (scripts/slurm/local-cluster.sh), without systemd
+  command -v slurmctld >/dev/null 2>&1 || need+=(slurmctld)
+  command -v slurmd >/dev/null 2>&1 || need+=(slurmd)
+  command -v sbatch >/dev/null 2>&1 || need+=(slurm-client)
+  command -v munged >/dev/null 2>&1 || need+=(munge)
+  # the pages' test: report.html and suite.html opened by a real browser, headless, offline
+  command -v chromium >/dev/null 2>&1 || need+=(chromium)
+fi
 if [ ${#need[@]} -gt 0 ]; then
   echo "deps: installing ${need[*]}"
   SUDO=""
@@ -29,19 +38,31 @@ if [ ${#need[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need[@]}" </dev/null
 fi
-# iceoryx2's Python binding, for the Python example plant and its test
-if ! python3 -c "import iceoryx2" >/dev/null 2>&1; then
-  echo "deps: installing the iceoryx2 Python binding (pip install iceoryx2==0.10.0)"
-  python3 -m pip install --quiet "iceoryx2==0.10.0" </dev/null
-fi
-# the MCAP reference reader, the independent check of a recording cut by a killed supervisor
-if ! python3 -c "import mcap" >/dev/null 2>&1; then
-  echo "deps: installing the MCAP Python reader (pip install mcap==1.6.0)"
-  python3 -m pip install --quiet "mcap==1.6.0" </dev/null
-fi
-# an independent JUnit reader, the check of `supervisor test --junit`
-if ! python3 -c "import junitparser" >/dev/null 2>&1; then
-  echo "deps: installing the JUnit reader (pip install junitparser==3.2.0)"
-  python3 -m pip install --quiet "junitparser==3.2.0" </dev/null
+if [ "$tests" = 1 ]; then
+  # iceoryx2's Python binding, for the Python example plant and its test
+  if ! python3 -c "import iceoryx2" >/dev/null 2>&1; then
+    echo "deps: installing the iceoryx2 Python binding (pip install iceoryx2==0.10.0)"
+    python3 -m pip install --quiet "iceoryx2==0.10.0" </dev/null
+  fi
+  # the MCAP reference reader, the independent check of a recording cut by a killed supervisor
+  if ! python3 -c "import mcap" >/dev/null 2>&1; then
+    echo "deps: installing the MCAP Python reader (pip install mcap==1.6.0)"
+    python3 -m pip install --quiet "mcap==1.6.0" </dev/null
+  fi
+  # an independent JUnit reader, the check of `supervisor test --junit`
+  if ! python3 -c "import junitparser" >/dev/null 2>&1; then
+    echo "deps: installing the JUnit reader (pip install junitparser==3.2.0)"
+    python3 -m pip install --quiet "junitparser==3.2.0" </dev/null
+  fi
+  # the FMU tests: FMPy validates the exported FMUs and closes their loop; pythonfmu builds a
+  # controller FMU with a tool that is not ours
+  if ! python3 -c "import fmpy" >/dev/null 2>&1; then
+    echo "deps: installing FMPy (pip install fmpy==0.3.32)"
+    python3 -m pip install --quiet "fmpy==0.3.32" </dev/null
+  fi
+  if ! python3 -c "import pythonfmu" >/dev/null 2>&1; then
+    echo "deps: installing pythonfmu (pip install pythonfmu==0.7.0)"
+    python3 -m pip install --quiet "pythonfmu==0.7.0" </dev/null
+  fi
 fi
 command -v cargo >/dev/null 2>&1 || { echo "deps: cargo not found: install the Rust toolchain (rustup)" >&2; exit 1; }

@@ -4,7 +4,7 @@
 # they are built first, in the same (debug) profile as the tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/deps.sh
+scripts/deps.sh --tests
 # --lib: the FMU export cdylib (libfmu_export.so) beside the binaries, for `supervisor fmu export`
 cargo build --workspace --bins --examples --lib
 # the tests' own runs stay out of the user's run index (runs/index.sqlite); the tests of the

@@ -9,9 +9,10 @@
 //! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
 //! mismatch (the message names both versions).
 
+#[cfg(feature = "fmu")]
 mod fmu_law;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Parser;
 use common::control::{AnyController, Controller, ControllerKind, Measurement};
 use common::inject::ControllerFaults;
@@ -114,13 +115,16 @@ impl ControlLaw for Law {
     }
 }
 
+#[cfg(feature = "fmu")]
 fn law_file(a: &Args) -> String {
     a.fmu.as_ref().map_or(String::new(), |f| f.display().to_string())
 }
 
 /// The FMU controller, loaded, checked and mapped; a refusal is a configuration error (exit 2).
 /// Its torques carry the id of `--controller` (the law the settings agreement names).
+#[cfg(feature = "fmu")]
 fn fmu_controller(file: &std::path::Path, map: &std::path::Path, scn: &Scenario, id: u32) -> Result<fmu_law::FmuLaw> {
+    use anyhow::Context;
     let config = |flag: &str, message: String| common::ConfigError::Parse { file: flag.into(), message };
     let text = std::fs::read_to_string(map).with_context(|| format!("reading {}", map.display()))?;
     let tool =
@@ -151,9 +155,21 @@ fn run() -> Result<()> {
     }
     // an FMU is loaded, checked and mapped before anything opens: one that cannot serve is a
     // configuration error (exit 2) naming the file, the variable and the reason
+    #[cfg(feature = "fmu")]
     let fmu_law = match (&a.fmu, &a.map) {
         (Some(file), Some(map)) => Some(fmu_controller(file, map, &scn, a.controller.id())?),
         _ => None,
+    };
+    #[cfg(not(feature = "fmu"))]
+    let fmu_law: Option<Law> = match a.fmu {
+        Some(_) => return Err(common::ConfigError::Parse {
+            file: "--fmu".into(),
+            message:
+                "this controller-proc is built without FMU import (cargo build -p controller-proc, default features)"
+                    .into(),
+        }
+        .into()),
+        None => None,
     };
     let node = ipc::node(&a.peer.run_id, contract::names::node_name::CONTROLLER)?;
     let svc = match Services::open(&node, "controller-proc") {
@@ -188,6 +204,7 @@ fn run() -> Result<()> {
         give_up_ns: timing::CONTROLLER_GIVE_UP_NS,
     };
     let sum = match fmu_law {
+        #[cfg(feature = "fmu")]
         Some(law) => {
             eprintln!("controller-proc: the controller is the FMU {}", law_file(&a));
             let mut ep = ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status);
@@ -195,6 +212,9 @@ fn run() -> Result<()> {
             eprintln!("{}", ep.law.summary());
             sum
         }
+        // (without the feature fmu_law is always None: --fmu is refused above)
+        #[cfg(not(feature = "fmu"))]
+        Some(law) => ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status).run(&stop),
         None => {
             let law = Law {
                 ctrl: build_controller(&scn, a.controller),

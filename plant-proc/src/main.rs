@@ -5,6 +5,7 @@
 //! Exit codes: 0 run done, 2 bad configuration, 5 IPC or internal error, 6 contract-version
 //! mismatch (the message names both versions).
 
+#[cfg(feature = "fmu")]
 mod fmu_drive;
 mod misbehave;
 mod sim_drive;
@@ -14,9 +15,7 @@ use clap::Parser;
 use common::plant::Plant;
 use common::scenario::{MissPolicy, Scenario};
 use contract::alloc_count::CountingAlloc;
-use contract::endpoint::{
-    self, Drive as _, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint, PlantTransport,
-};
+use contract::endpoint::{self, IpcPlantTransport, MonotonicClock, PlantConfig, PlantEndpoint, PlantTransport};
 use contract::ipc::{self, Services};
 use contract::{role, Status};
 use peer::PeerArgs;
@@ -132,10 +131,19 @@ fn run() -> Result<()> {
 
     // an FMU is loaded, checked and mapped before anything opens: a model that cannot serve is a
     // configuration error (exit 2) naming the file, the variable and the reason
+    #[cfg(feature = "fmu")]
     let fmu_drive = match (&a.fmu, &a.map) {
         (Some(file), Some(map)) => Some(fmu_plant(file, map, h_s, pose)?),
         _ => None,
     };
+    #[cfg(not(feature = "fmu"))]
+    if a.fmu.is_some() {
+        return Err(common::ConfigError::Parse {
+            file: "--fmu".into(),
+            message: "this plant-proc is built without FMU import (cargo build -p plant-proc, default features)".into(),
+        }
+        .into());
+    }
     let node = ipc::node(&a.peer.run_id, contract::names::node_name::PLANT)?;
     let svc = Services::open(&node, "plant-proc")?;
     let transport = IpcPlantTransport::open(&svc)?;
@@ -150,7 +158,9 @@ fn run() -> Result<()> {
         settings: peer::settings::plant(&scn, &cfg, pose, None),
         ..Default::default()
     };
+    #[cfg(feature = "fmu")]
     if let Some(drive) = fmu_drive {
+        use contract::endpoint::Drive as _;
         eprintln!("plant-proc: the plant is the FMU {} (doStep timed as the plant step)", drive.name());
         return serve(PlantEndpoint::new(cfg, drive, MonotonicClock, transport, status), &stop);
     }
@@ -164,6 +174,7 @@ fn run() -> Result<()> {
 }
 
 /// The FMU plant, loaded, checked and mapped; a refusal is a configuration error (exit 2).
+#[cfg(feature = "fmu")]
 fn fmu_plant(file: &std::path::Path, map: &std::path::Path, h_s: f64, pose: [f64; 3]) -> Result<fmu_drive::FmuDrive> {
     let config = |flag: &str, message: String| common::ConfigError::Parse { file: flag.into(), message };
     let text = std::fs::read_to_string(map).with_context(|| format!("reading {}", map.display()))?;

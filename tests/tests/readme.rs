@@ -41,7 +41,7 @@ fn readme_commands() -> Vec<String> {
 }
 
 fn help_of(sub: &str) -> String {
-    let out = supervisor().args([sub, "--help"]).output().unwrap();
+    let out = supervisor().args(sub.split(' ')).arg("--help").output().unwrap();
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
@@ -102,14 +102,16 @@ fn a_run_folder(dir: &std::path::Path) -> String {
     f.display().to_string()
 }
 
-/// Shard files into the test's folder, scenarios from the repository.
+/// Shard files and FMUs into the test's folder, scenarios and examples from the repository.
 fn with_paths(words: Vec<String>, dir: &std::path::Path) -> Vec<String> {
     words
         .into_iter()
         .map(|w| {
             if w.ends_with(".json") && w.starts_with('s') {
                 dir.join(&w).display().to_string()
-            } else if w.starts_with("scenarios/") {
+            } else if w.ends_with(".fmu") {
+                dir.join(&w).display().to_string()
+            } else if w.starts_with("scenarios/") || w.starts_with("examples/") {
                 repo().join(&w).display().to_string()
             } else {
                 w
@@ -142,7 +144,12 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
         if line.starts_with("S=") {
             continue;
         }
-        let sub = line.split_whitespace().nth(1).unwrap().to_string();
+        // `fmu export`: a subcommand's own subcommand (its second word is no flag)
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let sub = match words.get(2) {
+            Some(w) if words[1] == "fmu" && !w.starts_with('-') => format!("{} {w}", words[1]),
+            _ => words[1].to_string(),
+        };
         let help = helps.entry(sub.clone()).or_insert_with(|| help_of(&sub));
         for flag in line.split_whitespace().filter(|w| w.starts_with("--")) {
             let flag = flag.trim_start_matches('[').split('=').next().unwrap();
