@@ -225,6 +225,12 @@ fn run() -> Result<()> {
             ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status).run(&stop)
         }
     };
+    print_end(&sum);
+    Ok(())
+}
+
+/// What the run's end says: the refusals, a late START, failed sends, a plant gone silent.
+fn print_end(sum: &contract::controller::ControllerSummary) {
     peer::print_violations(NAME, &sum.violations);
     if sum.before_start > 0 {
         eprintln!("controller-proc: warning: {} states came before START (answered; START was late)", sum.before_start);
@@ -238,5 +244,4 @@ fn run() -> Result<()> {
             timing::CONTROLLER_GIVE_UP_NS / 1_000_000_000
         );
     }
-    Ok(())
 }

@@ -107,9 +107,7 @@ fn with_paths(words: Vec<String>, dir: &std::path::Path) -> Vec<String> {
     words
         .into_iter()
         .map(|w| {
-            if w.ends_with(".json") && w.starts_with('s') {
-                dir.join(&w).display().to_string()
-            } else if w.ends_with(".fmu") {
+            if (w.ends_with(".json") && w.starts_with('s')) || w.ends_with(".fmu") {
                 dir.join(&w).display().to_string()
             } else if w.starts_with("scenarios/") || w.starts_with("examples/") {
                 repo().join(&w).display().to_string()
