@@ -91,8 +91,12 @@ fn header(b: &mut String, rec: &Recording) {
     );
     let ending = match &r["run_end"] {
         Value::Object(e) => {
+            let cause = |c: &Value| match (c["cause"].as_str(), c["at_s"].as_f64()) {
+                (Some(w), Some(t)) => format!("{w} at t = {t:.3} s"),
+                _ => text(c),
+            };
             let causes: Vec<String> =
-                e.get("causes").and_then(Value::as_array).into_iter().flatten().map(text).collect();
+                e.get("causes").and_then(Value::as_array).into_iter().flatten().map(cause).collect();
             format!(
                 "{}{}",
                 text(&e["ending"]),

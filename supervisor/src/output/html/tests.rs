@@ -52,7 +52,7 @@ fn recording() -> Recording {
         mode: Mode::Rt,
         report: serde_json::json!({
             "run_id": "r<1>", "scenario": "u-shape", "controller": "smc", "outcome": "failed_deadline",
-            "exit_code": 6, "run_end": {"ending": "safe_stop", "causes": ["5 misses in a row"]},
+            "exit_code": 6, "run_end": {"ending": "safe_stop", "causes": ["5 misses in a row", {"cause": "deadline", "at_s": 1.0063}]},
             "peak_torque_nm": 4.125,
             "timing": {"mode": "real-time", "cycles": 3000, "deadline_us": 500.0,
                 "loop_latency_us": {"count": 3000, "p50": 27.295, "p99": 54.783, "max": 150.783},
@@ -71,7 +71,14 @@ fn the_run_page_says_what_report_json_says() {
     assert!(html.contains("id=\"outcome\">failed_deadline<"));
     assert!(html.contains("Run r&lt;1&gt;"), "escaped");
     // the numbers as report.json writes them, copyable text
-    for n in ["27.295", "54.783", "150.783", "4.125", "records_lost", "safe_stop (5 misses in a row)"] {
+    for n in [
+        "27.295",
+        "54.783",
+        "150.783",
+        "4.125",
+        "records_lost",
+        "safe_stop (5 misses in a row; deadline at t = 1.006 s)",
+    ] {
         assert!(html.contains(n), "{n} missing");
     }
     // path, funnel, torques, the latency histogram, misses per second, the time line: all drawn
