@@ -5,7 +5,7 @@
 use crate::*;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, Command, Stdio};
 
 /// The tests of this file run one at a time: each starts four to five processes that run at
 /// 1 kHz (drive-sim, drive-bridge, supervisor, controller-proc), and eight of those at once on two
@@ -43,10 +43,15 @@ pub fn bridge_config(dir: &Path, fw: &str) -> PathBuf {
 
 pub struct Sim {
     pub child: Child,
-    out: BufReader<ChildStdout>,
+    /// drive-sim's stdout, line by line, from a reader thread (so every wait has a bound).
+    out: std::sync::mpsc::Receiver<String>,
     /// Every line drive-sim printed so far (what `wait_for` read past included).
     pub log: String,
 }
+
+/// How long a test waits for a line of drive-sim before it fails with what it saw (a run that
+/// ended before the instant a test waits for must fail the test, never hang it).
+pub const SIM_WAIT: std::time::Duration = std::time::Duration::from_secs(120);
 
 impl Sim {
     /// Starts drive-sim and reads its output until it says `ready` (no sleeps).
@@ -65,31 +70,51 @@ impl Sim {
             c.args(["--fault", f]);
         }
         let mut child = c.stdout(Stdio::piped()).spawn().expect("drive-sim");
-        let out = BufReader::new(child.stdout.take().unwrap());
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        let (tx, out) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in stdout.lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
         // from here on Drop reaps it, whatever happens
         let mut sim = Sim { child, out, log: String::new() };
         sim.wait_for("drive-sim: ready", 1);
         sim
     }
-    /// Reads drive-sim's lines until `n` contain `pat`.
+    /// Reads drive-sim's lines until `n` contain `pat`; fails after [`SIM_WAIT`] with its log.
     pub fn wait_for(&mut self, pat: &str, n: usize) -> Vec<String> {
         let mut got = Vec::new();
-        let mut line = String::new();
+        let until = std::time::Instant::now() + SIM_WAIT;
         while got.len() < n {
-            line.clear();
-            assert!(self.out.read_line(&mut line).unwrap() > 0, "drive-sim ended; seen {got:?}");
+            let left = until.saturating_duration_since(std::time::Instant::now());
+            let line = match self.out.recv_timeout(left) {
+                Ok(l) => l,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    panic!("no `{pat}` ×{n} from drive-sim within {SIM_WAIT:?}; seen {got:?}; its log:\n{}", self.log)
+                }
+                Err(_) => panic!("drive-sim ended before `{pat}` ×{n}; seen {got:?}; its log:\n{}", self.log),
+            };
             self.log += &line;
+            self.log.push('\n');
             if line.contains(pat) {
                 got.push(line.trim().to_string());
             }
         }
         got
     }
-    pub fn stop(mut self) -> String {
+    pub fn stop(self) -> String {
         // SAFETY: plain kill(2) on our child.
         unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        // the reader thread ends with drive-sim's stdout (bounded: a drive-sim that ignores
+        // SIGTERM is killed by Drop after this)
         let mut rest = String::new();
-        std::io::Read::read_to_string(&mut self.out, &mut rest).unwrap();
+        while let Ok(l) = self.out.recv_timeout(SIM_WAIT) {
+            rest += &l;
+            rest.push('\n');
+        }
         rest
     }
 }
@@ -209,6 +234,9 @@ pub fn started_attached_run_with(
     let mut sup = supervisor()
         .args(["run", "--run-id", id, "--json", "--no-plots", "--attach", "--duration", "10", "--scenario"])
         .arg(scenario("u-shape.toml"))
+        // misses on a loaded machine must not end the run before the instant the test acts at
+        // (a test that gives its own --escalate-after gives it in `extra`)
+        .args(if extra.contains(&"--escalate-after") { &[][..] } else { &["--escalate-after", "1000000"][..] })
         .args(extra)
         .arg("--out")
         .arg(dir.join("run"))
