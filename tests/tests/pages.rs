@@ -156,6 +156,17 @@ fn the_run_pages_of_a_passing_a_failed_and_a_recovered_run_render_and_are_indexe
         assert!(ids.contains(&id.as_str()), "{id} not in the index: {ids:?}");
     }
     assert_eq!(rows.as_array().unwrap().len(), 3, "the recovered folder joined once: {rows:#}");
+    // the key metrics are the report's (a misspelt path would be null for every run)
+    let row = rows.as_array().unwrap().iter().find(|r| r["run_id"] == ok.as_str()).unwrap();
+    for m in [
+        "rms_error_m_after_1s",
+        "peak_torque_nm",
+        "timing.loop_latency_us.p99",
+        "timing.cycles",
+        "timing.deadline_misses.total",
+    ] {
+        assert!(row["metrics"][m].is_number(), "{m}: {:#}", row["metrics"]);
+    }
     let failed = runs_cmd(&index, &["--outcome", "failed_deadline"]);
     assert!(String::from_utf8_lossy(&failed.stdout).contains("1 runs"), "{failed:?}");
     let _ = std::fs::remove_dir_all(&dir);

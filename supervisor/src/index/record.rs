@@ -19,7 +19,7 @@ pub const KEY_METRICS: &[&str] = &[
     "timing.loop_latency_us.p99",
     "timing.wake_lateness_us.p99",
     "timing.deadline_misses.total",
-    "timing.ticks",
+    "timing.cycles",
 ];
 
 /// Registers the run of `report` (report.json of the folder `folder`); its row id.
