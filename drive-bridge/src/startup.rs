@@ -56,6 +56,12 @@ fn feed_and_wait(buses: &mut [Bus], axes: &[Axis], stop: &AtomicBool) -> Result<
     Ok(())
 }
 
+/// How long an unanswered remote request (Get_Version, Get_Error) waits before it is asked
+/// again. An answer can be lost on the host's side of the bus (a USB-CAN adapter that overflows,
+/// a corrupted line), and a drive answers a request once: asking once would turn one lost frame
+/// into a refused start-up. Reads only, so asking again changes nothing on the drive.
+const REASK_NS: u64 = 100_000_000;
+
 /// Step 1: every axis's firmware line. On 0.5.6 a silent axis is what is expected, so the wait
 /// there is only until the heartbeats come (an answer would have arrived with them).
 fn check_versions(
@@ -68,14 +74,19 @@ fn check_versions(
 ) -> Result<(), StartupError> {
     let refused = |axes| StartupError::Refused { timeout_ms: 0, axes };
     let asked = now_ns();
+    let mut last_asked = asked;
     for a in axes {
         buses[a.bus].send(cansimple::request(a.node, cmd::GET_VERSION));
     }
     loop {
         let mut wrong = Vec::new();
         let mut waiting = Vec::new();
+        let reask = now_ns().saturating_sub(last_asked) > REASK_NS;
         for (i, a) in axes.iter().enumerate() {
             let version = a.shared.version().filter(|&(_, t)| t > asked).map(|(v, _)| v);
+            if version.is_none() && reask {
+                buses[a.bus].try_send(cansimple::request(a.node, cmd::GET_VERSION));
+            }
             let at = where_(i, a, bus_names);
             match (fw, version) {
                 (_, Some(v)) if !fw.matches(v.fw[0], v.fw[1], v.fw[2]) => wrong.push(format!(
@@ -91,6 +102,9 @@ fn check_versions(
                 }
                 _ => {}
             }
+        }
+        if reask {
+            last_asked = now_ns();
         }
         if !wrong.is_empty() {
             return Err(refused(wrong));
@@ -160,7 +174,8 @@ pub fn start(
         b.send(cansimple::set_axis_state(a.node, u32::from(axis_state::CLOSED_LOOP_CONTROL)));
     }
     let asked = now_ns();
-    let mut error_asked = vec![false; axes.len()];
+    // when Get_Error was last asked of each axis (0: not yet)
+    let mut error_asked_ns = vec![0u64; axes.len()];
     loop {
         let refused: Vec<String> =
             axes.iter().enumerate().filter_map(|(i, a)| pending(fw, i, a, bus_names, asked)).collect();
@@ -168,13 +183,21 @@ pub fn start(
             return Ok(());
         }
         if fw == Firmware::V0_6 {
-            // an axis that came back in IDLE or with errors: ask why, once, so the refusal names
-            // the disarm reason
+            // an axis that came back in IDLE or with errors: ask why (again while unanswered), so
+            // the refusal names the disarm reason
             for (i, a) in axes.iter().enumerate() {
                 let hb = a.shared.heartbeat().unwrap_or_default();
                 let answered = hb.at_ns > asked;
-                if answered && (hb.axis_error != 0 || hb.state != axis_state::CLOSED_LOOP_CONTROL) && !error_asked[i] {
-                    error_asked[i] = buses[a.bus].try_send(cansimple::request(a.node, cmd::GET_ERROR));
+                let known = AxisShared::words(&a.shared.error).is_some_and(|(_, _, t)| t > asked);
+                let due = error_asked_ns[i] == 0 || now_ns().saturating_sub(error_asked_ns[i]) > REASK_NS;
+                let armed_fine = hb.axis_error == 0 && hb.state == axis_state::CLOSED_LOOP_CONTROL;
+                if answered
+                    && !armed_fine
+                    && !known
+                    && due
+                    && buses[a.bus].try_send(cansimple::request(a.node, cmd::GET_ERROR))
+                {
+                    error_asked_ns[i] = now_ns();
                 }
             }
         }

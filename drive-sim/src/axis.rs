@@ -41,6 +41,8 @@ pub struct SimAxis {
     pub bad_encoder: Option<f32>,
     /// Fault `freeze`: the estimate it repeats (position, velocity).
     pub frozen: Option<(f32, f32)>,
+    /// Fault `unanswered`: how many more remote requests go unanswered.
+    pub unanswered: u32,
     /// Answers to remote requests, sent with the axis's next frames.
     pub replies: [Option<Frame>; 4],
 }
@@ -89,6 +91,7 @@ impl SimAxis {
             refuse_closed_loop: false,
             bad_encoder: None,
             frozen: None,
+            unanswered: 0,
             replies: [None; 4],
         }
     }
@@ -112,6 +115,10 @@ impl SimAxis {
             cmd::GET_BUS_VOLTAGE_CURRENT => self.bus_frame(),
             _ => return,
         };
+        if self.unanswered > 0 {
+            self.unanswered -= 1;
+            return;
+        }
         self.reply(f);
     }
 

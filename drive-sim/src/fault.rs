@@ -14,6 +14,8 @@
 //!   coming, their values stand still: a frozen encoder, or a drive that lost its sensor);
 //! - `at=2s axis=1 backlog=50ms`: from `at`, the adapter of the axis's bus holds every frame for
 //!   the host and hands them over at once every 50 ms (a USB-CAN adapter's backlog);
+//! - `axis=1 unanswered=2`: the axis's answers to its first 2 remote requests are lost (as a
+//!   USB-CAN adapter that overflows loses them; the drive answered once);
 //! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
 
 use anyhow::{bail, Context, Result};
@@ -35,6 +37,8 @@ pub struct Fault {
     pub freeze: bool,
     /// From `at`, the adapter of the axis's bus hands the host its frames every this many ms.
     pub backlog_ms: u64,
+    /// The axis's answers to its first this many remote requests are lost.
+    pub unanswered: u32,
     pub drop_every: u64,
     pub corrupt_every: u64,
     pub done: bool,
@@ -87,10 +91,13 @@ pub fn parse(s: &str, v6: bool) -> Result<Fault> {
                 })?;
             }
             "bel" => f.bel = true,
+            "unanswered" => {
+                f.unanswered = v.parse().with_context(|| format!("--fault {s}: unanswered={v}: a count of requests"))?
+            }
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
             ),
         }
     }

@@ -353,7 +353,8 @@ fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], buses: &mut Buses, t
     }
 }
 
-/// The axes of the config, as the firmware `fw` answering `version`; `refuse` faults set.
+/// The axes of the config, as the firmware `fw` answering `version`; `refuse` and `unanswered`
+/// faults set.
 fn sim_axes(
     cfg: &BridgeConfig,
     fw: Firmware,
@@ -371,9 +372,10 @@ fn sim_axes(
             s
         })
         .collect();
-    for f in faults.iter_mut().filter(|f| f.refuse) {
+    for f in faults.iter_mut().filter(|f| f.refuse || f.unanswered > 0) {
         if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
-            x.refuse_closed_loop = true;
+            x.refuse_closed_loop |= f.refuse;
+            x.unanswered = f.unanswered;
         }
         f.done = true;
     }

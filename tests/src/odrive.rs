@@ -162,6 +162,12 @@ pub fn scenario_without_plant_watchdog(dir: &Path) -> PathBuf {
 /// policy does not escalate (debug builds of eight processes on two cores miss deadlines; the
 /// tests are about faults, and misses are in the report).
 pub fn run_attached(id: &str, dir: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
+    try_run_attached(id, dir, extra).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// [`run_attached`], a run without a report an error (the supervisor's stderr) for the test to
+/// report with what else it knows (the bridge's stderr, say).
+pub fn try_run_attached(id: &str, dir: &Path, extra: &[&str]) -> Result<(i32, serde_json::Value), String> {
     let out = supervisor()
         .args([
             "run",
@@ -181,8 +187,10 @@ pub fn run_attached(id: &str, dir: &Path, extra: &[&str]) -> (i32, serde_json::V
         .output()
         .unwrap();
     let rep = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
-    assert!(!rep.is_null(), "no report: {}", String::from_utf8_lossy(&out.stderr));
-    (out.status.code().unwrap_or(-1), rep)
+    if rep.is_null() {
+        return Err(format!("no report: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    Ok((out.status.code().unwrap_or(-1), rep))
 }
 
 pub fn csv(p: &Path) -> Vec<Vec<f64>> {
@@ -198,6 +206,23 @@ pub fn csv(p: &Path) -> Vec<Vec<f64>> {
 /// A bridge that gets as far as READY (it would wait for a START that never comes) is killed
 /// and the test fails, instead of hanging.
 pub fn startup_only(fw: &str, faults: &[&str], sim_args: &[&str]) -> (Option<i32>, String) {
+    match startup(fw, faults, sim_args) {
+        Startup::Through(all) => panic!("{fw} {sim_args:?}: start-up went through: {all}"),
+        Startup::Ended(code, all) => (code, all),
+    }
+}
+
+/// How the bridge's start-up against drive-sim ended.
+pub enum Startup {
+    /// It brought every axis to closed loop (then it was killed); its stderr up to there.
+    Through(String),
+    /// It exited (exit code, stderr).
+    Ended(Option<i32>, String),
+}
+
+/// The bridge's start-up alone against drive-sim, until every axis is in closed loop (the
+/// bridge is killed there: it would wait for a START that never comes) or the bridge exits.
+pub fn startup(fw: &str, faults: &[&str], sim_args: &[&str]) -> Startup {
     let dir = temp_dir("ods");
     let cfg = bridge_config(&dir, fw);
     let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), faults, sim_args);
@@ -205,18 +230,18 @@ pub fn startup_only(fw: &str, faults: &[&str], sim_args: &[&str]) -> (Option<i32
     let mut err = BufReader::new(br.stderr.take().unwrap());
     let (mut all, mut line) = (String::new(), String::new());
     while err.read_line(&mut line).unwrap() > 0 {
+        all += &line;
         if line.contains("axes in CLOSED_LOOP_CONTROL") {
             let _ = br.kill();
             let _ = br.wait();
             sim.stop();
-            panic!("{fw} {sim_args:?}: start-up went through: {all}{line}");
+            return Startup::Through(all);
         }
-        all += &line;
         line.clear();
     }
     let st = br.wait().unwrap();
     sim.stop();
-    (st.code(), all)
+    Startup::Ended(st.code(), all)
 }
 
 /// `supervisor run --attach --json` of 10 s into `dir/run`, read until it says the run started

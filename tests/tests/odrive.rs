@@ -258,6 +258,20 @@ fn startup_is_refused_when_an_axis_does_not_reach_closed_loop() {
     }
 }
 
+/// An answer lost on the host's side of the bus (an adapter that overflowed, a corrupted line)
+/// does not refuse the start-up: the bridge asks again. Axis 1 loses the answers to its first
+/// two requests (on 0.6 Get_Version; 0.5.6 answers none, and asks nothing it needs).
+#[test]
+fn a_lost_answer_is_asked_again_and_the_start_up_goes_through() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        match startup(fw, &["axis=1 unanswered=2"], &[]) {
+            Startup::Through(_) => {}
+            Startup::Ended(code, err) => panic!("{fw}: start-up refused ({code:?}): {err}"),
+        }
+    }
+}
+
 /// A drive of the other firmware line, or of a 0.6 successor, is refused at start-up, naming
 /// the axis and both versions; the drives are never armed.
 #[test]
@@ -365,12 +379,16 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
         let dir = temp_dir("odx");
         let cfg = bridge_config(&dir, fw);
         let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["corrupt-every=97", "drop-every=89"]);
-        let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
-        let (code, rep) = run_attached(&id, &dir, &["--duration", "2", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
+        let mut br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
+        let run = try_run_attached(&id, &dir, &["--duration", "2", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
+        if run.is_err() {
+            let _ = br.kill();
+        }
         let out = br.wait_with_output().unwrap();
         sim.stop();
-        assert_eq!(code, 0, "{fw}: {rep:#}");
         let err = String::from_utf8_lossy(&out.stderr);
+        let (code, rep) = run.unwrap_or_else(|e| panic!("{fw}: {e}\ndrive-bridge: {err}"));
+        assert_eq!(code, 0, "{fw}: {rep:#}");
         let bad: u64 =
             err.lines().filter_map(|l| l.split(" in, ").nth(1)?.split(" ").next()?.parse::<u64>().ok()).sum();
         assert!(bad > 0, "{fw}: no bad line counted: {err}");
