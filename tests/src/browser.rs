@@ -26,6 +26,13 @@ fn chromium(profile: &Path, args: &[String]) -> std::process::Output {
     out
 }
 
+/// A console line of Chromium's log that is the page's: not one of Chromium's own pages'
+/// (`source: chrome://…`, such as its "Slow network is detected" from the resources of its
+/// compose box, logged once on a loaded machine), which are the browser's, not ours.
+fn page_console(line: &str) -> bool {
+    line.contains(":CONSOLE") && !line.contains("source: chrome://") && !line.contains("source: chrome-extension://")
+}
+
 /// Opens `page` from disk, offline: its DOM, its console and a screenshot beside it (`.png`).
 pub fn render(page: &Path) -> Rendered {
     let page = std::path::absolute(page).unwrap();
@@ -33,7 +40,7 @@ pub fn render(page: &Path) -> Rendered {
     let url = format!("file://{}", page.display());
     let out = chromium(&profile, &["--dump-dom".into(), url.clone()]);
     let console: Vec<String> =
-        String::from_utf8_lossy(&out.stderr).lines().filter(|l| l.contains(":CONSOLE")).map(str::to_string).collect();
+        String::from_utf8_lossy(&out.stderr).lines().filter(|l| page_console(l)).map(str::to_string).collect();
     let screenshot = page.with_extension("png");
     chromium(&profile, &[format!("--screenshot={}", screenshot.display()), "--window-size=1100,1600".into(), url]);
     let _ = std::fs::remove_dir_all(&profile);
@@ -84,4 +91,18 @@ pub fn assert_renders(page: &Path, expect: &[&str]) -> String {
     eprintln!("{}: screenshot {w}×{h}, {:.1} % inked, {colours} colours", page.display(), inked * 100.0);
     assert!(inked > 0.03 && colours > 20, "{}: the screenshot looks blank ({inked}, {colours})", page.display());
     r.dom
+}
+
+#[cfg(test)]
+mod tests {
+    use super::page_console;
+
+    #[test]
+    fn the_browsers_own_console_lines_are_not_the_pages() {
+        let own = r#"[1750:1750:1224/100702.354190:INFO:CONSOLE:574] "Slow network is detected.", source: chrome://resources/cr_components/composebox/composebox_input.js (574)"#;
+        let page = r#"[1:1:1224/100702.354190:INFO:CONSOLE:3] "Refused to execute inline script", source: file:///tmp/x/report.html (3)"#;
+        assert!(!page_console(own));
+        assert!(page_console(page));
+        assert!(!page_console("[1:1:0:INFO:gpu_init.cc] not a console line"));
+    }
 }
