@@ -12,13 +12,56 @@ use contract::State;
 use fmu::mapping::{Link, Mapping, ReadOutputs};
 use fmu::{CoSim, Fmu};
 
+/// Where a controller FMU's input comes from: a field of the state or of the reference at its
+/// t_s (the controller role's inputs, `fmu::mapping::signals`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    X,
+    Y,
+    Xdot,
+    Ydot,
+    Theta,
+    U,
+    R,
+    T,
+    Xd,
+    Yd,
+    Vxd,
+    Vyd,
+    Axd,
+    Ayd,
+}
+
+impl Source {
+    fn of(signal: &str) -> Option<Source> {
+        Some(match signal {
+            "x_m" => Source::X,
+            "y_m" => Source::Y,
+            "xdot_mps" => Source::Xdot,
+            "ydot_mps" => Source::Ydot,
+            "theta_rad" => Source::Theta,
+            "u_mps" => Source::U,
+            "r_radps" => Source::R,
+            "t_s" => Source::T,
+            "xd_m" => Source::Xd,
+            "yd_m" => Source::Yd,
+            "vxd_mps" => Source::Vxd,
+            "vyd_mps" => Source::Vyd,
+            "axd_mps2" => Source::Axd,
+            "ayd_mps2" => Source::Ayd,
+            _ => return None,
+        })
+    }
+}
+
 pub struct FmuLaw {
     fmu: Fmu,
     traj: Trajectory,
     h_s: f64,
     id: u32,
-    /// (signal, link) of every mapped input, their value references and a buffer.
-    inputs: Vec<(&'static str, Link)>,
+    /// (where its value comes from, link) of every mapped input, their value references and a
+    /// buffer.
+    inputs: Vec<(Source, Link)>,
     in_vr: Vec<u32>,
     in_buf: Vec<f64>,
     /// τ_L, τ_R, then σ_x, σ_y where mapped.
@@ -35,8 +78,15 @@ pub struct FmuLaw {
 impl FmuLaw {
     pub fn new(mut fmu: Fmu, map: Mapping, traj: Trajectory, h_s: f64, id: u32) -> Result<FmuLaw, fmu::FmuError> {
         fmu.initialise(&map.parameters, 0.0)?;
-        let inputs: Vec<(&'static str, Link)> =
-            map.links.iter().filter(|l| l.to_fmu).map(|l| (l.signal, l.clone())).collect();
+        // each input's source resolved once here, not by its name on every state
+        let mut inputs: Vec<(Source, Link)> = Vec::new();
+        for l in map.links.iter().filter(|l| l.to_fmu) {
+            let src = Source::of(l.signal).ok_or_else(|| fmu::FmuError::Refused {
+                file: fmu.file.clone(),
+                reason: format!("input signal `{}`: not one controller-proc feeds", l.signal),
+            })?;
+            inputs.push((src, l.clone()));
+        }
         let mut outputs: Vec<Link> = Vec::new();
         for s in ["tau_l_nm", "tau_r_nm", "sigma_x", "sigma_y"] {
             outputs.extend(map.link(s).cloned());
@@ -59,29 +109,30 @@ impl FmuLaw {
         })
     }
 
-    fn signal(st: &State, r: &common::trajectory::Reference, name: &str) -> f64 {
-        match name {
-            "x_m" => st.x_m,
-            "y_m" => st.y_m,
-            "xdot_mps" => st.xdot_mps,
-            "ydot_mps" => st.ydot_mps,
-            "theta_rad" => st.theta_rad,
-            "u_mps" => st.u_mps,
-            "r_radps" => st.r_radps,
-            "t_s" => st.t_s,
-            "xd_m" => r.pos.x,
-            "yd_m" => r.pos.y,
-            "vxd_mps" => r.vel.x,
-            "vyd_mps" => r.vel.y,
-            "axd_mps2" => r.acc.x,
-            _ => r.acc.y,
+    /// The value of input `src` for this state and reference.
+    fn value(st: &State, r: &common::trajectory::Reference, src: Source) -> f64 {
+        match src {
+            Source::X => st.x_m,
+            Source::Y => st.y_m,
+            Source::Xdot => st.xdot_mps,
+            Source::Ydot => st.ydot_mps,
+            Source::Theta => st.theta_rad,
+            Source::U => st.u_mps,
+            Source::R => st.r_radps,
+            Source::T => st.t_s,
+            Source::Xd => r.pos.x,
+            Source::Yd => r.pos.y,
+            Source::Vxd => r.vel.x,
+            Source::Vyd => r.vel.y,
+            Source::Axd => r.acc.x,
+            Source::Ayd => r.acc.y,
         }
     }
 
     fn call(&mut self, st: &State) -> Option<()> {
         let r = self.traj.eval(st.t_s);
-        for ((name, link), v) in self.inputs.iter().zip(self.in_buf.iter_mut()) {
-            *v = link.to_fmu_value(Self::signal(st, &r, name));
+        for ((src, link), v) in self.inputs.iter().zip(self.in_buf.iter_mut()) {
+            *v = link.to_fmu_value(Self::value(st, &r, *src));
         }
         self.fmu.set_real(&self.in_vr, &self.in_buf).ok()?;
         if self.read == ReadOutputs::BeforeStep {
@@ -131,5 +182,18 @@ impl FmuLaw {
             h.len(),
             self.refused
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Source;
+
+    /// Every input of the controller role (the mapping accepts exactly these) has a source.
+    #[test]
+    fn every_controller_input_has_a_source() {
+        for &(name, to_fmu, _) in fmu::mapping::signals(fmu::mapping::Role::Controller) {
+            assert_eq!(Source::of(name).is_some(), to_fmu, "{name}");
+        }
     }
 }
