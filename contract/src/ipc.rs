@@ -91,6 +91,12 @@ pub enum IpcError {
         #[source]
         source: SubscriberCreateError,
     },
+    #[error("iceoryx2: connecting the subscriber on `{service}` to its publishers")]
+    Connect {
+        service: &'static str,
+        #[source]
+        source: iceoryx2::port::update_connections::ConnectionFailure,
+    },
     #[error("iceoryx2: notifier on `{service}`")]
     Notifier {
         service: &'static str,
@@ -322,6 +328,16 @@ pub fn subscriber<T: Debug + ZeroCopySend + Copy>(
     svc.subscriber_builder().buffer_size(buffer).create().map_err(|source| IpcError::Subscriber { service, source })
 }
 
+/// Connects `sub` to the publishers of its service now. iceoryx2 connects a subscriber to a
+/// publisher at its first receive after the publisher appeared; a publisher that published and
+/// left before that delivered into a connection that never existed on this side, and its
+/// samples are lost (tested below). A monitor that must see every sample of a short run
+/// connects before the run starts.
+pub fn connect<T: Debug + ZeroCopySend + Copy>(sub: &Sub<T>, service: &'static str) -> Result<(), IpcError> {
+    use iceoryx2::port::update_connections::UpdateConnections;
+    sub.update_connections().map_err(|source| IpcError::Connect { service, source })
+}
+
 pub fn notifier(svc: &Event, service: &'static str) -> Result<Notifier, IpcError> {
     svc.notifier_builder().create().map_err(|source| IpcError::Notifier { service, source })
 }
@@ -522,6 +538,36 @@ mod tests {
         }
         waiter.join().unwrap();
         assert!(list_nodes(&id).unwrap_or_default().is_empty());
+        remove_prefix_files(&id);
+    }
+
+    /// Samples of a publisher that left before the subscriber's first receive: lost unless the
+    /// subscriber was connected while the publisher was there ([`connect`]). The unconnected
+    /// case is iceoryx2's behaviour, asserted so that the day it changes is seen.
+    #[test]
+    fn a_subscriber_connected_before_its_publisher_leaves_gets_every_sample() {
+        let id = format!("ipcconn{}", std::process::id());
+        {
+            let node = node(&id, crate::names::node_name::SUPERVISOR).unwrap();
+            let svc = Services::open(&node, "test").unwrap();
+            for connected in [true, false] {
+                let sub = subscriber(&svc.state, 16, s::STATE).unwrap();
+                {
+                    let p = publisher(&svc.state, s::STATE).unwrap();
+                    if connected {
+                        connect(&sub, s::STATE).unwrap();
+                    }
+                    for seq in 0..3 {
+                        p.send_copy(State { seq, ..Default::default() }).unwrap();
+                    }
+                }
+                let mut got = 0;
+                while let Ok(Some(_)) = sub.receive() {
+                    got += 1;
+                }
+                assert_eq!(got, if connected { 3 } else { 0 }, "connected first: {connected}");
+            }
+        }
         remove_prefix_files(&id);
     }
 }

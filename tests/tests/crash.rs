@@ -142,7 +142,7 @@ fn trial(tag: &str, at: &str, extra_ms: u64, args: &[&str]) {
     // the next run on the same id cleans the dead run's shared memory, and leaves none itself
     let (code, rep, stderr) =
         run_rig(&id, &["--scenario", &scenario("u-shape.toml"), "--lockstep", "--duration", "0.2"]);
-    assert_eq!(code, 0, "{tag}: the next run: {stderr}\n{rest:?}");
+    assert_eq!(code, 0, "{tag}: the next run: {stderr}\n{rest:?}\nits report: {rep:#}");
     assert_clean(&id, &rep);
 }
 

@@ -50,6 +50,20 @@ struct Ports {
 }
 
 impl Ports {
+    /// Connects the monitor's subscribers to the publishers that connect saw, before START: a
+    /// publisher gone before the monitor's first receive is lost to it ([`ipc::connect`]). A
+    /// lockstep run of 200 ticks is over in a few ms, and a loaded machine can keep the monitor
+    /// from running that long: the run ended with 0 states received and "plant lost" when the
+    /// plant exited after FINAL (CI, about 1 run in 10 on a loaded machine).
+    fn connect_subscribers(&self) -> Result<(), Failure> {
+        ipc::connect(&self.state_sub, s::STATE).code(exit::INTERNAL)?;
+        ipc::connect(&self.torque_sub, s::TORQUE).code(exit::INTERNAL)?;
+        if let Some(d) = &self.drive_sub {
+            ipc::connect(d, s::DRIVE).code(exit::INTERNAL)?;
+        }
+        Ok(())
+    }
+
     /// Sends a command; a failed send is retried every millisecond up to
     /// [`timing::COMMAND_SEND_RETRIES`] times and each retry is counted in `retries` (the report
     /// shows them). Returns whether it went out.
@@ -446,6 +460,7 @@ pub fn drive(
         return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
     }
 
+    ports.connect_subscribers()?;
     // the monitor runs below the loop processes' priority (and only with the real-time profile)
     info.rt_supervisor = scn.rig.rt.enabled.then(|| monitor_priority(scn.rig.rt.supervisor_priority));
 
