@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 scripts/deps.sh --tests
 # --lib: the FMU export cdylib (libfmu_export.so) beside the binaries, for `supervisor fmu export`
 cargo build --workspace --bins --examples --lib
+echo "test.sh: [${SECONDS} s] built; cargo test"
 # the tests' own runs stay out of the user's run index (runs/index.sqlite); the tests of the
 # index and the pages give each run an index of its own
 export WMR_RUN_INDEX=
