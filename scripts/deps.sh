@@ -1,9 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the build needs beyond the Rust toolchain: pkg-config, fontconfig/freetype headers
 # (plotters draws its PNG text through them), SQLite's library (the run index) and libclang (the
-# fmi crate's bindgen build: FMU import). With --main (scripts/main.sh) libclang is left out: the
-# main job's binaries are built without FMU import, and libclang with LLVM is the largest
-# download of the set. With --tests (scripts/test.sh, CI) also what only the
+# fmi crate's bindgen build: FMU import). With --tests (scripts/test.sh, CI) also what only the
 # tests use: iproute2 and util-linux (the two-machines tests: ip netns, unshare), Slurm and munge
 # (the cluster test), Chromium (the pages' test, headless), iceoryx2's Python binding, the MCAP
 # Python reader, junitparser, FMPy and pythonfmu (the FMU tests' independent importer, validator
@@ -11,11 +9,8 @@
 # (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 # --tests: also what only the test suite uses (scripts/test.sh and CI pass it; main.sh does not)
-# --main: only what the main job's build needs (no libclang)
 tests=0
-main=0
 [ "${1:-}" = "--tests" ] && tests=1
-[ "${1:-}" = "--main" ] && main=1
 need=()
 command -v pkg-config >/dev/null 2>&1 || need+=(pkg-config)
 pkg-config --exists fontconfig 2>/dev/null || need+=(libfontconfig1-dev)
@@ -23,7 +18,7 @@ pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
 # the run index: rusqlite links the system's SQLite (no C build of a bundled copy)
 pkg-config --exists sqlite3 2>/dev/null || need+=(libsqlite3-dev)
 # FMU import: fmi-sys generates its FMI bindings with bindgen, which loads libclang
-[ "$main" = 1 ] || dpkg -s libclang-dev >/dev/null 2>&1 || need+=(libclang-dev)
+dpkg -s libclang-dev >/dev/null 2>&1 || need+=(libclang-dev)
 if [ "$tests" = 1 ]; then
   # the two-machines tests: network namespaces and veth pairs (ip), private mounts (unshare)
   command -v ip >/dev/null 2>&1 || need+=(iproute2)

@@ -10,8 +10,7 @@
 # target (PREEMPT_RT, isolated CPUs) pass `--escalate-after 5` (the scenario's default).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# --main: without libclang (FMU import's bindgen build, not this run's)
-scripts/deps.sh --main
+scripts/deps.sh
 # only what this run starts: the supervisor and its two children (not the gateway, the bridge or
 # the drive emulator, whose dependencies are most of the workspace's build)
 # (without FMU import: the fmi crate's bindgen build is not this run's)
