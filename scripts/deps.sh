@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the build needs beyond the Rust toolchain: pkg-config, fontconfig/freetype headers
-# (plotters draws its PNG text through them), SQLite's library (the run index) and libclang (the
-# fmi crate's bindgen build: FMU import). With --tests (scripts/test.sh, CI) also what only the
+# (plotters draws its PNG text through them), SQLite's library (the run index) and libclang
+# (bindgen, run by iceoryx2's build for its OS bindings and by the fmi crate's for FMU import). With --tests (scripts/test.sh, CI) also what only the
 # tests use: iproute2 and util-linux (the two-machines tests: ip netns, unshare), Slurm and munge
 # (the cluster test), Chromium (the pages' test, headless), iceoryx2's Python binding, the MCAP
 # Python reader, junitparser, FMPy and pythonfmu (the FMU tests' independent importer, validator
@@ -17,7 +17,7 @@ pkg-config --exists fontconfig 2>/dev/null || need+=(libfontconfig1-dev)
 pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
 # the run index: rusqlite links the system's SQLite (no C build of a bundled copy)
 pkg-config --exists sqlite3 2>/dev/null || need+=(libsqlite3-dev)
-# FMU import: fmi-sys generates its FMI bindings with bindgen, which loads libclang
+# bindgen loads libclang: iceoryx2-pal-os-api's build (every binary) and fmi-sys's (FMU import)
 dpkg -s libclang-dev >/dev/null 2>&1 || need+=(libclang-dev)
 if [ "$tests" = 1 ]; then
   # the two-machines tests: network namespaces and veth pairs (ip), private mounts (unshare)
