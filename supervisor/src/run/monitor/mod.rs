@@ -244,7 +244,11 @@ fn connect(
                 hb.beat(phase::READY);
                 sleep_until_ns(now_ns() + 1_000_000);
             }
-            ConnectStep::Start => return Ok(Connected::Ready),
+            ConnectStep::Start => {
+                // every publisher is there now: the monitor's subscribers connect to them
+                ports.connect_subscribers()?;
+                return Ok(Connected::Ready);
+            }
             ConnectStep::Mismatch => return Err(mismatch(seen_plant, seen_ctrl, exp).expect("a mismatch was seen")),
             ConnectStep::PeerExited => {
                 let (name, st) = exited.expect("a peer exited");
@@ -460,7 +464,6 @@ pub fn drive(
         return Ok(Collected::new(shape, seen_plant, seen_ctrl, analysis));
     }
 
-    ports.connect_subscribers()?;
     // the monitor runs below the loop processes' priority (and only with the real-time profile)
     info.rt_supervisor = scn.rig.rt.enabled.then(|| monitor_priority(scn.rig.rt.supervisor_priority));
 
