@@ -56,8 +56,8 @@ fn feed_and_wait(buses: &mut [Bus], axes: &[Axis], stop: &AtomicBool) -> Result<
     Ok(())
 }
 
-/// How long an unanswered remote request (Get_Version, Get_Error) waits before it is asked
-/// again. An answer can be lost on the host's side of the bus (a USB-CAN adapter that overflows,
+/// How long an unanswered remote request (Get_Version and Get_Error on 0.6) waits before it
+/// is asked again. An answer can be lost on the host's side of the bus (a USB-CAN adapter that overflows,
 /// a corrupted line), and a drive answers a request once: asking once would turn one lost frame
 /// into a refused start-up. Reads only, so asking again changes nothing on the drive.
 const REASK_NS: u64 = 100_000_000;
@@ -84,7 +84,9 @@ fn check_versions(
         let reask = now_ns().saturating_sub(last_asked) > REASK_NS;
         for (i, a) in axes.iter().enumerate() {
             let version = a.shared.version().filter(|&(_, t)| t > asked).map(|(v, _)| v);
-            if version.is_none() && reask {
+            // on 0.5.6 once only: there, ID 0x00 is not Get_Version (it is the NMT id), and the
+            // one request is sent only to catch a 0.6 drive on a 0.5.6 config
+            if version.is_none() && reask && fw == Firmware::V0_6 {
                 buses[a.bus].try_send(cansimple::request(a.node, cmd::GET_VERSION));
             }
             let at = where_(i, a, bus_names);
