@@ -83,12 +83,12 @@ fn mcap_events(run: &Path) -> Vec<String> {
 }
 
 /// What a knock must not do to the run: no forged message applied (no contract violation) and
-/// the genuine controller kept (no lost peer). The run passes — or, seen once in ~15 runs with
-/// the whole suite loading both cores, ended as a drive fault of the simulated plant (the report
-/// names it); that is not the link's doing, and the link's properties are asserted either way.
-/// Such a drive fault is not explained yet (issue 33, docs/two-machines.md "A drive fault under
-/// load"): its run folder is kept under target/two-machines/kept/ and its words printed, so the
-/// next one is shown, not guessed.
+/// the genuine controller kept (no lost peer). The run passes — or, on a loaded machine, ends as
+/// a drive fault of the simulated plant: the loop across the link slower than h = 5 ms, the last
+/// torque in time held for seconds (miss policy warn, the watchdog off) until the robot's speed
+/// is out of any physical range (docs/two-machines.md, "A drive fault under load: the cause").
+/// That is not the link's doing, and the link's properties are asserted either way; the run
+/// folder is kept under target/two-machines/kept/ and its words printed.
 fn run_held(code: i32, rep: &serde_json::Value, stderr: &str, run: &Path) {
     if code == 7 {
         let kept = repo().join("target/two-machines/kept").join(run_id("drivefault"));
