@@ -145,7 +145,8 @@ pub fn run_folder(data: &[u8]) {
     }
     let _ = supervisor::runfile::recover::rebuild_report(&dir);
     let _ = supervisor::runfile::folder::shape_of(&dir);
-    let _ = supervisor::runfile::mcap::each_tick_of_cut(&dir.join("run.mcap"), true, |_| {});
+    // the U-shape's N: 14 s at 1 ms
+    let _ = supervisor::runfile::mcap::each_tick_of_cut(&dir.join("run.mcap"), true, 14_000, |_| {});
     let _ = std::fs::remove_dir_all(&dir);
 }
 

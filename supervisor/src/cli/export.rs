@@ -37,6 +37,8 @@ pub struct ExportReport {
     pub states: u64,
     pub torques: u64,
     pub torques_unjoined: u64,
+    /// States and torques whose seq is beyond the run's N (a damaged file): skipped.
+    pub beyond_run: u64,
     pub trace_sha256: String,
     /// report.json's (None: the run's trace was incomplete, so it has none).
     pub report_trace_sha256: Option<String>,
@@ -59,7 +61,7 @@ fn export(dir: &Path, out: &Path) -> Result<ExportReport> {
     let mut hasher = common::trace::TraceHasher::new();
     let (mut trace_rows, mut timing_rows) = (0u64, 0u64);
     let mut err: Option<std::io::Error> = None;
-    let counts = each_tick(&crate::output::mcap::path_in(dir), false, |j| {
+    let counts = each_tick(&crate::output::mcap::path_in(dir), false, sh.scn.ticks(), |j| {
         let t = tick_timing(j.k as usize, sh.lockstep, sh.h_ns, j.state, j.torque, j.next);
         let mut r = crate::output::folder::timing_row(&mut mw, &t);
         timing_rows += 1;
@@ -88,6 +90,7 @@ fn export(dir: &Path, out: &Path) -> Result<ExportReport> {
         states: counts.states,
         torques: counts.torques,
         torques_unjoined: counts.torques_unjoined,
+        beyond_run: counts.beyond_run,
         matches_report: rep_sha.as_deref() == Some(sha.as_str()),
         trace_sha256: sha,
         report_trace_sha256: rep_sha,

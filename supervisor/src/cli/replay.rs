@@ -163,7 +163,7 @@ pub fn run(a: Args) -> Outcome {
     let mut io: std::io::Result<()> =
         writeln!(csv, "k,t_s,tau_l_recorded_nm,tau_r_recorded_nm,tau_l_replayed_nm,tau_r_replayed_nm");
     // streamed: tick by tick in order, as the run's own join saw them
-    let counts = crate::runfile::mcap::each_tick(&a.run_dir.join("run.mcap"), true, |j| {
+    let counts = crate::runfile::mcap::each_tick(&a.run_dir.join("run.mcap"), true, ticks, |j| {
         let Some(s) = j.state else {
             r.torques_without_state += u64::from(j.torque.is_some());
             return;

@@ -43,7 +43,7 @@ pub fn shape_of(dir: &Path) -> Result<RunShape> {
 pub fn rebuild(dir: &Path) -> Result<(Analysis, ReadCounts)> {
     let sh = shape_of(dir)?;
     let mut an = Analysis::new(&sh.scn, sh.lockstep, sh.h_ns, sh.warmup);
-    let counts = each_tick(&crate::output::mcap::path_in(dir), false, |j| an.tick(j))?;
+    let counts = each_tick(&crate::output::mcap::path_in(dir), false, sh.scn.ticks(), |j| an.tick(j))?;
     an.finish();
     Ok((an, counts))
 }

@@ -177,6 +177,9 @@ pub struct Cut {
 pub struct ReadCounts {
     pub states: u64,
     pub torques: u64,
+    /// States and torques whose tick is beyond the run's last (seq > N): a damaged file; skipped,
+    /// so that a damaged seq cannot make the join step through billions of missing ticks.
+    pub beyond_run: u64,
     /// Torques whose tick was already joined, or far ahead of the states (see `TickJoin`).
     pub torques_unjoined: u64,
 }
@@ -190,16 +193,20 @@ pub struct Read {
 
 /// Streams the recording of `path` through the tick join: `each` gets every tick below the
 /// newest recorded state, in order (as the run's own analysis joined them); with `through_newest`
-/// the newest state's tick too.
-pub fn each_tick(path: &Path, through_newest: bool, each: impl FnMut(&Joined)) -> Result<ReadCounts> {
-    Ok(each_tick_of_cut(path, through_newest, each)?.counts)
+/// the newest state's tick too. `ticks` is the run's N (its scenario's): a state or torque whose
+/// seq is beyond it is counted in [`ReadCounts::beyond_run`] and skipped, as the run's own checks
+/// refuse it.
+pub fn each_tick(path: &Path, through_newest: bool, ticks: u64, each: impl FnMut(&Joined)) -> Result<ReadCounts> {
+    Ok(each_tick_of_cut(path, through_newest, ticks, each)?.counts)
 }
 
 /// As [`each_tick`], saying where an unfinished recording's readable part ended.
-pub fn each_tick_of_cut(path: &Path, through_newest: bool, mut each: impl FnMut(&Joined)) -> Result<Read> {
+pub fn each_tick_of_cut(path: &Path, through_newest: bool, ticks: u64, mut each: impl FnMut(&Joined)) -> Result<Read> {
     let mut join = TickJoin::new(crate::run::join::JOIN_LAG);
     let mut c = ReadCounts::default();
     let cut = each_message(path, |m| match m {
+        Msg::State(s) if s.seq > ticks => c.beyond_run += 1,
+        Msg::Torque(t) if t.seq > ticks => c.beyond_run += 1,
         Msg::State(s) => {
             c.states += 1;
             join.push_state(s, &mut each);
@@ -216,4 +223,34 @@ pub fn each_tick_of_cut(path: &Path, through_newest: bool, mut each: impl FnMut(
     }
     c.torques_unjoined = join.torques_unjoined;
     Ok(Read { counts: c, cut })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::mcap::{Rec, Recorder, RunClock};
+
+    /// A state whose seq is beyond the run's N (a damaged file: found by the `run_folder` fuzz
+    /// target, a seq near 2^30 in a 16 kB file) is skipped and counted; before, the join stepped
+    /// through every tick up to it as missing and the analysis grew a 5 GB vector.
+    #[test]
+    fn a_state_beyond_the_runs_last_tick_is_skipped_and_counted() {
+        let scn =
+            common::scenario::Scenario::from_toml(include_str!("../../../scenarios/u-shape.toml"), "u-shape").unwrap();
+        let dir = std::env::temp_dir().join(format!("wmr-beyond-run-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.mcap");
+        let _ = std::fs::remove_file(&path);
+        let rec = Recorder::start(&path, &scn, RunClock { lockstep: true, h_ns: 1_000_000 }, None).unwrap();
+        for seq in [0, 1, 2, 50_000, 3] {
+            rec.tap.send(Rec::State(State { seq, ..Default::default() }, 0));
+        }
+        rec.finish();
+        let mut joined = 0u64;
+        let counts = each_tick(&path, true, scn.ticks(), |_| joined += 1).unwrap();
+        assert_eq!(counts.beyond_run, 1);
+        assert_eq!(counts.states, 4);
+        assert_eq!(joined, 4, "ticks 0..=3, none of the damaged state's");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

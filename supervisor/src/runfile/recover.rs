@@ -51,7 +51,7 @@ pub fn rebuild_report(dir: &Path) -> Result<Recovered> {
     // supervisor died, what the cut cost
     let mut newest_published_ns = None::<u64>;
     let (read, cut) = if mcap.exists() {
-        let r = each_tick_of_cut(&mcap, true, |j| {
+        let r = each_tick_of_cut(&mcap, true, scn.ticks(), |j| {
             for s in [j.state, j.next].into_iter().flatten() {
                 newest_published_ns = Some(newest_published_ns.map_or(s.t_publish_ns, |n| n.max(s.t_publish_ns)));
             }
@@ -88,6 +88,8 @@ pub fn rebuild_report(dir: &Path) -> Result<Recovered> {
             "file": "run.mcap",
             "states": read.map(|r| r.states),
             "torques": read.map(|r| r.torques),
+            // states and torques beyond the run's last tick: damage, skipped
+            "beyond_run": read.map(|r| r.beyond_run),
             "newest_state_published_ns": newest_published_ns,
             "cut_after_messages": cut.as_ref().and_then(|c| c.after_messages),
             "cut_why": cut.as_ref().and_then(|c| c.why.clone()),
