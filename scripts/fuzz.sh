@@ -3,9 +3,10 @@
 # nightly Rust): scenario and bridge TOML, inject specs, SLCAN lines, CAN Simple frames, the
 # gateway's envelope and order check, the contract's message checks, and a run folder read back
 # (fuzz/targets.rs). Each starts from fuzz/seeds/<target>/ and works in target/fuzz-corpus/
-# (never committed). A crash or a hang (-timeout=10 s) is saved as fuzz/artifacts/<target>/…;
-# after the fix, copy it into fuzz/regressions/<target>/ so the stable suite replays it
-# (tests/tests/fuzz_regressions.rs). Prints, per target, the executions, their rate and the
+# (never committed; a fresh one begins with fuzz/corpus-min/<target>.tar.gz where a long run kept
+# its minimised corpus: scripts/fuzz-save-corpus.sh). A crash or a hang (-timeout=10 s) is saved
+# as fuzz/artifacts/<target>/…; after the fix, copy it into fuzz/regressions/<target>/ so the
+# stable suite replays it (tests/tests/fuzz_regressions.rs). Prints, per target, the executions, their rate and the
 # outcome; exits 1 if any target found something. A single allocation may reach 4 200 MB: a
 # damaged string length (a u32) in an MCAP record makes the mcap crate's parser reserve up to
 # 4 GiB it never touches before its short read fails (fuzz/README.md, "Known").
@@ -43,6 +44,10 @@ printf '%-18s %8s %8s %12s %10s  %s\n' target cpu_s wall_s executions "exec/s" o
 for t in "${targets[@]}"; do
   corpus="target/fuzz-corpus/$t"
   mkdir -p "$corpus" "fuzz/artifacts/$t"
+  # a fresh clone starts where the last long run ended (scripts/fuzz-save-corpus.sh)
+  if [ -f "fuzz/corpus-min/$t.tar.gz" ] && [ -z "$(ls -A "$corpus")" ]; then
+    tar -xzf "fuzz/corpus-min/$t.tar.gz" -C "$corpus"
+  fi
   log="target/fuzz-corpus/$t.log"
   wall_limit="$secs"
   [ $cpu = 1 ] && wall_limit=$((secs * 1000))
