@@ -50,10 +50,13 @@ for t in "${targets[@]}"; do
   fi
   log="target/fuzz-corpus/$t.log"
   wall_limit="$secs"
-  [ $cpu = 1 ] && wall_limit=$((secs * 1000))
+  # libFuzzer's hang alarm counts wall time: at a low priority on a busy machine a 56 ms input
+  # was once reported as a 10 s hang, so a budget of CPU time gets a longer alarm
+  hang_s=10
+  [ $cpu = 1 ] && { wall_limit=$((secs * 1000)); hang_s=120; }
   start=$(date +%s)
   "$bin_dir/$t" -artifact_prefix="fuzz/artifacts/$t/" "$corpus" "fuzz/seeds/$t" \
-    -max_total_time="$wall_limit" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=4200 -print_final_stats=1 >"$log" 2>&1 &
+    -max_total_time="$wall_limit" -timeout="$hang_s" -rss_limit_mb=2048 -malloc_limit_mb=4200 -print_final_stats=1 >"$log" 2>&1 &
   pid=$!
   used=0
   while kill -0 "$pid" 2>/dev/null; do
