@@ -138,15 +138,17 @@ pub fn run_folder(data: &[u8]) {
             let _ = f.write_all(b);
         }
     };
-    write("scenario.resolved.toml", include_str!("../scenarios/u-shape.toml").as_bytes());
+    let scenario = include_str!("../scenarios/u-shape.toml");
+    write("scenario.resolved.toml", scenario.as_bytes());
     write("run.mcap", mcap);
     if !report.is_empty() {
         write("report.json", report);
     }
     let _ = supervisor::runfile::recover::rebuild_report(&dir);
     let _ = supervisor::runfile::folder::shape_of(&dir);
-    // the U-shape's N: 14 s at 1 ms
-    let _ = supervisor::runfile::mcap::each_tick_of_cut(&dir.join("run.mcap"), true, 14_000, |_| {});
+    // the run's N, as the readers take it from the folder's scenario
+    let ticks = common::scenario::Scenario::from_toml(scenario, "u-shape.toml").map_or(0, |s| s.ticks());
+    let _ = supervisor::runfile::mcap::each_tick_of_cut(&dir.join("run.mcap"), true, ticks, |_| {});
     let _ = std::fs::remove_dir_all(&dir);
 }
 

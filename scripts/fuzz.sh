@@ -6,8 +6,8 @@
 # (never committed; a fresh one begins with fuzz/corpus-min/<target>.tar.gz where a long run kept
 # its minimised corpus: scripts/fuzz-save-corpus.sh). A crash or a hang (-timeout=10 s) is saved
 # as fuzz/artifacts/<target>/…; after the fix, copy it into fuzz/regressions/<target>/ so the
-# stable suite replays it (tests/tests/fuzz_regressions.rs). Prints, per target, the executions, their rate and the
-# outcome; exits 1 if any target found something. A single allocation may reach 4 200 MB: a
+# stable suite replays it (tests/tests/fuzz_regressions.rs). Prints, per target, the executions,
+# their rate and the outcome; exits 1 if any target found something. A single allocation may reach 4 200 MB: a
 # damaged string length (a u32) in an MCAP record makes the mcap crate's parser reserve up to
 # 4 GiB it never touches before its short read fails (fuzz/README.md, "Known").
 #

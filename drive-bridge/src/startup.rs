@@ -57,9 +57,9 @@ fn feed_and_wait(buses: &mut [Bus], axes: &[Axis], stop: &AtomicBool) -> Result<
 }
 
 /// How long an unanswered remote request (Get_Version and Get_Error on 0.6) waits before it
-/// is asked again. An answer can be lost on the host's side of the bus (a USB-CAN adapter that overflows,
-/// a corrupted line), and a drive answers a request once: asking once would turn one lost frame
-/// into a refused start-up. Reads only, so asking again changes nothing on the drive.
+/// is asked again. An answer can be lost on the host's side of the bus (a USB-CAN adapter that
+/// overflows, a corrupted line), and a drive answers a request once: asking once would turn one
+/// lost frame into a refused start-up. Reads only, so asking again changes nothing on the drive.
 const REASK_NS: u64 = 100_000_000;
 
 /// Step 1: every axis's firmware line. On 0.5.6 a silent axis is what is expected, so the wait
