@@ -122,10 +122,28 @@ pub fn open(path: &Path) -> Result<Connection> {
     let mut c = Connection::open(path).with_context(|| format!("opening the run index {}", path.display()))?;
     // a writer waits this long for another (two rigs finishing at once), then fails by name
     c.busy_timeout(Duration::from_secs(10))?;
-    c.pragma_update(None, "journal_mode", "WAL").with_context(|| format!("{}: WAL", path.display()))?;
+    set_wal(&c).with_context(|| format!("{}: WAL", path.display()))?;
     c.pragma_update(None, "foreign_keys", true)?;
     migrate(&mut c).with_context(|| format!("the run index {}", path.display()))?;
     Ok(c)
+}
+
+/// WAL mode, asked again while another connection holds the new file's lock: SQLite answers the
+/// journal-mode change "database is locked" at once, without its busy handler, when waiting could
+/// deadlock (two writers opening a new index at once: CI saw it once in the writers test).
+/// Bounded by the busy timeout.
+fn set_wal(c: &Connection) -> rusqlite::Result<()> {
+    let until = std::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        match c.pragma_update(None, "journal_mode", "WAL") {
+            Err(rusqlite::Error::SqliteFailure(e, _))
+                if e.code == rusqlite::ErrorCode::DatabaseBusy && std::time::Instant::now() < until =>
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            r => return r,
+        }
+    }
 }
 
 /// Opens an index for reading only: a missing file is an error naming it (never created).
