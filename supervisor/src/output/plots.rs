@@ -1,7 +1,8 @@
 //! PNG plots of traces (plotters, bitmap backend): per controller and overlays of several.
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use common::trace::Sample;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -15,6 +16,33 @@ pub const PALETTE: [RGBColor; 6] = [
     RGBColor(148, 103, 189),
     RGBColor(0, 0, 0),
 ];
+
+/// A W×H chart drawn by `draw` into an RGB buffer and written to `path` as a PNG: the encoding
+/// plotters' own `bitmap_encoder` does through the `image` crate (8-bit RGB, fast deflate,
+/// adaptive filtering), by the `png` crate alone, so the files are the same bytes.
+fn png_file(path: &Path, draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>) -> Result<()> {
+    let mut rgb = vec![0u8; (W * H * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
+        draw(&root)?;
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    write_png(path, &rgb, W, H)
+}
+
+/// 8-bit RGB pixels `rgb` (w×h) to a PNG file.
+fn write_png(path: &Path, rgb: &[u8], w: u32, h: u32) -> Result<()> {
+    let file = std::fs::File::create(path).with_context(|| format!("writing {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Fast);
+    enc.set_filter(png::FilterType::Sub);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = enc.write_header().with_context(|| format!("writing {}", path.display()))?;
+    writer.write_image_data(rgb).with_context(|| format!("writing {}", path.display()))?;
+    writer.finish().with_context(|| format!("writing {}", path.display()))
+}
 
 /// One curve of a chart.
 pub struct Series<'a> {
@@ -75,48 +103,50 @@ pub fn line_chart_marked(
         let half_y = half * H as f64 / W as f64;
         (y0, y1) = (cy - half_y, cy + half_y);
     }
-    let root = BitMapBackend::new(path, (W, H)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| anyhow!("{e}"))?;
-    for s in series {
-        let color = s.color;
-        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
-        let anno = if s.dashed {
-            chart.draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1))).map_err(|e| anyhow!("{e}"))?
-        } else {
-            chart.draw_series(LineSeries::new(pts, color.stroke_width(2))).map_err(|e| anyhow!("{e}"))?
-        };
-        anno.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-    }
-    for (t, label) in markers.iter().filter(|(t, _)| *t >= x0 && *t <= x1) {
-        let m = RGBColor(160, 0, 160);
-        chart
-            .draw_series(DashedLineSeries::new([(*t, y0), (*t, y1)], 4, 4, m.stroke_width(1)))
+    png_file(path, |root| {
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| anyhow!("{e}"))?;
+        chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| anyhow!("{e}"))?;
+        for s in series {
+            let color = s.color;
+            let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
+            let anno = if s.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1)))
+                    .map_err(|e| anyhow!("{e}"))?
+            } else {
+                chart.draw_series(LineSeries::new(pts, color.stroke_width(2))).map_err(|e| anyhow!("{e}"))?
+            };
+            anno.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        for (t, label) in markers.iter().filter(|(t, _)| *t >= x0 && *t <= x1) {
+            let m = RGBColor(160, 0, 160);
+            chart
+                .draw_series(DashedLineSeries::new([(*t, y0), (*t, y1)], 4, 4, m.stroke_width(1)))
+                .map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    label.clone(),
+                    (*t, y1 - (y1 - y0) * 0.03),
+                    ("sans-serif", 14).into_font().color(&m),
+                )))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
         chart
-            .draw_series(std::iter::once(Text::new(
-                label.clone(),
-                (*t, y1 - (y1 - y0) * 0.03),
-                ("sans-serif", 14).into_font().color(&m),
-            )))
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
             .map_err(|e| anyhow!("{e}"))?;
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
-    Ok(())
+        Ok(())
+    })
 }
 
 fn pts(samples: &[Sample], f: impl Fn(&Sample) -> (f64, f64)) -> Vec<(f64, f64)> {
@@ -318,32 +348,32 @@ pub fn nines_from_histograms(path: &Path, title: &str, curves: &[(&str, &hdrhist
         y_max = y_max.max(h.max() as f64 / 1000.0);
         lines.push((*name, pts, PALETTE[i % PALETTE.len()]));
     }
-    let root = BitMapBackend::new(path, (W, H)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((1f64..x_max).log_scale(), (0.1f64..y_max * 1.5).log_scale())
-        .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc("1/(1−percentile)").y_desc("µs").draw().map_err(|e| anyhow!("{e}"))?;
-    for (name, pts, c) in lines {
+    png_file(path, |root| {
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d((1f64..x_max).log_scale(), (0.1f64..y_max * 1.5).log_scale())
+            .map_err(|e| anyhow!("{e}"))?;
+        chart.configure_mesh().x_desc("1/(1−percentile)").y_desc("µs").draw().map_err(|e| anyhow!("{e}"))?;
+        for (name, pts, c) in lines {
+            chart
+                .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
         chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow!("{e}"))?;
-    Ok(())
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        Ok(())
+    })
 }
 
 /// `supervisor replay`'s plots: the recorded and the replayed wheel torques over time
