@@ -12,9 +12,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
 # only what this run starts: the supervisor and its two children (not the gateway, the bridge or
-# the drive emulator, whose dependencies are most of the workspace's build)
-# (without FMU import: the fmi crate's bindgen build is not this run's)
-cargo build --release -p supervisor -p plant-proc -p controller-proc --no-default-features
+# the drive emulator, whose dependencies are most of the workspace's build); without FMU import
+# (the fmi crate's bindgen build) and without the live view's WebSocket server (tokio,
+# tungstenite) unless --live is among the arguments
+features=()
+for a in "$@"; do
+  [[ "$a" == "--live" || "$a" == "--live="* ]] && features=(--features supervisor/live-view)
+done
+cargo build --release -p supervisor -p plant-proc -p controller-proc --no-default-features "${features[@]}"
 # the defaults below, each replaced by the same option among the user's arguments (a repeated
 # option is refused by the supervisor, so a default is only added when the user gave none)
 declare -A defaults=([--scenario]=scenarios/u-shape.toml [--controller]=fpp-nftsmc [--escalate-after]=50)

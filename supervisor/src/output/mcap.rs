@@ -191,6 +191,43 @@ fn write_options() -> foxglove::McapWriteOptions {
     foxglove::McapWriteOptions::new().compression(Some(foxglove::McapCompression::Lz4))
 }
 
+/// The live view's server on `addr`, serving the recorder's channels (None, with a warning, when
+/// it cannot start: `run::deliverable` has checked the port before START).
+#[cfg(feature = "live-view")]
+fn serve_live(ctx: &Arc<Context>, addr: std::net::SocketAddr) -> Option<foxglove::WebSocketServerHandle> {
+    match ctx.websocket_server().name("wmr-hil").bind(addr.ip().to_string(), addr.port()).start_blocking() {
+        Ok(h) => {
+            crate::say!(
+                "supervisor: live view on ws://{}:{} (Foxglove: Open connection → Foxglove WebSocket)",
+                addr.ip(),
+                h.port()
+            );
+            Some(h)
+        }
+        Err(e) => {
+            crate::say!("supervisor: warning: no live view on {addr}: {e}");
+            None
+        }
+    }
+}
+
+#[cfg(feature = "live-view")]
+fn stop_live(h: foxglove::WebSocketServerHandle) {
+    h.stop().wait_blocking();
+}
+
+/// A build without the `live-view` feature never gets here with an address: `--live` is refused
+/// before START (`run::deliverable`).
+#[cfg(not(feature = "live-view"))]
+fn serve_live(_ctx: &Arc<Context>, _addr: std::net::SocketAddr) -> Option<std::convert::Infallible> {
+    None
+}
+
+#[cfg(not(feature = "live-view"))]
+fn stop_live(h: std::convert::Infallible) {
+    match h {}
+}
+
 impl Recorder {
     /// Starts recording to `path` (which must not exist), and with `live` serves the same
     /// channels over the Foxglove WebSocket protocol on that address.
@@ -219,27 +256,7 @@ impl Recorder {
                 // normal priority whatever the monitor runs at (a thread inherits its creator's,
                 // and so do the WebSocket server's runtime threads this thread starts)
                 contract::rt::set_normal();
-                let server = live.and_then(|addr| {
-                    match ctx
-                        .websocket_server()
-                        .name("wmr-hil")
-                        .bind(addr.ip().to_string(), addr.port())
-                        .start_blocking()
-                    {
-                        Ok(h) => {
-                            crate::say!(
-                                "supervisor: live view on ws://{}:{} (Foxglove: Open connection → Foxglove WebSocket)",
-                                addr.ip(),
-                                h.port()
-                            );
-                            Some(h)
-                        }
-                        Err(e) => {
-                            crate::say!("supervisor: warning: no live view on {addr}: {e}");
-                            None
-                        }
-                    }
-                });
+                let server = live.and_then(|addr| serve_live(&ctx, addr));
                 let mut w = Writer::new(&ctx, traj, ppf, clock);
                 w.reference_path(duration_s, t_start_ns);
                 let stop = record_until_closed(&rx, &mut w, &writer, t_start_ns, &path_buf);
@@ -249,7 +266,7 @@ impl Recorder {
                 let messages = w.counts();
                 drop(w);
                 if let Some(h) = server {
-                    h.stop().wait_blocking();
+                    stop_live(h);
                 }
                 let closed = writer.close().map_err(|e| format!("closing the MCAP file: {e}"));
                 let bytes = std::fs::metadata(&path_buf).map(|m| m.len()).unwrap_or(0);

@@ -164,8 +164,13 @@ fn apply_overrides(a: &Args, scn: &mut common::scenario::Scenario) -> Result<(),
 
 /// What the command line asked for must be deliverable before anything starts: a run folder
 /// that holds no run yet and takes files, and a free port for the live view. Otherwise exit 2
-/// naming the folder or the port: never a run without its recording or its view.
-fn deliverable(out_dir: &std::path::Path, live: Option<std::net::SocketAddr>) -> Result<(), Failure> {
+/// naming the folder or the port: never a run without its recording or its view. `live_view_built`:
+/// this binary has the live view's server (the `live-view` feature).
+fn deliverable(
+    out_dir: &std::path::Path,
+    live: Option<std::net::SocketAddr>,
+    live_view_built: bool,
+) -> Result<(), Failure> {
     for f in ["report.json", "run.mcap", "report.partial.json", "scenario.resolved.toml"] {
         if out_dir.join(f).exists() {
             return Err(anyhow!(
@@ -183,6 +188,13 @@ fn deliverable(out_dir: &std::path::Path, live: Option<std::net::SocketAddr>) ->
         })
         .with_context(|| format!("--out {}: the folder cannot take the run's recording", out_dir.display()))
         .code(exit::CONFIG)?;
+    if let (Some(addr), false) = (live, live_view_built) {
+        return Err(anyhow!(
+            "--live {addr}: this supervisor was built without the live view (feature `live-view`; \
+             `cargo build --release -p supervisor` builds it, and so does `scripts/main.sh --live`)"
+        ))
+        .code(exit::CONFIG);
+    }
     if let Some(addr) = live {
         // the view's server binds it later; a port taken now would leave the run without it
         std::net::TcpListener::bind(addr)
@@ -203,7 +215,7 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     apply_overrides(a, &mut scn)?;
     let ticks = scn.ticks();
     let out_dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", utc_stamp())));
-    deliverable(&out_dir, a.live)?;
+    deliverable(&out_dir, a.live, cfg!(feature = "live-view"))?;
     // the children read exactly the scenario the supervisor resolved (CLI overrides included)
     let resolved = out_dir.join("scenario.resolved.toml");
     let text = scn.to_toml().map_err(|e| anyhow!("serialising the resolved scenario: {e}")).code(exit::INTERNAL)?;
@@ -277,4 +289,25 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
     // nobody reads holds up nothing)
     crate::run::printer::flush(std::time::Duration::from_secs(1));
     Ok((rep, collected.analysis, out_dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::deliverable;
+    use crate::exit;
+
+    /// A build without the live view refuses `--live` before START (exit 2, naming the option and
+    /// the feature), and never a run without it; without `--live` it runs.
+    #[test]
+    fn live_without_the_live_view_built_is_refused_before_start() {
+        let dir = std::env::temp_dir().join(format!("wmr-deliverable-{}", std::process::id()));
+        let addr = Some("127.0.0.1:0".parse().unwrap());
+        let e = deliverable(&dir, addr, false).unwrap_err();
+        assert_eq!(e.code, exit::CONFIG);
+        let text = format!("{:#}", e.error);
+        assert!(text.contains("--live 127.0.0.1:0") && text.contains("live-view"), "{text}");
+        assert!(deliverable(&dir, None, false).is_ok());
+        assert!(deliverable(&dir, addr, true).is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
