@@ -210,3 +210,34 @@ fn suites_written_at_once_into_one_index_lose_nothing() {
     assert!(String::from_utf8_lossy(&listed.stdout).contains("4 case runs"), "{listed:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The plots `simulate --out` writes (drawn into a buffer by plotters and encoded by the `png`
+/// crate, supervisor/src/output/plots.rs) decode in a browser, whose PNG decoder is not ours: each
+/// at its 1000×600, none broken, no console message.
+#[test]
+fn the_plots_are_pngs_a_browser_decodes_at_their_size() {
+    let dir = temp_dir("plots");
+    let out = supervisor()
+        .args(["simulate", "--scenario", &scenario("line.toml"), "--controller", "smc", "--duration", "2", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let names = ["trajectory-smc.png", "errors-smc.png", "torques-smc.png", "sigma-smc.png"];
+    let imgs: String = names
+        .iter()
+        .map(|n| {
+            format!(
+                r#"<img src="{n}" onload="document.getElementById('sizes').textContent += '{n}=' + this.naturalWidth + 'x' + this.naturalHeight + ' '" onerror="document.getElementById('sizes').textContent += '{n}=broken '">"#
+            )
+        })
+        .collect();
+    let page = dir.join("plots.html");
+    std::fs::write(&page, format!("<!doctype html><html><body><p id=\"sizes\"></p>{imgs}</body></html>")).unwrap();
+    let r = wmr_hil_tests::browser::render(&page);
+    for n in names {
+        assert!(r.dom.contains(&format!("{n}=1000x600")), "{n} not decoded at 1000x600: {}", r.dom);
+    }
+    assert!(r.console.is_empty(), "{:?}", r.console);
+    let _ = std::fs::remove_dir_all(dir);
+}
