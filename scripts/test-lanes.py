@@ -53,9 +53,11 @@ def test_binaries(cargo):
         exe = msg.get("executable")
         if not exe:
             continue
-        # package_id: "path+file:///…/tests#wmr-hil-tests@0.1.0"
-        name_ver = msg["package_id"].rsplit("#", 1)[-1]
-        pkg, _, version = name_ver.partition("@")
+        # package_id: "path+file:///…/tests#wmr-hil-tests@0.1.0", or "…/fmu#0.1.0" when the
+        # package is named as its folder
+        url, _, fragment = msg["package_id"].rpartition("#")
+        pkg, _, version = fragment.rpartition("@")
+        pkg = pkg or os.path.basename(url)
         folder = os.path.dirname(msg["manifest_path"])
         found.append((msg["target"]["name"], msg["target"]["src_path"], exe, folder, pkg, version))
     return found
