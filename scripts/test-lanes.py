@@ -1,16 +1,19 @@
 #!/usr/bin/env python3
-"""Runs the workspace's test binaries as `cargo test --workspace` does, but whole binaries side by
-side in lanes (scripts/test.sh calls it).
+"""Runs the workspace's test binaries as `cargo test --workspace` does, with odrive.rs beside the
+rest instead of after it (scripts/test.sh calls it).
 
-Why: `cargo test` runs one test binary after another, and most of this suite's time is binaries
-that wait on the real time (rig runs at 1 kHz), not on the CPU. odrive.rs alone, whose tests run
-one at a time by design (tests/src/odrive.rs, `one_at_a_time`), is a quarter of it. Each binary
-is run exactly as cargo runs it (in its package's folder, with cargo's environment, under
-libtest with its own threads and any arguments given after `--`), so what a test sees does not
-change; only two binaries (WMR_TEST_LANES) run at once instead of one. The longest go first
-(LONGEST_FIRST) so that the lanes end together. Each binary's output is printed whole when it
-ends, so no two interleave; a binary that outlives WMR_TEST_TIMEOUT_S (default 1800) is killed
-and failed. Ctrl-C kills every running binary's process group and exits 130.
+Why: `cargo test` runs one test binary after another. odrive.rs, whose tests run one at a time
+by design (tests/src/odrive.rs, `one_at_a_time`: each is a 1 kHz chain of four to five
+processes at SCHED_FIFO) and wait on the real time, not on the CPU, was a quarter of the suite
+(250 s of 1 027). So two lanes: one runs the binaries of BESIDE, the other every other binary
+one after another, in cargo's order, as cargo does. Each binary is run exactly as cargo runs it
+(in its package's folder, with cargo's environment, under libtest with its own threads and any
+arguments given after `--`), so what a test sees does not change but for odrive.rs's load beside
+it. (All binaries two at a time was tried: 665 s against 1 027, but two binaries of the rest at
+once — the browser's pages beside the two-machines link — overloaded the machine into a failed
+run.) Each binary's output is printed whole when it ends, so no two interleave; a binary that
+outlives WMR_TEST_TIMEOUT_S (default 1800) is killed and failed. Ctrl-C kills every running
+binary's process group and exits 130.
 
 cargo-nextest does this and more, but it runs each test in a process of its own (the in-process
 one_at_a_time lock would no longer hold) and is a build of its own on every fresh machine.
@@ -29,8 +32,8 @@ import tempfile
 import threading
 import time
 
-# the binaries that take longest here (CI log, 2026-12-24): started first
-LONGEST_FIRST = ["odrive", "fmu", "rig", "readme", "slurm", "inject", "link_security"]
+# the binaries that run in the lane beside the rest
+BESIDE = ["odrive"]
 T0 = time.monotonic()
 
 
@@ -77,20 +80,21 @@ def environment(exe, folder, pkg, version, cargo):
 class Lanes:
     """The running binaries and what became of each."""
 
-    def __init__(self, queue, args, cargo, timeout_s):
-        self.queue = list(queue)
+    def __init__(self, queues, args, cargo, timeout_s):
+        self.queues = [list(q) for q in queues]
         self.args, self.cargo, self.timeout_s = args, cargo, timeout_s
         self.lock = threading.Lock()
         self.running = {}
         self.results = []
         self.interrupted = False
 
-    def take(self):
+    def take(self, lane):
         with self.lock:
-            return self.queue.pop(0) if self.queue and not self.interrupted else None
+            queue = self.queues[lane]
+            return queue.pop(0) if queue and not self.interrupted else None
 
-    def lane(self):
-        while (job := self.take()) is not None:
+    def lane(self, lane):
+        while (job := self.take(lane)) is not None:
             self.run_one(*job)
 
     def run_one(self, name, src, exe, folder, pkg, version):
@@ -158,16 +162,15 @@ def main():
     if args[:1] == ["--"]:
         args = args[1:]
     cargo = os.environ.get("CARGO") or shutil.which("cargo") or "cargo"
-    lanes_n = int(os.environ.get("WMR_TEST_LANES", "2"))
     timeout_s = int(os.environ.get("WMR_TEST_TIMEOUT_S", "1800"))
     found = test_binaries(cargo)
-    first = {n: i for i, n in enumerate(LONGEST_FIRST)}
-    queue = sorted(found, key=lambda b: first.get(b[0], len(first)))
-    say(f"{len(queue)} test binaries in {lanes_n} lanes")
-    lanes = Lanes(queue, args, cargo, timeout_s)
+    beside = [b for b in found if b[0] in BESIDE]
+    rest = [b for b in found if b[0] not in BESIDE]
+    say(f"{len(found)} test binaries: {len(beside)} beside the other {len(rest)}")
+    lanes = Lanes([beside, rest], args, cargo, timeout_s)
     # SIGTERM (a CI runner's stop) ends the run as Ctrl-C does: no binary is left running
     signal.signal(signal.SIGTERM, interrupt)
-    threads = [threading.Thread(target=lanes.lane, daemon=True) for _ in range(lanes_n)]
+    threads = [threading.Thread(target=lanes.lane, args=(i,), daemon=True) for i in range(2)]
     for t in threads:
         t.start()
     try:
