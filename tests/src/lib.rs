@@ -61,6 +61,19 @@ pub fn temp_dir(tag: &str) -> PathBuf {
     d
 }
 
+/// `simulate` of SMC on the line scenario for 2 s with `--out`: a fresh folder of its trace and
+/// plots (asserted to have succeeded).
+pub fn simulate_smc_out(tag: &str) -> PathBuf {
+    let dir = temp_dir(tag);
+    let out = supervisor()
+        .args(["simulate", "--scenario", &scenario("line.toml"), "--controller", "smc", "--duration", "2", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    dir
+}
+
 pub fn json_of(out: &Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(

@@ -216,13 +216,7 @@ fn suites_written_at_once_into_one_index_lose_nothing() {
 /// at its 1000×600, none broken, no console message.
 #[test]
 fn the_plots_are_pngs_a_browser_decodes_at_their_size() {
-    let dir = temp_dir("plots");
-    let out = supervisor()
-        .args(["simulate", "--scenario", &scenario("line.toml"), "--controller", "smc", "--duration", "2", "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = simulate_smc_out("plots");
     let names = ["trajectory-smc.png", "errors-smc.png", "torques-smc.png", "sigma-smc.png"];
     let imgs: String = names
         .iter()

@@ -66,13 +66,7 @@ fn bad_scenario_names_file_key_and_range() {
 
 #[test]
 fn out_writes_trace_csv_and_plots() {
-    let dir = temp_dir("out");
-    let out = supervisor()
-        .args(["simulate", "--scenario", &scenario("line.toml"), "--controller", "smc", "--duration", "2", "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = simulate_smc_out("out");
     let csv = std::fs::read_to_string(dir.join("trace-smc.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next().unwrap(), "t,x_d,y_d,X,Y,theta,u,r,e_X,e_Y,tau_L,tau_R,tau_u,tau_r,sigma_X,sigma_Y,P");
