@@ -11,8 +11,4 @@ echo "test.sh: [${SECONDS} s] built; cargo test"
 # the tests' own runs stay out of the user's run index (runs/index.sqlite); the tests of the
 # index and the pages give each run an index of its own
 export WMR_RUN_INDEX=
-# every test binary of `cargo test --workspace`, run as cargo runs it, one after another but for
-# odrive.rs, which runs beside them (serial by design, it waits on the real time; see the
-# script), then the doc tests
-python3 scripts/test-lanes.py "$@"
-cargo test --workspace --doc
+cargo test --workspace
