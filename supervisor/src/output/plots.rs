@@ -17,13 +17,14 @@ pub const PALETTE: [RGBColor; 6] = [
     RGBColor(0, 0, 0),
 ];
 
-/// A W×H chart drawn by `draw` into an RGB buffer and written to `path` as a PNG: the encoding
+/// A W×H chart drawn by `draw` on white into an RGB buffer and written to `path` as a PNG: the encoding
 /// plotters' own `bitmap_encoder` does through the `image` crate (8-bit RGB, fast deflate,
 /// adaptive filtering), by the `png` crate alone, so the files are the same bytes.
 fn png_file(path: &Path, draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>) -> Result<()> {
     let mut rgb = vec![0u8; (W * H * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
         draw(&root)?;
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
@@ -104,7 +105,6 @@ pub fn line_chart_marked(
         (y0, y1) = (cy - half_y, cy + half_y);
     }
     png_file(path, |root| {
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 22))
             .margin(12)
@@ -349,7 +349,6 @@ pub fn nines_from_histograms(path: &Path, title: &str, curves: &[(&str, &hdrhist
         lines.push((*name, pts, PALETTE[i % PALETTE.len()]));
     }
     png_file(path, |root| {
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
