@@ -5,7 +5,7 @@
 //! [`SLACK`]. A seq further ahead is refused, counted, and never becomes the floor, so one forged
 //! sample cannot blind the link to every genuine message after it (issue: a `gw_seq` far ahead
 //! was adopted and every genuine torque after it dropped as a step back). The first message of
-//! a kind sets the floor.
+//! a kind sets the floor, and is kept as `first`: what the link lost before it is not a gap.
 
 /// The fastest a far gateway sends one kind: 10 kHz, ten times the rig's rate.
 pub const MIN_PERIOD_NS: u64 = 100_000;
@@ -25,6 +25,9 @@ pub enum Verdict {
 /// Per kind: the last `gw_seq` delivered and what was counted.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Order {
+    /// The `gw_seq` the stream began with here: 0 when nothing was lost before the first
+    /// message (a sender that waited for the route), more if its first messages never came.
+    pub first: Option<u64>,
     pub last: Option<u64>,
     #[serde(skip)]
     last_ns: u64,
@@ -50,6 +53,7 @@ impl Order {
             }
             self.lost += gap;
         }
+        self.first.get_or_insert(gw_seq);
         self.last = Some(gw_seq);
         self.last_ns = arrived_ns;
         self.delivered += 1;
@@ -88,6 +92,19 @@ mod tests {
         // right after, a jump of more than SLACK in 1 ms is not what a link does
         assert_eq!(o.admit(2001 + SLACK + 11, 2001 * MS), Verdict::JumpRefused);
         assert_eq!(o.admit(2001, 2001 * MS), Verdict::Deliver);
+        assert_eq!(o.first, Some(0));
+    }
+
+    /// A stream whose first messages never came (a lockstep run's state 0 dropped at the
+    /// sender) begins later: `first` says where, and it is not counted as a gap.
+    #[test]
+    fn the_first_seq_delivered_is_kept() {
+        let mut o = Order::default();
+        assert_eq!(o.first, None);
+        for k in 1..5 {
+            assert_eq!(o.admit(k, k * MS), Verdict::Deliver);
+        }
+        assert_eq!((o.first, o.last, o.lost, o.delivered), (Some(1), Some(4), 0, 4));
     }
 
     proptest! {

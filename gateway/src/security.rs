@@ -98,6 +98,12 @@ pub fn settings(
         ("transport/unicast/max_sessions".into(), json!(1)),
         ("listen/endpoints".into(), json!(listen)),
         ("connect/endpoints".into(), json!(connect)),
+        // every message of the rig is express on the real-time priority, one batch each: with
+        // Zenoh's 2 batches, a burst of 3 (START, the plant's RUNNING beat, state 0) while the
+        // host kept the link's TX task off the CPU for its 1 ms `wait_before_drop` lost the third
+        // (a lockstep run then waited out its torque timeout for tick 0). 16 (Zenoh's maximum)
+        // absorbs a stall's burst; a link that cannot carry the rate still drops, after 16.
+        ("transport/link/tx/queue/size/real_time".into(), json!(REAL_TIME_QUEUE_BATCHES)),
     ];
     if let Security::MutualTls(f) = sec {
         let p = |p: &std::path::Path| json!(p.display().to_string());
@@ -115,6 +121,9 @@ pub fn settings(
     }
     Ok(s)
 }
+
+/// Batches in the link's real-time transmission queue (Zenoh allows 1 to 16).
+pub const REAL_TIME_QUEUE_BATCHES: u32 = 16;
 
 /// The Zenoh configuration from [`settings`].
 pub fn zenoh_config(
@@ -177,6 +186,7 @@ mod tests {
         assert_eq!(get("transport/link/tls/enable_mtls"), Some(json!(true)));
         assert_eq!(get("transport/unicast/max_sessions"), Some(json!(1)));
         assert_eq!(get("scouting/gossip/enabled"), Some(json!(false)));
+        assert_eq!(get("transport/link/tx/queue/size/real_time"), Some(json!(REAL_TIME_QUEUE_BATCHES)));
         assert!(get("access_control").is_some());
         let plain = Security::InsecurePlaintext;
         assert!(matches!(
@@ -195,6 +205,11 @@ mod tests {
             let sec = Security::MutualTls(RoleFiles::open(&d, role).unwrap());
             zenoh_config("r1", role, &["quic/127.0.0.1:0".into()], &[], &sec).expect("zenoh accepts it");
         }
+        // the queue depth is in the configuration the session opens with, not only in ours
+        let sec = Security::MutualTls(RoleFiles::open(&d, Role::Plant).unwrap());
+        let c = zenoh_config("r1", Role::Plant, &["quic/127.0.0.1:0".into()], &[], &sec).unwrap();
+        let depth = c.get_json("transport/link/tx/queue/size/real_time").unwrap();
+        assert_eq!(depth, REAL_TIME_QUEUE_BATCHES.to_string());
         let _ = std::fs::remove_dir_all(d);
     }
 }

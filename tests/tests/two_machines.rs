@@ -43,6 +43,10 @@ fn lockstep_across_the_pair_equals_simulate() {
         assert_eq!(far[k], 0, "far side {k}: {far:#}");
     }
     assert_eq!(far["refused"], serde_json::json!({}), "{far:#}");
+    // every state crossed, the first too: the plant side sends only once the route exists,
+    // and a burst at START must not overflow the link's queue (it did: state 0 dropped)
+    assert_eq!(far["delivered"]["state"]["first"], 0, "{far:#}");
+    assert_eq!(far["delivered"]["state"]["lost"], 0, "{far:#}");
     for f in ["gateway-b.out", "gateway-b.err"] {
         let text = std::fs::read_to_string(out.join(f)).unwrap_or_default();
         wmr_hil_tests::debug_text::assert_clean_text(f, &text);
