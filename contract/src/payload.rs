@@ -452,6 +452,9 @@ pub mod detail {
     pub const COMMANDED: u32 = 3;
     /// A STOP or SAFE_STOP (or state) could not be sent and had to be retried.
     pub const SEND_RETRIED: u32 = 4;
+    /// The plant refused a START it read more than one period after its t_0 (the host stalled
+    /// through the START lead) and stays READY: the supervisor names this, not a silent plant.
+    pub const START_LATE: u32 = 5;
     /// Drive faults: the low 16 bits are the drive's own code.
     pub const DRIVE_FAULT_BASE: u32 = 0x1_0000;
 }

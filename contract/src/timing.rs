@@ -3,8 +3,12 @@
 //! literal of its own.
 
 /// The supervisor sends START with t_0 this far ahead of its own clock, so both peers see START
-/// before the first tick. Real-time set-up happens before READY, never inside this lead.
-pub const START_LEAD_NS: u64 = 20_000_000;
+/// before the first tick. Real-time set-up happens before READY, never inside this lead. It
+/// covers a stall of the host between the supervisor's clock read and the plant's read of START
+/// (this shared VM stalls for 5–50 ms under load; 20 ms was less, and a loaded two-machines run
+/// whose plant never started most likely lost its START so); the plant feeds the drive's
+/// watchdog through it, so a longer lead costs only time.
+pub const START_LEAD_NS: u64 = 100_000_000;
 
 /// A START whose t_0 lies more than this in the future, or more than one period in the past, is
 /// refused (counted as a contract violation) and the plant keeps waiting.

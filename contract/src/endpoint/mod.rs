@@ -254,12 +254,18 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
 
     fn accept_start(&mut self, c: &Command) -> Option<Start> {
         let now = self.clock.now_ns();
-        let ok_time = self.cfg.lockstep
-            || (c.t0_ns.saturating_add(self.cfg.h_ns) >= now
-                && c.t0_ns <= now.saturating_add(timing::START_MAX_LEAD_NS));
+        let late = c.t0_ns.saturating_add(self.cfg.h_ns) < now;
+        let ok_time = self.cfg.lockstep || (!late && c.t0_ns <= now.saturating_add(timing::START_MAX_LEAD_NS));
         if c.ticks == 0 || !ok_time {
             self.violation(Violation::CommandBadStart, None, Example::Command(*c));
+            if late && !self.cfg.lockstep {
+                // said in every READY beat from now on, so the run ends named, not as a silence
+                self.status.detail = detail::START_LATE;
+            }
             return None;
+        }
+        if self.status.detail == detail::START_LATE {
+            self.status.detail = detail::NONE;
         }
         Some(Start { t0_ns: c.t0_ns, ticks: c.ticks })
     }

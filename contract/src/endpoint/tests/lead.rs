@@ -63,3 +63,30 @@ fn a_non_finite_or_absurd_applied_torque_is_a_drive_fault_and_never_in_a_state()
         assert!(st[5].flags & state_flags::DRIVE_FAULT != 0);
     }
 }
+
+/// A START read more than one period after its t_0 (the host stalled through the lead): refused
+/// as a violation, and every READY beat after it says why (`START_LATE`), so the supervisor
+/// names a refused START instead of a silent plant; a START in time after it runs, the detail
+/// cleared.
+#[test]
+fn a_start_read_after_its_t0_is_refused_and_the_ready_beats_say_so() {
+    let mut r = rig(cfg());
+    let now = r.world.borrow().now;
+    let late = Command { seq: 1, kind: command_kind::START, t0_ns: now - 2 * H, ticks: 3, ..Default::default() };
+    r.world.borrow_mut().commands.push_back((0, late));
+    let stop = AtomicBool::new(false);
+    assert_eq!(r.ep.wait_start_until(&stop, now + 10_000_000), Err(NoStart::TimedOut));
+    assert_eq!(r.ep.violations.count(Violation::CommandBadStart), 1);
+    let beats = r.world.borrow().statuses.clone();
+    let after: Vec<u32> = beats.iter().skip(1).map(|s| s.detail).collect();
+    assert!(!after.is_empty() && after.iter().all(|&d| d == detail::START_LATE), "{after:?}");
+    assert!(beats.iter().all(|s| s.phase == phase::READY));
+    // one period late is still in time
+    let t = r.world.borrow().now;
+    answer(&r, 0..3);
+    let ok = Command { seq: 2, kind: command_kind::START, t0_ns: t - H, ticks: 3, ..Default::default() };
+    r.world.borrow_mut().commands.push_back((0, ok));
+    let s = r.ep.wait_start(&stop).expect("a START one period late is accepted");
+    r.ep.run(s, &stop);
+    assert_eq!(r.world.borrow().statuses.last().unwrap().detail, detail::NONE);
+}

@@ -8,8 +8,8 @@ use crate::output::report::{self, Loss, RunInfo, SupervisorFault};
 use crate::run::collect::Collected;
 use crate::run::launch::ChildProc;
 use common::inject::InjectKind;
-use contract::ipc;
 use contract::names;
+use contract::{detail, ipc, phase, timing, Status};
 use std::process::ExitStatus;
 
 /// What the node list says of the peers (read every [`timing::DEAD_NODE_CHECK_NS`]).
@@ -102,13 +102,19 @@ fn controller_how(gone: Gone, exit: Option<ExitStatus>, remote: &Option<String>)
     }
 }
 
-/// Words for a lost plant.
-fn plant_how(gone: Gone, exit: Option<ExitStatus>, had_state: bool) -> String {
+/// Words for a lost plant. `last` is its last status: a plant still READY that says it read
+/// START late (`detail::START_LATE`) refused it, and the words say so, not "no state".
+fn plant_how(gone: Gone, exit: Option<ExitStatus>, had_state: bool, last: Option<&Status>) -> String {
+    let refused_start = last.is_some_and(|s| s.phase == phase::READY && s.detail == detail::START_LATE);
     match (gone, exit) {
         (Gone::Exited, Some(st)) => format!("plant-proc exited: {st}"),
         (Gone::Exited, None) => "the attached plant's node is gone (it exited)".to_string(),
         (Gone::NodeDead, _) => "plant node dead (iceoryx2)".to_string(),
         (Gone::Silent, _) if had_state => "no state for 2 s".to_string(),
+        (Gone::Silent, _) if refused_start => format!(
+            "the plant refused START: it read it more than one period after t_0 (this host stalled through the {} ms START lead)",
+            timing::START_LEAD_NS / 1_000_000
+        ),
         (Gone::Silent, _) => "no state in the 2 s after START".to_string(),
     }
 }
@@ -128,7 +134,8 @@ pub(super) fn record_cause(cause: Cause, n: &Noted, info: &mut RunInfo) {
             info.loss.get_or_insert(loss);
         }
         Cause::PlantLost => {
-            let how = plant_how(n.step.plant_gone.unwrap_or(Gone::NodeDead), n.plant_exit, n.col.last_state_ns > 0);
+            let gone = n.step.plant_gone.unwrap_or(Gone::NodeDead);
+            let how = plant_how(gone, n.plant_exit, n.col.last_state_ns > 0, n.col.plant.status.as_ref());
             let mut loss = Loss::new("plant", &how, n.now, n.col.last_state_published_ns.max(info.t0_ns));
             loss.stale_nodes_cleaned = ipc::clean_dead_nodes(n.run_id).unwrap_or_default();
             crate::say!("supervisor: plant lost ({how}): STOP sent, the run ends");
@@ -152,5 +159,26 @@ pub(super) fn record_cause(cause: Cause, n: &Noted, info: &mut RunInfo) {
             crate::say!("supervisor: contract violation ({what}): SAFE_STOP commanded");
         }
         Cause::Interrupted => crate::say!("supervisor: interrupted: STOP sent (a second signal ends at once)"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A plant silent after START that says in its READY beats it read START late is named as
+    /// having refused START; one that says nothing is a silent plant, as before.
+    #[test]
+    fn a_plant_that_read_start_late_is_named_not_silent() {
+        let late = Status { phase: phase::READY, detail: detail::START_LATE, ..Default::default() };
+        let how = plant_how(Gone::Silent, None, false, Some(&late));
+        let lead = format!("{} ms START lead", timing::START_LEAD_NS / 1_000_000);
+        assert!(how.contains("refused START") && how.contains(&lead), "{how}");
+        let quiet = Status { phase: phase::READY, ..Default::default() };
+        assert_eq!(plant_how(Gone::Silent, None, false, Some(&quiet)), "no state in the 2 s after START");
+        assert_eq!(plant_how(Gone::Silent, None, false, None), "no state in the 2 s after START");
+        // a plant that ran has no START to refuse
+        let running = Status { phase: phase::RUNNING, detail: detail::START_LATE, ..Default::default() };
+        assert_eq!(plant_how(Gone::Silent, None, true, Some(&running)), "no state for 2 s");
     }
 }
