@@ -34,7 +34,7 @@ pub fn bridge_config(dir: &Path, fw: &str) -> PathBuf {
     // and this VM stalls; the faults under test are silence and errors, not their timing
     let text = text
         .replace("/tmp/wmr-odrive/", &format!("{}/", dir.display()))
-        .replace("feedback_timeout_ms = 20 ", "feedback_timeout_ms = 250 ")
+        .replace("feedback_timeout_ms = 20 ", &format!("feedback_timeout_ms = {FEEDBACK_TIMEOUT_MS} "))
         .replace("heartbeat_rate_ms = 100 ", "heartbeat_rate_ms = 100\nheartbeat_timeout_ms = 1000 ");
     let p = dir.join("bridge.toml");
     std::fs::write(&p, text).unwrap();
@@ -158,9 +158,20 @@ pub fn scenario_without_plant_watchdog(dir: &Path) -> PathBuf {
     p
 }
 
-/// `supervisor run --attach --json` keeping the run folder; (exit code, report). The deadline
-/// policy does not escalate (debug builds of eight processes on two cores miss deadlines; the
-/// tests are about faults, and misses are in the report).
+/// The deadline policy of the tests' runs: escalate only after this many misses in a row, not
+/// the rig's default 5 (debug builds of eight processes on two cores miss deadlines; the tests
+/// are about faults, and misses are in the report) — but never not at all: with escalation off,
+/// a starved host held one torque for 882 ticks in a row and the run "passed" without settling
+/// (issue 33). Above the tests' [`FEEDBACK_TIMEOUT_MS`] (ticks of 1 ms), so an axis gone silent
+/// or held in a backlog is named as the drive fault it is before its misses escalate.
+pub const ESCALATE_AFTER_MISSES: u64 = 300;
+const _: () = assert!(ESCALATE_AFTER_MISSES > FEEDBACK_TIMEOUT_MS);
+
+/// The bridge's feedback timeout in the tests (the example's 20 ms is for a quiet host).
+pub const FEEDBACK_TIMEOUT_MS: u64 = 250;
+
+/// `supervisor run --attach --json` keeping the run folder; (exit code, report), escalating
+/// after [`ESCALATE_AFTER_MISSES`].
 pub fn run_attached(id: &str, dir: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
     try_run_attached(id, dir, extra).unwrap_or_else(|e| panic!("{e}"))
 }
@@ -182,7 +193,7 @@ pub fn try_run_attached(id: &str, dir: &Path, extra: &[&str]) -> Result<(i32, se
             "--out",
         ])
         .arg(dir.join("run"))
-        .args(["--escalate-after", "1000000"])
+        .args(["--escalate-after", &ESCALATE_AFTER_MISSES.to_string()])
         .args(extra)
         .output()
         .unwrap();
