@@ -203,13 +203,11 @@ mod tests {
         crate::certs::make(&d, 1, &["127.0.0.1".into()]).unwrap();
         for role in [Role::Plant, Role::Controller] {
             let sec = Security::MutualTls(RoleFiles::open(&d, role).unwrap());
-            zenoh_config("r1", role, &["quic/127.0.0.1:0".into()], &[], &sec).expect("zenoh accepts it");
+            let c = zenoh_config("r1", role, &["quic/127.0.0.1:0".into()], &[], &sec).expect("zenoh accepts it");
+            // the queue depth is in the configuration the session opens with, not only in ours
+            let depth = c.get_json("transport/link/tx/queue/size/real_time").unwrap();
+            assert_eq!(depth, REAL_TIME_QUEUE_BATCHES.to_string());
         }
-        // the queue depth is in the configuration the session opens with, not only in ours
-        let sec = Security::MutualTls(RoleFiles::open(&d, Role::Plant).unwrap());
-        let c = zenoh_config("r1", Role::Plant, &["quic/127.0.0.1:0".into()], &[], &sec).unwrap();
-        let depth = c.get_json("transport/link/tx/queue/size/real_time").unwrap();
-        assert_eq!(depth, REAL_TIME_QUEUE_BATCHES.to_string());
         let _ = std::fs::remove_dir_all(d);
     }
 }
