@@ -447,9 +447,20 @@ fn bench_measures_floor_and_rig_side_by_side() {
         assert!((want - got).abs() <= 1e-9 * want.abs().max(1.0), "loop/one-way {p}: {got} != {want}");
     }
     // the lockstep floor: as many back-to-back rounds as the rig's lockstep ticks (1 s at 1 ms
-    // after the warm-up), and the ratio is the rig's rate over the floor's
+    // after the warm-up) in each placement (as placed, and both on one CPU where there are two),
+    // the floor the faster of them, and the ratio the rig's rate over the floor's
     let ls = &r["lockstep"];
     assert_eq!(ls["floor_rounds"], 1000, "{ls:#}");
+    let placements = ls["placements"].as_array().unwrap();
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    assert_eq!(placements.len(), if cpus >= 2 { 2 } else { 1 }, "{ls:#}");
+    assert!(placements[0]["cpu"].is_null() && (cpus < 2 || placements[1]["cpu"].is_u64()), "{ls:#}");
+    let rates: Vec<f64> = placements.iter().map(|p| p["rounds_per_s"].as_f64().unwrap()).collect();
+    let fastest = rates.iter().copied().fold(f64::MIN, f64::max);
+    assert_eq!(ls["floor_rounds_per_s"].as_f64().unwrap(), fastest, "{ls:#}");
+    let named = placements.iter().find(|p| p["rounds_per_s"].as_f64() == Some(fastest)).unwrap();
+    assert_eq!(ls["floor_placement"], named["placement"], "{ls:#}");
+    assert!(placements.iter().all(|p| p["rounds"] == 1000), "{ls:#}");
     assert!(ls["rig_ticks"].as_u64().unwrap() >= 1000, "{ls:#}");
     let (rig, floor) = (ls["rig_ticks_per_s"].as_f64().unwrap(), ls["floor_rounds_per_s"].as_f64().unwrap());
     assert!(rig > 0.0 && floor > 0.0, "{ls:#}");

@@ -63,6 +63,37 @@ pub struct BurnArgs {
     pub seconds: f64,
 }
 
+/// Pins the calling thread (and what it starts after) to `cpu` by affinity alone, no priority.
+pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(std::io::Error::from(std::io::ErrorKind::InvalidInput));
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET is given an index below its size.
+    let set = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        set
+    };
+    // SAFETY: plain sched_setaffinity on ourselves with a set of the right size.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// The CPUs this process may run on (its affinity mask), in order; empty when it cannot be read.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set for sched_getaffinity to fill.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: plain sched_getaffinity on ourselves with a set of the right size.
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
+        return Vec::new();
+    }
+    // SAFETY: CPU_ISSET reads the set below its size.
+    (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
+}
+
 pub fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("bounds")
 }
@@ -115,11 +146,8 @@ pub fn burn(a: BurnArgs) -> Outcome {
     let cfg = rt::RtProfile { enabled: true, dma_latency_zero: false, ..rt::RtProfile::default() };
     // affinity only: a burner at SCHED_FIFO would be throttled and distort the measurement
     let _ = rt::apply(&rt::RtProfile { enabled: false, ..cfg }, 0, None);
-    // SAFETY: plain sched_setaffinity on ourselves.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(a.cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    if let Err(e) = pin_to_cpu(a.cpu) {
+        eprintln!("burn: warning: CPU affinity to CPU {} refused ({e})", a.cpu);
     }
     let until = now_ns() + (a.seconds * 1e9) as u64;
     let mut x = 1u64;

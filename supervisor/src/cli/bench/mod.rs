@@ -183,15 +183,30 @@ pub struct BenchReport {
 /// Lockstep throughput against its floor: a back-to-back iceoryx2 ping-pong of two processes
 /// (state-sized payloads, two hops a round, the rig's wait mechanism, no period) beside the
 /// rig's lockstep run with its recording on, measured in the same rounds. An absolute ticks/s
-/// says more about the VM of the day than about the rig; the ratio does not.
+/// says more about the VM of the day than about the rig; the ratio does not. The floor is the
+/// faster of the ping-pong's placements (as placed, and both on one CPU).
 #[derive(Debug, Clone, Serialize)]
 pub struct Lockstep {
+    /// The floor's rounds and rate: those of the faster placement, named in `floor_placement`.
     pub floor_rounds: u64,
     pub floor_rounds_per_s: f64,
+    pub floor_placement: String,
+    /// Every placement measured.
+    pub placements: Vec<FloorPlacement>,
     pub rig_ticks: u64,
     pub rig_ticks_per_s: f64,
     /// rig ticks/s ÷ floor rounds/s (the goal: ≥ 0.8).
     pub ratio_rig_to_floor: f64,
+}
+
+/// The back-to-back ping-pong in one placement of its two processes.
+#[derive(Debug, Clone, Serialize)]
+pub struct FloorPlacement {
+    pub placement: String,
+    /// The one CPU both sides were pinned to (none: as placed).
+    pub cpu: Option<usize>,
+    pub rounds: u64,
+    pub rounds_per_s: f64,
 }
 
 fn machine() -> Machine {
@@ -352,9 +367,11 @@ fn text(r: &BenchReport) -> String {
         r.rig.cycles, r.rig.deadline_misses, r.rig.miss_rate
     );
     let ls = &r.lockstep;
+    let each: Vec<String> =
+        ls.placements.iter().map(|p| format!("{:.0} rounds/s {}", p.rounds_per_s, p.placement)).collect();
     s += &format!(
-        "lockstep: rig {:.0} ticks/s (recording on) against its floor, a back-to-back ping-pong, {:.0} rounds/s: ratio {:.2}\n",
-        ls.rig_ticks_per_s, ls.floor_rounds_per_s, ls.ratio_rig_to_floor
+        "lockstep: rig {:.0} ticks/s (recording on) against its floor, a back-to-back ping-pong, {:.0} rounds/s: ratio {:.2} (floor placements: {})\n",
+        ls.rig_ticks_per_s, ls.floor_rounds_per_s, ls.ratio_rig_to_floor, each.join("; ")
     );
     if let Some(c) = &r.compare {
         s += &crate::cli::bench::compare::text(c, l, q.p50, q.p99);

@@ -58,6 +58,10 @@ pub struct PingPongArgs {
     /// Ping: where to write the one-way latency histogram (V2 serialised).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Pin this side to this CPU by affinity alone (without `--rt`): the lockstep floor's
+    /// "one CPU" placement, where neither hop wakes the other CPU.
+    #[arg(long)]
+    pub pin_cpu: Option<usize>,
 }
 
 struct Ports {
@@ -104,6 +108,11 @@ pub fn run(a: PingPongArgs) -> Outcome {
     let ping = a.role == "ping";
     let node = ipc::node(&a.run_id, if ping { "ping" } else { "pong" }).code(exit::INTERNAL)?;
     let p = ports(&node, ping).code(exit::INTERNAL)?;
+    if let Some(c) = a.pin_cpu {
+        if let Err(e) = crate::cli::bench::floor::pin_to_cpu(c) {
+            eprintln!("pingpong: warning: CPU affinity to CPU {c} refused ({e})");
+        }
+    }
     let _rt = a.l.apply_rt("pingpong");
     if !ping {
         // answer every ping until the last one (or until the pinger is gone for 2 s)
@@ -230,22 +239,31 @@ fn write_hist(one_way: &Histogram<u64>, out: &Path) -> Outcome {
     Ok(exit::OK)
 }
 
+/// Where the two sides of a ping-pong run: as the real-time profile places the plant's and the
+/// controller's loops (without `--rt`: wherever the scheduler puts them), or both on one CPU by
+/// affinity alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    Profile,
+    OneCpu(usize),
+}
+
 /// One round of the ping-pong: the ponger with the controller's settings, the pinger with the
 /// plant's; returns the one-way latency histogram and, back to back (`period_ns` 0), the rounds
 /// and their wall time [ns]. Its shared memory is removed after.
-#[allow(clippy::too_many_arguments)]
 pub fn round(
-    exe: &Path,
-    dir: &Path,
+    plan: &super::rounds::PairPlan,
     round: u32,
-    ticks: u64,
     period_ns: u64,
-    warmup: u64,
-    rt_on: bool,
-    cfg: &common::scenario::RtConfig,
+    placement: Placement,
 ) -> anyhow::Result<(Histogram<u64>, Option<Rounds>)> {
-    let id = format!("benchpp-{}-{round}-{period_ns}", std::process::id());
-    let f = dir.join(format!("pingpong-{round}{}.hist", if period_ns == 0 { "-b2b" } else { "" }));
+    let super::rounds::PairPlan { exe, dir, ticks, warmup, rt_on, cfg } = *plan;
+    let tag = match placement {
+        Placement::Profile => String::new(),
+        Placement::OneCpu(c) => format!("-cpu{c}"),
+    };
+    let id = format!("benchpp-{}-{round}-{period_ns}{tag}", std::process::id());
+    let f = dir.join(format!("pingpong-{round}{}{tag}.hist", if period_ns == 0 { "-b2b" } else { "" }));
     let side = |role: &str, prio: u8, cpu: Option<usize>| {
         let mut c = Command::new(exe);
         c.args(["pingpong", "--role", role, "--run-id", &id, "--ticks", &(ticks + warmup).to_string()]);
@@ -253,9 +271,12 @@ pub fn round(
         c.args(["--priority", &prio.to_string()]);
         if rt_on {
             c.arg("--rt");
-            if let Some(n) = cpu {
+            if let (Some(n), Placement::Profile) = (cpu, placement) {
                 c.args(["--cpu", &n.to_string()]);
             }
+        }
+        if let Placement::OneCpu(n) = placement {
+            c.args(["--pin-cpu", &n.to_string()]);
         }
         c.stdin(Stdio::null());
         c

@@ -3,14 +3,28 @@
 //! made of the sums. Every side of a round runs in the same machine weather as the others.
 
 use super::floor::{cyclictest, hist, run_floor};
+use super::pingpong::Placement;
 use super::{machine, Ratios, RigSide, Side};
-use super::{pct, rig_args, rig_hists, share_above, Args, BenchReport, Lockstep, PingPong, RateAcc, RateResult};
+use super::{pct, rig_args, rig_hists, share_above, Args, BenchReport, FloorPlacement, Lockstep, PingPong};
+use super::{RateAcc, RateResult};
 use crate::exit::{self, Failure, WithCode};
 use anyhow::{anyhow, Context};
 use common::scenario::{RtConfig, Scenario};
 use hdrhistogram::Histogram;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
+
+/// What every ping-pong of a bench shares: this executable, the folder, the rounds (and the
+/// warm-up) per ping-pong, the real-time profile.
+#[derive(Clone, Copy)]
+pub struct PairPlan<'a> {
+    pub exe: &'a std::path::Path,
+    pub dir: &'a std::path::Path,
+    pub ticks: u64,
+    pub warmup: u64,
+    pub rt_on: bool,
+    pub cfg: &'a RtConfig,
+}
 
 /// What every round shares: the scenario's timing, the folder, this executable.
 pub struct Plan {
@@ -37,8 +51,10 @@ pub struct Acc {
     cyc_note: String,
     cycles: u64,
     misses: u64,
-    /// Back-to-back ping-pong rounds and their wall time [ns]; the rig's lockstep ticks and theirs.
-    floor_rounds: (u64, u64),
+    /// Back-to-back ping-pong rounds and their wall time [ns], as the profile places the two
+    /// sides and both on one CPU ([`Plan::one_cpu`], that CPU); the rig's lockstep ticks and theirs.
+    floor_rounds: [Option<(u64, u64)>; 2],
+    floor_cpu: Option<usize>,
     rig_ticks: (u64, u64),
     pub intervals: Vec<(&'static str, u32, Histogram<u64>)>,
 }
@@ -186,22 +202,52 @@ impl Plan {
                     "cyclictest not found: install it with `apt-get install rt-tests` for a third column".into()
             }
         }
-        let (h, _) =
-            super::pingpong::round(&self.exe, &self.out, r, self.ticks, self.h_ns, self.warmup, a.rt, &self.cfg)
-                .code(exit::INTERNAL)?;
+        let (h, _) = super::pingpong::round(&self.pair(a), r, self.h_ns, Placement::Profile).code(exit::INTERNAL)?;
         add(&mut acc.pp_h, &h)?;
         acc.intervals.push(("pingpong_one_way", r, h));
         Ok(())
     }
 
+    /// What every ping-pong of this bench shares.
+    fn pair(&self, a: &Args) -> PairPlan<'_> {
+        PairPlan { exe: &self.exe, dir: &self.out, ticks: self.ticks, warmup: self.warmup, rt_on: a.rt, cfg: &self.cfg }
+    }
+
+    /// The second placement of the lockstep floor: both sides on one CPU (the plant's CPU of
+    /// `[rig.rt]` if this process may use it, else the last it may), unless the real-time
+    /// profile already puts both loops on one CPU or there is one CPU only.
+    fn one_cpu(&self, a: &Args) -> Option<usize> {
+        if a.rt && self.cfg.plant_cpu.is_some() && self.cfg.plant_cpu == self.cfg.controller_cpu {
+            return None;
+        }
+        let allowed = super::floor::allowed_cpus();
+        if allowed.len() < 2 {
+            return None;
+        }
+        self.cfg.plant_cpu.filter(|c| allowed.contains(c)).or(allowed.last().copied())
+    }
+
     /// (e) the lockstep pair: the ping-pong back to back for as many rounds as the rig's
-    /// lockstep run has ticks, then that run (its recording on, as every run's).
+    /// lockstep run has ticks, in each placement (the order alternating from round to round),
+    /// then that run (its recording on, as every run's).
     pub fn lockstep(&self, a: &Args, r: u32, acc: &mut Acc) -> Result<(), Failure> {
-        let (_, b2b) = super::pingpong::round(&self.exe, &self.out, r, self.ticks, 0, self.warmup, a.rt, &self.cfg)
-            .code(exit::INTERNAL)?;
-        let (n, ns) = b2b.ok_or_else(|| anyhow!("the back-to-back ping-pong gave no rate")).code(exit::INTERNAL)?;
-        acc.floor_rounds.0 += n;
-        acc.floor_rounds.1 += ns;
+        let mut placements = vec![(Placement::Profile, 0)];
+        if let Some(c) = self.one_cpu(a) {
+            placements.push((Placement::OneCpu(c), 1));
+            if r % 2 == 1 {
+                placements.reverse();
+            }
+        }
+        for (placement, i) in placements {
+            let (_, b2b) = super::pingpong::round(&self.pair(a), r, 0, placement).code(exit::INTERNAL)?;
+            let (n, ns) = b2b.ok_or_else(|| anyhow!("the back-to-back ping-pong gave no rate")).code(exit::INTERNAL)?;
+            let sum = acc.floor_rounds[i].get_or_insert((0, 0));
+            sum.0 += n;
+            sum.1 += ns;
+            if let Placement::OneCpu(c) = placement {
+                acc.floor_cpu = Some(c);
+            }
+        }
         let folder = self.out.join(format!("rig-lockstep-round-{r}"));
         let dur = self.per_round_s + self.scn.rig.warmup_s;
         let extra =
@@ -277,7 +323,8 @@ impl Acc {
             cyc_note: String::new(),
             cycles: 0,
             misses: 0,
-            floor_rounds: (0, 0),
+            floor_rounds: [None; 2],
+            floor_cpu: None,
             rig_ticks: (0, 0),
             intervals: Vec::new(),
         }
@@ -306,11 +353,41 @@ impl Acc {
             .collect()
     }
 
+    /// The lockstep floor is the faster of its placements: the most rounds two processes make
+    /// here (on a VM whose idle vCPUs halt, a hop that wakes the other CPU costs far more than
+    /// the hop itself, so the scheduler's placement can be several times slower than one CPU).
+    fn lockstep_result(&self, a: &Args) -> Lockstep {
+        let placements: Vec<FloorPlacement> = self
+            .floor_rounds
+            .iter()
+            .zip([None, self.floor_cpu])
+            .filter_map(|(sum, cpu)| {
+                let (n, ns) = (*sum)?;
+                let placement = match cpu {
+                    Some(c) => format!("both on CPU {c}"),
+                    None if a.rt => "as the real-time profile places the loops".to_string(),
+                    None => "as the scheduler places them".to_string(),
+                };
+                Some(FloorPlacement { placement, cpu, rounds: n, rounds_per_s: per_s(n, ns) })
+            })
+            .collect();
+        let best = placements.iter().max_by(|x, y| x.rounds_per_s.total_cmp(&y.rounds_per_s));
+        let (floor_rounds, floor_per_s) = best.map_or((0, f64::NAN), |b| (b.rounds, b.rounds_per_s));
+        let rig_per_s = per_s(self.rig_ticks.0, self.rig_ticks.1);
+        Lockstep {
+            floor_rounds,
+            floor_rounds_per_s: floor_per_s,
+            floor_placement: best.map_or_else(String::new, |b| b.placement.clone()),
+            placements,
+            rig_ticks: self.rig_ticks.0,
+            rig_ticks_per_s: rig_per_s,
+            ratio_rig_to_floor: if floor_per_s > 0.0 { rig_per_s / floor_per_s } else { f64::NAN },
+        }
+    }
+
     pub fn report(&self, a: &Args, p: &Plan) -> BenchReport {
         let rates = self.rates(a);
         let (fl, rl, pp, lp) = (pct(&self.floor_h), pct(&self.rig_late), pct(&self.pp_h), pct(&self.rig_loop));
-        let (floor_per_s, rig_per_s) =
-            (per_s(self.floor_rounds.0, self.floor_rounds.1), per_s(self.rig_ticks.0, self.rig_ticks.1));
         let d_ns = p.d_ns;
         BenchReport {
             machine: machine(),
@@ -338,13 +415,7 @@ impl Acc {
             highest_rate_below_1e4_misses: rates.iter().filter(|r| r.miss_rate < 1e-4).map(|r| r.rate_hz).max(),
             rates,
             compare: self.compare.as_ref().map(|c| c.result(&pp, &lp)),
-            lockstep: Lockstep {
-                floor_rounds: self.floor_rounds.0,
-                floor_rounds_per_s: floor_per_s,
-                rig_ticks: self.rig_ticks.0,
-                rig_ticks_per_s: rig_per_s,
-                ratio_rig_to_floor: if floor_per_s > 0.0 { rig_per_s / floor_per_s } else { f64::NAN },
-            },
+            lockstep: self.lockstep_result(a),
         }
     }
 }
