@@ -67,10 +67,27 @@ enum Cmd {
     Burn(cli::bench::floor::BurnArgs),
 }
 
+/// `WMR_LOG` as tracing's target filter: a default level and `target=level` directives
+/// (`info`, `warn,iceoryx2=debug`). tracing-subscriber's `EnvFilter` would read span and field
+/// directives too, at the price of the `regex` crates in the build of every first run; unset,
+/// warnings only, and a value that is no such filter says so and logs warnings.
+fn log_filter() -> tracing_subscriber::filter::Targets {
+    let warn = tracing_subscriber::filter::Targets::new().with_default(tracing::Level::WARN);
+    match std::env::var("WMR_LOG") {
+        Err(_) => warn,
+        Ok(v) => v.parse().unwrap_or_else(|e| {
+            eprintln!("supervisor: warning: WMR_LOG={v:?} is not a filter of `level` and `target=level` ({e}): logging warnings");
+            warn
+        }),
+    }
+}
+
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("WMR_LOG").unwrap_or_else(|_| "warn".into()))
-        .with_writer(std::io::stderr)
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    tracing_subscriber::registry()
+        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+        .with(log_filter())
         .init();
     let cli = Cli::parse();
     let r = match cli.cmd {

@@ -238,3 +238,24 @@ fn sweep_shards_merge_into_the_single_run_table() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// WMR_LOG is a tracing target filter: a value that is none is said so on stderr (naming the
+/// variable and the value), and the command still runs with warnings logged.
+#[test]
+fn a_wmr_log_that_is_no_filter_is_named_and_the_command_runs() {
+    let out = supervisor()
+        .env("WMR_LOG", "iceoryx2=loud")
+        .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--duration", "0.2", "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("WMR_LOG=\"iceoryx2=loud\" is not a filter"), "{err}");
+    assert!(json_of(&out)["trace_sha256"].is_string());
+    let good = supervisor()
+        .env("WMR_LOG", "info,iceoryx2=debug")
+        .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--duration", "0.2", "--json"])
+        .output()
+        .unwrap();
+    assert!(good.status.success() && !String::from_utf8_lossy(&good.stderr).contains("WMR_LOG"));
+}
