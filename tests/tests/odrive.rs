@@ -141,14 +141,22 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     );
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     // `supervisor report` on the folder prints what the run printed: the axis and the error;
-    // its page, opened by a browser, names them too and draws the drives' samples per axis
+    // its page names them too and draws the drives' samples per axis. A browser opens the
+    // pages of the 0.6 runs (each test has one at least); the 0.5.6 pages, the same page with
+    // other words, are read as text (a browser launch is ~2 s of a test of ~8 s)
     let again = supervisor().args(["report"]).arg(dir.join("run")).output().unwrap();
     let text = String::from_utf8_lossy(&again.stdout);
     let what = rep["drive_fault"]["what"].as_str().unwrap_or("?");
     assert!(text.contains("DRIVE FAULT at t = ") && text.contains(what), "{what}: {text}");
     let page = dir.join("run").join("report.html");
     let outcome = format!("id=\"outcome\">{}<", rep["outcome"].as_str().unwrap_or("?"));
-    wmr_hil_tests::browser::assert_renders(&page, &[&outcome, "drive fault", "axis 0: motor torque"]);
+    let expect = [outcome.as_str(), "drive fault", "axis 0: motor torque"];
+    if fw == "0.6" {
+        wmr_hil_tests::browser::assert_renders(&page, &expect);
+    } else {
+        let html = std::fs::read_to_string(&page).unwrap();
+        assert!(expect.iter().all(|e| html.contains(e)), "{}: {expect:?}", page.display());
+    }
     (code, rep, format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr)))
 }
 
