@@ -51,10 +51,10 @@ pub struct Acc {
     cyc_note: String,
     cycles: u64,
     misses: u64,
-    /// Back-to-back ping-pong rounds and their wall time [ns], as the profile places the two
-    /// sides and both on one CPU ([`Plan::one_cpu`], that CPU); the rig's lockstep ticks and theirs.
-    floor_rounds: [Option<(u64, u64)>; 2],
-    floor_cpu: Option<usize>,
+    /// Back-to-back ping-pong rounds and their wall time [ns]: as the profile places the two
+    /// sides, and (that CPU,) both on one CPU ([`Plan::one_cpu`]); the rig's lockstep ticks and theirs.
+    floor_placed: Option<(u64, u64)>,
+    floor_one_cpu: Option<(usize, u64, u64)>,
     rig_ticks: (u64, u64),
     pub intervals: Vec<(&'static str, u32, Histogram<u64>)>,
 }
@@ -231,21 +231,25 @@ impl Plan {
     /// lockstep run has ticks, in each placement (the order alternating from round to round),
     /// then that run (its recording on, as every run's).
     pub fn lockstep(&self, a: &Args, r: u32, acc: &mut Acc) -> Result<(), Failure> {
-        let mut placements = vec![(Placement::Profile, 0)];
+        let mut placements = vec![Placement::Profile];
         if let Some(c) = self.one_cpu(a) {
-            placements.push((Placement::OneCpu(c), 1));
+            placements.push(Placement::OneCpu(c));
             if r % 2 == 1 {
                 placements.reverse();
             }
         }
-        for (placement, i) in placements {
+        for placement in placements {
             let (_, b2b) = super::pingpong::round(&self.pair(a), r, 0, placement).code(exit::INTERNAL)?;
             let (n, ns) = b2b.ok_or_else(|| anyhow!("the back-to-back ping-pong gave no rate")).code(exit::INTERNAL)?;
-            let sum = acc.floor_rounds[i].get_or_insert((0, 0));
-            sum.0 += n;
-            sum.1 += ns;
-            if let Placement::OneCpu(c) = placement {
-                acc.floor_cpu = Some(c);
+            match placement {
+                Placement::Profile => {
+                    let sum = acc.floor_placed.get_or_insert((0, 0));
+                    (sum.0, sum.1) = (sum.0 + n, sum.1 + ns);
+                }
+                Placement::OneCpu(c) => {
+                    let sum = acc.floor_one_cpu.get_or_insert((c, 0, 0));
+                    (sum.1, sum.2) = (sum.1 + n, sum.2 + ns);
+                }
             }
         }
         let folder = self.out.join(format!("rig-lockstep-round-{r}"));
@@ -323,8 +327,8 @@ impl Acc {
             cyc_note: String::new(),
             cycles: 0,
             misses: 0,
-            floor_rounds: [None; 2],
-            floor_cpu: None,
+            floor_placed: None,
+            floor_one_cpu: None,
             rig_ticks: (0, 0),
             intervals: Vec::new(),
         }
@@ -357,20 +361,20 @@ impl Acc {
     /// here (on a VM whose idle vCPUs halt, a hop that wakes the other CPU costs far more than
     /// the hop itself, so the scheduler's placement can be several times slower than one CPU).
     fn lockstep_result(&self, a: &Args) -> Lockstep {
-        let placements: Vec<FloorPlacement> = self
-            .floor_rounds
-            .iter()
-            .zip([None, self.floor_cpu])
-            .filter_map(|(sum, cpu)| {
-                let (n, ns) = (*sum)?;
-                let placement = match cpu {
-                    Some(c) => format!("both on CPU {c}"),
-                    None if a.rt => "as the real-time profile places the loops".to_string(),
-                    None => "as the scheduler places them".to_string(),
-                };
-                Some(FloorPlacement { placement, cpu, rounds: n, rounds_per_s: per_s(n, ns) })
-            })
-            .collect();
+        let placed = self.floor_placed.map(|(n, ns)| FloorPlacement {
+            placement: if a.rt { "as the real-time profile places the loops" } else { "as the scheduler places them" }
+                .to_string(),
+            cpu: None,
+            rounds: n,
+            rounds_per_s: per_s(n, ns),
+        });
+        let one_cpu = self.floor_one_cpu.map(|(c, n, ns)| FloorPlacement {
+            placement: format!("both on CPU {c}"),
+            cpu: Some(c),
+            rounds: n,
+            rounds_per_s: per_s(n, ns),
+        });
+        let placements: Vec<FloorPlacement> = placed.into_iter().chain(one_cpu).collect();
         let best = placements.iter().max_by(|x, y| x.rounds_per_s.total_cmp(&y.rounds_per_s));
         let (floor_rounds, floor_per_s) = best.map_or((0, f64::NAN), |b| (b.rounds, b.rounds_per_s));
         let rig_per_s = per_s(self.rig_ticks.0, self.rig_ticks.1);
