@@ -28,6 +28,10 @@ pub const TEST_FAILED: u8 = 1;
 /// `test` / `check`: a case could not run (no report: a bad scenario, a missing binary, a
 /// plant that never came); an error of the suite, not a failure of the controller.
 pub const TEST_ERROR: u8 = 9;
+/// `test` / `check` / `test-merge`: nothing was checked — every criterion was skipped (the
+/// modes asked for cannot measure them, or the stimulus was not applied), none failed, none
+/// passed. As pytest's 5 ("no tests ran"); `--allow-all-skipped` makes it 0.
+pub const NOTHING_CHECKED: u8 = 10;
 /// Stopped by SIGINT/SIGTERM; the report was still written.
 pub const INTERRUPTED: u8 = 130;
 

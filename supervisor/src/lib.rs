@@ -2,6 +2,7 @@
 //! `cli`, and the fuzz targets (`fuzz/`) reach the readers of outside input through it (a run
 //! folder read back: `runfile`).
 
+pub mod cases;
 pub mod cli;
 pub mod exit;
 pub mod index;

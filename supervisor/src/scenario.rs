@@ -53,7 +53,18 @@ pub fn load_scenario(
     duration: Option<f64>,
     inject: &[String],
 ) -> Result<(Scenario, [f64; 3]), exit::Failure> {
-    let mut scn = Scenario::load(path).code(exit::CONFIG)?;
+    let scn = Scenario::load(path).code(exit::CONFIG)?;
+    resolve(scn, &path.display().to_string(), initial, duration, inject)
+}
+
+/// [`load_scenario`] of a scenario already read (`file` names it in errors).
+pub fn resolve(
+    mut scn: Scenario,
+    file: &str,
+    initial: Option<[f64; 3]>,
+    duration: Option<f64>,
+    inject: &[String],
+) -> Result<(Scenario, [f64; 3]), exit::Failure> {
     if let Some(d) = duration {
         scn.sim.duration_s = d;
     }
@@ -64,6 +75,6 @@ pub fn load_scenario(
     let pose = initial.unwrap_or(scn.initial.pose);
     scn.check_initial_pose("--initial", pose).code(exit::CONFIG)?;
     scn.initial.pose = pose;
-    scn.validate(&path.display().to_string()).code(exit::CONFIG)?;
+    scn.validate(file).code(exit::CONFIG)?;
     Ok((scn, pose))
 }

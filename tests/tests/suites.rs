@@ -70,8 +70,11 @@ fn the_paper_suite_passes_in_sil_and_its_junit_reads_back_with_the_same_counts()
     assert_eq!(j["tests"].as_u64().unwrap() as usize, rows.len(), "{j}\n{stdout}");
     assert_eq!((j["failures"].as_u64(), j["errors"].as_u64()), (Some(0), Some(0)), "{j}");
     let cases = j["cases"].as_array().unwrap();
-    assert!(cases.iter().all(|c| c.as_str().unwrap().starts_with("paper.")), "{j}");
-    assert!(cases.iter().any(|c| c == "paper.fpp-nftsmc settles from (1.4, 1.4)/inside the funnel: pass"), "{j}");
+    assert!(cases.iter().all(|c| c.as_str().unwrap().starts_with("paper.sil/")), "{j}");
+    assert!(
+        cases.iter().any(|c| c == "paper.sil/fpp-nftsmc settles from (1.4, 1.4) :: inside the funnel: pass"),
+        "{j}"
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -141,14 +144,23 @@ fn one_case_in_every_mode_and_a_stall_that_fails_only_in_rt() {
         "{rows:#?}"
     );
     assert!(row("tracks after 1.5 s", "rt", "loop latency").ends_with("pass"), "{rows:#?}");
-    assert!(row("tracks through a stall", "sil", "tracking holds").ends_with("pass"), "{rows:#?}");
+    // SIL cannot stall a process: the case's criteria are skipped there, never judged on a run
+    // that did not get its stimulus
+    assert!(
+        row("tracks through a stall", "sil", "tracking holds").contains("skipped (stimulus not applied in sil"),
+        "{rows:#?}"
+    );
     assert!(row("tracks through a stall", "rt", "tracking holds").contains("FAIL"), "{rows:#?}");
     let j = junit_read_back(&dir.join("junit.xml"));
     assert_eq!(j["suites"], 3, "sil, lockstep, rt: {j}");
     assert_eq!(j["tests"].as_u64().unwrap() as usize, rows.len(), "{j}");
     assert_eq!(j["failures"], 1, "{j}");
     assert!(
-        j["cases"].as_array().unwrap().iter().any(|c| c == "modes.tracks through a stall/tracking holds: Failure"),
+        j["cases"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c == "modes.rt/tracks through a stall :: tracking holds: Failure"),
         "{j}"
     );
     // the folder judged again, by `check`: the same verdict, row for row
@@ -181,6 +193,7 @@ fn a_bad_suite_names_the_file_the_key_and_the_range() {
         err.contains("bad.toml") && err.contains("case[0].expect[1].min/max") && err.contains("min ≤ max"),
         "{err}"
     );
+    assert_eq!(err.matches("min ≤ max").count(), 1, "said once: {err}");
     assert!(!dir.join("suite").exists(), "nothing ran");
     let _ = std::fs::remove_dir_all(dir);
 }

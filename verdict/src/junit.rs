@@ -1,7 +1,11 @@
-//! The suite's verdict as JUnit XML, written with `quick-junit`: one `testsuite` per suite and
-//! mode, one `testcase` per case × criterion (`classname` = suite.case), `failure` with the
-//! measured value and the limit, `error` for a case that did not run, `skipped` with the reason,
-//! and the run folder and its plots as `[[ATTACHMENT|path]]` lines in `system-out`.
+//! The suite's verdict as JUnit XML, written with `quick-junit` the way pytest writes it, so
+//! that GitLab, Jenkins and GitHub show every case of every mode: one `testsuite` per suite and
+//! mode, one `testcase` per case × criterion with `classname` = `suite.mode` (dots taken out of
+//! the suite's name: Jenkins splits a classname at its last dot into package and class) and
+//! `name` = `case :: criterion` (unique across modes: GitLab keys on the pair and keeps the
+//! first of two); `failure`, `error` and `skipped` each with "measured …, limit … (why)" as its
+//! `message` *and* its body (GitLab shows only the body); the run folder, its plots and pages
+//! as `[[ATTACHMENT|path]]` lines in `system-out`.
 
 use crate::eval::{Judgement, Verdict};
 use crate::suite::Mode;
@@ -59,13 +63,14 @@ pub fn report(suite: &str, runs: &[CaseRun]) -> String {
         for r in mine {
             let out = attachments(r);
             let each = r.time_s / r.judgements.len().max(r.criteria.len()).max(1) as f64;
-            let classname = format!("{suite}.{}", r.case);
+            let classname = classname(suite, mode);
+            let name = |criterion: &str| format!("{} :: {criterion}", r.case);
             if let Some(err) = &r.error {
-                for name in &r.criteria {
+                for c in &r.criteria {
                     let mut st = TestCaseStatus::non_success(NonSuccessKind::Error);
-                    st.set_message(format!("the case did not run: {err}"));
-                    st.set_type("not_run");
-                    ts.add_test_case(case(name, &classname, st, each, &out));
+                    let text = format!("the case did not run: {err}");
+                    st.set_message(text.clone()).set_description(text).set_type("not_run");
+                    ts.add_test_case(case(&name(c), &classname, st, each, &out));
                 }
                 continue;
             }
@@ -74,24 +79,36 @@ pub fn report(suite: &str, runs: &[CaseRun]) -> String {
                     Verdict::Pass => TestCaseStatus::success(),
                     Verdict::Skipped => {
                         let mut st = TestCaseStatus::skipped();
-                        st.set_message(j.why.clone());
+                        st.set_message(j.why.clone()).set_description(j.why.clone());
                         st
                     }
                     Verdict::Fail | Verdict::Error => {
                         let kind =
                             if j.verdict == Verdict::Fail { NonSuccessKind::Failure } else { NonSuccessKind::Error };
                         let mut st = TestCaseStatus::non_success(kind);
-                        let why = if j.why.is_empty() { String::new() } else { format!(" ({})", j.why) };
-                        st.set_message(format!("measured {}, limit {}{why}", dash(&j.measured), j.limit));
+                        let text = message(j);
+                        st.set_message(text.clone()).set_description(text);
                         st
                     }
                 };
-                ts.add_test_case(case(&j.name, &classname, st, each, &out));
+                ts.add_test_case(case(&name(&j.name), &classname, st, each, &out));
             }
         }
         rep.add_test_suite(ts);
     }
     rep.to_string().unwrap_or_else(|e| format!("<!-- JUnit serialisation failed: {e} -->"))
+}
+
+/// `suite.mode`, with the dots of the suite's name taken out (Jenkins reads the last dot as
+/// the package/class split).
+pub fn classname(suite: &str, mode: Mode) -> String {
+    format!("{}.{}", suite.replace('.', "_"), mode.name())
+}
+
+/// "measured …, limit … (why)": the text of a failure or error.
+pub fn message(j: &Judgement) -> String {
+    let why = if j.why.is_empty() { String::new() } else { format!(" ({})", j.why) };
+    format!("measured {}, limit {}{why}", dash(&j.measured), j.limit)
 }
 
 fn dash(s: &str) -> &str {

@@ -1,7 +1,9 @@
 //! `supervisor check RUN_DIR --suite SUITE.toml --case NAME`: a case's criteria judged on a run
 //! folder that exists already — an old recording, a run made by hand, a folder whose supervisor
 //! died (read as `report` reads it) — with the same evaluation, table, JUnit and exit codes as
-//! `supervisor test`.
+//! `supervisor test`. The folder must be the case's run: its controller, pose, duration,
+//! injections and scenario are compared with the case's (an error naming both unless
+//! `--force`), and a `--mode` that is not the folder's is refused.
 
 use crate::exit::{self, Outcome, WithCode};
 use crate::runfile::signals;
@@ -20,12 +22,19 @@ pub struct Args {
     /// The case's name.
     #[arg(long)]
     pub case: String,
-    /// The folder's mode (default: as the folder says: its verdict.json, or its report).
+    /// The folder's mode (default: as the folder says: its verdict.json, or its report); one
+    /// that is not the folder's is refused.
     #[arg(long, value_parser = crate::output::verdict::parse_mode)]
     pub mode: Option<Mode>,
     /// Write the verdict as JUnit XML here.
     #[arg(long)]
     pub junit: Option<PathBuf>,
+    /// Judge the folder even if it is not the case's run (another controller, pose, scenario).
+    #[arg(long)]
+    pub force: bool,
+    /// Exit 0 even when no criterion passed (every one skipped).
+    #[arg(long)]
+    pub allow_all_skipped: bool,
 }
 
 /// The mode a folder was run in, as it says.
@@ -44,7 +53,8 @@ fn mode_of(dir: &Path) -> Option<Mode> {
 }
 
 pub fn run(a: Args) -> Outcome {
-    let suite = verdict::load(&a.suite).code(exit::CONFIG)?;
+    let suite = verdict::load_with(&a.suite, &crate::cases::problems).code(exit::CONFIG)?;
+    crate::cli::test::check_junit(a.junit.as_deref())?;
     let case = suite
         .cases
         .iter()
@@ -54,7 +64,19 @@ pub fn run(a: Args) -> Outcome {
             anyhow!("{}: no case {:?} (the suite has {names:?})", a.suite.display(), a.case)
         })
         .code(exit::CONFIG)?;
-    let mode = match a.mode.or_else(|| mode_of(&a.dir)) {
+    let said = mode_of(&a.dir);
+    if let (Some(asked), Some(is)) = (a.mode, said) {
+        if asked != is {
+            return Err(anyhow!(
+                "{}: --mode {} but the folder is a {} run (its verdict.json or report.json says so)",
+                a.dir.display(),
+                asked.name(),
+                is.name()
+            ))
+            .code(exit::CONFIG);
+        }
+    }
+    let mode = match a.mode.or(said) {
         Some(m) => m,
         // no report at all: a folder whose supervisor died is a rig folder; recovery reads it
         None if a.dir.join("run.mcap").exists() => Mode::Rt,
@@ -65,12 +87,15 @@ pub fn run(a: Args) -> Outcome {
     };
     let t = std::time::Instant::now();
     let rec = signals::read(&a.dir, mode).code(exit::INTERNAL)?;
-    let judgements = verdict::evaluate(&case.expect, &rec);
+    let differs = crate::cases::differences(case, mode, &rec.report).code(exit::CONFIG)?;
+    let error = (!differs.is_empty() && !a.force)
+        .then(|| format!("the folder is not this case's run: {} (--force judges it anyway)", differs.join("; ")));
+    let judgements = if error.is_some() { Vec::new() } else { verdict::evaluate(&case.expect, &rec) };
     let run = CaseRun {
         case: case.name.clone(),
         mode,
         judgements,
-        error: None,
+        error,
         criteria: case.expect.iter().map(|e| e.name.clone()).collect(),
         time_s: t.elapsed().as_secs_f64(),
         folder: a.dir.clone(),
@@ -81,7 +106,9 @@ pub fn run(a: Args) -> Outcome {
         file: &a.suite,
         dir: &a.dir,
         started_unix_s: crate::index::now_unix_s(),
-        publish: false,
+        register: false,
+        page: false,
+        allow_all_skipped: a.allow_all_skipped,
     };
     crate::output::verdict::finish(&s, std::slice::from_ref(&run), a.junit.as_deref())
 }

@@ -2,7 +2,9 @@
 //! per case and mode under one suite folder, each judged on what it recorded (`verdict`), a
 //! table, `verdict.json` per folder, JUnit XML. Each run is this executable again as a child
 //! (`simulate` for sil, `run` for the rig modes), so a case runs exactly as a user's command
-//! would, and a crash of one is the case's error, not the suite's.
+//! would, and a crash of one is the case's error, not the suite's. Every mistake in the suite
+//! is found before the first case runs (`verdict::load_with` and `crate::cases::problems`); a
+//! case that runs past its `timeout_s` is stopped (SIGTERM, a grace, SIGKILL) as an error.
 
 use crate::exit::{self, Outcome, WithCode};
 use crate::output::verdict as out;
@@ -37,6 +39,10 @@ pub struct Args {
     /// them to SUITE_FOLDER/shard.json for `test-merge` (one Slurm array task each: docs/cluster.md).
     #[arg(long, value_parser = crate::shard::parse_shard)]
     pub shard: Option<crate::shard::Shard>,
+    /// Exit 0 even when no criterion passed (every one skipped): by default that is exit 10,
+    /// as pytest's 5 says that nothing was tested.
+    #[arg(long)]
+    pub allow_all_skipped: bool,
 }
 
 /// `supervisor test-merge`: the shard folders of one suite, merged.
@@ -48,18 +54,29 @@ pub struct MergeArgs {
     /// Write the merged verdict as JUnit XML here.
     #[arg(long)]
     pub junit: Option<PathBuf>,
+    /// Exit 0 even when no criterion passed (every one skipped).
+    #[arg(long)]
+    pub allow_all_skipped: bool,
 }
 
-/// The folder name of a case in a mode: the name's letters and digits, dashes elsewhere.
+/// The folder name of a case in a mode (the suite refuses two cases of one slug).
 pub fn slug(case: &str, mode: Mode) -> String {
-    let s: String =
-        case.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect();
-    let s = s.split('-').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("-");
-    format!("{}-{}", if s.is_empty() { "case" } else { &s }, mode.name())
+    format!("{}-{}", verdict::suite::slug(case), mode.name())
+}
+
+/// A `--junit` path whose folder does not exist is refused before anything runs.
+pub fn check_junit(p: Option<&Path>) -> Result<(), exit::Failure> {
+    let Some(p) = p else { return Ok(()) };
+    let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(anyhow!("--junit {}: the folder {} does not exist", p.display(), dir.display())).code(exit::CONFIG);
+    }
+    Ok(())
 }
 
 pub fn run(a: Args) -> Outcome {
-    let suite = verdict::load(&a.suite).code(exit::CONFIG)?;
+    let suite = verdict::load_with(&a.suite, &crate::cases::problems).code(exit::CONFIG)?;
+    check_junit(a.junit.as_deref())?;
     let cases = verdict::suite::select(&suite, a.case.as_deref())
         .map_err(|e| anyhow!("--case {:?}: {e}", a.case.as_deref().unwrap_or("")))
         .code(exit::CONFIG)?;
@@ -76,7 +93,7 @@ pub fn run(a: Args) -> Outcome {
     }
     let dir = a.out.clone().unwrap_or_else(|| {
         let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-        PathBuf::from("runs").join(format!("suite-{}-{now}", slug(&suite.name, Mode::Sil).trim_end_matches("-sil")))
+        PathBuf::from("runs").join(format!("suite-{}-{now}", verdict::suite::slug(&suite.name)))
     });
     if dir.exists() {
         return Err(anyhow!("{}: the suite folder exists already (give another --out)", dir.display()))
@@ -111,13 +128,23 @@ pub fn run(a: Args) -> Outcome {
         let indices: Vec<usize> = plan.iter().map(|p| p.0).collect();
         out::write_shard(&dir, &suite.name, shard, whole.len(), &indices, &runs).code(exit::INTERNAL)?;
     }
-    let s = out::SuiteRun { name: &suite.name, file: &a.suite, dir: &dir, started_unix_s, publish: true };
+    // a shard's runs are registered once, by `test-merge`, not here and again there
+    let s = out::SuiteRun {
+        name: &suite.name,
+        file: &a.suite,
+        dir: &dir,
+        started_unix_s,
+        register: a.shard.is_none(),
+        page: true,
+        allow_all_skipped: a.allow_all_skipped,
+    };
     out::finish(&s, &runs, a.junit.as_deref())
 }
 
 /// `test-merge`: every shard once (a missing or doubled one named), the runs in the suite's
 /// order, the table and the JUnit file as one unsharded `test` gives them.
 pub fn merge(a: MergeArgs) -> Outcome {
+    check_junit(a.junit.as_deref())?;
     let (suite, runs) = out::read_shards(&a.shards).code(exit::CONFIG)?;
     let dir = a.shards.first().and_then(|d| d.parent()).unwrap_or(Path::new("."));
     let s = out::SuiteRun {
@@ -125,7 +152,9 @@ pub fn merge(a: MergeArgs) -> Outcome {
         file: &a.shards[0],
         dir,
         started_unix_s: crate::index::now_unix_s(),
-        publish: true,
+        register: true,
+        page: true,
+        allow_all_skipped: a.allow_all_skipped,
     };
     out::finish(&s, &runs, a.junit.as_deref())
 }
@@ -146,6 +175,26 @@ fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) ->
         folder: folder.clone(),
         attachments: Vec::new(),
     };
+    let faults: Vec<&String> = case.inject.iter().filter(|s| crate::cases::is_rig_fault(s)).collect();
+    if mode == Mode::Sil && !faults.is_empty() {
+        // judged on a run that never got its stimulus, a criterion would say nothing
+        let why =
+            format!("stimulus not applied in sil: the rig fault{} {faults:?}", if faults.len() > 1 { "s" } else { "" });
+        r.judgements = verdict::eval::skip_all(&case.expect, &why);
+        let _ = std::fs::create_dir_all(&folder);
+    } else {
+        judge(suite, case, mode, run_id, &mut r);
+    }
+    r.time_s = t.elapsed().as_secs_f64();
+    r.attachments = attachments(&folder);
+    let v = out::json(&suite.name, &r);
+    let _ = std::fs::write(folder.join("verdict.json"), serde_json::to_string_pretty(&v).unwrap_or_default());
+    r
+}
+
+/// The case's child run and the evaluation of what it recorded.
+fn judge(suite: &Suite, case: &Case, mode: Mode, run_id: &str, r: &mut CaseRun) {
+    let folder = r.folder.clone();
     match launch(suite, case, mode, &folder, run_id).and_then(|()| signals::read(&folder, mode)) {
         Ok(rec) => {
             r.judgements = verdict::evaluate(&case.expect, &rec);
@@ -159,11 +208,6 @@ fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) ->
         }
         Err(e) => r.error = Some(format!("{e:#}")),
     }
-    r.time_s = t.elapsed().as_secs_f64();
-    r.attachments = attachments(&folder);
-    let v = out::json(&suite.name, &r);
-    let _ = std::fs::write(folder.join("verdict.json"), serde_json::to_string_pretty(&v).unwrap_or_default());
-    r
 }
 
 fn attachments(folder: &Path) -> Vec<PathBuf> {
@@ -180,24 +224,8 @@ fn scenario_for(case: &Case, folder: &Path) -> Result<PathBuf> {
     if case.set.is_empty() {
         return Ok(case.scenario.clone());
     }
-    let text =
-        std::fs::read_to_string(&case.scenario).with_context(|| format!("reading {}", case.scenario.display()))?;
-    let mut doc: toml::Table = toml::from_str(&text).with_context(|| format!("{}", case.scenario.display()))?;
-    for (path, v) in &case.set {
-        let keys: Vec<&str> = path.split('.').collect();
-        let (last, tables) = keys.split_last().ok_or_else(|| anyhow!("set: an empty key"))?;
-        let mut t = &mut doc;
-        for k in tables {
-            t = t
-                .entry(k.to_string())
-                .or_insert_with(|| toml::Value::Table(Default::default()))
-                .as_table_mut()
-                .ok_or_else(|| anyhow!("set.{path}: `{k}` is not a table in {}", case.scenario.display()))?;
-        }
-        t.insert(last.to_string(), v.clone());
-    }
     let p = folder.with_extension("scenario.toml");
-    std::fs::write(&p, toml::to_string(&doc)?).with_context(|| format!("writing {}", p.display()))?;
+    std::fs::write(&p, crate::cases::scenario_text(case)?).with_context(|| format!("writing {}", p.display()))?;
     Ok(p)
 }
 
@@ -212,14 +240,9 @@ fn child_args(case: &Case, mode: Mode, scenario: &Path, folder: &Path, run_id: &
     if let Some(d) = case.duration_s {
         v.extend(["--duration".into(), d.to_string()]);
     }
-    for i in &case.inject {
-        // SIL has no processes to stall, kill or cut: those faults are the rig's alone (the
-        // case's log says so), the physical ones it applies as the rig does
-        if mode == Mode::Sil && rig_only(i) {
-            eprintln!("supervisor test: {}: sil leaves out the rig fault `{i}`", case.name);
-            continue;
-        }
-        v.extend(["--inject".into(), i.clone()]);
+    // SIL has no processes to stall, kill or cut (a case with such a fault is not run there)
+    for i in crate::cases::injections_in(case, mode) {
+        v.extend(["--inject".into(), i]);
     }
     match mode {
         Mode::Sil => {}
@@ -234,15 +257,19 @@ fn child_args(case: &Case, mode: Mode, scenario: &Path, folder: &Path, run_id: &
     v
 }
 
-/// An injection of the rig's processes or messages (stall, kill, delay, drop, corrupt).
-fn rig_only(spec: &str) -> bool {
-    spec.split_whitespace()
-        .any(|w| matches!(w, "kind=stall" | "kind=kill" | "kind=delay" | "kind=drop" | "kind=corrupt"))
+/// How long a case may run: its `timeout_s`, or 3 × its run's duration + 30 s.
+fn timeout_of(case: &Case, mode: Mode) -> std::time::Duration {
+    let secs = case.timeout_s.unwrap_or_else(|| {
+        let d = crate::cases::resolved(case, mode).map_or(60.0, |s| s.sim.duration_s);
+        3.0 * d + 30.0
+    });
+    std::time::Duration::from_secs_f64(secs)
 }
 
-/// Runs the case's child (and, in bench mode, the suite's plant command) to its end, its
-/// output in `folder.log`. A run that ends with its report is done whatever its exit code (a
-/// negative case expects a failure); one that leaves no report could not run.
+/// Runs the case's child (and, in bench mode, the suite's plant command) to its end or its
+/// timeout, its output in `folder.log`. A run that ends with its report is done whatever its
+/// exit code (a negative case expects a failure); one that leaves no report, or runs past its
+/// timeout, could not be judged.
 fn launch(suite: &Suite, case: &Case, mode: Mode, folder: &Path, run_id: &str) -> Result<()> {
     let scenario = scenario_for(case, folder)?;
     let exe = std::env::current_exe().context("locating the supervisor executable")?;
@@ -253,37 +280,56 @@ fn launch(suite: &Suite, case: &Case, mode: Mode, folder: &Path, run_id: &str) -
         _ => None,
     };
     let args = child_args(case, mode, &scenario, folder, run_id);
-    let out = Command::new(&exe)
+    let child = Command::new(&exe)
         .args(&args)
         .stdin(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(log.try_clone()?)
-        .output()
+        .spawn()
         .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))?;
+    let limit = timeout_of(case, mode);
+    let out = crate::cases::child::wait_bounded(child, limit);
     if let Some(p) = plant.as_mut() {
         p.finish();
     }
-    if mode == Mode::Sil && out.status.success() {
-        // simulate prints its result; the folder gets it as its report, with the outcome SIL has
-        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).context("simulate's JSON")?;
-        v["outcome"] = "passed".into();
-        v["mode"] = "sil".into();
-        std::fs::write(folder.join("report.json"), serde_json::to_string_pretty(&v)?)?;
+    if out.timed_out {
+        return Err(anyhow!("timed out after {:.0} s (the case's timeout_s): stopped by SIGTERM", limit.as_secs_f64()));
+    }
+    let status = out.status.map_or("not reaped".to_string(), |s| s.to_string());
+    if mode == Mode::Sil && out.status.is_some_and(|s| s.success()) {
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).context("simulate's JSON")?;
+        std::fs::write(folder.join("report.json"), serde_json::to_string_pretty(&sil_report(case, v)?)?)?;
     }
     if !folder.join("report.json").exists() {
         let tail = std::fs::read_to_string(&log_path).unwrap_or_default();
         let last: Vec<&str> = tail.lines().rev().take(3).collect();
         return Err(anyhow!(
-            "`supervisor {}` ended ({}) without a report: {}",
+            "`supervisor {}` ended ({status}) without a report: {}",
             args[0],
-            out.status,
             last.into_iter().rev().collect::<Vec<_>>().join(" / ")
         ));
     }
     Ok(())
 }
 
+/// A SIL case folder's report: simulate's result with the outcome the simulation had (a
+/// non-finite state fails it), the mode, what was planned (step, duration) and the resolved
+/// scenario and injections, as a rig report has them (what `check` compares with a case).
+fn sil_report(case: &Case, mut v: serde_json::Value) -> Result<serde_json::Value> {
+    let scn = crate::cases::resolved(case, Mode::Sil)?;
+    let finite = v["final_state"].as_array().is_some_and(|a| a.iter().all(|x| x.as_f64().is_some_and(f64::is_finite)));
+    let nonfinite = v["nonfinite_events"].as_u64().unwrap_or(0);
+    v["outcome"] = if finite && nonfinite == 0 { "passed" } else { "failed_nonfinite" }.into();
+    v["mode"] = "sil".into();
+    v["planned"] = serde_json::json!({ "step_s": scn.sim.step_s, "duration_s": scn.sim.duration_s });
+    v["injections"] = scn.inject.iter().map(|i| serde_json::json!({ "spec": i })).collect();
+    v["scenario_resolved"] = serde_json::to_value(&scn)?;
+    Ok(v)
+}
+
 /// The bench's plant for one case (a drive bridge): started before the run, `{run_id}` in its
-/// arguments replaced; after the run, given 10 s to end on its own, then killed and reaped.
+/// arguments replaced; after the run, given 10 s to end on its own, then SIGTERM (a bridge
+/// idles its axes), then SIGKILL, and reaped.
 struct BenchPlant(std::process::Child);
 
 impl BenchPlant {
@@ -314,16 +360,12 @@ impl BenchPlant {
             }
             std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        crate::cases::child::stop(&mut self.0);
     }
 }
 
 impl Drop for BenchPlant {
     fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
+        crate::cases::child::stop(&mut self.0);
     }
 }

@@ -18,15 +18,12 @@ fn tmp(name: &str) -> PathBuf {
 
 fn judgement(name: &str, v: f64, max: f64) -> Judgement {
     Judgement {
-        name: name.into(),
-        verdict: if v <= max { Verdict::Pass } else { Verdict::Fail },
         measured: format!("{v}"),
         limit: format!("≤ {max}"),
-        why: String::new(),
         value: Some(v),
-        window_s: None,
         bound: Some(Bound { min: None, max: Some(max) }),
-        signal: None,
+        direction: Some(verdict::Direction::Inside),
+        ..Judgement::new(name, &format!("metric:{name}"), if v <= max { Verdict::Pass } else { Verdict::Fail })
     }
 }
 

@@ -81,9 +81,13 @@ pub struct SuiteRun<'a> {
     /// The suite folder.
     pub dir: &'a Path,
     pub started_unix_s: f64,
-    /// Register it and write suite.html (`test`, `test-merge`; not `check`, which judges a
-    /// folder again).
-    pub publish: bool,
+    /// Register it in the run index (`test` unsharded, `test-merge`; never a shard, whose runs
+    /// the merge registers, nor `check`, which judges a folder again).
+    pub register: bool,
+    /// Write suite.html (`test`, `test-merge`).
+    pub page: bool,
+    /// An all-skipped suite exits 0 instead of [`exit::NOTHING_CHECKED`].
+    pub allow_all_skipped: bool,
 }
 
 /// Prints the table and counts, writes JUnit, registers the suite in the run index and writes
@@ -101,13 +105,16 @@ pub fn finish(s: &SuiteRun, runs: &[CaseRun], junit: Option<&Path>) -> Outcome {
         exit::TEST_ERROR
     } else if fail > 0 {
         exit::TEST_FAILED
+    } else if pass == 0 && !s.allow_all_skipped {
+        println!("suite {}: no criterion passed: nothing was checked (exit {})", s.name, exit::NOTHING_CHECKED);
+        exit::NOTHING_CHECKED
     } else {
         exit::OK
     };
-    if !s.publish {
+    if !s.page {
         return Ok(code);
     }
-    let index = crate::index::default_path().and_then(|path| {
+    let index = crate::index::default_path().filter(|_| s.register).and_then(|path| {
         let row = crate::index::record::SuiteRow {
             name: s.name,
             file: s.file,

@@ -6,16 +6,27 @@
 //! `/wmr/torque`.
 //!
 //! Only channels whose schema is byte for byte one this build writes are decoded (the folder is
-//! outside input: prost-reflect is never handed a descriptor from a file); others are left out.
+//! outside input: prost-reflect is never handed a descriptor from a file). What the folder
+//! cannot give is said, never left silent: a topic of another build's schema, or of a run.mcap
+//! that is missing, is [`Recording::unreadable`] with the reason; a file cut short, or a
+//! recording report.json says stopped, is a [`Lost`] span; the evaluation turns either into an
+//! error of the criteria that need it.
+//!
+//! One time base (docs/testing.md, "Time"): the run's clock, seconds from t_0. A per-tick message
+//! (state, torque, tracking, timing) is at its tick's time k·h; an event is at the instant it
+//! happened on that clock — a supervisor event at its log time, a state's flag at the instant
+//! the state was published — so a response and its cause are measured on one clock. Lockstep
+//! has no clock: there every event is at the tick of the newest state before it (t = 0 before
+//! the first).
 
 use crate::output::mcap_msgs::{DriveMsg, StateMsg, StatusMsg, TimingMsg, TorqueMsg, TrackingMsg};
 use crate::runfile::mcap::{check_header, own, Own, RECORD_LENGTH_LIMIT};
 use anyhow::{Context, Result};
 use contract::state_flags as sf;
 use prost_reflect::{DynamicMessage, ReflectMessage, Value as PValue};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::Path;
-use verdict::{Event, Mode, Recording, Signal};
+use verdict::{Event, Lost, Mode, Recording, Signal};
 
 /// The name of a SIL folder's trace (one controller per case).
 pub fn sil_trace(dir: &Path, controller: &str) -> std::path::PathBuf {
@@ -29,15 +40,51 @@ pub fn read(dir: &Path, mode: Mode) -> Result<Recording> {
     }
     crate::runfile::recover::ensure_report(dir)?;
     let report = read_json(&dir.join("report.json"))?;
-    let mut rec = Recording { mode, report, signals: BTreeMap::new(), topics: BTreeSet::new(), events: Vec::new() };
-    let h_ns = (rec.report["timing"]["step_us"].as_f64().unwrap_or(1000.0) * 1e3).round() as u64;
+    let (step_s, end_s) = planned(&report);
+    let mut rec = Recording::new(mode, report, step_s, end_s);
+    let h_ns = (step_s * 1e9).round() as u64;
     let mcap = dir.join("run.mcap");
     if mcap.exists() {
         read_mcap(&mcap, h_ns, mode == Mode::Lockstep, &mut rec)?;
+    } else {
+        for t in verdict::catalogue::topics(mode) {
+            rec.unreadable.insert(t.name.to_string(), format!("{} is missing", mcap.display()));
+        }
     }
+    stopped(&mut rec);
     injections(&mut rec);
     rec.events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     Ok(rec)
+}
+
+/// The run's step h and planned end [s] as its report says (its resolved scenario; the cycles
+/// run; the SIL runner's `planned`).
+fn planned(report: &serde_json::Value) -> (f64, f64) {
+    let num = |p: &str| verdict::eval::lookup(report, p).and_then(serde_json::Value::as_f64);
+    let step_s = num("planned.step_s")
+        .or_else(|| num("timing.step_us").map(|us| us * 1e-6))
+        .or_else(|| num("scenario_resolved.sim.step_s"))
+        .unwrap_or(1e-3);
+    let end_s = num("planned.duration_s")
+        .or_else(|| num("scenario_resolved.sim.duration_s"))
+        .or_else(|| num("timing.cycles").map(|n| n * step_s))
+        .unwrap_or(0.0);
+    (step_s, end_s)
+}
+
+/// A recording that report.json says stopped (a full disk): what came after its last tick is lost.
+fn stopped(rec: &mut Recording) {
+    let r = &rec.report["recording"];
+    if r["stopped_at_s"].is_null() {
+        return;
+    }
+    let from_s = r["last_tick_written"].as_f64().map_or(0.0, |k| k * rec.step_s);
+    let why = format!(
+        "the recording stopped (report.json `recording`: {}; {} records lost)",
+        r["error"].as_str().unwrap_or("a write failed"),
+        r["records_lost"]
+    );
+    rec.lost.push(Lost { from_s, to_s: rec.end_s.max(from_s), why });
 }
 
 fn read_json(p: &Path) -> Result<serde_json::Value> {
@@ -95,8 +142,10 @@ fn read_sil(dir: &Path) -> Result<Recording> {
             put(&format!("/wmr/torque.{f}"), t, v);
         }
     }
-    let topics = ["/wmr/state", "/wmr/tracking", "/wmr/torque"].map(String::from).into();
-    let mut rec = Recording { mode: Mode::Sil, report, signals, topics, events: Vec::new() };
+    let (step_s, end_s) = planned(&report);
+    let mut rec = Recording::new(Mode::Sil, report, step_s, end_s);
+    rec.topics = verdict::catalogue::topics(Mode::Sil).iter().map(|t| t.name.to_string()).collect();
+    rec.signals = signals;
     injections(&mut rec);
     Ok(rec)
 }
@@ -130,10 +179,40 @@ struct Untimed {
     log_ns: u64,
 }
 
+/// The run's clock, from the states: (log time, t_s) of each, for lockstep, and the mapping of a
+/// log time [ns, wall] to seconds from t_0 (log time = the wall clock of t_publish; t_0 =
+/// t_nominal − seq·h on the monotonic clock).
+#[derive(Default)]
+struct Clock {
+    states: Vec<(u64, f64)>,
+    /// (wall − monotonic offset, t_0 on the monotonic clock) [ns]
+    map: Option<(i128, i128)>,
+    lockstep: bool,
+}
+
+impl Clock {
+    fn state(&mut self, log_ns: u64, t_s: f64, seq: f64, t_nom: f64, t_pub: f64, h_ns: u64) {
+        self.states.push((log_ns, t_s));
+        if self.map.is_none() && t_nom > 0.0 {
+            let offset = i128::from(log_ns) - t_pub as i128;
+            self.map = Some((offset, t_nom as i128 - (seq as i128) * i128::from(h_ns)));
+        }
+    }
+    /// A log time on the run's clock; lockstep: the newest state's t_s before it (0 before any).
+    fn at(&self, log_ns: u64) -> f64 {
+        match self.map.filter(|_| !self.lockstep) {
+            Some((offset, t0)) => (i128::from(log_ns) - offset - t0) as f64 / 1e9,
+            None => {
+                let i = self.states.partition_point(|s| s.0 <= log_ns);
+                i.checked_sub(1).map_or(0.0, |i| self.states[i].1)
+            }
+        }
+    }
+}
+
 /// Every message of the rig's own channels; events from `/wmr/events` and from the states'
-/// flags. Times: a message's own `t_s`; otherwise its log time on the run's clock, from the
-/// states (log time = the wall clock of t_publish; t_0 = t_nominal − seq·h); in lockstep, which
-/// has no clock, the `t_s` of the newest state published before it.
+/// flags, on the clock above. A channel of ours whose schema is not this build's is said in
+/// `unreadable`; a file cut short is a [`Lost`] span from its last complete state on.
 fn read_mcap(path: &Path, h_ns: u64, lockstep: bool, rec: &mut Recording) -> Result<()> {
     check_header(path)?;
     let known: Vec<Own> = vec![
@@ -148,19 +227,26 @@ fn read_mcap(path: &Path, h_ns: u64, lockstep: bool, rec: &mut Recording) -> Res
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LENGTH_LIMIT);
     let reader = mcap::io::MessageReader::new_with_options(std::io::BufReader::with_capacity(1 << 20, file), options);
-    let mut untimed = Vec::new();
-    let mut logs = Vec::new();
-    // (log time, t_s) of each state, for lockstep; the clock mapping from the first state
-    let mut states: Vec<(u64, f64)> = Vec::new();
-    // (wall − monotonic offset, t_0 on the monotonic clock) [ns]
-    let mut clock: Option<(i128, i128)> = None;
+    let (mut untimed, mut logs, mut flag_events) = (Vec::new(), Vec::new(), Vec::new());
+    let mut clock = Clock { lockstep, ..Clock::default() };
     let mut flags_seen = 0u32;
+    let mut cut: Option<String> = None;
     for m in reader {
-        // a file cut short (its writer killed) is read up to its last complete record
-        let Ok(m) = m else { break };
+        let m = match m {
+            Ok(m) => m,
+            // a file cut short (its writer killed) is read up to its last complete record
+            Err(e) => {
+                cut = Some(e.to_string());
+                break;
+            }
+        };
         let topic = m.channel.topic.clone();
         let Some(schema) = m.channel.schema.as_ref() else { continue };
         let Some(k) = known.iter().find(|k| k.name == schema.name && k.data == schema.data.as_ref()) else {
+            if verdict::catalogue::topic(rec.mode, &topic).is_some() && !rec.topics.contains(&topic) {
+                let why = format!("its channel's schema (`{}`) is not this build's: a folder from another build, read it with that one", schema.name);
+                rec.unreadable.insert(topic, why);
+            }
             continue;
         };
         let Ok(msg) = DynamicMessage::decode(k.desc.clone(), m.data.as_ref()) else { continue };
@@ -171,41 +257,36 @@ fn read_mcap(path: &Path, h_ns: u64, lockstep: bool, rec: &mut Recording) -> Res
             continue;
         }
         rec.topics.insert(topic.clone());
+        rec.unreadable.remove(&topic);
         let fields = numbers(&msg);
         let t_s = fields.iter().find(|(n, _)| n == "t_s").map(|f| f.1);
         if topic == "/wmr/state" {
             let get = |n: &str| fields.iter().find(|f| f.0 == n).map_or(0.0, |f| f.1);
-            let (seq, t_nom, t_pub, flags) =
-                (get("seq"), get("t_nominal_ns"), get("t_publish_ns"), get("flags") as u32);
             let t = t_s.unwrap_or(0.0);
-            states.push((m.log_time, t));
-            if clock.is_none() && t_nom > 0.0 {
-                let offset = i128::from(m.log_time) - t_pub as i128;
-                clock = Some((offset, t_nom as i128 - (seq as i128) * i128::from(h_ns)));
+            clock.state(m.log_time, t, get("seq"), get("t_nominal_ns"), get("t_publish_ns"), h_ns);
+            for name in state_events(get("flags") as u32, &mut flags_seen) {
+                flag_events.push((m.log_time, t, name));
             }
-            state_events(flags, &mut flags_seen, t, &mut rec.events);
         }
         match t_s {
             Some(t) => push_all(&mut rec.signals, &topic, &fields, t),
             None => untimed.push(Untimed { topic, fields, log_ns: m.log_time }),
         }
     }
-    let time_of = |log_ns: u64| -> Option<f64> {
-        if lockstep || clock.is_none() {
-            let i = states.partition_point(|s| s.0 <= log_ns);
-            return i.checked_sub(1).map(|i| states[i].1);
-        }
-        let (offset, t0) = clock?;
-        Some((i128::from(log_ns) - offset - t0) as f64 / 1e9)
-    };
     for u in untimed {
-        if let Some(t) = time_of(u.log_ns) {
-            push_all(&mut rec.signals, &u.topic, &u.fields, t);
-        }
+        push_all(&mut rec.signals, &u.topic, &u.fields, clock.at(u.log_ns));
+    }
+    for (log_ns, t_s, name) in flag_events {
+        let t = if lockstep { t_s } else { clock.at(log_ns) };
+        rec.events.push(Event { name: name.into(), t_s: t });
     }
     for (log_ns, text) in logs {
-        let Some(t) = time_of(log_ns) else { continue };
-        log_events(&text, t, &mut rec.events);
+        log_events(&text, clock.at(log_ns), &mut rec.events);
+    }
+    if let Some(why) = cut {
+        let from_s = clock.states.last().map_or(0.0, |s| s.1);
+        let why = format!("{} is cut short after t = {from_s:.3} s ({why})", path.display());
+        rec.lost.push(Lost { from_s, to_s: rec.end_s.max(from_s), why });
     }
     Ok(())
 }
@@ -218,10 +299,24 @@ fn push_all(signals: &mut BTreeMap<String, Signal>, topic: &str, fields: &[(Stri
     }
 }
 
+/// The events a state's flags carry (docs/testing.md; each in the catalogue's
+/// `verdict::catalogue::EVENTS`, a test checks).
+pub const STATE_EVENTS: [&str; 8] = [
+    "miss",
+    "plant_safe_stop",
+    "plant_stopping",
+    "at_rest",
+    "drive_fault_flagged",
+    "peer_violation_flagged",
+    "injected",
+    "final",
+];
+
 /// The events a state's flags carry: each first occurrence of a flag, and every miss.
-fn state_events(flags: u32, seen: &mut u32, t_s: f64, events: &mut Vec<Event>) {
+fn state_events(flags: u32, seen: &mut u32) -> Vec<&'static str> {
+    let mut events = Vec::new();
     if flags & sf::PREV_MISSED != 0 {
-        events.push(Event { name: "miss".into(), t_s });
+        events.push(STATE_EVENTS[0]);
     }
     let named = [
         (sf::SAFE_STOP, "plant_safe_stop"),
@@ -237,9 +332,10 @@ fn state_events(flags: u32, seen: &mut u32, t_s: f64, events: &mut Vec<Event>) {
         let stopping = *seen & (sf::SAFE_STOP | sf::STOPPING) != 0 || flags & (sf::SAFE_STOP | sf::STOPPING) != 0;
         if flags & bit != 0 && *seen & bit == 0 && (bit != sf::AT_REST || stopping) {
             *seen |= bit;
-            events.push(Event { name: name.into(), t_s });
+            events.push(name);
         }
     }
+    events
 }
 
 /// A supervisor event (`kind: detail`) by its kind.

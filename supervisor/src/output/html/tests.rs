@@ -5,7 +5,7 @@
 use super::chart::decimate;
 use super::*;
 use proptest::prelude::*;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use verdict::{Mode, Recording, Signal};
 
 proptest! {
@@ -48,9 +48,7 @@ fn recording() -> Recording {
     put("/wmr/tracking.p_m", &|x| 0.05 * (-x).exp() + 0.001);
     put("/wmr/torque.tau_l_nm", &|x| x.sin());
     put("/wmr/timing.loop_latency_us", &|x| 20.0 + 100.0 * x);
-    Recording {
-        mode: Mode::Rt,
-        report: serde_json::json!({
+    let report = serde_json::json!({
             "run_id": "r<1>", "scenario": "u-shape", "controller": "smc", "outcome": "failed_deadline",
             "exit_code": 6, "run_end": {"ending": "safe_stop", "causes": ["5 misses in a row", {"cause": "deadline", "at_s": 1.0063}]},
             "peak_torque_nm": 4.125,
@@ -58,10 +56,11 @@ fn recording() -> Recording {
                 "loop_latency_us": {"count": 3000, "p50": 27.295, "p99": 54.783, "max": 150.783},
                 "deadline_misses": {"total": 9, "per_second": [1, 8, 0]}},
             "recording": {"dropped": 0, "records_lost": 3}
-        }),
+    });
+    Recording {
         signals,
-        topics: BTreeSet::new(),
         events: vec![verdict::Event { name: "injection:1".into(), t_s: 1.5 }],
+        ..Recording::new(Mode::Rt, report, 1e-3, 3.0)
     }
 }
 
@@ -91,15 +90,13 @@ fn the_suite_page_puts_failures_first_and_draws_the_failed_signal_with_its_limit
     let dir = std::env::temp_dir().join(format!("wmr-suite-page-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let j = |n: &str, v: verdict::Verdict, sig: Option<&str>| verdict::Judgement {
-        name: n.into(),
-        verdict: v,
         measured: "max 0.03".into(),
         limit: "always ≤ 0.02".into(),
-        why: String::new(),
         value: Some(0.03),
         window_s: Some([0.5, 1.0]),
         bound: Some(verdict::Bound { min: None, max: Some(0.02) }),
         signal: sig.map(str::to_string),
+        ..verdict::Judgement::new(n, n, v)
     };
     let run = verdict::junit::CaseRun {
         case: "settles".into(),

@@ -1,34 +1,46 @@
 //! The evaluator on synthetic signals and events (windows, edges, an event that never comes,
-//! an empty window, NaN, an absent signal), the suite parser's refusals, and JUnit's shape.
+//! an empty window, NaN, an absent signal), the suite parser's refusals, and JUnit's shape;
+//! [`evidence`]: coverage, lost spans, what a mode cannot have; [`loading`]: the catalogue's
+//! checks at load; [`events`]: response-within.
+
+mod events;
+mod evidence;
+mod loading;
 
 use crate::eval::*;
 use crate::suite::*;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::path::Path;
 
-const HEAD: &str = "[suite]\nname = \"s\"\nmodes = [\"lockstep\"]\n[[case]]\nname = \"c\"\nscenario = \"x.toml\"\n";
+pub(crate) const HEAD: &str = "[suite]\nname = \"s\"\nmodes = [\"lockstep\"]\n[[case]]\nname = \"c\"\nscenario = \"x.toml\"\ninject = [\"at=0.25s kind=force px=1 for=0.1s\"]\n";
 
-fn expect_of(toml_expect: &str) -> Expect {
+pub(crate) fn expect_of(toml_expect: &str) -> Expect {
     let text = format!("{HEAD}[[case.expect]]\n{toml_expect}\n");
     let s = parse(&text, Path::new("/suites/t.toml")).unwrap_or_else(|e| panic!("{e}"));
     s.cases[0].expect[0].clone()
 }
 
-/// A ramp v = t over t = 0, 0.1, …, 1.0 on /wmr/tracking.e_norm_m, plus `extra` events.
-fn rec(mode: Mode, events: &[(&str, f64)]) -> Recording {
+/// A ramp v = t over t = 0, 0.1, …, 1.0 on /wmr/tracking.e_norm_m (h = 0.1 s, a 1 s run), plus
+/// `extra` events.
+pub(crate) fn rec(mode: Mode, events: &[(&str, f64)]) -> Recording {
     let t: Vec<f64> = (0..=10).map(|i| i as f64 / 10.0).collect();
-    let mut signals = BTreeMap::new();
-    signals.insert("/wmr/tracking.e_norm_m".to_string(), Signal { t_s: t.clone(), v: t.clone() });
-    Recording {
-        mode,
-        report: serde_json::json!({"outcome": "passed", "settling_time_s_2mm": 0.8, "timing": {"loop_latency_us": {"p99": 42.0}}, "never": null}),
-        signals,
-        topics: BTreeSet::from(["/wmr/tracking".to_string(), "/wmr/state".to_string()]),
-        events: events.iter().map(|(n, t)| Event { name: n.to_string(), t_s: *t }).collect(),
-    }
+    let report = serde_json::json!({
+        "outcome": "passed", "settling_time_s_2mm": 0.8, "settling_time_s_10mm": null,
+        "timing": {"loop_latency_us": {"count": 10, "p99": 42.0}, "wake_lateness_us": {"count": 0, "p99": 0.0}},
+    });
+    let mut r = Recording::new(mode, report, 0.1, 1.0);
+    r.signals.insert("/wmr/tracking.e_norm_m".to_string(), Signal { t_s: t.clone(), v: t.clone() });
+    r.topics = BTreeSet::from(["/wmr/tracking".to_string(), "/wmr/state".to_string()]);
+    r.events = events.iter().map(|(n, t)| Event { name: n.to_string(), t_s: *t }).collect();
+    r
 }
 
-fn verdict(e: &str, r: &Recording) -> Judgement {
+/// A judgement with only a name and a verdict.
+fn bare(name: &str, v: Verdict) -> Judgement {
+    Judgement::new(name, name, v)
+}
+
+pub(crate) fn verdict(e: &str, r: &Recording) -> Judgement {
     evaluate_one(&expect_of(e), r)
 }
 
@@ -78,9 +90,9 @@ fn nan_in_a_signal_fails_always_and_never_and_is_passed_over_by_eventually() {
 
 #[test]
 fn an_absent_signal_is_an_error_and_a_topic_the_mode_cannot_record_a_skip() {
-    let r = rec(Mode::Sil, &[]);
-    let j = verdict("signal = \"/wmr/tracking.nope\"\nalways = { max = 1 }", &r);
+    let j = verdict("signal = \"/wmr/tracking.e_x_m\"\nalways = { max = 1 }", &rec(Mode::Lockstep, &[]));
     assert_eq!(j.verdict, Verdict::Error, "{j:?}");
+    let r = rec(Mode::Sil, &[]);
     let j = verdict("signal = \"/wmr/timing.loop_latency_us\"\nalways = { max = 60 }", &r);
     assert_eq!(j.verdict, Verdict::Skipped, "{j:?}");
     assert!(j.why.contains("sil does not record /wmr/timing"), "{j:?}");
@@ -134,11 +146,18 @@ fn metrics_outcomes_and_nulls() {
     let j = verdict("metric = \"settling_time_s_2mm\"\nmax = 1.0", &r);
     assert_eq!((j.verdict, j.value, j.window_s), (Verdict::Pass, Some(0.8), None));
     assert_eq!(verdict("metric = \"settling_time_s_2mm\"\nmax = 0.5", &r).verdict, Verdict::Fail);
-    assert_eq!(verdict("metric = \"timing.loop_latency_us.p99\"\nmax = 60", &r).verdict, Verdict::Pass);
-    let j = verdict("metric = \"never\"\nmax = 1", &r);
+    assert_eq!(
+        verdict("metric = \"timing.loop_latency_us.p99\"\nmax = 60", &rec(Mode::Rt, &[])).verdict,
+        Verdict::Pass
+    );
+    let j = verdict("metric = \"settling_time_s_10mm\"\nmax = 1", &r);
     assert_eq!((j.verdict, j.measured.as_str(), j.value), (Verdict::Fail, "null", None));
-    assert_eq!(verdict("metric = \"absent.key\"\nmax = 1", &r).verdict, Verdict::Error);
-    assert_eq!(verdict("metric = \"absent.key\"\nmax = 1", &rec(Mode::Sil, &[])).verdict, Verdict::Skipped);
+    // a value the mode reports and the report lacks: an error, in SIL as on the rig
+    assert_eq!(verdict("metric = \"peak_torque_nm\"\nmax = 1", &r).verdict, Verdict::Error);
+    assert_eq!(verdict("metric = \"peak_torque_nm\"\nmax = 1", &rec(Mode::Sil, &[])).verdict, Verdict::Error);
+    // a value SIL does not measure: skipped, with the reason
+    let j = verdict("metric = \"allocations.plant_loop\"\nmax = 0", &rec(Mode::Sil, &[]));
+    assert_eq!(j.verdict, Verdict::Skipped, "{j:?}");
     assert_eq!(verdict("outcome = \"passed\"", &r).verdict, Verdict::Pass);
     assert_eq!(verdict("outcome = \"failed_deadline\"", &r).verdict, Verdict::Fail);
 }
@@ -167,10 +186,11 @@ fn the_parser_names_file_key_and_range() {
 
 #[test]
 fn relative_scenarios_are_the_suite_files_and_modes_default_from_the_suite() {
-    let s = parse(&format!("{HEAD}[[case.expect]]\noutcome = \"completed\"\n"), Path::new("/a/suites/t.toml")).unwrap();
+    let s = parse(&format!("{HEAD}[[case.expect]]\noutcome = \"passed\"\n"), Path::new("/a/suites/t.toml")).unwrap();
     assert_eq!(s.cases[0].scenario, Path::new("/a/suites/x.toml"));
     assert_eq!(s.cases[0].modes, vec![Mode::Lockstep]);
-    assert_eq!(s.cases[0].expect[0].name, "outcome completed");
+    assert_eq!(s.cases[0].expect[0].name, "outcome passed");
+    assert_eq!(s.cases[0].expect[0].id, "outcome");
 }
 
 #[test]
@@ -185,17 +205,7 @@ fn a_margin_is_the_distance_to_the_nearer_edge() {
 
 #[test]
 fn overall_ranks_error_over_failure_over_pass() {
-    let j = |v| Judgement {
-        name: String::new(),
-        verdict: v,
-        measured: String::new(),
-        limit: String::new(),
-        why: String::new(),
-        value: None,
-        window_s: None,
-        bound: None,
-        signal: None,
-    };
+    let j = |v| bare("x", v);
     assert_eq!(overall(&[j(Verdict::Pass), j(Verdict::Skipped)]), Verdict::Pass);
     assert_eq!(overall(&[j(Verdict::Pass), j(Verdict::Fail)]), Verdict::Fail);
     assert_eq!(overall(&[j(Verdict::Error), j(Verdict::Fail)]), Verdict::Error);
@@ -217,10 +227,12 @@ mod props {
             let (from, to) = (a as f64, (a + w) as f64);
             let inside: Vec<f64> = v.iter().enumerate().filter(|(i, _)| *i >= a && *i <= a + w).map(|(_, x)| *x).collect();
             let mut r = rec(Mode::Lockstep, &[]);
+            (r.step_s, r.end_s) = (1.0, (v.len() - 1) as f64);
             r.signals.insert("/wmr/tracking.e_norm_m".into(), Signal { t_s: t, v: v.clone() });
             let always = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\nalways = {{ max = {m:?} }}\nwindow_s = [{from:?}, {to:?}]"), &r);
             let never = verdict(&format!("signal = \"/wmr/tracking.e_norm_m\"\nnever = {{ min = {m:?} }}\nwindow_s = [{from:?}, {to:?}]"), &r);
-            if inside.is_empty() {
+            // the window is covered when the samples reach both its edges
+            if inside.is_empty() || a + w > v.len() - 1 {
                 prop_assert_eq!(always.verdict, Verdict::Fail);
                 prop_assert_eq!(never.verdict, Verdict::Fail);
             } else {
@@ -228,10 +240,10 @@ mod props {
                 prop_assert_eq!(always.verdict == Verdict::Pass, max <= m);
                 prop_assert_eq!(never.verdict == Verdict::Pass, max < m);
                 // the number kept for the trends is the window's maximum (the sample nearest
-                // `max = m`), and the window judged is the samples' first and last time
+                // `max = m`); the window is the one asked for, and the samples covered it
                 prop_assert_eq!(always.value, Some(max));
-                let last = (a + w).min(v.len() - 1) as f64;
-                prop_assert_eq!(always.window_s, Some([from, last]));
+                prop_assert_eq!(always.window_s, Some([from, to]));
+                prop_assert_eq!(always.covered_s, Some([from, to]));
                 prop_assert_eq!(always.signal.as_deref(), Some("/wmr/tracking.e_norm_m"));
             }
         }
@@ -241,17 +253,7 @@ mod props {
 #[test]
 fn junit_has_a_suite_per_mode_and_a_case_per_criterion() {
     use crate::junit::*;
-    let j = |n: &str, v| Judgement {
-        name: n.into(),
-        verdict: v,
-        measured: "3".into(),
-        limit: "≤ 2".into(),
-        why: String::new(),
-        value: Some(3.0),
-        window_s: None,
-        bound: Some(Bound { min: None, max: Some(2.0) }),
-        signal: None,
-    };
+    let j = |n: &str, v| Judgement { measured: "3".into(), limit: "≤ 2".into(), why: String::new(), ..bare(n, v) };
     let runs = vec![
         CaseRun {
             case: "a".into(),
@@ -277,7 +279,10 @@ fn junit_has_a_suite_per_mode_and_a_case_per_criterion() {
     let xml = report("s", &runs);
     assert_eq!(xml.matches("<testsuite ").count(), 2, "{xml}");
     assert_eq!(xml.matches("<testcase ").count(), 4, "{xml}");
-    assert!(xml.contains("classname=\"s.a\""), "{xml}");
+    assert!(xml.contains("classname=\"s.sil\"") && xml.contains("classname=\"s.rt\""), "{xml}");
+    assert!(xml.contains("name=\"a :: y\""), "{xml}");
+    // the failure's text in its body too (GitLab shows only the body)
+    assert!(xml.contains(">measured 3, limit ≤ 2</failure>"), "{xml}");
     assert!(xml.contains("measured 3, limit ≤ 2"), "{xml}");
     assert!(xml.contains("the case did not run: no binary"), "{xml}");
     assert!(xml.contains("[[ATTACHMENT|/r/a-rt/plots.png]]"), "{xml}");
