@@ -11,6 +11,9 @@ n=${SLURM_ARRAY_TASK_COUNT:?submit as an array job (--array=0-N-1)}
 i=${SLURM_ARRAY_TASK_ID:?}
 dir="$WMR_OUT/suite-shard-$i"
 rm -rf "$dir" # a rerun of this task starts clean
+# no run index from a shard (test-merge registers the suite once); never one on NFS, where SQLite's
+# WAL does not work
+export WMR_RUN_INDEX=
 code=0
 "$WMR_BIN/supervisor" test "$WMR_SUITE" --mode sil --shard "$i/$n" --out "$dir" \
   --run-id-prefix "sl${SLURM_ARRAY_JOB_ID:-0}-$i" > "$dir.txt" 2> "$dir.log" || code=$?

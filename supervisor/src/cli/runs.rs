@@ -47,7 +47,11 @@ pub struct ListArgs {
 #[derive(clap::Args)]
 pub struct TrendArgs {
     pub case: String,
+    /// The criterion's id (verdict.json `id`: `metric:settling_time_s_2mm`) or its name.
     pub criterion: String,
+    /// Only the runs of this suite (a case name two suites share is two series).
+    #[arg(long)]
+    pub suite: Option<String>,
     /// Only this mode (sil, lockstep, rt, bench).
     #[arg(long)]
     pub mode: Option<String>,
@@ -82,7 +86,7 @@ pub fn run(a: Args) -> Outcome {
 
 fn list(a: ListArgs) -> Outcome {
     let path = index_path(&a.index).code(exit::CONFIG)?;
-    let c = crate::index::open_existing(&path).code(exit::CONFIG)?;
+    let c = crate::index::open_reader(&path).code(exit::CONFIG)?;
     let since_unix_s = a.since.as_deref().map(|s| query::since(&c, s)).transpose().code(exit::CONFIG)?;
     let f = Filter { since_unix_s, outcome: a.outcome.clone(), limit: a.limit };
     let missing = |exists: bool| if exists { "" } else { "  (folder moved or deleted)" };
@@ -137,11 +141,13 @@ fn list(a: ListArgs) -> Outcome {
 
 fn trend(a: TrendArgs) -> Outcome {
     let path = index_path(&a.index).code(exit::CONFIG)?;
-    let c = crate::index::open_existing(&path).code(exit::CONFIG)?;
+    let c = crate::index::open_reader(&path).code(exit::CONFIG)?;
     if !(0.0..=10.0).contains(&a.tolerance) {
         return Err(anyhow!("--tolerance {}: expected a fraction in [0, 10]", a.tolerance)).code(exit::CONFIG);
     }
-    let pts = query::trend(&c, &a.case, &a.criterion, a.mode.as_deref(), a.last, a.tolerance).code(exit::INTERNAL)?;
+    let series =
+        query::Series { suite: a.suite.as_deref(), case: &a.case, criterion: &a.criterion, mode: a.mode.as_deref() };
+    let pts = query::trend(&c, series, a.last, a.tolerance).code(exit::INTERNAL)?;
     if pts.is_empty() {
         let (case, crit) = query::known(&c, &a.case, &a.criterion).code(exit::INTERNAL)?;
         let why = if !case {

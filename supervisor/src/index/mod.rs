@@ -3,6 +3,12 @@
 //! measured outlives the next one. This module opens it (WAL, a bounded busy wait, foreign keys)
 //! and brings its schema to this build's version by migrations, one transaction each; a database
 //! from a newer build is refused by name, never rewritten. [`record`] writes, [`query`] reads.
+//! Readers (`supervisor runs`, the trends) open it read-only ([`open_reader`]): they never
+//! migrate it and never take its write lock, so a newer build's `runs` cannot lock an older rig
+//! out of registering; an index of another schema version is refused with what to do.
+//!
+//! The index lives on a local disk: WAL needs shared memory between its users, which NFS does
+//! not give (a Slurm job sets `WMR_RUN_INDEX=` empty: docs/cluster.md).
 //!
 //! Two rigs writing at once: WAL lets readers and one writer go together; a second writer waits
 //! for the first (busy timeout) and each registration is one IMMEDIATE transaction, so nothing
@@ -17,7 +23,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The schema each version adds, in order: the database's `user_version` is how many are applied.
-const MIGRATIONS: &[&str] = &[
+pub(crate) const MIGRATIONS: &[&str] = &[
     // 1: runs with their key metrics, suites with their case runs and every criterion
     "CREATE TABLE runs (
         id INTEGER PRIMARY KEY,
@@ -80,6 +86,15 @@ const MIGRATIONS: &[&str] = &[
         PRIMARY KEY (case_run, pos)
      );
      CREATE INDEX criteria_by_name ON criteria(name);",
+    // 2: a stable id and a direction per criterion (the trends' key, and which way is worse);
+    // one row per run folder (a folder registered twice kept once: its first row)
+    "ALTER TABLE criteria ADD COLUMN criterion_id TEXT NOT NULL DEFAULT '';
+     ALTER TABLE criteria ADD COLUMN direction TEXT NOT NULL DEFAULT 'inside';
+     UPDATE criteria SET criterion_id = name;
+     UPDATE criteria SET direction = 'outside' WHERE name LIKE '% never %';
+     CREATE INDEX criteria_by_id ON criteria(criterion_id);
+     DELETE FROM runs WHERE id NOT IN (SELECT min(id) FROM runs GROUP BY folder);
+     CREATE UNIQUE INDEX runs_by_folder ON runs(folder);",
 ];
 
 /// The schema version this build writes and reads.
@@ -101,13 +116,8 @@ pub fn register_run_folder(dir: &Path) {
     let go = || -> Result<bool> {
         let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json"))?)?;
         let mut c = open(&path)?;
-        let folder = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf()).display().to_string();
-        let known: i64 = c.query_row("SELECT count(*) FROM runs WHERE folder = ?1", [&folder], |r| r.get(0))?;
-        if known > 0 {
-            return Ok(false);
-        }
-        record::run(&mut c, dir, &report, &build())?;
-        Ok(true)
+        // a folder is registered once (UNIQUE(folder)): a `report` of it again changes nothing
+        Ok(record::run(&mut c, dir, &report, &build())?.is_some())
     };
     if let Err(e) = go() {
         crate::say!("supervisor: the run is not in the index {}: {e:#}", path.display());
@@ -146,12 +156,26 @@ fn set_wal(c: &Connection) -> rusqlite::Result<()> {
     }
 }
 
-/// Opens an index for reading only: a missing file is an error naming it (never created).
-pub fn open_existing(path: &Path) -> Result<Connection> {
+/// Opens an index for reading only: a missing file is an error naming it (never created), and
+/// one of another schema version is refused (never migrated: a reader takes no write lock).
+pub fn open_reader(path: &Path) -> Result<Connection> {
     if !path.exists() {
         bail!("no run index at {} (a run or suite writes it; WMR_RUN_INDEX names another)", path.display());
     }
-    open(path)
+    let c = Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .with_context(|| format!("opening the run index {} to read", path.display()))?;
+    c.busy_timeout(Duration::from_secs(10))?;
+    let v: i64 = c.pragma_query_value(None, "user_version", |r| r.get(0))?;
+    if v < SCHEMA_VERSION {
+        bail!(
+            "the run index {} is schema version {v}, older than this build's ({SCHEMA_VERSION}): a run or suite of this build brings it up to date (a reader never writes it)",
+            path.display()
+        );
+    }
+    if v > SCHEMA_VERSION {
+        bail!("the run index {} is schema version {v}, newer than this build's ({SCHEMA_VERSION}): use a newer supervisor", path.display());
+    }
+    Ok(c)
 }
 
 /// Applies the migrations above the database's version, each in its own IMMEDIATE transaction

@@ -1,15 +1,18 @@
 //! Reading the run index: the runs and case verdicts `supervisor runs` lists, and the series of
 //! one criterion of one case across builds, each point flagged when it regressed: its value is
 //! worse than that of the last earlier *passing* point of *another* build by more than the
-//! tolerance. Worse is a smaller margin to the bound (verdict's `Bound::margin`), so a maximum
-//! and a minimum are read the right way round; the tolerance is relative to the earlier value
-//! (`tolerance × |value|`, an absolute floor of 1e-12 for a value of 0).
+//! tolerance, in the same suite and mode. Worse is the criterion's own direction
+//! (`verdict::Direction`): a smaller margin to the bound for one held inside it (a maximum and
+//! a minimum read the right way round), a value nearer the forbidden region for `never`; the
+//! tolerance is relative to the earlier value (`tolerance × |value|`, an absolute floor of 1e-12
+//! for a value of 0). A criterion is named by its stable id (the bound is not part of it, and
+//! each point keeps the bound it was judged by) or by its name.
 
 use anyhow::{Context, Result};
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::Serialize;
 use std::path::Path;
-use verdict::Bound;
+use verdict::{Bound, Direction};
 
 /// What to list.
 #[derive(Debug, Default, Clone)]
@@ -148,6 +151,7 @@ pub fn cases(c: &Connection, case: &str, f: &Filter) -> Result<Vec<CaseRow>> {
 /// One point of a criterion's series.
 #[derive(Debug, Clone, Serialize)]
 pub struct Point {
+    pub suite: String,
     pub started_unix_s: f64,
     pub build: String,
     pub mode: String,
@@ -160,24 +164,29 @@ pub struct Point {
     pub regression: Option<(String, f64)>,
 }
 
-/// The last `last` points of `criterion` of `case` (in `mode`, or every mode), oldest first.
-pub fn trend(
-    c: &Connection,
-    case: &str,
-    criterion: &str,
-    mode: Option<&str>,
-    last: usize,
-    tolerance: f64,
-) -> Result<Vec<Point>> {
+/// Which series: a case's criterion (its id or its name), in a mode and a suite or all.
+#[derive(Debug, Clone, Copy)]
+pub struct Series<'a> {
+    pub suite: Option<&'a str>,
+    pub case: &'a str,
+    pub criterion: &'a str,
+    pub mode: Option<&'a str>,
+}
+
+/// The last `last` points of a series, oldest first.
+pub fn trend(c: &Connection, w: Series, last: usize, tolerance: f64) -> Result<Vec<Point>> {
     let mut st = c.prepare(
-        "SELECT s.started_unix_s, s.build, k.mode, r.verdict, r.measured, r.value, r.limit_text, k.folder, r.bound_min, r.bound_max
+        "SELECT s.started_unix_s, s.build, k.mode, r.verdict, r.measured, r.value, r.limit_text, k.folder, r.bound_min, r.bound_max, r.direction, s.name
          FROM criteria r JOIN case_runs k ON k.id = r.case_run JOIN suites s ON s.id = k.suite
-         WHERE k.case_name = ?1 AND r.name = ?2 AND (?3 IS NULL OR k.mode = ?3)
+         WHERE k.case_name = ?1 AND (r.criterion_id = ?2 OR r.name = ?2) AND (?3 IS NULL OR k.mode = ?3)
+           AND (?4 IS NULL OR s.name = ?4)
          ORDER BY s.started_unix_s, k.id",
     )?;
-    let rows = st.query_map(params![case, criterion, mode], |r| {
+    let rows = st.query_map(params![w.case, w.criterion, w.mode, w.suite], |r| {
         let bound = Bound { min: r.get(8)?, max: r.get(9)? };
+        let dir = Direction::parse(&r.get::<_, String>(10)?).unwrap_or(Direction::Inside);
         let p = Point {
+            suite: r.get(11)?,
             started_unix_s: r.get(0)?,
             build: r.get(1)?,
             mode: r.get(2)?,
@@ -188,28 +197,38 @@ pub fn trend(
             folder: r.get(7)?,
             regression: None,
         };
-        Ok((p, bound))
+        Ok((p, bound, dir))
     })?;
-    let all: Vec<(Point, Bound)> = rows.collect::<rusqlite::Result<_>>()?;
+    let all: Vec<(Point, Bound, Direction)> = rows.collect::<rusqlite::Result<_>>()?;
     let mut out: Vec<Point> = Vec::with_capacity(all.len());
-    for (i, (p, bound)) in all.iter().enumerate() {
+    for (i, (p, bound, dir)) in all.iter().enumerate() {
         let mut p = p.clone();
-        p.regression = regressed(&all[..i], &p, bound, tolerance);
+        p.regression = regressed(&all[..i], &p, bound, *dir, tolerance);
         out.push(p);
     }
     let skip = out.len().saturating_sub(last);
     Ok(out.split_off(skip))
 }
 
-/// Whether `p` is worse than the last earlier passing point of another build (same mode).
-fn regressed(earlier: &[(Point, Bound)], p: &Point, bound: &Bound, tolerance: f64) -> Option<(String, f64)> {
+/// Whether `p` is worse than the last earlier passing point of another build (same suite and
+/// mode), by its direction, under its own bound.
+fn regressed(
+    earlier: &[(Point, Bound, Direction)],
+    p: &Point,
+    bound: &Bound,
+    dir: Direction,
+    tolerance: f64,
+) -> Option<(String, f64)> {
     let v = p.value?;
-    let (q, _) = earlier.iter().rev().find(|(q, _)| q.verdict == "pass" && q.build != p.build && q.mode == p.mode)?;
+    let (q, _, _) = earlier
+        .iter()
+        .rev()
+        .find(|(q, _, _)| q.verdict == "pass" && q.build != p.build && q.mode == p.mode && q.suite == p.suite)?;
     let before = q.value?;
     if bound.min.is_none() && bound.max.is_none() {
         return None;
     }
-    let worse_by = bound.margin(before) - bound.margin(v);
+    let worse_by = dir.worse_by(bound, before, v);
     (worse_by > tolerance * before.abs().max(1e-12)).then(|| (q.build.clone(), before))
 }
 
@@ -219,7 +238,7 @@ pub fn known(c: &Connection, case: &str, criterion: &str) -> Result<(bool, bool)
         c.query_row("SELECT 1 FROM case_runs WHERE case_name = ?1 LIMIT 1", [case], |r| r.get(0)).optional()?;
     let crit_known: Option<i64> = c
         .query_row(
-            "SELECT 1 FROM criteria r JOIN case_runs k ON k.id = r.case_run WHERE k.case_name = ?1 AND r.name = ?2 LIMIT 1",
+            "SELECT 1 FROM criteria r JOIN case_runs k ON k.id = r.case_run WHERE k.case_name = ?1 AND (r.criterion_id = ?2 OR r.name = ?2) LIMIT 1",
             [case, criterion],
             |r| r.get(0),
         )

@@ -22,8 +22,9 @@ pub const KEY_METRICS: &[&str] = &[
     "timing.cycles",
 ];
 
-/// Registers the run of `report` (report.json of the folder `folder`); its row id.
-pub fn run(c: &mut Connection, folder: &Path, report: &Value, b: &Build) -> Result<i64> {
+/// Registers the run of `report` (report.json of the folder `folder`); its row id, or None when
+/// the folder was registered already (one row per folder: the first).
+pub fn run(c: &mut Connection, folder: &Path, report: &Value, b: &Build) -> Result<Option<i64>> {
     let s = |k: &str| report[k].as_str().unwrap_or("").to_string();
     let mode = if report["timing"]["mode"] == "lockstep" { "lockstep" } else { "rt" };
     // registered as the run ends (or, for a recovered folder, when its recording was last
@@ -36,8 +37,8 @@ pub fn run(c: &mut Connection, folder: &Path, report: &Value, b: &Build) -> Resu
         .map_or_else(now_unix_s, |d| d.as_secs_f64());
     let started = ended - report["timing"]["wall_s"].as_f64().unwrap_or(0.0);
     let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-    tx.execute(
-        "INSERT INTO runs (run_id, folder, started_unix_s, build, dirty, host, scenario, controller, mode, outcome, exit_code)
+    let added = tx.execute(
+        "INSERT OR IGNORE INTO runs (run_id, folder, started_unix_s, build, dirty, host, scenario, controller, mode, outcome, exit_code)
          VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
         params![
             s("run_id"),
@@ -53,13 +54,16 @@ pub fn run(c: &mut Connection, folder: &Path, report: &Value, b: &Build) -> Resu
             report["exit_code"].as_i64().unwrap_or(-1),
         ],
     )?;
+    if added == 0 {
+        return Ok(None);
+    }
     let id = tx.last_insert_rowid();
     for m in KEY_METRICS {
         let v = verdict::eval::lookup(report, m).and_then(Value::as_f64);
         tx.execute("INSERT INTO run_metrics (run, name, value) VALUES (?1, ?2, ?3)", params![id, m, v])?;
     }
     tx.commit().context("registering the run")?;
-    Ok(id)
+    Ok(Some(id))
 }
 
 /// A suite's header as the index keeps it.
@@ -104,8 +108,8 @@ pub fn suite(c: &mut Connection, s: &SuiteRow, runs: &[CaseRun]) -> Result<i64> 
         let case_id = tx.last_insert_rowid();
         for (pos, j) in r.judgements.iter().enumerate() {
             tx.execute(
-                "INSERT INTO criteria (case_run, pos, name, verdict, measured, value, limit_text, bound_min, bound_max, why)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                "INSERT INTO criteria (case_run, pos, name, verdict, measured, value, limit_text, bound_min, bound_max, why, criterion_id, direction)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
                 params![
                     case_id,
                     pos as i64,
@@ -117,6 +121,8 @@ pub fn suite(c: &mut Connection, s: &SuiteRow, runs: &[CaseRun]) -> Result<i64> 
                     j.bound.and_then(|b| b.min),
                     j.bound.and_then(|b| b.max),
                     j.why,
+                    if j.id.is_empty() { &j.name } else { &j.id },
+                    j.direction.unwrap_or(verdict::Direction::Inside).name(),
                 ],
             )?;
         }

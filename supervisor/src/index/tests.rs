@@ -40,6 +40,10 @@ fn case_run(case: &str, js: Vec<Judgement>, folder: &Path) -> CaseRun {
     }
 }
 
+fn series<'a>(case: &'a str, criterion: &'a str, mode: Option<&'a str>) -> query::Series<'a> {
+    query::Series { suite: None, case, criterion, mode }
+}
+
 fn suite_row<'a>(dir: &'a Path, t: f64, build: &str) -> SuiteRow<'a> {
     let build = Build { name: build.into(), dirty: false };
     SuiteRow { name: "s", file: dir, folder: dir, started_unix_s: t, exit_code: 0, build }
@@ -61,7 +65,7 @@ fn a_new_index_is_migrated_once_and_a_newer_one_refused() {
     drop(c);
     let e = format!("{:#}", open(&p).unwrap_err());
     assert!(e.contains("newer than this build") && e.contains("i.sqlite"), "{e}");
-    assert!(open_existing(&d.join("absent.sqlite")).is_err());
+    assert!(open_reader(&d.join("absent.sqlite")).is_err());
     assert!(!d.join("absent.sqlite").exists(), "reading never creates an index");
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -121,7 +125,8 @@ fn writers_at_once_lose_nothing() {
     let n: i64 = c.query_row("SELECT count(*) FROM criteria", [], |r| r.get(0)).unwrap();
     assert_eq!(n, 6 * 20);
     for w in 0..6 {
-        assert_eq!(query::trend(&c, &format!("c{w}"), "e", None, 1000, 0.1).unwrap().len(), 20);
+        let case = format!("c{w}");
+        assert_eq!(query::trend(&c, series(&case, "e", None), 1000, 0.1).unwrap().len(), 20);
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -150,13 +155,13 @@ fn a_worse_value_than_the_last_passing_build_is_a_regression_even_when_it_passes
         let runs = [case_run("settles", vec![judgement("settling", v, 1.0)], &d)];
         record::suite(&mut c, &suite_row(&d, t, b), &runs).unwrap();
     }
-    let got = query::trend(&c, "settles", "settling", Some("sil"), 100, 0.1).unwrap();
+    let got = query::trend(&c, series("settles", "settling", Some("sil")), 100, 0.1).unwrap();
     let flags: Vec<bool> = got.iter().map(|p| p.regression.is_some()).collect();
     assert_eq!(flags, expected_flags(&points, 1.0, 0.1));
     assert_eq!(flags, vec![false, false, true, true, false]);
     assert_eq!(got[2].regression, Some(("b1".to_string(), 0.52)));
     // the last N only, oldest first
-    let last2 = query::trend(&c, "settles", "settling", None, 2, 0.1).unwrap();
+    let last2 = query::trend(&c, series("settles", "settling", None), 2, 0.1).unwrap();
     assert_eq!(last2.iter().map(|p| p.build.as_str()).collect::<Vec<_>>(), ["b3", "b4"]);
     assert_eq!(query::known(&c, "settles", "nope").unwrap(), (true, false));
     std::fs::remove_dir_all(&d).unwrap();
@@ -171,4 +176,61 @@ fn since_takes_dates_and_spans_and_names_what_it_takes() {
     assert!((day - 86_400.0).abs() < 120.0, "{day}");
     let e = query::since(&c, "Tuesday").unwrap_err().to_string();
     assert!(e.contains("Tuesday") && e.contains("2d"), "{e}");
+}
+
+/// `never ≤ 1`: a value falling from 3 towards the bound regressed; one rising away improved
+/// (the old rule read the forbidden region as the allowed one).
+#[test]
+fn a_never_criterion_regresses_towards_its_forbidden_region() {
+    let d = tmp("never");
+    let mut c = open(&d.join("i.sqlite")).unwrap();
+    let never = |v: f64| Judgement {
+        value: Some(v),
+        bound: Some(Bound { min: None, max: Some(1.0) }),
+        direction: Some(verdict::Direction::Outside),
+        ..Judgement::new("e never ≤ 1", "signal:e:never:whole", if v > 1.0 { Verdict::Pass } else { Verdict::Fail })
+    };
+    for (t, b, v) in [(1.0, "b1", 3.0), (2.0, "b2", 1.5), (3.0, "b3", 3.5)] {
+        record::suite(&mut c, &suite_row(&d, t, b), &[case_run("k", vec![never(v)], &d)]).unwrap();
+    }
+    // named by its id (the bound is not in it) or by its name
+    let got = query::trend(&c, series("k", "signal:e:never:whole", None), 10, 0.1).unwrap();
+    let flags: Vec<bool> = got.iter().map(|p| p.regression.is_some()).collect();
+    assert_eq!(flags, vec![false, true, false]);
+    assert_eq!(query::trend(&c, series("k", "e never ≤ 1", None), 10, 0.1).unwrap().len(), 3);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// A folder registered twice is one row; a reader opens read-only, never migrates an older
+/// index, and says what to do.
+#[test]
+fn a_folder_is_registered_once_and_a_reader_never_migrates() {
+    let d = tmp("once");
+    let p = d.join("i.sqlite");
+    let run_dir = d.join("run-1");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let report = serde_json::json!({"run_id": "r1", "outcome": "passed", "timing": {"mode": "lockstep"}});
+    let mut c = open(&p).unwrap();
+    let b = Build { name: "b".into(), dirty: false };
+    assert!(record::run(&mut c, &run_dir, &report, &b).unwrap().is_some());
+    assert!(record::run(&mut c, &run_dir, &report, &b).unwrap().is_none(), "the second is ignored");
+    let n: i64 = c.query_row("SELECT count(*) FROM runs", [], |r| r.get(0)).unwrap();
+    assert_eq!(n, 1);
+    drop(c);
+    open_reader(&p).unwrap();
+    // an index of schema 1 (an older build's): refused by the reader and left as it is
+    let old = d.join("old.sqlite");
+    let c = Connection::open(&old).unwrap();
+    c.execute_batch(MIGRATIONS[0]).unwrap();
+    c.pragma_update(None, "user_version", 1).unwrap();
+    drop(c);
+    let e = format!("{:#}", open_reader(&old).unwrap_err());
+    assert!(e.contains("older than this build") && e.contains("a reader never writes"), "{e}");
+    let c = Connection::open(&old).unwrap();
+    let v: i64 = c.pragma_query_value(None, "user_version", |r| r.get(0)).unwrap();
+    assert_eq!(v, 1, "not migrated");
+    drop(c);
+    // a writer brings it up: folders registered twice before the constraint are kept once
+    open(&old).unwrap();
+    std::fs::remove_dir_all(&d).unwrap();
 }

@@ -124,10 +124,24 @@ fn table(b: &mut String, s: &SuiteInfo, rows: &[Row]) {
 
 /// The criterion's last values (this run's included, it is registered first) and whether the
 /// newest regressed.
+/// A judgement's key in the index: its id (older verdict files have none: its name).
+fn crit_key(j: &Judgement) -> &str {
+    if j.id.is_empty() {
+        &j.name
+    } else {
+        &j.id
+    }
+}
+
 fn trend_cell(s: &SuiteInfo, run: &CaseRun, j: &Judgement) -> String {
     let Some(c) = s.index else { return String::new() };
-    let pts: Vec<Point> =
-        query::trend(c, &run.case, &j.name, Some(run.mode.name()), TREND_POINTS, s.tolerance).unwrap_or_default();
+    let pts: Vec<Point> = query::trend(
+        c,
+        query::Series { suite: Some(s.name), case: &run.case, criterion: crit_key(j), mode: Some(run.mode.name()) },
+        TREND_POINTS,
+        s.tolerance,
+    )
+    .unwrap_or_default();
     if pts.iter().all(|p| p.value.is_none()) {
         return String::new();
     }
