@@ -240,3 +240,28 @@ fn a_hung_case_is_stopped_by_its_timeout() {
     assert!(residue(&format!("{prefix}-1")).is_empty(), "the stopped run left files behind");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A folder handed over with markup in its report.json: `supervisor report` writes a page that
+/// Chromium shows with that markup as text — no injected script runs, the page's own (allowed
+/// by its hash in the CSP) does.
+#[test]
+fn a_crafted_report_json_value_runs_no_script_in_report_html() {
+    let dir = copy("vcraft");
+    let p = dir.join("report.json");
+    let mut r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let bad = "<img src=x onerror=\"document.body.setAttribute('data-pwned','1')\"><script>document.body.setAttribute('data-pwned','2')</script>";
+    for k in ["run_id", "scenario", "controller"] {
+        r[k] = bad.into();
+    }
+    for k in ["cycles", "step_us", "deadline_us"] {
+        r["timing"][k] = bad.into();
+    }
+    r["timing"]["deadline_misses"]["total"] = bad.into();
+    std::fs::write(&p, serde_json::to_string(&r).unwrap()).unwrap();
+    let o = supervisor().arg("report").arg(&dir).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let rendered = browser::render(&dir.join("report.html"));
+    assert!(!rendered.dom.contains("data-pwned=\""), "an injected script ran");
+    assert!(rendered.dom.contains("&lt;script&gt;document.body.setAttribute"), "the value is shown as text");
+    assert!(rendered.dom.contains(">1×</button>"), "the page's own script (allowed by its hash) ran");
+}

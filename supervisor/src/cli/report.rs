@@ -55,8 +55,11 @@ pub fn run(a: Args) -> Outcome {
             }
             (samples, ticks, hists.map(|h| h.h), 1)
         };
+        // the folder is outside input: its controller's name names plot files, so only its
+        // letters, digits and dashes do (never a `/` or `..` that leads out of the folder)
+        let controller = verdict::suite::slug(r["controller"].as_str().unwrap_or("controller"));
         let info = crate::output::plots::RunPlotInfo {
-            controller: r["controller"].as_str().unwrap_or("controller"),
+            controller: &controller,
             markers: r["injections"]
                 .as_array()
                 .into_iter()

@@ -2,6 +2,11 @@
 //! every suite folder ([`suite_page`]). Self-contained: the charts are inline SVG (plotters,
 //! [`chart`]), the style and the few lines of script (zoom) inline, no network, no file beside
 //! it needed. Every number a reader may copy is text, formatted as report.json holds it.
+//!
+//! A run folder is outside input (anyone can hand one over): every value of it reaches a page
+//! through [`Html`] — [`value`] and [`Html::text`] escape, [`Html::raw`] marks markup this code
+//! built — and the page's Content-Security-Policy lets run only the one script below, by its
+//! SHA-256 hash, never `'unsafe-inline'` script: a crafted report.json value is shown as text.
 
 pub mod chart;
 pub mod run_page;
@@ -9,6 +14,36 @@ pub mod suite_page;
 
 use serde_json::Value;
 use std::fmt::Write as _;
+
+/// Markup safe to put in a page: text escaped on the way in, or markup this code built, said
+/// so by [`Html::raw`].
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Html(String);
+
+impl Html {
+    /// Text, escaped for HTML content and attribute values.
+    pub fn text(s: &str) -> Html {
+        Html(esc(s))
+    }
+    /// Markup built here (tags around escaped values, an SVG drawn here): inserted as it is.
+    pub fn raw(s: impl Into<String>) -> Html {
+        Html(s.into())
+    }
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for Html {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// A value of report.json, escaped: numbers as JSON writes them, `–` for null.
+pub fn value(v: &Value) -> Html {
+    Html::text(&text(v))
+}
 
 /// Text made safe for HTML content and attribute values.
 pub fn esc(s: &str) -> String {
@@ -57,13 +92,22 @@ for (const z of document.querySelectorAll('.zoom')) {
 }
 ";
 
-/// The whole page around `body`.
+/// The CSP source of [`SCRIPT`]: `'sha256-…'` of its bytes, base64 (CSP Level 2 hash source).
+pub fn script_hash() -> String {
+    use base64::Engine as _;
+    use sha2::Digest as _;
+    let digest = sha2::Sha256::digest(SCRIPT.as_bytes());
+    format!("'sha256-{}'", base64::engine::general_purpose::STANDARD.encode(digest))
+}
+
+/// The whole page around `body`: its only script allowed by hash, none inline besides.
 pub fn page(title: &str, body: &str) -> String {
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
          <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\
-         <meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; img-src data:\">\
+         <meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'; script-src {}; img-src data:\">\
          <title>{}</title><style>{STYLE}</style></head><body>\n{body}\n<script>{SCRIPT}</script></body></html>\n",
+        script_hash(),
         esc(title)
     )
 }

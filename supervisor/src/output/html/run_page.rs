@@ -4,7 +4,7 @@
 //! line, the drives per axis, the link, what the recording lost, and report.json whole.
 
 use super::chart::{self, Chart, Line, BLUE, GREEN, GREY, ORANGE, PALETTE, RED};
-use super::{esc, figure, flatten, kv_table, page, text};
+use super::{esc, figure, flatten, kv_table, page, text, value};
 use crate::runfile::signals;
 use anyhow::{Context, Result};
 use serde_json::Value;
@@ -240,14 +240,14 @@ fn timing(b: &mut String, rec: &Recording) {
     let _ = write!(
         b,
         "<p>{} mode, {} cycles, step {} µs, deadline {} µs: <b>{} misses</b> (longest run {}, rejected {}, late {})</p>",
-        esc(&text(&t["mode"])),
-        text(&t["cycles"]),
-        text(&t["step_us"]),
-        text(&t["deadline_us"]),
-        text(&t["deadline_misses"]["total"]),
-        text(&t["deadline_misses"]["longest_consecutive"]),
-        text(&t["deadline_misses"]["rejected"]),
-        text(&t["deadline_misses"]["late_discarded"]),
+        value(&t["mode"]),
+        value(&t["cycles"]),
+        value(&t["step_us"]),
+        value(&t["deadline_us"]),
+        value(&t["deadline_misses"]["total"]),
+        value(&t["deadline_misses"]["longest_consecutive"]),
+        value(&t["deadline_misses"]["rejected"]),
+        value(&t["deadline_misses"]["late_discarded"]),
     );
     b.push_str("<table id=\"latency\"><tr><th>µs</th><th>count</th><th>p50</th><th>p90</th><th>p99</th><th>p99.9</th><th>max</th></tr>");
     let names = ["wake_lateness_us", "loop_latency_us", "controller_compute_us", "plant_step_us"];
@@ -260,7 +260,7 @@ fn timing(b: &mut String, rec: &Recording) {
             continue;
         }
         for k in ["count", "p50", "p90", "p99", "p999", "max"] {
-            let _ = write!(b, "<td class=\"num\">{}</td>", esc(&text(&h[k])));
+            let _ = write!(b, "<td class=\"num\">{}</td>", value(&h[k]));
         }
         b.push_str("</tr>");
     }
@@ -327,7 +327,7 @@ fn events(b: &mut String, rec: &Recording) {
         let _ = write!(
             s,
             "<tr><td class=\"num\">{}</td><td>injection:{} {}</td></tr>",
-            esc(&text(&inj["spec"]["at_s"])),
+            value(&inj["spec"]["at_s"]),
             i + 1,
             esc(&inj.to_string())
         );

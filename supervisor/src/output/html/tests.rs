@@ -85,6 +85,30 @@ fn the_run_page_says_what_report_json_says() {
     assert!(html.contains("injection:1"));
 }
 
+/// A run folder is outside input: a report.json whose every value is markup shows it as text,
+/// and the page lets only its own script run (by hash, never 'unsafe-inline').
+#[test]
+fn a_crafted_report_value_is_text_and_only_the_pages_script_may_run() {
+    const BAD: &str = "<script>document.title='pwned'</script>";
+    let mut rec = recording();
+    fn craft(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => m.values_mut().for_each(craft),
+            serde_json::Value::Array(a) => a.iter_mut().for_each(craft),
+            other => *other = BAD.into(),
+        }
+    }
+    craft(&mut rec.report);
+    rec.report["injections"] = serde_json::json!([{"spec": {"at_s": BAD, "kind": BAD}}]);
+    let html = run_page::render(&rec);
+    assert!(!html.contains(BAD), "a value reached the page unescaped");
+    assert!(html.contains("&lt;script&gt;document.title="), "shown as text");
+    assert_eq!(html.matches("<script").count(), 1, "the page's own script only");
+    let csp = html.split("Content-Security-Policy\" content=\"").nth(1).and_then(|c| c.split('"').next()).unwrap();
+    assert!(csp.contains("script-src 'sha256-") && !csp.contains("script-src 'unsafe-inline'"), "{csp}");
+    assert!(csp.contains(&super::script_hash()), "{csp}");
+}
+
 #[test]
 fn the_suite_page_puts_failures_first_and_draws_the_failed_signal_with_its_limit() {
     let dir = std::env::temp_dir().join(format!("wmr-suite-page-{}", std::process::id()));
