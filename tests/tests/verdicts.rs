@@ -265,3 +265,33 @@ fn a_crafted_report_json_value_runs_no_script_in_report_html() {
     assert!(rendered.dom.contains("&lt;script&gt;document.body.setAttribute"), "the value is shown as text");
     assert!(rendered.dom.contains(">1×</button>"), "the page's own script (allowed by its hash) ran");
 }
+
+/// Every number of a report the rig writes — SIL's result and a lockstep run's report.json — is
+/// a path of the metric catalogue (`verdict::metrics`): a new report key is named there too.
+#[test]
+fn every_number_of_a_real_report_is_in_the_metric_catalogue() {
+    fn leaves(v: &serde_json::Value, path: &str, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Object(m) => m
+                .iter()
+                .for_each(|(k, x)| leaves(x, &if path.is_empty() { k.clone() } else { format!("{path}.{k}") }, out)),
+            serde_json::Value::Array(a) => {
+                a.iter().enumerate().for_each(|(i, x)| leaves(x, &format!("{path}.{i}"), out))
+            }
+            serde_json::Value::Number(_) | serde_json::Value::Bool(_) => out.push(path.to_string()),
+            _ => {}
+        }
+    }
+    let rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(folder().join("report.json")).unwrap()).unwrap();
+    let sil = simulate(&scenario("u-shape.toml"), "fpp-nftsmc", &["--duration", "1"]);
+    for (what, r) in [("lockstep", &rig), ("sil", &sil)] {
+        let mut paths = Vec::new();
+        leaves(r, "", &mut paths);
+        assert!(paths.len() > 10, "{what}: {paths:?}");
+        let unknown: Vec<&String> = paths.iter().filter(|p| verdict::metrics::has(p).is_none()).collect();
+        assert!(unknown.is_empty(), "{what}'s report has numbers the catalogue does not know: {unknown:?}");
+    }
+    // the drive samples' period is the bridge's
+    assert_eq!(u64::from(verdict::catalogue::DRIVE_PERIOD_TICKS), drive_bridge::drive::TELEMETRY_EVERY);
+}

@@ -204,40 +204,76 @@ pub fn topic(mode: Mode, name: &str) -> Option<&'static Topic> {
     topics(mode).iter().find(|t| t.name == name)
 }
 
-/// The events of the rig's supervisor and plant (docs/testing.md, "Events"); `link_*` ones come
-/// from the gateway; `injection:N` is an anchor of report.json's injections.
+/// The names of the events the rig records (docs/testing.md, "Events"): the supervisor, the
+/// plant's state flags and the link emit them by these constants, so a criterion and the
+/// recording cannot spell one differently.
+pub mod ev {
+    pub const START: &str = "start";
+    pub const STALL: &str = "stall";
+    pub const KILL: &str = "kill";
+    pub const RESUME: &str = "resume";
+    pub const INJECT_SENT: &str = "inject_sent";
+    pub const INJECT_APPLIED: &str = "inject_applied";
+    pub const INJECT_REFUSED: &str = "inject_refused";
+    pub const MISS: &str = "miss";
+    pub const DEADLINE: &str = "deadline";
+    pub const CONTROLLER_LOST: &str = "controller_lost";
+    pub const PLANT_LOST: &str = "plant_lost";
+    pub const CONTRACT_VIOLATION: &str = "contract_violation";
+    pub const DRIVE_FAULT: &str = "drive_fault";
+    pub const INTERRUPTED: &str = "interrupted";
+    pub const SAFE_STOP_SENT: &str = "safe_stop_sent";
+    pub const STOP_SENT: &str = "stop_sent";
+    pub const STOP: &str = "stop";
+    pub const PLANT_SAFE_STOP: &str = "plant_safe_stop";
+    pub const PLANT_STOPPING: &str = "plant_stopping";
+    pub const AT_REST: &str = "at_rest";
+    pub const FINAL: &str = "final";
+    pub const DRIVE_FAULT_FLAGGED: &str = "drive_fault_flagged";
+    pub const PEER_VIOLATION_FLAGGED: &str = "peer_violation_flagged";
+    pub const INJECTED: &str = "injected";
+    pub const LINK_HANDSHAKE_REFUSED: &str = "link_handshake_refused";
+    pub const LINK_ACCESS_DENIED: &str = "link_access_denied";
+    pub const LINK_SECOND_PEER_REFUSED: &str = "link_second_peer_refused";
+    pub const LINK_PEER_CONNECTED: &str = "link_peer_connected";
+    pub const LINK_PEER_DISCONNECTED: &str = "link_peer_disconnected";
+    pub const LINK_SAMPLE_REFUSED: &str = "link_sample_refused";
+    pub const LINK_EVENT: &str = "link_event";
+}
+
+/// Every event a criterion may name; `injection:N` is an anchor of report.json's injections.
 pub const EVENTS: &[&str] = &[
-    "start",
-    "stall",
-    "kill",
-    "resume",
-    "inject_sent",
-    "inject_applied",
-    "inject_refused",
-    "miss",
-    "deadline",
-    "controller_lost",
-    "plant_lost",
-    "contract_violation",
-    "drive_fault",
-    "interrupted",
-    "safe_stop_sent",
-    "stop_sent",
-    "stop",
-    "plant_safe_stop",
-    "plant_stopping",
-    "at_rest",
-    "final",
-    "drive_fault_flagged",
-    "peer_violation_flagged",
-    "injected",
-    "link_handshake_refused",
-    "link_access_denied",
-    "link_second_peer_refused",
-    "link_peer_connected",
-    "link_peer_disconnected",
-    "link_sample_refused",
-    "link_event",
+    ev::START,
+    ev::STALL,
+    ev::KILL,
+    ev::RESUME,
+    ev::INJECT_SENT,
+    ev::INJECT_APPLIED,
+    ev::INJECT_REFUSED,
+    ev::MISS,
+    ev::DEADLINE,
+    ev::CONTROLLER_LOST,
+    ev::PLANT_LOST,
+    ev::CONTRACT_VIOLATION,
+    ev::DRIVE_FAULT,
+    ev::INTERRUPTED,
+    ev::SAFE_STOP_SENT,
+    ev::STOP_SENT,
+    ev::STOP,
+    ev::PLANT_SAFE_STOP,
+    ev::PLANT_STOPPING,
+    ev::AT_REST,
+    ev::FINAL,
+    ev::DRIVE_FAULT_FLAGGED,
+    ev::PEER_VIOLATION_FLAGGED,
+    ev::INJECTED,
+    ev::LINK_HANDSHAKE_REFUSED,
+    ev::LINK_ACCESS_DENIED,
+    ev::LINK_SECOND_PEER_REFUSED,
+    ev::LINK_PEER_CONNECTED,
+    ev::LINK_PEER_DISCONNECTED,
+    ev::LINK_SAMPLE_REFUSED,
+    ev::LINK_EVENT,
 ];
 
 /// An event name of a criterion: `name` or `name:K` (K ≥ 1, its K-th from t = 0).

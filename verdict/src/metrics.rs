@@ -29,7 +29,7 @@ const METRICS: &[(&str, Has)] = &[
     ("final_state.#", Has::All),
     ("initial.#", Has::All),
     ("samples|exit_code|trace_complete|command_send_retries", Has::Rig),
-    ("timing.cycles|timing.step_us|timing.deadline_us|timing.ticks_per_s|timing.torques_after_join", Has::Rig),
+    ("timing.cycles|step_us|deadline_us|ticks_per_s|torques_after_join", Has::Rig),
     ("timing.deadline_misses.rejected", Has::Rig),
     ("timing.deadline_misses.total|safe_stop_ticks|longest_consecutive|late_discarded", Has::Clock),
     ("timing.deadline_misses.per_second.#", Has::Clock),

@@ -10,6 +10,7 @@ use crate::run::analyse::Analysis;
 use crate::run::join::{TickJoin, JOIN_LAG};
 use contract::check::{Broken, Example, RunShape, StateChecker, StatusChecker, TorqueChecker, Violation, ViolationLog};
 use contract::{ipc, state_flags, State, Status, Torque};
+use verdict::catalogue::ev;
 
 /// Latest status of a peer, and when its heartbeat last changed.
 #[derive(Default, Clone, Copy)]
@@ -184,7 +185,7 @@ impl Collected {
                 self.analysis.open_window(spec);
             }
             if let Some(t) = &self.tap {
-                let what = if applied { "inject_applied" } else { "inject_refused" };
+                let what = if applied { ev::INJECT_APPLIED } else { ev::INJECT_REFUSED };
                 t.event(now_ns, what, &format!("at tick {} (t = {} s)", s.seq, s.t_s));
             }
         }

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::BufRead;
 use std::sync::{Arc, Mutex};
+use verdict::catalogue::ev;
 
 /// Events the report lists in full (all are counted).
 const EVENTS_LISTED: usize = 64;
@@ -82,13 +83,13 @@ fn short(e: &LinkEvent) -> String {
 
 fn static_kind(event: &str) -> &'static str {
     match event {
-        "handshake_refused" => "link_handshake_refused",
-        "access_denied" => "link_access_denied",
-        "second_peer_refused" => "link_second_peer_refused",
-        "peer_connected" => "link_peer_connected",
-        "peer_disconnected" => "link_peer_disconnected",
-        "sample_refused" => "link_sample_refused",
-        _ => "link_event",
+        "handshake_refused" => ev::LINK_HANDSHAKE_REFUSED,
+        "access_denied" => ev::LINK_ACCESS_DENIED,
+        "second_peer_refused" => ev::LINK_SECOND_PEER_REFUSED,
+        "peer_connected" => ev::LINK_PEER_CONNECTED,
+        "peer_disconnected" => ev::LINK_PEER_DISCONNECTED,
+        "sample_refused" => ev::LINK_SAMPLE_REFUSED,
+        _ => ev::LINK_EVENT,
     }
 }
 

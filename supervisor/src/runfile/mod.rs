@@ -5,3 +5,6 @@ pub mod folder;
 pub mod mcap;
 pub mod recover;
 pub mod signals;
+
+#[cfg(test)]
+mod catalogue_tests;

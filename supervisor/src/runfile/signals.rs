@@ -26,6 +26,7 @@ use contract::state_flags as sf;
 use prost_reflect::{DynamicMessage, ReflectMessage, Value as PValue};
 use std::collections::BTreeMap;
 use std::path::Path;
+use verdict::catalogue::ev;
 use verdict::{Event, Lost, Mode, Recording, Signal};
 
 /// The name of a SIL folder's trace (one controller per case).
@@ -312,20 +313,21 @@ pub const STATE_EVENTS: [&str; 8] = [
     "final",
 ];
 
-/// The events a state's flags carry: each first occurrence of a flag, and every miss.
+/// The events a state's flags carry (by the catalogue's names): each first occurrence of a
+/// flag, and every miss.
 fn state_events(flags: u32, seen: &mut u32) -> Vec<&'static str> {
     let mut events = Vec::new();
     if flags & sf::PREV_MISSED != 0 {
-        events.push(STATE_EVENTS[0]);
+        events.push(ev::MISS);
     }
     let named = [
-        (sf::SAFE_STOP, "plant_safe_stop"),
-        (sf::STOPPING, "plant_stopping"),
-        (sf::AT_REST, "at_rest"),
-        (sf::DRIVE_FAULT, "drive_fault_flagged"),
-        (sf::PEER_VIOLATION, "peer_violation_flagged"),
-        (sf::INJECTED, "injected"),
-        (sf::FINAL, "final"),
+        (sf::SAFE_STOP, ev::PLANT_SAFE_STOP),
+        (sf::STOPPING, ev::PLANT_STOPPING),
+        (sf::AT_REST, ev::AT_REST),
+        (sf::DRIVE_FAULT, ev::DRIVE_FAULT_FLAGGED),
+        (sf::PEER_VIOLATION, ev::PEER_VIOLATION_FLAGGED),
+        (sf::INJECTED, ev::INJECTED),
+        (sf::FINAL, ev::FINAL),
     ];
     for (bit, name) in named {
         // AT_REST counts once the robot was stopped (a robot at rest before it moves is no event)

@@ -11,6 +11,7 @@ use common::inject::InjectKind;
 use contract::names;
 use contract::{detail, ipc, phase, timing, Status};
 use std::process::ExitStatus;
+use verdict::catalogue::ev;
 
 /// What the node list says of the peers (read every [`timing::DEAD_NODE_CHECK_NS`]).
 #[derive(Default)]
@@ -61,14 +62,14 @@ pub(super) fn apply_faults(
         if f.applied_ns.is_none() && t_sim >= f.spec.at_s && ctrl.exit.is_none() {
             f.applied_ns = Some(now);
             signal(ctrl.pid(), if f.spec.kind == InjectKind::Kill { libc::SIGKILL } else { libc::SIGSTOP });
-            let kind = if f.spec.kind == InjectKind::Kill { "kill" } else { "stall" };
+            let kind = if f.spec.kind == InjectKind::Kill { ev::KILL } else { ev::STALL };
             event(col, kind, &format!("controller at t = {t_sim:.3} s"));
         }
         if let (Some(at), None, InjectKind::Stall) = (f.applied_ns, f.resumed_ns, f.spec.kind) {
             if now >= at + (f.spec.for_s.unwrap_or(0.0) * 1e9) as u64 {
                 f.resumed_ns = Some(now);
                 signal(ctrl.pid(), libc::SIGCONT);
-                event(col, "resume", "controller SIGCONT");
+                event(col, ev::RESUME, "controller SIGCONT");
             }
         }
     }

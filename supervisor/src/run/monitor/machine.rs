@@ -11,6 +11,7 @@
 //! SIGINT/SIGTERM ends it at once: no wait is unbounded.
 
 use contract::timing;
+use verdict::catalogue::ev;
 
 /// What brought the rig down.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -31,12 +32,12 @@ pub enum Cause {
 impl Cause {
     pub fn name(self) -> &'static str {
         match self {
-            Cause::ContractViolation => "contract_violation",
-            Cause::DriveFault => "drive_fault",
-            Cause::Deadline => "deadline",
-            Cause::ControllerLost => "controller_lost",
-            Cause::PlantLost => "plant_lost",
-            Cause::Interrupted => "interrupted",
+            Cause::ContractViolation => ev::CONTRACT_VIOLATION,
+            Cause::DriveFault => ev::DRIVE_FAULT,
+            Cause::Deadline => ev::DEADLINE,
+            Cause::ControllerLost => ev::CONTROLLER_LOST,
+            Cause::PlantLost => ev::PLANT_LOST,
+            Cause::Interrupted => ev::INTERRUPTED,
         }
     }
 }

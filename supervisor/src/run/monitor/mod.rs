@@ -30,6 +30,7 @@ use machine::Monitor;
 use std::path::PathBuf;
 use std::process::{Command as Proc, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
+use verdict::catalogue::ev;
 use watch::{event, teardown, watch, Ends, Watch};
 
 /// After the run, how long the children get to exit on their own before they are killed [ms].
@@ -494,7 +495,7 @@ pub fn drive(
     if let (Some(l), Some(r)) = (&link, &recorder) {
         l.record_into(r.tap.clone());
     }
-    event(&col, "start", &format!("{ticks} ticks, t0 {t0} ns"));
+    event(&col, ev::START, &format!("{ticks} ticks, t0 {t0} ns"));
     let w = Watch { a, scn, run_id, ticks, stop, ports: &mut ports, retries, plant: &mut plant, ctrl: &mut ctrl };
     info.run_end = watch(w, &mut col, &mut faults, info, t0);
     let ends = Ends { plant: &mut plant, ctrl: &mut ctrl, link, recorder };

@@ -13,6 +13,7 @@ use contract::ipc;
 use contract::rt::{now_ns, sleep_until_ns};
 use contract::{command_kind, state_flags, timing};
 use std::sync::atomic::{AtomicU32, Ordering};
+use verdict::catalogue::ev;
 
 /// What the watch loop works on.
 pub(super) struct Watch<'a> {
@@ -137,13 +138,13 @@ pub(super) fn watch(
 /// suite's response-within criteria time them from a cause: docs/testing.md).
 fn command_events(col: &Collected, step: &machine::Step, going_on: bool) {
     if step.stop && !step.noted().any(|c| c == Cause::Interrupted) && going_on {
-        event(col, "stop", "STOP sent");
+        event(col, ev::STOP, "STOP sent");
     }
     if step.safe_stop {
-        event(col, "safe_stop_sent", "SAFE_STOP commanded");
+        event(col, ev::SAFE_STOP_SENT, "SAFE_STOP commanded");
     }
     if step.stop {
-        event(col, "stop_sent", "STOP sent");
+        event(col, ev::STOP_SENT, "STOP sent");
     }
 }
 
@@ -198,7 +199,7 @@ fn live_injections(ports: &mut Ports, col: &mut Collected, h_ns: u64, ticks: u64
         if let Some(t) = &col.tap {
             t.event(
                 now_ns(),
-                "inject_sent",
+                ev::INJECT_SENT,
                 &format!("tick {} kind {}{}", cmd.k, cmd.kind, if ok { "" } else { " FAILED" }),
             );
         }
