@@ -197,3 +197,25 @@ fn a_bad_suite_names_the_file_the_key_and_the_range() {
     assert!(!dir.join("suite").exists(), "nothing ran");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The paper's case in its two modes: every (classname, name) pair distinct when junitparser
+/// reads the file back (GitLab keys on the pair, Jenkins splits the classname at its last dot:
+/// `paper.sil` / `paper.lockstep`, and the case's "(1.1, 1.1)" stays in the name).
+#[test]
+fn the_junit_of_paper_in_sil_and_lockstep_keeps_the_modes_apart() {
+    let dir = temp_dir("stj");
+    let out = test_cmd(&repo().join("suites/paper.toml"), &dir, &["--case", "fpp-nftsmc settles from (1.1, 1.1)"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let j = junit_read_back(&dir.join("junit.xml"));
+    let cases: Vec<&str> = j["cases"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    let pairs: Vec<&str> = cases.iter().map(|c| c.rsplit_once(": ").unwrap().0).collect();
+    let unique: std::collections::BTreeSet<&&str> = pairs.iter().collect();
+    assert_eq!(unique.len(), pairs.len(), "{pairs:#?}");
+    for mode in ["sil", "lockstep"] {
+        let mine: Vec<&&str> = pairs.iter().filter(|p| p.starts_with(&format!("paper.{mode}/"))).collect();
+        assert_eq!(mine.len(), pairs.len() / 2, "{mode}: {pairs:#?}");
+        assert!(mine.iter().all(|p| p.contains("/fpp-nftsmc settles from (1.1, 1.1) :: ")), "{mine:#?}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
