@@ -66,7 +66,7 @@ pub fn report(r: Outcome) -> ExitCode {
 
 /// Every exit code of the supervisor, with its name: the README's table is checked against it
 /// (`tests/tests/docs.rs`).
-pub const ALL: [(u8, &str); 11] = [
+pub const ALL: [(u8, &str); 12] = [
     (OK, "OK"),
     (REPLAY_DIFFERS, "REPLAY_DIFFERS / TEST_FAILED"),
     (CONFIG, "CONFIG"),
@@ -77,6 +77,7 @@ pub const ALL: [(u8, &str); 11] = [
     (DRIVE_FAULT, "DRIVE_FAULT"),
     (RECORDING_INCOMPLETE, "RECORDING_INCOMPLETE"),
     (TEST_ERROR, "TEST_ERROR"),
+    (NOTHING_CHECKED, "NOTHING_CHECKED"),
     (INTERRUPTED, "INTERRUPTED"),
 ];
 
