@@ -12,7 +12,9 @@
 //! Exit codes: 0 run done (or stopped before START), 2 bad configuration (including a bus load
 //! over 80 %), 3 start-up refused (an axis did not reach CLOSED_LOOP_CONTROL without error),
 //! 4 no START within `ready_timeout_ms` (every axis IDLE), 5 bus, IPC or internal error,
-//! 6 contract-version mismatch, 7 the run ended on a drive fault (Estop sent).
+//! 6 contract-version mismatch, 7 the run ended on a drive fault (Estop sent), 8 the stop was
+//! not confirmed on the bus: an axis never said IDLE in a heartbeat after the bridge asked it
+//! (again, then by Estop) — it is named, and may still be energised.
 
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -23,7 +25,7 @@ use contract::ipc::{self, Services};
 use contract::{role, rt, Status};
 use drive_bridge::bus::{port, AxisShared, Bus};
 use drive_bridge::config::{BridgeConfig, MAX_BUS_LOAD};
-use drive_bridge::drive::{Axis, OdriveDrive};
+use drive_bridge::drive::{Axis, OdriveDrive, RunLimits};
 use drive_bridge::odometry::Geometry;
 use drive_bridge::startup::{self, StartupError};
 use peer::PeerArgs;
@@ -54,6 +56,8 @@ struct Args {
 
 /// The exit code of a run that ended on a drive fault (as the supervisor's).
 const EXIT_DRIVE_FAULT: u8 = 7;
+/// The exit code of a bridge whose stop the bus did not confirm (an axis named).
+const EXIT_STOP_UNCONFIRMED: u8 = 8;
 /// The exit code of a bridge that was armed and READY but got no START in time.
 const EXIT_NO_START: u8 = 4;
 
@@ -185,7 +189,9 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
     };
     let fw_label = cfg.firmware().label();
     // the armed state's one owner, from here to the last frame (its Drop idles every axis)
-    let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg).with_telemetry(o.telemetry);
+    let run = RunLimits { h_s: scn.sim.step_s, max_torque_nm: scn.rig.max_torque_nm };
+    let mut drive =
+        OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg, run).with_telemetry(o.telemetry);
     drive.zero_odometry();
     let pcfg = peer::plant_config(scn);
     let status = Status {
@@ -200,14 +206,17 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
     let until = rt::now_ns() + cfg.drive.ready_timeout_ms * 1_000_000;
     let start = match ep.wait_start_until(stop, until) {
         Ok(s) => s,
-        Err(NoStart::Stopped) => return Ok(0),
+        Err(NoStart::Stopped) => {
+            ep.shutdown();
+            return Ok(stop_confirmed(&ep.drive, 0));
+        }
         Err(NoStart::TimedOut) => {
             ep.shutdown();
             eprintln!(
                 "drive-bridge: no START within ready_timeout_ms = {}: every axis set IDLE",
                 cfg.drive.ready_timeout_ms
             );
-            return Ok(EXIT_NO_START);
+            return Ok(stop_confirmed(&ep.drive, EXIT_NO_START));
         }
     };
     ep.drive.zero_odometry();
@@ -244,10 +253,25 @@ fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
             g(&c.discarded_stale)
         );
     }
-    if fault.is_some() {
-        EXIT_DRIVE_FAULT
-    } else {
-        0
+    if drive.brake_bound_hit {
+        eprintln!("drive-bridge: the braking reached its bound (STOP_BRAKE_MAX_NS) before the robot was at rest");
+    }
+    stop_confirmed(drive, if fault.is_some() { EXIT_DRIVE_FAULT } else { 0 })
+}
+
+/// What the bus confirmed of the stop, in the log; `code`, or [`EXIT_STOP_UNCONFIRMED`] when an
+/// axis never said IDLE (that outranks every other ending: a motor may still be energised).
+fn stop_confirmed(drive: &OdriveDrive, code: u8) -> u8 {
+    match drive.stop_report() {
+        Some(r) if r.confirmed => {
+            eprintln!("drive-bridge: stop: {}", r.words());
+            code
+        }
+        Some(r) => {
+            eprintln!("drive-bridge: stop: {}", r.words());
+            EXIT_STOP_UNCONFIRMED
+        }
+        None => code,
     }
 }
 

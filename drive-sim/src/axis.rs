@@ -43,6 +43,11 @@ pub struct SimAxis {
     pub frozen: Option<(f32, f32)>,
     /// Fault `unanswered`: how many more remote requests go unanswered.
     pub unanswered: u32,
+    /// Fault `ignore-idle`: how many more IDLE requests are ignored.
+    pub ignore_idle: u32,
+    /// Fault `jitter`: one count of encoder noise at standstill, alternating each estimate.
+    pub jitter: bool,
+    pub jitter_phase: bool,
     /// Answers to remote requests, sent with the axis's next frames.
     pub replies: [Option<Frame>; 4],
 }
@@ -92,6 +97,9 @@ impl SimAxis {
             bad_encoder: None,
             frozen: None,
             unanswered: 0,
+            ignore_idle: 0,
+            jitter: false,
+            jitter_phase: false,
             replies: [None; 4],
         }
     }
@@ -152,6 +160,12 @@ impl SimAxis {
                         self.state = axis_state::IDLE;
                         self.procedure_result = DISARMED;
                     }
+                } else if state == u32::from(axis_state::IDLE) && self.ignore_idle > 0 {
+                    self.ignore_idle -= 1;
+                    return Some(format!(
+                        "node {} ignored an IDLE request ({} more to ignore)",
+                        self.node, self.ignore_idle
+                    ));
                 } else if state == u32::from(axis_state::IDLE) {
                     let was = self.state;
                     self.disarm();

@@ -16,6 +16,12 @@
 //!   the host and hands them over at once every 50 ms (a USB-CAN adapter's backlog);
 //! - `axis=1 unanswered=2`: the axis's answers to its first 2 remote requests are lost (as a
 //!   USB-CAN adapter that overflows loses them; the drive answered once);
+//! - `axis=1 ignore-idle=2`: the axis ignores its first 2 requests for IDLE (a lost frame, as
+//!   far as the host can tell: only its heartbeat says it is still armed);
+//! - `close-drops`: the adapter drops the host's frames still queued when it reads `C` (close):
+//!   as CANable's slcan firmware does, closing the channel the moment it parses the line;
+//! - `axis=1 jitter`: at standstill the axis's encoder estimate jitters by one count
+//!   (1/8192 rev) a tick, its speed estimate by that count per ms;
 //! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
 
 use anyhow::{bail, Context, Result};
@@ -39,6 +45,12 @@ pub struct Fault {
     pub backlog_ms: u64,
     /// The axis's answers to its first this many remote requests are lost.
     pub unanswered: u32,
+    /// The axis ignores this many IDLE requests.
+    pub ignore_idle: u32,
+    /// The adapters drop the frames queued with a `C`.
+    pub close_drops: bool,
+    /// The axis's encoder jitters by one count at standstill.
+    pub jitter: bool,
     pub drop_every: u64,
     pub corrupt_every: u64,
     pub done: bool,
@@ -94,10 +106,15 @@ pub fn parse(s: &str, v6: bool) -> Result<Fault> {
             "unanswered" => {
                 f.unanswered = v.parse().with_context(|| format!("--fault {s}: unanswered={v}: a count of requests"))?
             }
+            "ignore-idle" => {
+                f.ignore_idle = v.parse().with_context(|| format!("--fault {s}: ignore-idle={v}: a count of requests"))?
+            }
+            "close-drops" => f.close_drops = true,
+            "jitter" => f.jitter = true,
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, ignore-idle=N, close-drops, jitter, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
             ),
         }
     }

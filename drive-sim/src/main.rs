@@ -112,6 +112,8 @@ struct Buses {
     refusing: Vec<bool>,
     /// Per bus: the adapter holds the frames for the host (fault `backlog`).
     held: Vec<Option<Held>>,
+    /// The adapters drop the host's frames queued with a `C` (fault `close-drops`).
+    close_drops: bool,
 }
 
 /// A backlog in an adapter: the bytes for the host, handed over every `every_ticks`.
@@ -158,6 +160,14 @@ impl Buses {
                 }
                 let mut lines = Vec::new();
                 self.splitters[bi].feed(&buf[..n], |l| lines.push(l));
+                // fault `close-drops`: a `C` in this read closes the channel with the frames
+                // that came with it still queued: they never reach the bus
+                let closes = buf[..n].split(|b| *b == b'\r').any(|l| l == b"C");
+                if self.close_drops && closes {
+                    let dropped = lines.iter().filter(|l| matches!(l, Line::Frame(_))).count();
+                    println!("drive-sim: bus {bi} adapter closed by `C` with {dropped} host frames queued: dropped");
+                    continue;
+                }
                 for l in lines {
                     let Line::Frame(f) = l else { continue };
                     if self.refusing[bi] {
@@ -232,7 +242,13 @@ fn frames_of(x: &mut SimAxis, tick: u64, r: Rates) -> Vec<Frame> {
     let due = |every: u64| every > 0 && tick.is_multiple_of(every);
     let mut out: Vec<Frame> = x.replies.iter_mut().filter_map(Option::take).collect();
     if due(r.encoder) {
-        let live = (x.pos_rev as f32, x.vel_revps as f32);
+        let mut live = (x.pos_rev as f32, x.vel_revps as f32);
+        if x.jitter && x.vel_revps.abs() < 1e-3 {
+            // one count (1/8192 rev) of noise at standstill, and its rate over the 1 ms estimate
+            x.jitter_phase = !x.jitter_phase;
+            let count = 1.0 / 8192.0;
+            live = if x.jitter_phase { (live.0 + count, count * 1000.0) } else { (live.0, -count * 1000.0) };
+        }
         let (pos, vel) = x.bad_encoder.map(|v| (v, v)).or(x.frozen).unwrap_or(live);
         out.push(cansimple::encoder_estimates(x.node, pos, vel));
     }
@@ -372,10 +388,12 @@ fn sim_axes(
             s
         })
         .collect();
-    for f in faults.iter_mut().filter(|f| f.refuse || f.unanswered > 0) {
+    for f in faults.iter_mut().filter(|f| f.refuse || f.unanswered > 0 || f.ignore_idle > 0 || f.jitter) {
         if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
             x.refuse_closed_loop |= f.refuse;
-            x.unanswered = f.unanswered;
+            x.unanswered = x.unanswered.max(f.unanswered);
+            x.ignore_idle = x.ignore_idle.max(f.ignore_idle);
+            x.jitter |= f.jitter;
         }
         f.done = true;
     }
@@ -465,6 +483,7 @@ fn main() -> Result<()> {
         backlog: ptys.iter().map(|_| Default::default()).collect(),
         refusing: vec![false; ptys.len()],
         held: ptys.iter().map(|_| None).collect(),
+        close_drops: faults.iter().any(|f| f.close_drops),
         trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
         ptys,
     };

@@ -133,12 +133,20 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
     let out = br.wait_with_output().unwrap();
     let rest = sim.stop();
-    assert_eq!(
-        out.status.code(),
-        Some(7),
-        "drive-bridge ends on STOP with its drive fault's exit code; drive-sim: {rest}\nreport: {}",
-        rep["run_end"]
-    );
+    // the bridge ends on STOP with its drive fault's exit code, 7; or 8 where the bus could not
+    // confirm the stop: a silent axis never sends the heartbeat that would say IDLE (named), and
+    // a backlogged one may hold it past the wait
+    let br_err = String::from_utf8_lossy(&out.stderr);
+    let unconfirmed = out.status.code() == Some(8) && br_err.contains("stop: NOT CONFIRMED");
+    if fault.contains("silent") {
+        assert!(unconfirmed && br_err.contains("(node 2) last said"), "the silent axis is named: {br_err}");
+    } else {
+        assert!(
+            out.status.code() == Some(7) || unconfirmed,
+            "drive-bridge ends on STOP with its drive fault's exit code; drive-sim: {rest}\nreport: {}\n{br_err}",
+            rep["run_end"]
+        );
+    }
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     // `supervisor report` on the folder prints what the run printed: the axis and the error;
     // its page names them too and draws the drives' samples per axis. A browser opens the
@@ -215,6 +223,8 @@ fn an_encoder_that_turns_nan_mid_run_is_a_drive_fault_of_its_axis_and_never_a_st
     }
 }
 
+/// An axis gone silent is the supervisor's drive fault (7); the bridge, which cannot hear that
+/// axis say IDLE, ends with 8 and names it (fault_run).
 #[test]
 fn an_axis_gone_silent_trips_the_feedback_timeout() {
     let _serial = one_at_a_time();

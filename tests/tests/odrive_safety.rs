@@ -262,3 +262,111 @@ fn a_bridge_with_another_scenario_is_refused_before_start() {
     let _ = contract_clean(&id);
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
+
+/// The adapter drops the frames still queued when it reads `C` (CANable's slcan firmware closes
+/// the channel as it parses it), and axis 1 ignores its first two IDLE requests (the one at rest
+/// after the braking and the shutdown's): the bridge closes only after every axis said IDLE in a
+/// heartbeat, asks axis 1 again, and says so; drive-sim's own
+/// account has every axis IDLE by the host's request, none by its watchdog. Both firmwares.
+#[test]
+fn a_stop_is_confirmed_on_the_bus_before_the_adapter_closes() {
+    let _serial = one_at_a_time();
+    for fw in FIRMWARES {
+        let id = run_id("odq");
+        let dir = temp_dir("odq");
+        let cfg = bridge_config(&dir, fw);
+        let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &["close-drops", "axis=1 ignore-idle=2"]);
+        let br = bridge(&id, &cfg);
+        let (code, rep) = run_attached(&id, &dir, &["--duration", "1"]);
+        let out = br.wait_with_output().unwrap();
+        let br_err = String::from_utf8_lossy(&out.stderr);
+        sim.wait_for("IDLE (asked by the host)", 4);
+        let log = sim.log.clone() + &sim.stop();
+        assert_eq!(code, 0, "{fw}: {rep:#}");
+        assert!(
+            br_err.contains("every axis confirmed IDLE on the bus") && br_err.contains("IDLE asked again"),
+            "{fw}: {br_err}"
+        );
+        assert_eq!(out.status.code(), Some(0), "{fw}: {br_err}");
+        assert!(log.contains("ignored an IDLE request"), "{fw}: {log}");
+        assert!(!log.contains("watchdog expired"), "{fw}: an axis was left to its watchdog: {log}");
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    }
+}
+
+/// SIGTERM of the bridge while a safe-stop (a stalled controller, escalated) is braking the robot
+/// from speed: the braking goes on to rest before IDLE (it used to end at once, and the robot
+/// rolled), and the bridge's stop is confirmed on the bus.
+#[test]
+fn sigterm_of_the_bridge_mid_safe_stop_brakes_to_rest() {
+    let _serial = one_at_a_time();
+    let fw = "0.6";
+    let id = run_id("ods");
+    let dir = temp_dir("ods");
+    let cfg = bridge_config(&dir, fw);
+    let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &[]);
+    let br = bridge(&id, &cfg);
+    let extra = ["--rt", "--escalate-after", "50", "--inject", "at=1.5s kind=stall for=3s"];
+    let (mut sup, mut err) = started_attached_run_with(&id, &dir, &extra);
+    let mut seen = String::new();
+    read_until(&mut err, "SAFE_STOP commanded", &mut seen);
+    // SAFETY: plain kill(2) on our child.
+    unsafe { libc::kill(br.id() as i32, libc::SIGTERM) };
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    let out = br.wait_with_output().unwrap();
+    let br_err = String::from_utf8_lossy(&out.stderr);
+    let _ = sup.wait();
+    let log = sim.log.clone() + &sim.stop();
+    let t_idle = idle_at_rest(fw, &log, &idle);
+    eprintln!("SIGTERM mid safe-stop: every axis IDLE at t = {t_idle:.3} s at rest; {idle:?}");
+    assert!(br_err.contains("every axis confirmed IDLE on the bus"), "{br_err}");
+    let _ = contract_clean(&id);
+}
+
+/// A run whose `max_torque_nm` (1 N·m) is below the braking torque the robot's mass asks
+/// (1.2 N·m): Ctrl-C is a clean braked stop, not a false "applied torque out of range" fault.
+#[test]
+fn a_stop_within_a_low_max_torque_is_no_drive_fault() {
+    let _serial = one_at_a_time();
+    let fw = "0.5.6";
+    let id = run_id("odm");
+    let dir = temp_dir("odm");
+    let cfg = bridge_config(&dir, fw);
+    let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap();
+    let scn = dir.join("u-shape-1nm.toml");
+    assert!(text.contains("max_torque_nm = 1000.0") && text.contains("pose = [1.1, 1.1, 0.0]"), "u-shape.toml");
+    // started on the reference, the controller's torques stay far below 1 N·m (SIL: 0.21 peak);
+    // the braking from 0.5 m/s asks 15 kg × 2 m/s² × 0.08 m / 2 axes = 1.2 N·m a side
+    let text = text.replacen("max_torque_nm = 1000.0", "max_torque_nm = 1.0", 1);
+    std::fs::write(&scn, text.replacen("pose = [1.1, 1.1, 0.0]", "pose = [1.0, 1.0, 0.0]", 1)).unwrap();
+    let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--mark-at", "1"]);
+    let br = bridge_with(&id, &cfg, &scn);
+    let mut sup = supervisor()
+        .args(["run", "--run-id", &id, "--json", "--no-plots", "--attach", "--duration", "10", "--rt"])
+        .args(["--escalate-after", "1000000", "--scenario"])
+        .arg(&scn)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = stderr_of(&mut sup);
+    let mut seen = String::new();
+    read_until(&mut err, "started run", &mut seen);
+    sim.wait_for("drive-sim: mark", 1);
+    sigint(&sup);
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(sup.stdout.as_mut().unwrap(), &mut stdout).unwrap();
+    let code = sup.wait().unwrap().code();
+    let out = br.wait_with_output().unwrap();
+    let br_err = String::from_utf8_lossy(&out.stderr);
+    let log = sim.log.clone() + &sim.stop();
+    idle_at_rest(fw, &log, &idle);
+    let rep: serde_json::Value = serde_json::from_str(&stdout).expect("report");
+    assert_eq!(code, Some(130), "{rep:#}");
+    assert!(rep["drive_fault"].is_null(), "{rep:#}");
+    assert_eq!(out.status.code(), Some(0), "{br_err}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}

@@ -218,6 +218,11 @@ pub trait Drive {
     fn keep_alive(&mut self) {}
     /// Called once when the endpoint is done, on every path (a real drive disarms here).
     fn shutdown(&mut self) {}
+    /// The endpoint found a fault of this drive that the drive did not report itself (feedback
+    /// it judged NaN or absurd, an applied torque out of range): from now on the drive treats it
+    /// as its own — a real drive sends Estop instead of braking on data it cannot trust, and
+    /// its process exits with its drive-fault code. Called once per fault, before `safe_stop`.
+    fn fault_found(&mut self, _f: DriveFault) {}
     /// A live physical injection from tick `k` (time `t_s`) on, before `read(k)`. Returns whether
     /// the drive applies it; a real drive cannot push the robot, so the default refuses (the
     /// endpoint flags the next state INJECT_REFUSED). Must not allocate: a simulated drive keeps

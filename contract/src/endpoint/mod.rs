@@ -271,6 +271,10 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     }
 
     fn engage(&mut self, k: u64, cause: SafeStopCause) {
+        if let SafeStopCause::DriveFault(f) = cause {
+            // one owner of the stop: the drive hears of every fault, its own or found here
+            self.drive.fault_found(f);
+        }
         if self.safe_stop.is_none() {
             self.safe_stop = Some((k, cause));
             self.status.detail = match cause {
@@ -313,8 +317,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             let stopped = self.take_commands(k) | stop.load(Ordering::Relaxed);
             if stopped && self.stop_tick.is_none() && k < start.ticks {
                 self.stop_tick = Some(k);
-                // a safe-stop already braked (the supervisor sends STOP at rest, or after its own
-                // bound on the braking): FINAL at once, as before
+                // a STOP during a safe-stop (Ctrl-C, the supervisor's death) keeps its braking:
+                // to rest, or to the bound counted from the safe-stop's first tick
                 self.stop_in_safe_stop = self.safe_stop.is_some();
             }
             let t_s = k as f64 * h_s;
@@ -332,9 +336,12 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             self.next_flags |= inject_flag;
             // a stop brakes: FINAL|STOPPED once the robot is at rest (as this state says) or
             // the braking's bound is reached, never at the STOP itself while it moves
-            let stop_done = self
-                .stop_tick
-                .is_some_and(|s| self.stop_in_safe_stop || self.drive.at_rest() || k >= s.saturating_add(brake_ticks));
+            let stop_done = self.stop_tick.is_some_and(|s| {
+                // a faulted drive was sent to Estop: there is no braking to wait for
+                let faulted = matches!(self.safe_stop, Some((_, SafeStopCause::DriveFault(_))));
+                let from = if self.stop_in_safe_stop { self.safe_stop.map_or(s, |x| x.0) } else { s };
+                faulted || self.drive.at_rest() || k >= from.saturating_add(brake_ticks)
+            });
             let last = k >= start.ticks || stop_done;
             if last {
                 self.state.flags |= state_flags::FINAL;
@@ -365,8 +372,9 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         self.status.last_seq = k;
         let (own, ipc) = crate::alloc_count::allocations();
         (self.status.loop_allocations, self.status.loop_allocations_ipc) = (own - own0, ipc - ipc0);
-        let first_brake = self.stop_tick.or(self.safe_stop.map(|s| s.0)).unwrap_or(k);
-        let until = if self.stop_in_safe_stop { k } else { first_brake.saturating_add(brake_ticks).max(k) };
+        // the bound counts from the first tick that braked: the safe-stop's, or the STOP's
+        let first_brake = [self.stop_tick, self.safe_stop.map(|s| s.0)].into_iter().flatten().min().unwrap_or(k);
+        let until = first_brake.saturating_add(brake_ticks).max(k);
         let brake = self.brake_after_final(start, k, until);
         self.beat(phase::DONE);
         self.shutdown();

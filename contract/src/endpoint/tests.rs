@@ -122,6 +122,8 @@ struct RecDrive {
     bad_applied_from: Option<(u64, f64)>,
     /// A robot that never comes to rest (a wheel off the ground, a brake that does not hold).
     never_at_rest: bool,
+    /// Brake ticks before it is at rest (0: the default, 3).
+    rest_after: usize,
 }
 struct SharedDrive(Rc<RefCell<RecDrive>>, Shared);
 impl Drive for SharedDrive {
@@ -150,7 +152,7 @@ impl Drive for SharedDrive {
     }
     fn at_rest(&self) -> bool {
         let d = self.0.borrow();
-        !d.never_at_rest && d.brakes.len() >= 3
+        !d.never_at_rest && d.brakes.len() >= if d.rest_after == 0 { 3 } else { d.rest_after }
     }
     fn inject(&mut self, k: u64, t_s: f64, inj: &InjectCommand) -> bool {
         let mut d = self.0.borrow_mut();

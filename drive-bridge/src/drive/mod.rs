@@ -17,7 +17,9 @@
 //! the record and the report ([`telemetry`]).
 
 mod judge;
+mod stop;
 mod telemetry;
+pub use stop::{StopReport, REST_TICKS};
 pub use telemetry::TELEMETRY_EVERY;
 
 use crate::bus::{AxisShared, Bus, Encoder, Heartbeat};
@@ -54,6 +56,16 @@ pub struct Axis {
     /// before it arrived [ns]: how long the values have stood still.
     enc_bits: (u32, u32),
     enc_changed_ns: u64,
+    /// Its positions over the last ticks, for at-rest ([`stop`]).
+    rest: stop::RestWindow,
+}
+
+/// What the run allows a stop: its period, and the wheel torque no side may exceed
+/// (`rig.max_torque_nm`: the contract's "applied torque out of range" limit).
+#[derive(Debug, Clone, Copy)]
+pub struct RunLimits {
+    pub h_s: f64,
+    pub max_torque_nm: f64,
 }
 
 /// Adapter refusals (BEL) a bus may have above its allowance before it is a bus fault: one
@@ -105,8 +117,17 @@ pub struct OdriveDrive {
     /// The faulted axis's error word when the fault was latched (before our Estop adds
     /// ESTOP_REQUESTED to it).
     fault_errors: u32,
-    /// Braking began: the torques queued before it were discarded.
-    braking: bool,
+    /// Braking began (at this tick): the torques queued before it were discarded.
+    braking: Option<u64>,
+    /// The braking's bound was reached before the robot came to rest.
+    pub brake_bound_hit: bool,
+    /// This tick's at-rest judgement ([`stop`]).
+    rest_now: bool,
+    h_s: f64,
+    brake_max_ticks: u64,
+    heartbeat_period_ns: u64,
+    /// How the shutdown ended on the bus (None: not shut down yet).
+    stop_report: Option<StopReport>,
     estop_sent: bool,
     idle_sent: bool,
     last_feed_ns: u64,
@@ -124,8 +145,9 @@ fn side_index(s: Side) -> usize {
 }
 
 impl OdriveDrive {
-    /// `mass_kg` sizes the braking torque (deceleration × mass over the wheels). Build it as
-    /// soon as the axes are armed: from then on its Drop disarms them.
+    /// `mass_kg` sizes the braking torque (deceleration × mass over the wheels), within the
+    /// run's `max_torque_nm` per side. Build it as soon as the axes are armed: from then on its
+    /// Drop disarms them.
     pub fn new(
         cfg: &BridgeConfig,
         buses: Vec<Bus>,
@@ -133,10 +155,15 @@ impl OdriveDrive {
         geo: Geometry,
         t_pose: [f64; 3],
         mass_kg: f64,
+        run: RunLimits,
     ) -> Self {
         let n_side = [Side::Left, Side::Right].map(|s| axes.iter().filter(|a| a.side == s).count().max(1) as f64);
         let n_axes = axes.len().max(1) as f64;
-        let brake_wheel_nm = mass_kg * cfg.drive.brake_decel_mps2 * geo.wheel_radius_m / n_axes;
+        // a side's braking torque stays 5 % inside the run's limit (the endpoint refuses an
+        // applied torque beyond it as a drive fault): per axis, the side's share
+        let side_max = n_side[0].max(n_side[1]);
+        let brake_wheel_nm = (mass_kg * cfg.drive.brake_decel_mps2 * geo.wheel_radius_m / n_axes)
+            .min(0.95 * run.max_torque_nm / side_max);
         let d = &cfg.drive;
         let bus_errors0 = buses.iter().map(|b| b.counters.hard_errors()).collect();
         let refusals_seen = buses.iter().map(|b| b.counters.adapter_errors.load(Relaxed)).collect();
@@ -160,7 +187,13 @@ impl OdriveDrive {
             refusals_seen,
             fault: None,
             fault_errors: 0,
-            braking: false,
+            braking: None,
+            brake_bound_hit: false,
+            rest_now: false,
+            h_s: run.h_s,
+            brake_max_ticks: (contract::timing::STOP_BRAKE_MAX_NS as f64 / (run.h_s * 1e9)).ceil() as u64,
+            heartbeat_period_ns: d.heartbeat_rate_ms * 1_000_000,
+            stop_report: None,
             estop_sent: false,
             idle_sent: false,
             last_feed_ns: 0,
@@ -239,6 +272,11 @@ impl OdriveDrive {
         self.fault
     }
 
+    /// How the shutdown ended on the bus (None before it).
+    pub fn stop_report(&self) -> Option<&StopReport> {
+        self.stop_report.as_ref()
+    }
+
     /// This tick's feedback of every axis, read whole; an axis whose read was torn keeps the
     /// last one (and its time, which the age checks then judge).
     fn snapshot(&mut self) {
@@ -304,6 +342,7 @@ impl Drive for OdriveDrive {
 
     fn read(&mut self, k: u64, _t_s: f64) -> Result<Feedback, DriveFault> {
         self.snapshot();
+        self.note_rest();
         if self.fault.is_none() {
             self.fault = self.check(now_ns());
             if let Some(a) = self.fault.and_then(|f| self.axes.get(usize::from(f.code >> 10))) {
@@ -356,7 +395,7 @@ impl Drive for OdriveDrive {
         applied
     }
 
-    fn safe_stop(&mut self, _k: u64, _t_s: f64) -> Applied {
+    fn safe_stop(&mut self, k: u64, _t_s: f64) -> Applied {
         if self.fault.is_some() {
             // a drive fault: no braking we can trust; every axis to Estop (→ IDLE) at once, on
             // the priority lane and ahead of every torque still queued (discarded). A full lane
@@ -371,12 +410,15 @@ impl Drive for OdriveDrive {
             }
             return Applied::default();
         }
-        if !self.braking {
+        let since = *self.braking.get_or_insert(k);
+        if since == k {
             // the torques the controller asked before the stop are not sent after it
-            self.braking = true;
             self.discard_queued();
         }
-        if self.at_rest() {
+        // at rest, or braked for as long as a stop may: zero torque and IDLE
+        let bound = self.brake_bound_reached(since, k);
+        self.brake_bound_hit |= bound && !self.at_rest();
+        if self.at_rest() || bound {
             if !self.idle_sent {
                 // again next tick if any frame found the lane full
                 let zero = self.urgent_all(|n| cansimple::set_input_torque(n, 0.0));
@@ -402,7 +444,15 @@ impl Drive for OdriveDrive {
     }
 
     fn at_rest(&self) -> bool {
-        self.axes.iter().all(|a| self.wheel_speed(a).abs() < self.at_rest_mps)
+        self.rest_now
+    }
+
+    fn fault_found(&mut self, f: DriveFault) {
+        // a fault the endpoint judged (NaN or absurd odometry, an applied torque out of
+        // range): no braking on data it cannot trust; Estop as for one of ours
+        if self.fault.is_none() {
+            self.fault = Some(f);
+        }
     }
 
     fn keep_alive(&mut self) {
@@ -425,16 +475,12 @@ impl Drive for OdriveDrive {
 
     fn shutdown(&mut self) {
         // on every exit: every axis to zero torque and IDLE ahead of anything still queued,
-        // and the lanes flushed before the ports close
+        // confirmed by its heartbeat (asked again, then Estop), and only then the ports closed
         if self.shut_down {
             return;
         }
         self.shut_down = true;
-        self.discard_queued();
-        for a in &self.axes {
-            self.buses[a.bus].send_urgent(cansimple::set_input_torque(a.node, 0.0));
-            self.buses[a.bus].send_urgent(cansimple::set_axis_state(a.node, u32::from(axis_state::IDLE)));
-        }
+        self.stop_report = Some(self.confirm_idle());
         for b in &mut self.buses {
             b.close();
         }
@@ -465,6 +511,7 @@ impl Axis {
             error_published_ns: 0,
             enc_bits: (0, 0),
             enc_changed_ns: 0,
+            rest: stop::RestWindow::default(),
         }
     }
 }

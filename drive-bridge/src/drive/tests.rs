@@ -17,7 +17,11 @@ fn drive() -> (OdriveDrive, TestLanes) {
     let (bus, rx) = Bus::detached("left");
     let axes = (0..2).map(|n| Axis::new(0, n, Side::Left, 1, Arc::new(AxisShared::default()))).collect();
     let geo = Geometry { wheel_radius_m: 0.1, half_track_m: 0.2, t_ahead_m: 0.1, gear_ratio: 10.0 };
-    (OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], 10.0), rx)
+    let run = RunLimits { h_s: 1e-3, max_torque_nm: 1000.0 };
+    let mut d = OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], 10.0, run);
+    // heartbeats every 10 ms: a test's drive that nothing answers gives up its stop in 38 ms
+    d.heartbeat_period_ns = 10_000_000;
+    (d, rx)
 }
 
 fn drain(rx: &mut TestLanes) -> Vec<Frame> {
@@ -64,16 +68,27 @@ fn estop_jumps_a_full_torque_queue_and_the_stale_torques_are_discarded() {
 #[test]
 fn idle_at_rest_is_queued_again_until_every_axis_has_it() {
     let (mut d, mut rx) = drive();
+    rest(&mut d);
     while d.buses[0].try_urgent(FILLER) {}
-    // no fault latched (read not called) and the wheels at rest: zero torque, then IDLE
-    d.safe_stop(0, 0.0);
+    // no fault latched and the wheels at rest: zero torque, then IDLE
+    d.safe_stop(100, 0.1);
     assert!(drain(&mut rx).iter().all(|f| *f == FILLER));
-    d.safe_stop(1, 0.001);
+    d.safe_stop(101, 0.101);
     let idle = |n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE));
     let zero = |n| cansimple::set_input_torque(n, 0.0);
     assert_eq!(drain(&mut rx), [zero(0), zero(1), idle(0), idle(1)]);
-    d.safe_stop(2, 0.002);
+    d.safe_stop(102, 0.102);
     assert!(drain(&mut rx).is_empty());
+    idle_heartbeats_soon(&d);
+}
+
+/// The wheels standing still for [`REST_TICKS`] judged reads.
+fn rest(d: &mut OdriveDrive) {
+    for k in 0..=REST_TICKS as u64 {
+        healthy(d, &[(0.0, 0.0), (0.0, 0.0)]);
+        assert!(d.read(k, k as f64 * 1e-3).is_ok());
+    }
+    assert!(d.at_rest());
 }
 
 /// Braking (a commanded safe-stop) discards what the controller asked before it: the first
@@ -120,10 +135,138 @@ fn a_nan_encoder_never_reaches_a_brake_frame() {
 fn dropping_the_drive_sends_zero_torque_and_idle_to_every_axis() {
     let (mut d, mut rx) = drive();
     d.buses[0].try_send(cansimple::set_input_torque(0, 0.5));
+    idle_heartbeats_soon(&d);
     drop(d);
     let idle = |n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE));
     let zero = |n| cansimple::set_input_torque(n, 0.0);
     assert_eq!(drain(&mut rx), [zero(0), idle(0), zero(1), idle(1)], "and the stale torque discarded");
+}
+
+/// A thread that has every axis say IDLE in a heartbeat every millisecond for 2 s (the drives
+/// after the stop).
+fn idle_heartbeats_soon(d: &OdriveDrive) {
+    let shared: Vec<_> = d.axes.iter().map(|a| a.shared.clone()).collect();
+    std::thread::spawn(move || {
+        for _ in 0..2000 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            for s in &shared {
+                s.set_heartbeat(0, axis_state::IDLE, 0, now_ns());
+            }
+        }
+    });
+}
+
+/// Shutdown waits for the bus to confirm: every axis's heartbeat after the request says IDLE.
+#[test]
+fn a_stop_is_confirmed_by_a_heartbeat_that_says_idle() {
+    let (mut d, _rx) = drive();
+    d.heartbeat_period_ns = 100_000_000;
+    // a heartbeat from before the request says nothing of it
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.axes[0].shared.set_heartbeat(0, axis_state::IDLE, 0, now_ns());
+    idle_heartbeats_soon(&d);
+    d.shutdown();
+    let r = d.stop_report().unwrap();
+    assert!(r.confirmed && r.unconfirmed.is_empty(), "{r:?}");
+    assert!(r.words().starts_with("every axis confirmed IDLE on the bus"), "{}", r.words());
+}
+
+/// An axis that never says IDLE (its IDLE lost, an adapter that closed with it queued): asked
+/// again, then sent Estop, and then named; the axis that answered is not asked again.
+#[test]
+fn an_axis_that_never_says_idle_is_asked_again_sent_estop_and_named() {
+    let (mut d, mut rx) = drive();
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (s0, s1, st) = (d.axes[0].shared.clone(), d.axes[1].shared.clone(), stop.clone());
+    // axis 1 answers; axis 0 stays in closed loop
+    let beat = std::thread::spawn(move || {
+        while !st.load(Relaxed) {
+            s0.set_heartbeat(0, axis_state::CLOSED_LOOP_CONTROL, 0, now_ns());
+            s1.set_heartbeat(0, axis_state::IDLE, 0, now_ns());
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    });
+    d.shutdown();
+    stop.store(true, Relaxed);
+    beat.join().unwrap();
+    let r = d.stop_report().unwrap().clone();
+    assert!(!r.confirmed && r.idle_resent && r.estop_sent, "{r:?}");
+    assert_eq!(r.unconfirmed, vec![(0, 0, axis_state::CLOSED_LOOP_CONTROL)]);
+    let w = r.words();
+    assert!(w.contains("NOT CONFIRMED") && w.contains("axis 0 (node 0) last said CLOSED_LOOP_CONTROL"), "{w}");
+    let idle = |n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE));
+    let zero = |n| cansimple::set_input_torque(n, 0.0);
+    let sent = drain(&mut rx);
+    assert_eq!(sent[..4], [zero(0), idle(0), zero(1), idle(1)], "{sent:?}");
+    assert_eq!(sent[4..].iter().filter(|f| **f == idle(0)).count(), 1, "asked again once: {sent:?}");
+    assert_eq!(sent[4..].iter().filter(|f| **f == cansimple::estop(0)).count(), 1, "then Estop: {sent:?}");
+}
+
+/// A braking torque within the run's `max_torque_nm` per side (a robot whose mass asks more:
+/// the endpoint would refuse the applied torque as a drive fault at every stop).
+#[test]
+fn the_brake_stays_within_the_runs_max_torque() {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/odrive/bridge.toml");
+    let cfg = BridgeConfig::load(&p).unwrap();
+    let (bus, _rx) = Bus::detached("left");
+    let axes = (0..2).map(|n| Axis::new(0, n, Side::Left, 1, Arc::new(AxisShared::default()))).collect();
+    let geo = Geometry { wheel_radius_m: 0.1, half_track_m: 0.2, t_ahead_m: 0.1, gear_ratio: 10.0 };
+    let run = RunLimits { h_s: 1e-3, max_torque_nm: 1.0 };
+    let mut d = OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], 60.0, run);
+    healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
+    assert!(d.read(0, 0.0).is_ok());
+    let applied = d.safe_stop(1, 0.001);
+    assert!(applied.wheel_nm[0] < 0.0, "it brakes: {applied:?}");
+    assert!(applied.wheel_nm.iter().all(|t| t.abs() <= 0.95 + 1e-6), "{applied:?}");
+    idle_heartbeats_soon(&d);
+}
+
+/// An encoder that jitters by one count at standstill (±1/8192 rev a tick: ≈ 0.006 m/s of
+/// estimated speed at r = 0.08 m, gear 10, above `at_rest_mps`) is at rest once its mean over
+/// the window says so; a wheel that still rolls is not.
+#[test]
+fn standstill_jitter_of_one_count_is_at_rest_and_a_rolling_wheel_is_not() {
+    let (mut d, _rx) = drive();
+    let count = 1.0 / 8192.0;
+    for k in 0..60u64 {
+        let (pos, vel) = if k % 2 == 0 { (0.0, count * 1000.0) } else { (count, -count * 1000.0) };
+        healthy(&d, &[(pos, vel), (pos, vel)]);
+        assert!(d.read(k, k as f64 * 1e-3).is_ok());
+        if k as usize == REST_TICKS / 2 {
+            assert!(!d.at_rest(), "not before the window is full");
+        }
+    }
+    assert!(d.at_rest(), "±1 count averages out");
+    idle_heartbeats_soon(&d);
+    // 0.05 m/s: 0.08 rev/s at the motor with 0.1 m wheels and gear 10, rolling steadily
+    let (mut d, _rx) = drive();
+    let v = 0.05 / (std::f64::consts::TAU * 0.1) * 10.0;
+    for k in 0..60u64 {
+        let pos = (v * k as f64 * 1e-3) as f32;
+        healthy(&d, &[(pos, v as f32), (pos, v as f32)]);
+        assert!(d.read(k, k as f64 * 1e-3).is_ok());
+    }
+    assert!(!d.at_rest());
+    idle_heartbeats_soon(&d);
+}
+
+/// A safe-stop that cannot reach rest (a wheel spinning in the air) brakes for
+/// STOP_BRAKE_MAX_NS from its first tick, then sets zero torque and IDLE.
+#[test]
+fn a_safe_stop_that_cannot_reach_rest_ends_at_its_bound() {
+    let (mut d, mut rx) = drive();
+    let bound = contract::timing::STOP_BRAKE_MAX_NS / 1_000_000;
+    let idle = cansimple::set_axis_state(0, u32::from(axis_state::IDLE));
+    for k in 0..=bound + 1 {
+        let pos = (5.0 * k as f64 * 1e-3) as f32;
+        healthy(&d, &[(pos, 5.0), (pos, 5.0)]);
+        assert!(d.read(k, 0.0).is_ok());
+        d.safe_stop(10 + k, 0.0);
+        let sent = drain(&mut rx);
+        assert_eq!(sent.contains(&idle), k == bound, "tick {k}: {sent:?}");
+    }
+    assert!(d.brake_bound_hit);
+    idle_heartbeats_soon(&d);
 }
 
 /// One refusal now and then is a lost frame; two a tick (an adapter refusing every frame)
@@ -334,4 +477,22 @@ mod stale_feedback {
         assert!((d.stale_ms - 35.0).abs() < 0.1, "{}", d.stale_ms);
         assert_eq!(d.buses[0].counters.pending_max_bytes.load(Relaxed), 0, "taken once per tick");
     }
+}
+
+/// A fault the endpoint found (an applied torque out of range, odometry it judged absurd) is the
+/// drive's own from then on: Estop on every axis, no braking on untrusted data, and latched (the
+/// bridge exits with its drive-fault code).
+#[test]
+fn a_fault_the_endpoint_found_is_an_estop_not_a_brake() {
+    let (mut d, mut rx) = drive();
+    healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
+    assert!(d.read(0, 0.0).is_ok());
+    let f = DriveFault { code: fault_code(63, fault_kind::FEEDBACK_INVALID, 2), what: "applied torque out of range" };
+    d.fault_found(f);
+    d.safe_stop(1, 0.001);
+    let sent = drain(&mut rx);
+    assert_eq!(sent[..2], [cansimple::estop(0), cansimple::estop(1)], "{sent:?}");
+    assert!(sent.iter().all(|f| f.id & 0x1F != u16::from(cmd::SET_INPUT_TORQUE)), "no brake torque: {sent:?}");
+    assert_eq!(d.fault(), Some(f));
+    idle_heartbeats_soon(&d);
 }

@@ -130,11 +130,39 @@ fn a_faulted_drive_is_not_braked_after_final() {
     assert_eq!(r.drive.borrow().brakes, vec![8, 9], "the safe-stop's ticks only");
 }
 
-/// A STOP during a safe-stop (the supervisor's, at rest or after its own bound on the braking)
-/// ends the run at once, even on a drive that never says at rest: the braking was the
-/// safe-stop's, and nothing is braked after FINAL.
+/// SAFE_STOP at tick 3 and STOP (Ctrl-C, the supervisor's death) at tick 6 while the robot
+/// still moves: the braking goes on to rest (the drive rests after 10 brake ticks), flagged
+/// STOPPING, then FINAL|STOPPED; a stop never cuts a safe-stop's braking short (it used to end
+/// at once, and the robot rolled).
 #[test]
-fn a_stop_during_a_safe_stop_ends_at_once() {
+fn a_stop_during_an_unfinished_safe_stop_keeps_braking_to_rest() {
+    let mut r = rig(cfg());
+    r.drive.borrow_mut().rest_after = 10;
+    answer(&r, 0..30);
+    {
+        let mut w = r.world.borrow_mut();
+        w.commands.push_back((T0 + 3 * H + 1, Command { seq: 2, kind: command_kind::SAFE_STOP, ..Default::default() }));
+        w.commands.push_back((T0 + 6 * H + 1, Command { seq: 3, kind: command_kind::STOP, ..Default::default() }));
+    }
+    let s = start(&mut r, 30);
+    let st = states(&r);
+    let brakes = r.drive.borrow().brakes.clone();
+    assert_eq!(brakes.len(), 10, "braked to rest: {brakes:?}");
+    let last = st.last().unwrap();
+    assert!(last.flags & state_flags::FINAL != 0 && last.flags & state_flags::STOPPED != 0);
+    assert!(last.seq > 7, "FINAL only once at rest, not at the STOP: {}", last.seq);
+    let between = &st[8..st.len() - 1];
+    assert!(
+        !between.is_empty() && between.iter().all(|x| x.flags & state_flags::STOPPING != 0),
+        "STOPPING while it brakes"
+    );
+    assert!(s.stop.is_some_and(|b| b.after_final_ticks == 0), "{:?}", s.stop);
+}
+
+/// The same on a drive that never says at rest: the braking is bounded from the safe-stop's
+/// first tick (STOP_BRAKE_MAX_NS), not from the STOP's, and then ends.
+#[test]
+fn a_stop_during_a_safe_stop_that_never_rests_is_bounded_from_the_safe_stops_first_tick() {
     let mut r = rig(cfg());
     r.drive.borrow_mut().never_at_rest = true;
     answer(&r, 0..30);
@@ -143,10 +171,26 @@ fn a_stop_during_a_safe_stop_ends_at_once() {
         w.commands.push_back((T0 + 3 * H + 1, Command { seq: 2, kind: command_kind::SAFE_STOP, ..Default::default() }));
         w.commands.push_back((T0 + 9 * H + 1, Command { seq: 3, kind: command_kind::STOP, ..Default::default() }));
     }
+    start(&mut r, 30);
+    let bound = timing::STOP_BRAKE_MAX_NS / H;
+    let safe_stop_tick = r.drive.borrow().brakes[0];
+    let last_brake = *r.drive.borrow().brakes.last().unwrap();
+    assert_eq!(last_brake, safe_stop_tick + bound, "the bound counts from the safe-stop");
+}
+
+/// A STOP during a safe-stop of a faulted drive (Estop sent: there is no braking to wait for)
+/// ends the run at once.
+#[test]
+fn a_stop_during_a_drive_fault_safe_stop_ends_at_once() {
+    let mut r = rig(cfg());
+    r.drive.borrow_mut().never_at_rest = true;
+    r.drive.borrow_mut().fail_read_at = Some(4);
+    answer(&r, 0..30);
+    r.world
+        .borrow_mut()
+        .commands
+        .push_back((T0 + 9 * H + 1, Command { seq: 2, kind: command_kind::STOP, ..Default::default() }));
     let s = start(&mut r, 30);
-    let st = states(&r);
-    assert_eq!(st.len(), 11, "FINAL|STOPPED at the tick STOP is seen");
-    assert!(st.iter().all(|x| x.flags & state_flags::STOPPING == 0));
-    assert_eq!(r.drive.borrow().brakes, (4..10).collect::<Vec<_>>());
-    assert_eq!(s.stop, Some(StopBrake { from_tick: 10, final_tick: 10, after_final_ticks: 0, at_rest: false }));
+    assert_eq!(states(&r).len(), 11, "FINAL|STOPPED at the tick STOP is seen");
+    assert_eq!(s.stop.map(|b| b.after_final_ticks), Some(0));
 }
