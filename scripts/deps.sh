@@ -32,11 +32,16 @@ if [ "$tests" = 1 ]; then
   command -v chromium >/dev/null 2>&1 || need+=(chromium)
 fi
 if [ ${#need[@]} -gt 0 ]; then
-  echo "deps: installing ${need[*]}"
+  # one line of what and why; apt's own output goes to a log, shown in full only on a failure
+  log="${TMPDIR:-/tmp}/wmr-hil-deps-apt.log"
+  echo "deps: installing ${need[*]} (Debian packages: the build's C libraries and libclang$([ "$tests" = 1 ] && echo ', and what the tests run'); apt's output in $log)"
   SUDO=""
   [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need[@]}" </dev/null
+  if ! { $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need[@]}" </dev/null; } >"$log" 2>&1; then
+    cat "$log" >&2
+    echo "deps: apt-get failed (its output above, and in $log)" >&2
+    exit 1
+  fi
 fi
 if [ "$tests" = 1 ]; then
   # iceoryx2's Python binding, for the Python example plant and its test

@@ -73,7 +73,7 @@ fn main() -> std::process::ExitCode {
     match run() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("controller-proc: error: {e:#}");
+            peer::say!("controller-proc: error: {e:#}");
             std::process::ExitCode::from(peer::exit_code(e.as_ref()))
         }
     }
@@ -206,10 +206,10 @@ fn run() -> Result<()> {
     let sum = match fmu_law {
         #[cfg(feature = "fmu")]
         Some(law) => {
-            eprintln!("controller-proc: the controller is the FMU {}", law_file(&a));
+            peer::say!("controller-proc: the controller is the FMU {}", law_file(&a));
             let mut ep = ControllerEndpoint::new(cfg, law, MonotonicClock, transport, status);
             let sum = ep.run(&stop);
-            eprintln!("{}", ep.law.summary());
+            peer::say!("{}", ep.law.summary());
             sum
         }
         // (without the feature fmu_law is always None: --fmu is refused above)
@@ -233,13 +233,16 @@ fn run() -> Result<()> {
 fn print_end(sum: &contract::controller::ControllerSummary) {
     peer::print_violations(NAME, &sum.violations);
     if sum.before_start > 0 {
-        eprintln!("controller-proc: warning: {} states came before START (answered; START was late)", sum.before_start);
+        peer::say!(
+            "controller-proc: warning: {} states came before START (answered; START was late)",
+            sum.before_start
+        );
     }
     if sum.send_failures > 0 {
-        eprintln!("controller-proc: warning: {} torques could not be sent", sum.send_failures);
+        peer::say!("controller-proc: warning: {} torques could not be sent", sum.send_failures);
     }
     if sum.ending == Ending::PlantSilent {
-        eprintln!(
+        peer::say!(
             "controller-proc: no state for {} s after START: the plant (or the link) is gone; ending",
             timing::CONTROLLER_GIVE_UP_NS / 1_000_000_000
         );

@@ -65,7 +65,7 @@ fn main() -> std::process::ExitCode {
     match run() {
         Ok(code) => std::process::ExitCode::from(code),
         Err(e) => {
-            eprintln!("drive-bridge: error: {e:#}");
+            peer::say!("drive-bridge: error: {e:#}");
             let refused =
                 e.chain().any(|c| matches!(c.downcast_ref::<StartupError>(), Some(StartupError::Refused { .. })));
             let code = if refused { 3 } else { peer::exit_code(e.as_ref()) };
@@ -100,7 +100,7 @@ fn run() -> Result<u8> {
     // from the first open port on, a panic Estops every axis straight through the ports
     port::install_panic_estop();
     let mut o = open(&a, &cfg, &scn)?;
-    eprintln!(
+    peer::say!(
         "drive-bridge: firmware {} (CAN Simple of ODrive {})",
         cfg.firmware().label(),
         match cfg.firmware() {
@@ -112,7 +112,7 @@ fn run() -> Result<u8> {
         Ok(()) => {}
         Err(StartupError::Interrupted) => {
             startup::idle_all(&mut o.buses, &o.axes);
-            eprintln!("drive-bridge: interrupted during start-up: every axis set IDLE");
+            peer::say!("drive-bridge: interrupted during start-up: every axis set IDLE");
             return Ok(0);
         }
         Err(e) => {
@@ -120,7 +120,7 @@ fn run() -> Result<u8> {
             return Err(e.into());
         }
     }
-    eprintln!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", o.axes.len());
+    peer::say!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", o.axes.len());
     if let Some(n) = a.probe_round_trip {
         let r = probe(&mut o.buses, &o.axes, n);
         startup::idle_all(&mut o.buses, &o.axes);
@@ -165,8 +165,8 @@ fn open(a: &Args, cfg: &BridgeConfig, scn: &Scenario) -> Result<Opened> {
         let bus_priority = p.saturating_sub(1).max(1);
         for b in &buses {
             match b.set_fifo(bus_priority) {
-                Ok(()) => eprintln!("drive-bridge: bus {} threads at SCHED_FIFO {bus_priority}", b.name),
-                Err(e) => eprintln!(
+                Ok(()) => peer::say!("drive-bridge: bus {} threads at SCHED_FIFO {bus_priority}", b.name),
+                Err(e) => peer::say!(
                     "drive-bridge: warning: SCHED_FIFO {bus_priority} refused for bus {}'s threads ({e}): they run at normal priority",
                     b.name
                 ),
@@ -212,7 +212,7 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
         }
         Err(NoStart::TimedOut) => {
             ep.shutdown();
-            eprintln!(
+            peer::say!(
                 "drive-bridge: no START within ready_timeout_ms = {}: every axis set IDLE",
                 cfg.drive.ready_timeout_ms
             );
@@ -230,19 +230,19 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
 fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
     let fault = drive.fault();
     if let Some(f) = fault {
-        eprintln!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
+        peer::say!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
         if let Some(w) = drive.fault_words() {
-            eprintln!("drive-bridge: drive fault: {w}");
+            peer::say!("drive-bridge: drive fault: {w}");
         }
     }
     if drive.telemetry_failed > 0 {
-        eprintln!("drive-bridge: {} drive samples could not be sent", drive.telemetry_failed);
+        peer::say!("drive-bridge: {} drive samples could not be sent", drive.telemetry_failed);
     }
     peer::print_violations("drive-bridge", &s.violations);
     for b in &drive.buses {
         let c = &b.counters;
         let g = |x: &std::sync::atomic::AtomicU64| x.load(Ordering::Relaxed);
-        eprintln!(
+        peer::say!(
             "drive-bridge: bus {}: {} frames out, {} in, {} bad lines, {} adapter errors, {} queue overflows, {} stale torques discarded",
             b.name,
             g(&c.frames_tx),
@@ -254,7 +254,7 @@ fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
         );
     }
     if drive.brake_bound_hit {
-        eprintln!("drive-bridge: the braking reached its bound (STOP_BRAKE_MAX_NS) before the robot was at rest");
+        peer::say!("drive-bridge: the braking reached its bound (STOP_BRAKE_MAX_NS) before the robot was at rest");
     }
     stop_confirmed(drive, if fault.is_some() { EXIT_DRIVE_FAULT } else { 0 })
 }
@@ -264,11 +264,11 @@ fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
 fn stop_confirmed(drive: &OdriveDrive, code: u8) -> u8 {
     match drive.stop_report() {
         Some(r) if r.confirmed => {
-            eprintln!("drive-bridge: stop: {}", r.words());
+            peer::say!("drive-bridge: stop: {}", r.words());
             code
         }
         Some(r) => {
-            eprintln!("drive-bridge: stop: {}", r.words());
+            peer::say!("drive-bridge: stop: {}", r.words());
             EXIT_STOP_UNCONFIRMED
         }
         None => code,
@@ -279,7 +279,7 @@ fn stop_confirmed(drive: &OdriveDrive, code: u8) -> u8 {
 fn check_bus_loads(cfg: &BridgeConfig, config: &std::path::Path, h_s: f64) -> Result<()> {
     let loads = cfg.bus_loads(h_s);
     for l in &loads {
-        eprintln!(
+        peer::say!(
             "drive-bridge: bus {}: {} axes, {:.0} frames/s, {:.0} kbit/s worst case, {:.1} % load",
             l.bus,
             l.axes,

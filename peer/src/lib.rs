@@ -7,6 +7,7 @@
 //! `contract` (the endpoints) meet: they never import each other, so what both describe is
 //! plain data mapped here, field by field.
 
+pub mod log;
 pub mod settings;
 
 use common::scenario::{MissPolicy, RtConfig};
@@ -105,7 +106,7 @@ pub fn apply_rt(name: &str, profile: &RtProfile, which: Loop) -> RtApplied {
     };
     let applied = rt::apply(profile, priority, cpu);
     for w in &applied.warnings {
-        eprintln!("{name}: warning: {w}");
+        say!("{name}: warning: {w}");
     }
     rt::prefault_stack(128 * 1024);
     applied
@@ -115,7 +116,7 @@ pub fn apply_rt(name: &str, profile: &RtProfile, which: Loop) -> RtApplied {
 pub fn print_violations(name: &str, log: &ViolationLog) {
     for (v, e) in log.iter() {
         let tick = e.first_tick.map_or(String::new(), |k| format!(", first at tick {k}"));
-        eprintln!("{name}: refused from a peer: {} ×{}{tick} ({})", v.name(), e.count, v.rule());
+        say!("{name}: refused from a peer: {} ×{}{tick} ({})", v.name(), e.count, v.rule());
     }
 }
 
@@ -126,12 +127,13 @@ pub fn print_stop(name: &str, h_s: f64, s: &contract::endpoint::Summary) {
     match s.stop {
         Some(b) => {
             let braked_s = (b.final_tick - b.from_tick + s.brake_after_final_ticks) as f64 * h_s;
-            eprintln!(
+            say!(
                 "{name}: stop at tick {}: braked {braked_s:.3} s (FINAL at tick {}), {rest} at zero torque",
-                b.from_tick, b.final_tick
+                b.from_tick,
+                b.final_tick
             );
         }
-        None if s.brake_after_final_ticks > 0 => eprintln!(
+        None if s.brake_after_final_ticks > 0 => say!(
             "{name}: the run ended moving: braked {:.3} s after FINAL, {rest} at zero torque",
             s.brake_after_final_ticks as f64 * h_s
         ),

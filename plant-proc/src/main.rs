@@ -70,7 +70,7 @@ fn main() -> std::process::ExitCode {
     match run() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("plant-proc: error: {e:#}");
+            peer::say!("plant-proc: error: {e:#}");
             std::process::ExitCode::from(peer::exit_code(e.as_ref()))
         }
     }
@@ -161,7 +161,7 @@ fn run() -> Result<()> {
     #[cfg(feature = "fmu")]
     if let Some(drive) = fmu_drive {
         use contract::endpoint::Drive as _;
-        eprintln!("plant-proc: the plant is the FMU {} (doStep timed as the plant step)", drive.name());
+        peer::say!("plant-proc: the plant is the FMU {} (doStep timed as the plant step)", drive.name());
         return serve(PlantEndpoint::new(cfg, drive, MonotonicClock, transport, status), &stop);
     }
     match a.test_misbehave {
@@ -200,7 +200,7 @@ fn serve<D: endpoint::Drive, T: PlantTransport>(
     peer::print_stop(NAME, ep.cfg.h_s, &s);
     peer::print_violations(NAME, &s.violations);
     if s.send_failures > 0 {
-        eprintln!("plant-proc: warning: {} state/status sends failed (retried)", s.send_failures);
+        peer::say!("plant-proc: warning: {} state/status sends failed (retried)", s.send_failures);
     }
     Ok(())
 }

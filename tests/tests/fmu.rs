@@ -265,3 +265,50 @@ fn fmus_that_cannot_serve_are_refused_before_the_run_naming_the_reason() {
     refused(&ctrl, &map, "variable `tau_l_nm` is Output, the signal needs an Input");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A peer that refuses its configuration (here controller-proc, a mapping that names a
+/// variable the FMU lacks) is a bad configuration: `run` exits 2 with the peer's own words, not
+/// 4 ("a lost peer", which a script would retry), and `test` exits 2 too.
+#[test]
+fn a_bad_fmu_mapping_is_a_configuration_error_in_the_peers_words() {
+    let dir = temp_dir("fbad");
+    let fmu = export(&dir, "controller", "smc");
+    let text = std::fs::read_to_string(example("controller-map.toml")).unwrap();
+    let bad = dir.join("bad-map.toml");
+    std::fs::write(&bad, text.replacen("variable = \"x_m\"", "variable = \"x_position\"", 1)).unwrap();
+    let id = run_id("fbad");
+    let o = supervisor()
+        .args(["run", "--lockstep", "--no-plots", "--duration", "1", "--run-id", &id, "--scenario"])
+        .arg(scenario("u-shape.toml"))
+        .arg("--controller-fmu")
+        .arg(&fmu)
+        .arg("--controller-map")
+        .arg(&bad)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("controller-proc refused its configuration (exit 2)")
+            && last.contains("no variable `x_position`"),
+        "{err}"
+    );
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    let suite = dir.join("s.toml");
+    let case = format!(
+        "[suite]\nname = \"f\"\nmodes = [\"lockstep\"]\n[[case]]\nname = \"c\"\nscenario = \"{}\"\nduration_s = 1.0\n\
+         args = [\"--controller-fmu\", \"{}\", \"--controller-map\", \"{}\"]\n[[case.expect]]\noutcome = \"passed\"\n",
+        scenario("u-shape.toml"),
+        fmu.display(),
+        bad.display()
+    );
+    std::fs::write(&suite, case).unwrap();
+    let o = supervisor().arg("test").arg(&suite).arg("--out").arg(dir.join("suite")).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(2), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("configuration refused (exit 2)") && out.contains("x_position"), "{out}");
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -7,7 +7,8 @@ use std::collections::BTreeMap;
 use wmr_hil_tests::*;
 
 /// README lines that need what a test machine does not have, by a word they contain.
-const NOT_HERE: [(&str, &str); 9] = [
+const NOT_HERE: [(&str, &str); 10] = [
+    ("scripts/deps.sh", "installs Debian packages (test.sh ran `deps.sh --tests` before this suite)"),
     ("inject --run-id", "needs a rig running in another terminal (tests/tests/live.rs drives it)"),
     ("conform --run-id", "needs a plant started by hand (tests/tests/contract.rs does it)"),
     ("--remote-controller", "a second machine (tests/tests/two_machines.rs runs it in network namespaces)"),

@@ -336,12 +336,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             self.next_flags |= inject_flag;
             // a stop brakes: FINAL|STOPPED once the robot is at rest (as this state says) or
             // the braking's bound is reached, never at the STOP itself while it moves
-            let stop_done = self.stop_tick.is_some_and(|s| {
-                // a faulted drive was sent to Estop: there is no braking to wait for
-                let faulted = matches!(self.safe_stop, Some((_, SafeStopCause::DriveFault(_))));
-                let from = if self.stop_in_safe_stop { self.safe_stop.map_or(s, |x| x.0) } else { s };
-                faulted || self.drive.at_rest() || k >= from.saturating_add(brake_ticks)
-            });
+            let stop_done = self.stop_done(k, brake_ticks);
             let last = k >= start.ticks || stop_done;
             if last {
                 self.state.flags |= state_flags::FINAL;

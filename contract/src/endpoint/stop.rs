@@ -67,6 +67,17 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         (k - k_final, self.drive.at_rest())
     }
 
+    /// A STOP's braking is over at tick `k`: at rest, or at the bound counted from the first
+    /// tick that braked (a safe-stop's, when the STOP came during one), or at once after a drive
+    /// fault (Estop was sent: there is no braking to wait for).
+    pub(super) fn stop_done(&self, k: u64, brake_ticks: u64) -> bool {
+        self.stop_tick.is_some_and(|s| {
+            let faulted = matches!(self.safe_stop, Some((_, SafeStopCause::DriveFault(_))));
+            let from = if self.stop_in_safe_stop { self.safe_stop.map_or(s, |x| x.0) } else { s };
+            faulted || self.drive.at_rest() || k >= from.saturating_add(brake_ticks)
+        })
+    }
+
     /// Safe-stopped, or stopping: the drive brakes, the controller's torques are not applied.
     #[inline]
     pub(super) fn braking(&self) -> bool {

@@ -264,7 +264,7 @@ pub fn install_panic_estop() {
     let previous = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let n = estop_now();
-        eprintln!("drive-bridge: panic: Estop written to the ports ({n} frames)");
+        peer::say!("drive-bridge: panic: Estop written to the ports ({n} frames)");
         previous(info);
     }));
 }

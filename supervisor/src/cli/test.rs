@@ -104,10 +104,12 @@ pub fn run(a: Args) -> Outcome {
     let prefix = a.run_id_prefix.clone().unwrap_or_else(|| format!("s{}", std::process::id()));
     let bar = crate::run::progress::SuiteProgress::new(plan.len() as u64);
     let mut runs = Vec::new();
+    let mut config_refused = false;
     for (i, (index, case, mode)) in plan.iter().enumerate() {
         bar.start(&format!("{} ({})", case.name, mode.name()));
         let id = format!("{prefix}-{}", index + 1);
-        let r = run_case(&suite, case, *mode, &dir, &id);
+        let (r, refused) = run_case(&suite, case, *mode, &dir, &id);
+        config_refused |= refused;
         let word = match &r.error {
             Some(_) => verdict::Verdict::Error,
             None => verdict::overall(&r.judgements),
@@ -138,7 +140,9 @@ pub fn run(a: Args) -> Outcome {
         page: true,
         allow_all_skipped: a.allow_all_skipped,
     };
-    out::finish(&s, &runs, a.junit.as_deref())
+    let code = out::finish(&s, &runs, a.junit.as_deref())?;
+    // a peer that refused its configuration is a bad configuration, not a failed case
+    Ok(if config_refused { exit::CONFIG } else { code })
 }
 
 /// `test-merge`: every shard once (a missing or doubled one named), the runs in the suite's
@@ -160,8 +164,9 @@ pub fn merge(a: MergeArgs) -> Outcome {
 }
 
 /// One case in one mode: its folder, the child run, the evaluation. Never fails: what goes
-/// wrong is the run's `error`.
-fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) -> CaseRun {
+/// wrong is the run's `error`. Returns the case run, and whether its child refused its
+/// configuration (exit 2, no report).
+fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) -> (CaseRun, bool) {
     let folder = dir.join(slug(&case.name, mode));
     let t = Instant::now();
     let criteria = case.expect.iter().map(|e| e.name.clone()).collect();
@@ -176,6 +181,7 @@ fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) ->
         attachments: Vec::new(),
     };
     let faults: Vec<&String> = case.inject.iter().filter(|s| crate::cases::is_rig_fault(s)).collect();
+    let mut refused = false;
     if mode == Mode::Sil && !faults.is_empty() {
         // judged on a run that never got its stimulus, a criterion would say nothing
         let why =
@@ -183,17 +189,17 @@ fn run_case(suite: &Suite, case: &Case, mode: Mode, dir: &Path, run_id: &str) ->
         r.judgements = verdict::eval::skip_all(&case.expect, &why);
         let _ = std::fs::create_dir_all(&folder);
     } else {
-        judge(suite, case, mode, run_id, &mut r);
+        refused = judge(suite, case, mode, run_id, &mut r);
     }
     r.time_s = t.elapsed().as_secs_f64();
     r.attachments = attachments(&folder);
     let v = out::json(&suite.name, &r);
     let _ = std::fs::write(folder.join("verdict.json"), serde_json::to_string_pretty(&v).unwrap_or_default());
-    r
+    (r, refused)
 }
 
 /// The case's child run and the evaluation of what it recorded.
-fn judge(suite: &Suite, case: &Case, mode: Mode, run_id: &str, r: &mut CaseRun) {
+fn judge(suite: &Suite, case: &Case, mode: Mode, run_id: &str, r: &mut CaseRun) -> bool {
     let folder = r.folder.clone();
     match launch(suite, case, mode, &folder, run_id).and_then(|()| signals::read(&folder, mode)) {
         Ok(rec) => {
@@ -206,9 +212,25 @@ fn judge(suite: &Suite, case: &Case, mode: Mode, run_id: &str, r: &mut CaseRun) 
                 }
             }
         }
-        Err(e) => r.error = Some(format!("{e:#}")),
+        Err(e) => {
+            r.error = Some(format!("{e:#}"));
+            return e.downcast_ref::<ConfigRefused>().is_some();
+        }
+    }
+    false
+}
+
+/// A case's run that ended with exit 2 and no report: its configuration (or a peer's) was refused.
+#[derive(Debug)]
+struct ConfigRefused(String);
+
+impl std::fmt::Display for ConfigRefused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
     }
 }
+
+impl std::error::Error for ConfigRefused {}
 
 fn attachments(folder: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(folder)
@@ -303,11 +325,12 @@ fn launch(suite: &Suite, case: &Case, mode: Mode, folder: &Path, run_id: &str) -
     if !folder.join("report.json").exists() {
         let tail = std::fs::read_to_string(&log_path).unwrap_or_default();
         let last: Vec<&str> = tail.lines().rev().take(3).collect();
-        return Err(anyhow!(
-            "`supervisor {}` ended ({status}) without a report: {}",
-            args[0],
-            last.into_iter().rev().collect::<Vec<_>>().join(" / ")
-        ));
+        let last = last.into_iter().rev().collect::<Vec<_>>().join(" / ");
+        if out.status.and_then(|s| s.code()) == Some(i32::from(exit::CONFIG)) {
+            let first = tail.lines().rev().find(|l| l.starts_with("error: ")).unwrap_or(&last);
+            return Err(ConfigRefused(format!("configuration refused (exit 2): {first}")).into());
+        }
+        return Err(anyhow!("`supervisor {}` ended ({status}) without a report: {last}", args[0]));
     }
     Ok(())
 }

@@ -128,15 +128,43 @@ pub fn flush(within: Duration) -> bool {
 /// Forwarders of a child's stderr still reading.
 static FORWARDING: AtomicU64 = AtomicU64::new(0);
 
+/// The last `error` line of each named child (off the tick path: a peer's stderr thread).
+static LAST_ERRORS: std::sync::Mutex<Vec<(&'static str, String)>> = std::sync::Mutex::new(Vec::new());
+
+/// The last `error: …` line `who` printed, once its stderr is read to its end (waits at most
+/// `within` for the forwarders to finish: an exited child's pipe closes).
+pub fn last_error(who: &str, within: Duration) -> Option<String> {
+    let until = std::time::Instant::now() + within;
+    while FORWARDING.load(Ordering::Relaxed) > 0 && std::time::Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let m = LAST_ERRORS.lock().ok()?;
+    m.iter().rev().find(|(w, _)| *w == who).map(|(_, l)| l.clone())
+}
+
 /// A child's stderr, line by line through the printer, on a thread of its own until the child
 /// closes it.
 pub fn forward(err: impl std::io::Read + Send + 'static) {
+    forward_as(err, "")
+}
+
+/// [`forward`], keeping the last `error: …` line of the child `who` for [`last_error`] (a peer
+/// that refused its configuration: its own words lead the supervisor's).
+pub fn forward_as(err: impl std::io::Read + Send + 'static, who: &'static str) {
     use std::io::BufRead;
     FORWARDING.fetch_add(1, Ordering::Relaxed);
     let spawned = std::thread::Builder::new().name("child-stderr".into()).spawn(move || {
         for line in std::io::BufReader::new(err).lines() {
             match line {
-                Ok(l) => say(l),
+                Ok(l) => {
+                    if !who.is_empty() && l.contains("error: ") {
+                        if let Ok(mut m) = LAST_ERRORS.lock() {
+                            m.retain(|(w, _)| *w != who);
+                            m.push((who, l.clone()));
+                        }
+                    }
+                    say(l)
+                }
                 Err(_) => break,
             }
         }

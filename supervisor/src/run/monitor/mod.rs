@@ -151,7 +151,7 @@ fn spawn_peers(
         cmd.process_group(0).stdin(Stdio::null()).stdout(out).stderr(Stdio::piped());
         let mut child = cmd.spawn().with_context(|| format!("starting {}", bin.display())).code(exit::INTERNAL)?;
         if let Some(err) = child.stderr.take() {
-            crate::run::printer::forward(err);
+            crate::run::printer::forward_as(err, name);
         }
         Ok(ChildProc { name, child, exit: None })
     };
@@ -265,6 +265,14 @@ fn connect(
                 drain_seen(&ports.status_ctrl, seen_ctrl);
                 if let Some(f) = mismatch(seen_plant, seen_ctrl, exp) {
                     return Err(f);
+                }
+                if st.code() == Some(i32::from(exit::CONFIG)) {
+                    // a peer that refused its configuration (a bad FMU mapping, a bad bridge
+                    // config): a configuration error, in its own words, not a lost peer
+                    let words = crate::run::printer::last_error(name, std::time::Duration::from_millis(500));
+                    let words = words.map_or("its error is printed above".into(), |w| format!("\"{}\"", w.trim()));
+                    return Err(anyhow!("{name} refused its configuration (exit 2) before the rig connected: {words}"))
+                        .code(exit::CONFIG);
                 }
                 return Err(anyhow!(
                     "{name} exited with {st} before the rig connected (its error is printed above); still missing: {}",
