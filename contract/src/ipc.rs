@@ -30,12 +30,15 @@ pub type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
 #[derive(Debug, Error)]
 pub enum IpcError {
     #[error(
-        "contract mismatch on service `{service}`: this {who} speaks wmr contract v{ours}, the rig's other side speaks {theirs}; rebuild both from the same source"
+        "contract mismatch on service `{service}`: this {who} speaks wmr contract v{ours} with the payload layout `{ours_type}`; the rig's other side {theirs}; rebuild both from the same source (docs/contract.md, \"What changed\", lists each layout)"
     )]
     ContractMismatch {
         service: &'static str,
         who: String,
         ours: u32,
+        /// Our payload's iceoryx2 type name (`wmr::Status.s3`): its layout.
+        ours_type: &'static str,
+        /// What the other side has, as far as the service says: its layout and version.
         theirs: String,
         #[source]
         source: PublishSubscribeOpenOrCreateError,
@@ -192,14 +195,39 @@ fn pubsub<T: Debug + ZeroCopySend + Copy>(
             source @ PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
                 PublishSubscribeOpenError::IncompatibleTypes,
             ),
-        ) => Err(IpcError::ContractMismatch {
-            service: name,
-            who: who.to_string(),
-            ours: p::spoken_version(),
-            theirs: peer_version(node).map_or_else(|| "another version".to_string(), |v| format!("v{v}")),
-            source,
-        }),
+        ) => {
+            // SAFETY: type_name only returns the type's name
+            let ours_type = unsafe { <T as ZeroCopySend>::type_name() };
+            Err(IpcError::ContractMismatch {
+                service: name,
+                who: who.to_string(),
+                ours: p::spoken_version(),
+                ours_type,
+                theirs: theirs(node, name, ours_type),
+                source,
+            })
+        }
         Err(source) => Err(IpcError::OpenPubSub { service: name, source }),
+    }
+}
+
+/// The other side of a service whose types did not match, in words: the payload type name its
+/// creator registered (`wmr::Status.s2`: another layout of the same contract version, or
+/// `.v2`: another version), and the version its status announces, as far as either can be read.
+fn theirs(node: &IpcNode, name: &'static str, ours_type: &str) -> String {
+    use iceoryx2::service::messaging_pattern::MessagingPattern;
+    use iceoryx2::service::Service as _;
+    let their_type = service_name(name).ok().and_then(|n| {
+        let d = ipc::Service::details(&n, node.config(), MessagingPattern::PublishSubscribe).ok()??;
+        Some(d.static_details.publish_subscribe().message_type_details().payload.type_name().to_string())
+    });
+    let version = peer_version(node).map(|v| format!(", and announces contract v{v}"));
+    match their_type {
+        Some(t) if t != ours_type => format!("created it with `{t}`{}", version.unwrap_or_default()),
+        Some(t) => format!("created it with `{t}` too, but another header or size{}", version.unwrap_or_default()),
+        None => version.map_or("has another layout (not `{ours_type}`), its name unreadable".replace("{ours_type}", ours_type), |v| {
+            format!("has another layout (not `{ours_type}`){v}")
+        }),
     }
 }
 
@@ -538,6 +566,35 @@ mod tests {
         }
         waiter.join().unwrap();
         assert!(list_nodes(&id).unwrap_or_default().is_empty());
+        remove_prefix_files(&id);
+    }
+
+    /// The status payload of an earlier contract text (`wmr::Status.s2`: no settings), as a
+    /// peer written to it registers its service.
+    #[derive(Debug, Clone, Copy, Default)]
+    #[repr(C)]
+    struct StatusS2 {
+        words: [u64; 8],
+    }
+    // SAFETY: plain numbers, #[repr(C)]
+    unsafe impl ZeroCopySend for StatusS2 {
+        unsafe fn type_name() -> &'static str {
+            "wmr::Status.s2"
+        }
+    }
+
+    /// A peer of the same contract version with another status layout: the mismatch names both
+    /// layouts, never "another version".
+    #[test]
+    fn a_layout_mismatch_names_both_layouts() {
+        let id = format!("ipclayout{}", std::process::id());
+        {
+            let node = node(&id, crate::names::node_name::SUPERVISOR).unwrap();
+            let _old = pubsub::<StatusS2>(&node, s::STATUS_PLANT, STATUS_HISTORY, "old peer").unwrap();
+            let e = pubsub::<Status>(&node, s::STATUS_PLANT, STATUS_HISTORY, "supervisor").unwrap_err().to_string();
+            assert!(e.contains("`wmr::Status.s3`") && e.contains("created it with `wmr::Status.s2`"), "{e}");
+            assert!(!e.contains("another version"), "{e}");
+        }
         remove_prefix_files(&id);
     }
 
