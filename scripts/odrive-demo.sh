@@ -12,9 +12,9 @@ scripts/deps.sh
 cargo build --release --workspace --bins
 B=./target/release
 id="odrive$$"
-dev=/tmp/wmr-odrive            # the devices of examples/odrive/bridge.toml
-mkdir -p "$dev"
-work=$(mktemp -d)
+# a folder of this run's own: its config's devices (drive-sim's pseudo-terminal links) there, so
+# two users of one machine never share /tmp/wmr-odrive; removed, links and all, on every exit
+work=$(mktemp -d "${TMPDIR:-/tmp}/wmr-odrive-demo.XXXXXX")
 cleanup() {
   [ -n "${bridge:-}" ] && kill "$bridge" 2>/dev/null || true
   [ -n "${sim:-}" ] && kill "$sim" 2>/dev/null || true
@@ -22,11 +22,11 @@ cleanup() {
   rm -rf "$work"
 }
 trap cleanup EXIT
-cfg=examples/odrive/bridge.toml
+cfg="$work/bridge.toml"
+sed -e "s|/tmp/wmr-odrive/|$work/|" examples/odrive/bridge.toml >"$cfg"
 if [ "${WMR_ODRIVE_FIRMWARE:-0.6}" = "0.5.6" ]; then
   # 0.5.6 has none of 0.6's cyclic telemetry messages: those lines go
-  cfg="$work/bridge-0.5.6.toml"
-  sed -e 's/^firmware = "0.6"/firmware = "0.5.6"/' -e '/0.6 only/d' examples/odrive/bridge.toml >"$cfg"
+  sed -i -e 's/^firmware = "0.6"/firmware = "0.5.6"/' -e '/0.6 only/d' "$cfg"
 fi
 $B/drive-sim --rt --scenario scenarios/u-shape.toml --config "$cfg" --truth "$work/truth.csv" >"$work/sim.log" &
 sim=$!
