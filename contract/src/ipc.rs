@@ -225,9 +225,10 @@ fn theirs(node: &IpcNode, name: &'static str, ours_type: &str) -> String {
     match their_type {
         Some(t) if t != ours_type => format!("created it with `{t}`{}", version.unwrap_or_default()),
         Some(t) => format!("created it with `{t}` too, but another header or size{}", version.unwrap_or_default()),
-        None => version.map_or("has another layout (not `{ours_type}`), its name unreadable".replace("{ours_type}", ours_type), |v| {
-            format!("has another layout (not `{ours_type}`){v}")
-        }),
+        None => version.map_or(
+            "has another layout (not `{ours_type}`), its name unreadable".replace("{ours_type}", ours_type),
+            |v| format!("has another layout (not `{ours_type}`){v}"),
+        ),
     }
 }
 

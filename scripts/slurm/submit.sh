@@ -22,14 +22,24 @@ out=$(cd "$out" && pwd)
 case "$kind" in
   sweep)
     [ "${1:-}" = "--" ] && shift
-    args="$*"
-    array=$(WMR_BIN="$bin" WMR_OUT="$out" WMR_SWEEP_ARGS="$args" sbatch --parsable ${WMR_SBATCH:-} \
+    # the arguments as words, NUL-separated: a path with a space stays one word on the nodes
+    printf '%s\0' "$@" > "$out/sweep.args"
+    array=$(WMR_BIN="$bin" WMR_OUT="$out" sbatch --parsable ${WMR_SBATCH:-} \
       --export=ALL --array="0-$((n - 1))" --output="$out/%x-%a.out" "$here/sweep.sbatch")
     merge=$(WMR_BIN="$bin" WMR_OUT="$out" sbatch --parsable ${WMR_SBATCH:-} --export=ALL \
       --dependency="afterok:${array%%;*}" --output="$out/%x.out" "$here/sweep-merge.sbatch")
     ;;
   suite)
     suite=$(cd "$(dirname "${1:?the suite file}")" && pwd)/$(basename "$1")
+    # the cluster runs SIL only: a case of another mode (lockstep, rt, bench: a rig) would not
+    # run there, so a suite that has one is refused, by name, unless WMR_SUITE_SIL_ONLY=1 says
+    # to run its sil part alone
+    left=$("$bin/supervisor" test "$suite" --mode sil --dry-run 2>/dev/null | sed -n 's/^left out //p')
+    if [ -n "$left" ] && [ "${WMR_SUITE_SIL_ONLY:-0}" != 1 ]; then
+      echo "submit: $suite has case runs a cluster cannot run (it runs sil only; WMR_SUITE_SIL_ONLY=1 runs the sil part alone):" >&2
+      echo "$left" | sed 's/^/  /' >&2
+      exit 2
+    fi
     array=$(WMR_BIN="$bin" WMR_OUT="$out" WMR_SUITE="$suite" sbatch --parsable ${WMR_SBATCH:-} \
       --export=ALL --array="0-$((n - 1))" --output="$out/%x-%a.out" "$here/suite.sbatch")
     merge=$(WMR_BIN="$bin" WMR_OUT="$out" sbatch --parsable ${WMR_SBATCH:-} --export=ALL \

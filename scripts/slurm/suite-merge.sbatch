@@ -2,6 +2,7 @@
 # The suite's merge, after every array task wrote its shard (--dependency=afterok:ARRAY): the
 # table, JUnit (suite.xml) and exit code one unsharded `supervisor test` gives.
 #SBATCH --job-name=wmr-suite-merge
+#SBATCH --time=00:30:00
 set -euo pipefail
 : "${WMR_BIN:?} ${WMR_OUT:?}"
 # the merged suite goes into a run index only where WMR_RUN_INDEX names one on the merge node's

@@ -5,6 +5,7 @@
 # Environment: WMR_BIN, WMR_OUT (as sweep.sbatch), WMR_SUITE (the suite file, on every node).
 #SBATCH --job-name=wmr-suite
 #SBATCH --cpus-per-task=1
+#SBATCH --time=02:00:00
 set -euo pipefail
 : "${WMR_BIN:?} ${WMR_OUT:?} ${WMR_SUITE:?}"
 n=${SLURM_ARRAY_TASK_COUNT:?submit as an array job (--array=0-N-1)}

@@ -71,9 +71,16 @@ fn a_sweep_and_a_sil_suite_as_array_jobs_merge_to_the_unsharded_results() {
     let dir = temp_dir("slurm");
     let Some(cluster) = Cluster::start(&dir.join("cluster")) else { return };
     let out = dir.join("shared");
+    let submit_with = |args: &[&str], sil_only: bool| {
+        let mut c = cluster.cmd(repo().join("scripts/slurm/submit.sh"));
+        c.env("WMR_BIN", bin_dir()).args(args);
+        if sil_only {
+            c.env("WMR_SUITE_SIL_ONLY", "1");
+        }
+        c.output().unwrap()
+    };
     let submit = |args: &[&str]| {
-        let o =
-            cluster.cmd(repo().join("scripts/slurm/submit.sh")).env("WMR_BIN", bin_dir()).args(args).output().unwrap();
+        let o = submit_with(args, false);
         assert!(o.status.success(), "submit {args:?}: {}", String::from_utf8_lossy(&o.stderr));
     };
     let u = scenario("u-shape.toml");
@@ -82,7 +89,13 @@ fn a_sweep_and_a_sil_suite_as_array_jobs_merge_to_the_unsharded_results() {
     sweep.extend(sweep_args);
     submit(&sweep);
     let suite = repo().join("suites/paper.toml").display().to_string();
-    submit(&["suite", "3", out.to_str().unwrap(), &suite]);
+    // paper.toml has lockstep cases a cluster cannot run: refused by name, unless said so
+    let refused = submit_with(&["suite", "3", out.to_str().unwrap(), &suite], false);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(err.contains("fpp-nftsmc settles from (1.1, 1.1) (lockstep)"), "{err}");
+    let o = submit_with(&["suite", "3", out.to_str().unwrap(), &suite], true);
+    assert!(o.status.success(), "submit suite: {}", String::from_utf8_lossy(&o.stderr));
     cluster.drain(Duration::from_secs(600));
 
     // the sweep: byte for byte what one unsharded sweep prints

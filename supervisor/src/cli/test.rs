@@ -43,6 +43,9 @@ pub struct Args {
     /// as pytest's 5 says that nothing was tested.
     #[arg(long)]
     pub allow_all_skipped: bool,
+    /// Print the plan (every case run, and each one `--mode` leaves out) and run nothing.
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 /// `supervisor test-merge`: the shard folders of one suite, merged.
@@ -88,6 +91,24 @@ pub fn run(a: Args) -> Outcome {
     // (index in the whole plan, case, mode): a shard keeps its runs' places for the merge
     let plan: Vec<(usize, &Case, Mode)> =
         whole.iter().enumerate().filter(|(i, _)| shard.owns(*i)).map(|(i, (c, m))| (i, *c, *m)).collect();
+    // what `--mode` leaves out is said, never dropped silently (a cluster runs sil only)
+    let left_out: Vec<String> = cases
+        .iter()
+        .flat_map(|c| c.modes.iter().filter(|m| !(a.mode.is_empty() || a.mode.contains(m))).map(move |m| (c, *m)))
+        .map(|(c, m)| format!("{} ({})", c.name, m.name()))
+        .collect();
+    if !left_out.is_empty() {
+        eprintln!("supervisor test: --mode leaves out {} case runs: {}", left_out.len(), left_out.join(", "));
+    }
+    if a.dry_run {
+        for (i, c, m) in &plan {
+            println!("run {} {} ({})", i + 1, c.name, m.name());
+        }
+        for l in &left_out {
+            println!("left out {l}");
+        }
+        return Ok(exit::OK);
+    }
     if whole.is_empty() {
         return Err(anyhow!("{}: no case runs in the modes and cases asked for", a.suite.display())).code(exit::CONFIG);
     }
