@@ -70,6 +70,22 @@ pub fn clean_dead_runs(except: &str) -> Vec<String> {
 
 pub use contract::ipc::remove_prefix_files;
 
+/// Waits up to `within` until no node of run `id` is alive (dead ones are cleaned); false if one
+/// still is. The supervisor's own nodes are gone by then: what is left is an attached peer's.
+pub fn wait_nodes_gone(id: &str, within: std::time::Duration) -> bool {
+    let until = std::time::Instant::now() + within;
+    loop {
+        let alive = ipc::list_nodes(id).map_or(0, |v| v.iter().filter(|(_, dead)| !dead).count());
+        if alive == 0 {
+            return true;
+        }
+        if std::time::Instant::now() >= until {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 /// Files of run `id` that still exist (for the report and the tests).
 pub fn residue(id: &str) -> Vec<String> {
     let prefix = contract_names::prefix(id);

@@ -262,7 +262,13 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
         let _ = ipc::clean_dead_nodes(&run_id);
         r
     };
-    cleanup::remove_prefix_files(&run_id);
+    // an attached peer (a drive bridge confirming its stop on the bus) may still hold the run's
+    // services: its files are swept only once its node is gone (a bounded wait), never under it
+    if cleanup::wait_nodes_gone(&run_id, std::time::Duration::from_secs(3)) {
+        cleanup::remove_prefix_files(&run_id);
+    } else {
+        crate::say!("supervisor: a peer of run {run_id} is still running: its iceoryx2 files are left to it");
+    }
     info.residue = cleanup::residue(&run_id);
     let mut collected = result?;
     collected.finish();
