@@ -75,7 +75,8 @@ pub use contract::ipc::remove_prefix_files;
 pub fn wait_nodes_gone(id: &str, within: std::time::Duration) -> bool {
     let until = std::time::Instant::now() + within;
     loop {
-        let alive = ipc::list_nodes(id).map_or(0, |v| v.iter().filter(|(_, dead)| !dead).count());
+        // a node listed but unreadable ("?": being set up or torn down) is not a live peer here
+        let alive = ipc::list_nodes(id).map_or(0, |v| v.iter().filter(|(n, dead)| !dead && n != "?").count());
         if alive == 0 {
             return true;
         }

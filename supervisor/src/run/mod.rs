@@ -206,6 +206,10 @@ fn deliverable(
 
 /// One rig run: returns its report, its analysis (the histograms after the warm-up) and its run
 /// folder.
+/// How long the end of a run waits for an attached peer's node to go before sweeping the run's
+/// files: a drive bridge's confirmed stop takes up to 3.75 heartbeat periods (375 ms at 100 ms).
+const ATTACHED_PEER_WAIT: std::time::Duration = std::time::Duration::from_secs(3);
+
 pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Analysis, PathBuf), Failure> {
     // terminal output from here on never waits for the terminal
     crate::run::printer::start();
@@ -263,12 +267,15 @@ pub fn execute(a: &Args) -> Result<(report::RunReport, crate::run::analyse::Anal
         r
     };
     // an attached peer (a drive bridge confirming its stop on the bus) may still hold the run's
-    // services: its files are swept only once its node is gone (a bounded wait), never under it
-    if cleanup::wait_nodes_gone(&run_id, std::time::Duration::from_secs(3)) {
-        cleanup::remove_prefix_files(&run_id);
-    } else {
-        crate::say!("supervisor: a peer of run {run_id} is still running: its iceoryx2 files are left to it");
+    // services: the sweep waits for its node to go (bounded; not after a second signal), so its
+    // services are not removed under it. The supervisor's own children are reaped by now.
+    let attached = a.attach || a.attach_controller;
+    if attached && stop.load(Ordering::Relaxed) < 2 && !cleanup::wait_nodes_gone(&run_id, ATTACHED_PEER_WAIT) {
+        crate::say!(
+            "supervisor: a peer of run {run_id} still runs after {ATTACHED_PEER_WAIT:?} (frozen?): its files are swept"
+        );
     }
+    cleanup::remove_prefix_files(&run_id);
     info.residue = cleanup::residue(&run_id);
     let mut collected = result?;
     collected.finish();
