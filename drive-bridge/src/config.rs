@@ -198,6 +198,11 @@ impl BridgeConfig {
             self.drive.heartbeat_rate_ms,
             "1 ≤ value ≤ 1000",
         )?;
+        // 0 would fault at tick 0; a huge one overflows once multiplied into ns after arming
+        if let Some(t) = self.drive.heartbeat_timeout_ms {
+            let ok = (self.drive.heartbeat_rate_ms..=60_000).contains(&t);
+            d.rule("heartbeat_timeout_ms", ok, t, "heartbeat_rate_ms ≤ value ≤ 60000")?;
+        }
         d.open("brake_decel_mps2", self.drive.brake_decel_mps2, 0.0, contract::timing::BRAKE_DECEL_MPS2 + 1e-12)?;
         d.positive("at_rest_mps", self.drive.at_rest_mps)?;
         d.rule(
@@ -328,6 +333,22 @@ mod tests {
                 .iter()
                 .map(|(b, n, s)| AxisConfig { bus: b.to_string(), node_id: *n, side: *s, direction: 1 })
                 .collect(),
+        }
+    }
+
+    /// `heartbeat_timeout_ms` within [heartbeat_rate_ms, 60 s]: 0 faulted at tick 0, a huge one
+    /// overflowed after arming.
+    #[test]
+    fn a_heartbeat_timeout_out_of_range_is_refused_by_name() {
+        use Side::*;
+        for (t, ok) in [(0, false), (99, false), (100, true), (60_000, true), (u64::MAX, false)] {
+            let mut c = cfg(&[("a", 0, Left), ("a", 1, Right)], &["a"]);
+            c.drive.heartbeat_timeout_ms = Some(t);
+            let r = c.validate("b.toml");
+            assert_eq!(r.is_ok(), ok, "{t}: {r:?}");
+            if let Err(e) = r {
+                assert!(e.to_string().contains("heartbeat_timeout_ms"), "{e}");
+            }
         }
     }
 
