@@ -2,6 +2,7 @@
 //! own (no network at all: a page that reaches out fails here), its DOM after the scripts ran,
 //! every message its console logged, and a screenshot decoded and checked for being drawn.
 
+use crate::bounded::Bounded;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -20,7 +21,7 @@ fn chromium(profile: &Path, args: &[String]) -> std::process::Output {
         .args(["--enable-logging=stderr", "--v=0", "--no-first-run", "--disable-extensions"])
         .arg(format!("--user-data-dir={}", profile.display()))
         .args(args)
-        .output()
+        .output_bounded()
         .expect("chromium (scripts/deps.sh installs it) under unshare -n");
     assert!(out.status.success(), "chromium {args:?}: {}", String::from_utf8_lossy(&out.stderr));
     out

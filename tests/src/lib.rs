@@ -4,11 +4,14 @@
 //! The binaries are the workspace's own, built beside this test (`cargo build --workspace` before
 //! `cargo test --workspace`, as the README's test command does).
 
+pub mod bounded;
 pub mod browser;
 pub mod debug_text;
 pub mod odrive;
 pub mod pair;
 
+pub use bounded::Bounded;
+pub use bounded::BoundedChild;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStderr, Command, Output, Stdio};
@@ -68,7 +71,7 @@ pub fn simulate_smc_out(tag: &str) -> PathBuf {
     let out = supervisor()
         .args(["simulate", "--scenario", &scenario("line.toml"), "--controller", "smc", "--duration", "2", "--out"])
         .arg(&dir)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     dir
@@ -89,7 +92,7 @@ pub fn simulate(scn: &str, controller: &str, extra: &[&str]) -> serde_json::Valu
     let out = supervisor()
         .args(["simulate", "--scenario", scn, "--controller", controller, "--json"])
         .args(extra)
-        .output()
+        .output_bounded()
         .expect("run supervisor");
     assert!(out.status.success(), "simulate failed: {}", String::from_utf8_lossy(&out.stderr));
     json_of(&out)
@@ -142,7 +145,7 @@ pub fn run_rig(run_id: &str, args: &[&str]) -> (i32, serde_json::Value, String) 
         .args(["run", "--run-id", run_id, "--json", "--no-plots", "--out"])
         .arg(&dir)
         .args(args)
-        .output()
+        .output_bounded()
         .expect("run supervisor");
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     let code = out.status.code().unwrap_or(-1);
@@ -181,10 +184,10 @@ pub fn conform(id: &str, scn: &str, role: &str, phase: &str, start: &dyn Fn() ->
         .expect("spawn conform");
     let phases = if phase == "all" { 2 } else { 1 };
     for _ in 0..phases {
-        let st = start().wait().expect("wait peer");
+        let st = start().wait_bounded().expect("wait peer");
         assert!(st.success(), "{role}: {st}");
     }
-    let out = c.wait_with_output().expect("conform");
+    let out = c.wait_with_output_bounded().expect("conform");
     let code = out.status.code().unwrap_or(-1);
     let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
         panic!(

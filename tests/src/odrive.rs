@@ -2,6 +2,8 @@
 //! line by line, no sleeps), drive-bridge and `supervisor run --attach`, each test with its own
 //! devices, run id and folders. Shared by `tests/odrive.rs` and `tests/odrive_safety.rs`.
 
+use crate::bounded::Bounded;
+use crate::bounded::BoundedChild;
 use crate::*;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -195,7 +197,7 @@ pub fn try_run_attached(id: &str, dir: &Path, extra: &[&str]) -> Result<(i32, se
         .arg(dir.join("run"))
         .args(["--escalate-after", &ESCALATE_AFTER_MISSES.to_string()])
         .args(extra)
-        .output()
+        .output_bounded()
         .unwrap();
     let rep = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
     if rep.is_null() {
@@ -250,7 +252,7 @@ pub fn startup(fw: &str, faults: &[&str], sim_args: &[&str]) -> Startup {
         }
         line.clear();
     }
-    let st = br.wait().unwrap();
+    let st = br.wait_bounded().unwrap();
     sim.stop();
     Startup::Ended(st.code(), all)
 }

@@ -4,6 +4,7 @@
 //! Each pair makes its namespaces, addresses and certificates and removes them, whatever
 //! happens.
 
+use crate::bounded::Bounded;
 use crate::{bin_dir, repo, run_id, scenario};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -27,7 +28,7 @@ pub struct Pair {
 }
 
 fn ip(args: &[&str]) {
-    let o = Command::new("ip").args(args).output().expect("ip (iproute2)");
+    let o = Command::new("ip").args(args).output_bounded().expect("ip (iproute2)");
     assert!(o.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
 }
 
@@ -69,7 +70,7 @@ impl Pair {
         let made = Command::new(bin_dir().join("wmr-gateway"))
             .args(["certs", "--days", "1", "--plant-host", &addr_a, "--out"])
             .arg(&p.certs)
-            .output()
+            .output_bounded()
             .expect("wmr-gateway certs");
         assert!(made.status.success(), "wmr-gateway certs: {}", String::from_utf8_lossy(&made.stderr));
         p
@@ -165,7 +166,7 @@ impl Pair {
     pub fn far_summary(&self, out: &Path, within_s: u64) -> Option<serde_json::Value> {
         let until = std::time::Instant::now() + std::time::Duration::from_secs(within_s);
         loop {
-            let o = Command::new("ip").args(["netns", "pids", &self.b]).output().ok()?;
+            let o = Command::new("ip").args(["netns", "pids", &self.b]).output_bounded().ok()?;
             if o.stdout.iter().all(u8::is_ascii_whitespace) {
                 break;
             }
@@ -191,7 +192,7 @@ impl Drop for Pair {
         // controller still waiting after a cut link), not only our direct children: a process
         // outlives a deleted namespace
         for ns in [&self.a, &self.b] {
-            if let Ok(o) = Command::new("ip").args(["netns", "pids", ns]).output() {
+            if let Ok(o) = Command::new("ip").args(["netns", "pids", ns]).output_bounded() {
                 for pid in String::from_utf8_lossy(&o.stdout).split_whitespace().filter_map(|p| p.parse::<i32>().ok()) {
                     // SAFETY: kill(2) on a process of this test's own namespace
                     unsafe { libc::kill(pid, libc::SIGKILL) };

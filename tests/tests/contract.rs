@@ -3,6 +3,7 @@
 //! the exit code, the report and that nothing is left running or in shared memory.
 
 use std::process::{Child, Stdio};
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// plant-proc started by hand (as a drive bridge would be), with extra arguments.
@@ -21,7 +22,7 @@ fn reap(mut p: Child, supervisor_started_run: bool) -> std::process::ExitStatus 
     if !supervisor_started_run {
         let _ = p.kill();
     }
-    p.wait().expect("wait plant-proc")
+    p.wait_bounded().expect("wait plant-proc")
 }
 
 #[test]

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeSet;
 use std::process::{Child, Command, Stdio};
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 fn python(example: &str, id: &str, scn: &str, extra: &[&str]) -> Child {
@@ -131,7 +132,7 @@ fn a_run_with_the_attached_python_controller_completes_with_its_report() {
     if rep.is_null() {
         let _ = c.kill();
     }
-    let st = c.wait().unwrap();
+    let st = c.wait_bounded().unwrap();
     assert_eq!(code, 0, "{err}");
     assert_eq!(rep["outcome"], "passed");
     assert_eq!(rep["run_end"]["ending"], "final");
@@ -152,7 +153,7 @@ fn an_attached_controller_that_answers_twice_ends_the_run_with_exit_6() {
     if rep.is_null() {
         let _ = c.kill();
     }
-    let st = c.wait().unwrap();
+    let st = c.wait_bounded().unwrap();
     assert_eq!(code, 6, "{err}");
     assert_eq!(rep["outcome"], "contract_violation");
     let classes: Vec<&str> =
@@ -175,7 +176,7 @@ fn a_rig_of_two_outside_peers_completes() {
     if rep.is_null() {
         let _ = (p.kill(), c.kill());
     }
-    let (ps, cs) = (p.wait().unwrap(), c.wait().unwrap());
+    let (ps, cs) = (p.wait_bounded().unwrap(), c.wait_bounded().unwrap());
     assert_eq!(code, 0, "{err}");
     assert_eq!(rep["run_end"]["ending"], "final");
     assert!(rep["pids"]["plant"].is_null() && rep["pids"]["controller"].is_null());

@@ -9,6 +9,8 @@
 use std::io::BufRead;
 use std::path::Path;
 use std::process::Command;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 fn mono_ns() -> u64 {
@@ -74,7 +76,7 @@ except Exception as e:
     print("cut:", type(e).__name__, e, file=sys.stderr)
 print(n)
 "#;
-    let out = Command::new("python3").args(["-c", script]).arg(mcap).output().expect("python3");
+    let out = Command::new("python3").args(["-c", script]).arg(mcap).output_bounded().expect("python3");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).trim().parse().expect("a count")
 }
@@ -106,7 +108,7 @@ fn trial(tag: &str, at: &str, extra_ms: u64, args: &[&str]) {
     let killed_ns = mono_ns();
     // SAFETY: plain kill(2) on our child.
     unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
-    sup.wait().unwrap();
+    sup.wait_bounded().unwrap();
     let rest: Vec<String> = err.lines().map_while(Result::ok).collect();
     // every child of the run, whether it had said its pid or not (killed while connecting)
     pids.extend(peers_of(&id));
@@ -118,7 +120,7 @@ fn trial(tag: &str, at: &str, extra_ms: u64, args: &[&str]) {
         assert!(!dir.join("report.json").exists(), "{tag}");
     } else {
         // the project's tools read the folder
-        let out = supervisor().args(["report", "--no-plots"]).arg(&dir).output().unwrap();
+        let out = supervisor().args(["report", "--no-plots"]).arg(&dir).output_bounded().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "{tag}: report: {text}{}", String::from_utf8_lossy(&out.stderr));
         let rep: serde_json::Value =
@@ -136,7 +138,7 @@ fn trial(tag: &str, at: &str, extra_ms: u64, args: &[&str]) {
             // killed after report.json was in place: a finished report
             assert!(rep["outcome"].is_string() && rep["recovered"].is_null(), "{tag}: {rep:#}");
         }
-        let ex = supervisor().args(["export"]).arg(&dir).arg("--csv").output().unwrap();
+        let ex = supervisor().args(["export"]).arg(&dir).arg("--csv").output_bounded().unwrap();
         assert!(ex.status.code().is_some_and(|c| c <= 1), "{tag}: export: {}", String::from_utf8_lossy(&ex.stderr));
     }
     // the next run on the same id cleans the dead run's shared memory, and leaves none itself

@@ -8,6 +8,8 @@ use std::io::Write;
 use std::os::fd::{FromRawFd, OwnedFd};
 use std::process::Stdio;
 use std::time::Duration;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// The supervisor stopped (SIGSTOP) for 5 s mid-run at 1 kHz: its 4 096-state buffer
@@ -28,7 +30,7 @@ fn a_stalled_monitor_reports_its_own_overrun_not_a_plant_gap() {
     std::thread::sleep(Duration::from_secs(5));
     // SAFETY: as above
     unsafe { libc::kill(pid, libc::SIGCONT) };
-    let out = sup.wait_with_output().unwrap();
+    let out = sup.wait_with_output_bounded().unwrap();
     let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
     let o = &rep["monitor"]["overruns"];
     assert!(o["events"].as_u64().unwrap_or(0) >= 1, "{:#}", rep["monitor"]);
@@ -36,7 +38,7 @@ fn a_stalled_monitor_reports_its_own_overrun_not_a_plant_gap() {
     assert_eq!(rep["contract_violations"], serde_json::json!([]), "the plant is not blamed");
     assert_ne!(rep["outcome"], "contract_violation");
     assert_eq!(rep["trace_complete"], false, "the lost states leave the trace incomplete");
-    let text = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
+    let text = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output_bounded().unwrap();
     assert!(String::from_utf8_lossy(&text.stdout).contains("MONITOR OVERRUN"), "the report says so");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     let _ = std::fs::remove_dir_all(dir);
@@ -81,7 +83,7 @@ fn a_stderr_nobody_reads_holds_up_no_run() {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    let out = sup.wait_with_output().unwrap();
+    let out = sup.wait_with_output_bounded().unwrap();
     drop(err);
     let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
     assert_eq!(rep["outcome"], "passed", "{:#}", rep["run_end"]);

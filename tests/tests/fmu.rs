@@ -7,6 +7,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 fn python_ok(module: &str) {
@@ -29,7 +30,7 @@ fn export(dir: &Path, what: &str, controller: &str) -> PathBuf {
             "--out",
         ])
         .arg(&out)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(o.status.success(), "fmu export: {}", String::from_utf8_lossy(&o.stderr));
     out
@@ -44,7 +45,7 @@ fn python(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
     for a in args {
         c.arg(a);
     }
-    c.output().unwrap()
+    c.output_bounded().unwrap()
 }
 
 #[test]
@@ -72,7 +73,7 @@ fn exported_fmus_pass_fmpy_and_its_closed_loop_is_simulate_tick_for_tick() {
         let s = supervisor()
             .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--controller", controller, "--out"])
             .arg(&sim)
-            .output()
+            .output_bounded()
             .unwrap();
         assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
         // tolerance 0: the same code, the same step, the same order of operations
@@ -93,7 +94,7 @@ fn rig(dir: &Path, id: &str, extra: &[&str], env: &[(&str, &str)]) -> (serde_jso
     for (k, v) in env {
         c.env(k, v);
     }
-    let out = c.output().unwrap();
+    let out = c.output_bounded().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(!out.stdout.is_empty(), "no report: {err}");
     let rep = json_of(&out);
@@ -177,7 +178,7 @@ fn a_controller_fmu_built_by_pythonfmu_controls_a_real_time_run() {
         .arg(example("pd_controller.py"))
         .arg("--dest")
         .arg(&dir)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(b.status.success(), "pythonfmu build: {}", String::from_utf8_lossy(&b.stderr));
     let fmu = dir.join("PdController.fmu").display().to_string();
@@ -243,7 +244,7 @@ fn fmus_that_cannot_serve_are_refused_before_the_run_naming_the_reason() {
             .arg(fmu)
             .arg("--map")
             .arg(map)
-            .output()
+            .output_bounded()
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{}: {err}", fmu.display());
@@ -286,7 +287,7 @@ fn a_bad_fmu_mapping_is_a_configuration_error_in_the_peers_words() {
         .arg(&bad)
         .arg("--out")
         .arg(dir.join("run"))
-        .output()
+        .output_bounded()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
@@ -306,7 +307,7 @@ fn a_bad_fmu_mapping_is_a_configuration_error_in_the_peers_words() {
         bad.display()
     );
     std::fs::write(&suite, case).unwrap();
-    let o = supervisor().arg("test").arg(&suite).arg("--out").arg(dir.join("suite")).output().unwrap();
+    let o = supervisor().arg("test").arg(&suite).arg("--out").arg(dir.join("suite")).output_bounded().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(2), "{out}{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.contains("configuration refused (exit 2)") && out.contains("x_position"), "{out}");

@@ -5,6 +5,7 @@
 //! (passed, recording incomplete), and the recording that was kept is readable.
 
 use std::process::Command;
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 #[test]
@@ -25,7 +26,8 @@ fn a_full_disk_stops_the_recording_not_the_run() {
         scn = scenario("u-shape.toml"),
         r = run.display(),
     );
-    let out = Command::new("unshare").args(["-m", "--propagation", "private", "sh", "-c", &script]).output().unwrap();
+    let out =
+        Command::new("unshare").args(["-m", "--propagation", "private", "sh", "-c", &script]).output_bounded().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     let rep: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(base.join("report.json")).unwrap()).expect("a report");
@@ -39,7 +41,7 @@ fn a_full_disk_stops_the_recording_not_the_run() {
     assert!(err.contains("RECORDING INCOMPLETE") || err.contains("recording stopped"), "{err}");
     // what was kept is a whole MCAP file: export reads it (its trace is shorter than the run's)
     let kept = base.join("kept");
-    let ex = supervisor().args(["export"]).arg(&kept).arg("--csv").output().unwrap();
+    let ex = supervisor().args(["export"]).arg(&kept).arg("--csv").output_bounded().unwrap();
     assert_eq!(
         ex.status.code(),
         Some(1),

@@ -3,13 +3,15 @@
 //! --injections-from`. Each test has its own run id and checks that nothing is left behind.
 
 use std::process::Stdio;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// Sends `spec` to run `id` until its supervisor is up to take it (exit 4: not yet, or gone).
 /// Returns the last exit code: 0 once it was sent, 4 if the run ended first.
 fn inject_while_running(id: &str, spec: &str, run: &mut std::process::Child) -> i32 {
     loop {
-        let o = supervisor().args(["inject", "--run-id", id, spec]).output().unwrap();
+        let o = supervisor().args(["inject", "--run-id", id, spec]).output_bounded().unwrap();
         let code = o.status.code().unwrap_or(-1);
         if code == 0 {
             return 0;
@@ -40,7 +42,7 @@ fn a_live_injection_is_recorded_with_its_tick_and_simulate_reproduces_the_run() 
         .spawn()
         .unwrap();
     let sent = inject_while_running(&id, "at=now kind=force px=40 py=-10 for=0.5s", &mut run);
-    let out = run.wait_with_output().unwrap();
+    let out = run.wait_with_output_bounded().unwrap();
     assert_eq!(sent, 0, "the run ended before the injection could be sent");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rep = json_of(&out);
@@ -100,7 +102,8 @@ fn a_live_injection_is_recorded_with_its_tick_and_simulate_reproduces_the_run() 
 }
 
 fn simulate_from(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
-    let o = supervisor().args(["simulate", "--json", "--injections-from"]).arg(dir).args(extra).output().unwrap();
+    let o =
+        supervisor().args(["simulate", "--json", "--injections-from"]).arg(dir).args(extra).output_bounded().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = json_of(&o);
     v.as_array().map_or(v.clone(), |a| a[0].clone())
@@ -110,11 +113,14 @@ fn simulate_from(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
 /// run id without a rig is exit 4.
 #[test]
 fn a_bad_request_is_refused_here_and_a_missing_rig_is_named() {
-    let o = supervisor().args(["inject", "--run-id", &run_id("noinj"), "at=now kind=stall for=1s"]).output().unwrap();
+    let o = supervisor()
+        .args(["inject", "--run-id", &run_id("noinj"), "at=now kind=stall for=1s"])
+        .output_bounded()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("fault"));
     let id = run_id("noinj");
-    let o = supervisor().args(["inject", "--run-id", &id, "at=now kind=force px=1 for=0.1"]).output().unwrap();
+    let o = supervisor().args(["inject", "--run-id", &id, "at=now kind=force px=1 for=0.1"]).output_bounded().unwrap();
     assert_eq!(o.status.code(), Some(4), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains(&id));
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));

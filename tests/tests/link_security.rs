@@ -9,6 +9,8 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use wmr_hil_tests::pair::{out_dir, Pair};
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// `wmr-outsider ARGS` in namespace `ns`; its JSON line.
@@ -17,7 +19,7 @@ fn outsider(ns: &str, args: &[String]) -> serde_json::Value {
         .args(["netns", "exec", ns])
         .arg(bin_dir().join("wmr-outsider"))
         .args(args)
-        .output()
+        .output_bounded()
         .expect("wmr-outsider");
     assert!(o.status.success(), "wmr-outsider: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout)
@@ -31,8 +33,11 @@ fn strs(v: &[&str]) -> Vec<String> {
 /// Credentials of another bench: a CA the pair does not trust.
 fn other_ca(out: &Path) -> std::path::PathBuf {
     let d = out.join("other-ca");
-    let o =
-        Command::new(bin_dir().join("wmr-gateway")).args(["certs", "--days", "1", "--out"]).arg(&d).output().unwrap();
+    let o = Command::new(bin_dir().join("wmr-gateway"))
+        .args(["certs", "--days", "1", "--out"])
+        .arg(&d)
+        .output_bounded()
+        .unwrap();
     assert!(o.status.success());
     d
 }
@@ -66,7 +71,7 @@ fn supervisor_until(
 fn finish(sup: std::process::Child, mut err: BufReader<std::process::ChildStderr>) -> (i32, serde_json::Value, String) {
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
-    let o = sup.wait_with_output().unwrap();
+    let o = sup.wait_with_output_bounded().unwrap();
     let rep = serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
     (o.status.code().unwrap_or(-1), rep, rest)
 }
@@ -234,7 +239,7 @@ fn a_forged_gw_seq_jump_is_refused_and_the_genuine_stream_continues() {
     let mut p = Pair::new();
     let (id, out) = (run_id("lkj"), out_dir("lkj"));
     p.start_controller_side(&id, &out, &["--test-forge-gw-seq-jump-after", "100"]);
-    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "2"]).output().unwrap();
+    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "2"]).output_bounded().unwrap();
     let rep = json_of(&o);
     assert!(o.status.success(), "{}\n{:#}", String::from_utf8_lossy(&o.stderr), rep["link"]);
     let sim = simulate(&scenario("u-shape.toml"), "fpp-nftsmc", &["--duration", "2"]);
@@ -248,7 +253,7 @@ fn a_forged_gw_seq_jump_is_refused_and_the_genuine_stream_continues() {
 fn plaintext_is_refused_unless_asked_for_and_then_recorded() {
     let o = supervisor()
         .args(["run", "--scenario", &scenario("u-shape.toml"), "--remote-controller", "tcp/127.0.0.1:7447"])
-        .output()
+        .output_bounded()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
@@ -272,7 +277,7 @@ fn plaintext_is_refused_unless_asked_for_and_then_recorded() {
         o = out.display(),
         scn = scenario("u-shape.toml"),
     );
-    let o = p.on(&p.a.clone(), &script).output().unwrap();
+    let o = p.on(&p.a.clone(), &script).output_bounded().unwrap();
     let rep = json_of(&o);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(rep["link"]["security"], "insecure_plaintext");
@@ -296,7 +301,7 @@ fn another_user_on_the_plant_host_cannot_join_or_inject() {
             .arg(bin_dir().join(bin))
             .args(args)
             .current_dir("/")
-            .output()
+            .output_bounded()
             .expect("setpriv (util-linux)")
     };
     let scn = scenario("u-shape.toml");
@@ -312,7 +317,7 @@ fn another_user_on_the_plant_host_cannot_join_or_inject() {
     unsafe { libc::kill(sup.id() as i32, libc::SIGINT) };
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
-    let o = sup.wait_with_output().unwrap();
+    let o = sup.wait_with_output_bounded().unwrap();
     let rep: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(o.status.code(), Some(130), "{rest}");
     assert_eq!(rep["contract_violations"], serde_json::json!([]));

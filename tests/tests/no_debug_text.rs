@@ -7,6 +7,8 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use wmr_hil_tests::debug_text::{assert_clean_text, debug_text};
 use wmr_hil_tests::odrive::*;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 fn check(what: &str, out: &Output) {
@@ -27,7 +29,7 @@ fn check_folder(dir: &Path) {
 }
 
 fn sup(args: &[&str]) -> Output {
-    supervisor().args(args).stdin(Stdio::null()).output().expect("supervisor")
+    supervisor().args(args).stdin(Stdio::null()).output_bounded().expect("supervisor")
 }
 
 #[test]
@@ -131,7 +133,7 @@ fn conform_shows_no_debug_text_in_either_role() {
             .status()
             .unwrap();
         assert!(st.success(), "{peer}: {st}");
-        check(&format!("conform --role {role}"), &c.wait_with_output().unwrap());
+        check(&format!("conform --role {role}"), &c.wait_with_output_bounded().unwrap());
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     }
 }
@@ -150,7 +152,7 @@ fn drive_sim_and_drive_bridge_show_no_debug_text() {
         let br = bridge(&id, &cfg);
         let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
         assert_eq!(code, 7, "{fw}: {rep:#}");
-        let out = br.wait_with_output().unwrap();
+        let out = br.wait_with_output_bounded().unwrap();
         check(&format!("drive-bridge {fw}"), &out);
         let seen = sim.log.clone();
         let text = format!("{seen}{}", sim.stop());

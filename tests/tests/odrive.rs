@@ -7,6 +7,8 @@
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Stdio};
 use wmr_hil_tests::odrive::*;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// The tracking transient through the bridge against `simulate`. The bridge adds at most two
@@ -31,7 +33,7 @@ fn u_shape_through_the_bridge(fw: &str) {
     let mut br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
     let bridge_log = bus_threads_are_fifo(&mut br);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
-    let bst = br.wait().unwrap();
+    let bst = br.wait_bounded().unwrap();
     let rest = sim.stop();
     assert_eq!(code, 0, "{fw}: {rep:#}");
     assert!(bst.success());
@@ -131,7 +133,7 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     let sim = Sim::start(&cfg, &dir.join("truth.csv"), &[fault]);
     let br = bridge(&id, &cfg);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
-    let out = br.wait_with_output().unwrap();
+    let out = br.wait_with_output_bounded().unwrap();
     let rest = sim.stop();
     // the bridge ends on STOP with its drive fault's exit code, 7; or 8 where the bus could not
     // confirm the stop: a silent axis never sends the heartbeat that would say IDLE (named), and
@@ -152,7 +154,7 @@ fn fault_run(fw: &str, fault: &str) -> (i32, serde_json::Value, String) {
     // its page names them too and draws the drives' samples per axis. A browser opens the
     // pages of the 0.6 runs (each test has one at least); the 0.5.6 pages, the same page with
     // other words, are read as text (a browser launch is ~2 s of a test of ~8 s)
-    let again = supervisor().args(["report"]).arg(dir.join("run")).output().unwrap();
+    let again = supervisor().args(["report"]).arg(dir.join("run")).output_bounded().unwrap();
     let text = String::from_utf8_lossy(&again.stdout);
     let what = rep["drive_fault"]["what"].as_str().unwrap_or("?");
     assert!(text.contains("DRIVE FAULT at t = ") && text.contains(what), "{what}: {text}");
@@ -320,7 +322,7 @@ fn the_torque_estimate_is_the_torque_after_the_motors_limit() {
     let sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--motor-limit-nm", "0.01"]);
     let br = bridge_with(&id, &cfg, &scenario_without_plant_watchdog(&dir));
     let (code, rep) = run_attached(&id, &dir, &["--duration", "2", "--plant-watchdog-ticks", NO_PLANT_WATCHDOG]);
-    let out = br.wait_with_output().unwrap();
+    let out = br.wait_with_output_bounded().unwrap();
     let rest = sim.stop();
     let logs = format!("{}\n{rest}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(rep["trace_complete"], true, "exit {code}: {logs}");
@@ -347,7 +349,7 @@ fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
         unsafe { libc::kill(br.id() as i32, sig) };
         let idle = sim.wait_for("watchdog expired", 4);
         assert_eq!(idle.len(), 4, "{idle:?}");
-        let out = sup.wait_with_output().unwrap();
+        let out = sup.wait_with_output_bounded().unwrap();
         let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(out.status.code(), Some(4), "lost plant; {rep:#}");
         assert_eq!(rep["loss"]["what"], "plant");
@@ -355,7 +357,7 @@ fn a_killed_or_frozen_bridge_is_lost_and_the_drives_go_idle_by_themselves() {
             // SAFETY: as above.
             unsafe { libc::kill(br.id() as i32, libc::SIGKILL) };
         }
-        br.wait().unwrap();
+        br.wait_bounded().unwrap();
         sim.stop();
         let _ = contract_clean(&id);
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));
@@ -376,10 +378,10 @@ fn drive_bridge_passes_conform() {
             .spawn()
             .unwrap();
         for _ in 0..2 {
-            let st = bridge(&id, &cfg).wait().unwrap();
+            let st = bridge(&id, &cfg).wait_bounded().unwrap();
             assert!(st.success(), "{fw}: drive-bridge: {st}");
         }
-        let out = c.wait_with_output().unwrap();
+        let out = c.wait_with_output_bounded().unwrap();
         sim.stop();
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
         assert!(conform_failures(&v).is_empty(), "{fw}: {v:#}");
@@ -402,7 +404,7 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_out() {
         if run.is_err() {
             let _ = br.kill();
         }
-        let out = br.wait_with_output().unwrap();
+        let out = br.wait_with_output_bounded().unwrap();
         sim.stop();
         let err = String::from_utf8_lossy(&out.stderr);
         let (code, rep) = run.unwrap_or_else(|e| panic!("{fw}: {e}\ndrive-bridge: {err}"));
@@ -426,7 +428,7 @@ fn a_bus_load_over_80_percent_is_refused_with_the_numbers() {
             std::fs::read_to_string(bridge_config(&dir, fw)).unwrap().replace("bus = \"right\"", "bus = \"left\"");
         let cfg = dir.join("one-bus.toml");
         std::fs::write(&cfg, text).unwrap();
-        let out = bridge(&run_id("odl"), &cfg).wait_with_output().unwrap();
+        let out = bridge(&run_id("odl"), &cfg).wait_with_output_bounded().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{err}");
         assert!(err.contains("bus `left`") && err.contains(pct) && err.contains(fps), "{fw}: {err}");
@@ -450,14 +452,14 @@ fn a_killed_supervisor_leaves_the_drives_idle_and_its_folder_readable() {
     moving_at_mark(&moving[0]);
     // SAFETY: plain kill(2) on our child.
     unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
-    sup.wait().unwrap();
+    sup.wait_bounded().unwrap();
     let idle = sim.wait_for("IDLE (asked by the host)", 4);
     unsafe { libc::kill(br.id() as i32, libc::SIGTERM) };
-    br.wait().unwrap();
+    br.wait_bounded().unwrap();
     let log = sim.log.clone() + &sim.stop();
     let t_idle = idle_at_rest("a killed supervisor", &log, &idle);
     eprintln!("supervisor killed after `{}`, every axis IDLE at t = {t_idle:.3} s; {idle:?}", moving[0]);
-    let out = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output().unwrap();
+    let out = supervisor().args(["report", "--no-plots"]).arg(dir.join("run")).output_bounded().unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("ENDED WITHOUT ITS SUPERVISOR"), "{out:?}");
     let _ = contract_clean(&id);
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));

@@ -7,6 +7,8 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::Child;
 use wmr_hil_tests::odrive::*;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// A bridge config for `fw` with `key = value` lines set under `[drive]`.
@@ -63,7 +65,7 @@ fn ctrl_c_during_start_up_sets_every_armed_axis_idle() {
         sim.wait_for("armed by the host", 3);
         sigint(&br);
         let idle = sim.wait_for("IDLE (asked by the host)", 3);
-        let out = br.wait_with_output().unwrap();
+        let out = br.wait_with_output_bounded().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(0), "{fw}: {err}");
         assert!(err.contains("interrupted during start-up: every axis set IDLE"), "{fw}: {err}");
@@ -88,7 +90,7 @@ fn a_start_that_never_comes_ends_in_idle_and_not_in_a_watchdog_trip() {
         let br = bridge(&id, &cfg);
         sim.wait_for("armed by the host", 4);
         let idle = sim.wait_for("IDLE (asked by the host)", 4);
-        let out = br.wait_with_output().unwrap();
+        let out = br.wait_with_output_bounded().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(4), "{fw}: {err}");
         assert!(err.contains("no START within ready_timeout_ms = 1500: every axis set IDLE"), "{fw}: {err}");
@@ -114,14 +116,14 @@ fn a_second_plant_on_the_run_id_is_refused_before_any_axis_is_armed() {
     let sim_b = Sim::start(&cfg_b, &dir_b.join("truth.csv"), &[]);
     let mut br_a = bridge(&id, &cfg_a);
     let (err_a, _) = bridge_until(&mut br_a, "axes in CLOSED_LOOP_CONTROL");
-    let out = bridge(&id, &cfg_b).wait_with_output().unwrap();
+    let out = bridge(&id, &cfg_b).wait_with_output_bounded().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(5), "a second plant: {err}");
     assert!(!err.contains("CLOSED_LOOP_CONTROL"), "{err}");
     sigint(&br_a);
     let idle = sim_a.wait_for("IDLE (asked by the host)", 4);
     assert_eq!(idle.len(), 4);
-    assert!(br_a.wait().unwrap().success(), "{}", rest_of(err_a));
+    assert!(br_a.wait_bounded().unwrap().success(), "{}", rest_of(err_a));
     let log_a = sim_a.log.clone() + &sim_a.stop();
     let log_b = sim_b.log.clone() + &sim_b.stop();
     assert!(!log_b.contains("armed by the host"), "the second bridge armed an axis: {log_b}");
@@ -142,7 +144,7 @@ fn an_adapter_that_refuses_every_frame_is_a_fault_of_its_bus() {
         let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["at=1.5s axis=2 bel"]);
         let br = bridge(&id, &cfg);
         let (code, rep) = run_attached(&id, &dir, &["--duration", "4"]);
-        let out = br.wait_with_output().unwrap();
+        let out = br.wait_with_output_bounded().unwrap();
         sim.stop();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(code, 7, "{fw}: {rep:#}");
@@ -174,8 +176,8 @@ fn ctrl_c_mid_run_brakes_to_rest_before_idle() {
         let sup_err = rest_of(err);
         let mut stdout = String::new();
         std::io::Read::read_to_string(sup.stdout.as_mut().unwrap(), &mut stdout).unwrap();
-        let code = sup.wait().unwrap().code();
-        let out = br.wait_with_output().unwrap();
+        let code = sup.wait_bounded().unwrap().code();
+        let out = br.wait_with_output_bounded().unwrap();
         let br_err = String::from_utf8_lossy(&out.stderr);
         let log = sim.log.clone() + &sim.stop();
         let t_idle = idle_at_rest(fw, &log, &idle);
@@ -203,7 +205,7 @@ fn a_run_shorter_than_its_scenario_brakes_to_rest_before_idle() {
     let br = bridge(&id, &cfg);
     let (code, rep) = run_attached(&id, &dir, &["--duration", "2"]);
     let idle = sim.wait_for("IDLE (asked by the host)", 4);
-    let out = br.wait_with_output().unwrap();
+    let out = br.wait_with_output_bounded().unwrap();
     let br_err = String::from_utf8_lossy(&out.stderr);
     let log = sim.log.clone() + &sim.stop();
     let t_idle = idle_at_rest(fw, &log, &idle);
@@ -247,14 +249,14 @@ fn a_bridge_with_another_scenario_is_refused_before_start() {
                 "--out",
             ])
             .arg(dir.join("run"))
-            .output()
+            .output_bounded()
             .unwrap()
     };
     let (code, rep) = (out.status.code(), String::from_utf8_lossy(&out.stderr).to_string());
     sigint(&br);
     let idle = sim.wait_for("IDLE (asked by the host)", 4);
     assert_eq!(idle.len(), 4);
-    let _ = br.wait_with_output();
+    let _ = br.wait_with_output_bounded();
     sim.stop();
     assert_eq!(code, Some(2), "{rep}");
     assert!(rep.contains("deadline D: the plant runs 400 µs, the supervisor 500 µs"), "{rep}");
@@ -278,7 +280,7 @@ fn a_stop_is_confirmed_on_the_bus_before_the_adapter_closes() {
         let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &["close-drops", "axis=1 ignore-idle=2"]);
         let br = bridge(&id, &cfg);
         let (code, rep) = run_attached(&id, &dir, &["--duration", "1"]);
-        let out = br.wait_with_output().unwrap();
+        let out = br.wait_with_output_bounded().unwrap();
         let br_err = String::from_utf8_lossy(&out.stderr);
         sim.wait_for("IDLE (asked by the host)", 4);
         let log = sim.log.clone() + &sim.stop();
@@ -313,7 +315,7 @@ fn sigterm_of_the_bridge_mid_safe_stop_brakes_to_rest() {
     // SAFETY: plain kill(2) on our child.
     unsafe { libc::kill(br.id() as i32, libc::SIGTERM) };
     let idle = sim.wait_for("IDLE (asked by the host)", 4);
-    let out = br.wait_with_output().unwrap();
+    let out = br.wait_with_output_bounded().unwrap();
     let br_err = String::from_utf8_lossy(&out.stderr);
     let _ = sup.wait();
     let log = sim.log.clone() + &sim.stop();
@@ -359,8 +361,8 @@ fn a_stop_within_a_low_max_torque_is_no_drive_fault() {
     let idle = sim.wait_for("IDLE (asked by the host)", 4);
     let mut stdout = String::new();
     std::io::Read::read_to_string(sup.stdout.as_mut().unwrap(), &mut stdout).unwrap();
-    let code = sup.wait().unwrap().code();
-    let out = br.wait_with_output().unwrap();
+    let code = sup.wait_bounded().unwrap().code();
+    let out = br.wait_with_output_bounded().unwrap();
     let br_err = String::from_utf8_lossy(&out.stderr);
     let log = sim.log.clone() + &sim.stop();
     idle_at_rest(fw, &log, &idle);

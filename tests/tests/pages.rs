@@ -7,6 +7,8 @@
 use std::path::Path;
 use std::process::Output;
 use wmr_hil_tests::browser::assert_renders;
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 const SUITE: &str = r#"
@@ -43,12 +45,12 @@ fn suite_run(dir: &Path, index: &Path, build: &str, gain: f64, out: &str) -> Out
         .arg(&file)
         .arg("--out")
         .arg(dir.join(out))
-        .output()
+        .output_bounded()
         .unwrap()
 }
 
 fn runs_cmd(index: &Path, args: &[&str]) -> Output {
-    supervisor().arg("runs").args(args).arg("--index").arg(index).output().unwrap()
+    supervisor().arg("runs").args(args).arg("--index").arg(index).output_bounded().unwrap()
 }
 
 /// The smc's gain c lowered from 1.5 to 1.0: settling goes from 2.75 s to 4.09 s (simulate),
@@ -104,7 +106,7 @@ fn rig_run(dir: &Path, index: &Path, id: &str, args: &[&str]) -> Output {
         .args(["run", "--run-id", id, "--json", "--scenario", &scenario("u-shape.toml"), "--out"])
         .arg(dir.join(id))
         .args(args)
-        .output()
+        .output_bounded()
         .unwrap()
 }
 
@@ -136,8 +138,8 @@ fn the_run_pages_of_a_passing_a_failed_and_a_recovered_run_render_and_are_indexe
     read_until(&mut err, "started run", &mut seen);
     // SAFETY: plain kill(2) on our child.
     unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    child.wait().unwrap();
-    let out = supervisor().env("WMR_RUN_INDEX", &index).arg("report").arg(dir.join(&killed)).output().unwrap();
+    child.wait_bounded().unwrap();
+    let out = supervisor().env("WMR_RUN_INDEX", &index).arg("report").arg(dir.join(&killed)).output_bounded().unwrap();
     assert!(out.status.success(), "{out:?}");
     assert_renders(&dir.join(&killed).join("report.html"), &["id=\"outcome\">supervisor_lost<", "recovered"]);
     // the next run on the killed run's id sweeps what its supervisor left in shared memory
@@ -145,7 +147,7 @@ fn the_run_pages_of_a_passing_a_failed_and_a_recovered_run_render_and_are_indexe
         .args(["run", "--run-id", &killed, "--json", "--no-plots", "--lockstep", "--duration", "0.1"])
         .args(["--scenario", &scenario("u-shape.toml"), "--out"])
         .arg(dir.join("again"))
-        .output()
+        .output_bounded()
         .unwrap();
     assert_clean(&killed, &json_of(&again));
 
@@ -197,7 +199,7 @@ fn suites_written_at_once_into_one_index_lose_nothing() {
         })
         .collect();
     for c in children {
-        let out = c.wait_with_output().unwrap();
+        let out = c.wait_with_output_bounded().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!err.contains("not in the index"), "{err}");
     }

@@ -5,6 +5,7 @@
 //! fails and says so: it never passes silently.
 
 use std::process::{Child, Command, Stdio};
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 fn python_plant(id: &str, scn: &str, extra: &[&str]) -> Child {
@@ -29,10 +30,10 @@ fn the_python_plant_passes_conform() {
         .spawn()
         .expect("conform");
     for _ in 0..2 {
-        let st = python_plant(&id, &scn, &[]).wait().unwrap();
+        let st = python_plant(&id, &scn, &[]).wait_bounded().unwrap();
         assert!(st.success(), "plant.py: {st}");
     }
-    let out = c.wait_with_output().unwrap();
+    let out = c.wait_with_output_bounded().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("conform JSON");
     assert!(conform_failures(&v).is_empty(), "{v:#}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
@@ -50,7 +51,7 @@ fn the_python_plant_with_final_at_1e12_fails_the_run_and_leaves_nothing() {
     if rep.is_null() {
         let _ = p.kill();
     }
-    let st = p.wait().unwrap();
+    let st = p.wait_bounded().unwrap();
     assert_eq!(code, 6, "{err}");
     assert_eq!(rep["outcome"], "contract_violation");
     let classes: Vec<&str> =

@@ -4,6 +4,7 @@
 //! without either fails this test.
 
 use std::collections::BTreeMap;
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 /// README lines that need what a test machine does not have, by a word they contain.
@@ -42,7 +43,7 @@ fn readme_commands() -> Vec<String> {
 }
 
 fn help_of(sub: &str) -> String {
-    let out = supervisor().args(sub.split(' ')).arg("--help").output().unwrap();
+    let out = supervisor().args(sub.split(' ')).arg("--help").output_bounded().unwrap();
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
@@ -97,7 +98,7 @@ fn a_run_folder(dir: &std::path::Path) -> String {
         .args(["run", "--scenario", &scenario("u-shape.toml"), "--lockstep", "--duration", "1"])
         .args(["--run-id", &run_id("rdm"), "--out"])
         .arg(&f)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     f.display().to_string()
@@ -172,7 +173,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
         };
         let words = with_paths(words, &dir);
         // the README's commands share one run index (`runs` reads what the runs before it wrote)
-        let out = supervisor().env("WMR_RUN_INDEX", dir.join("index.sqlite")).args(&words).output().unwrap();
+        let out = supervisor().env("WMR_RUN_INDEX", dir.join("index.sqlite")).args(&words).output_bounded().unwrap();
         if let Some(p) = into {
             std::fs::write(p, &out.stdout).unwrap();
         }
@@ -188,7 +189,7 @@ fn every_readme_command_runs_as_written_or_says_why_not() {
             // the README merges four shards; the other three as the first
             for k in 1..4 {
                 let w: Vec<String> = words.iter().map(|w| w.replace("0/4", &format!("{k}/4"))).collect();
-                let o = supervisor().args(&w).output().unwrap();
+                let o = supervisor().args(&w).output_bounded().unwrap();
                 std::fs::write(dir.join(format!("s{k}.json")), &o.stdout).unwrap();
             }
         }

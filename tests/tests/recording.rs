@@ -2,6 +2,8 @@
 //! recorded run through the controller, and `export` of its CSV files from the recording. Each test has its own run id and checks that nothing of
 //! its run is left behind.
 
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// `run.mcap` of a lockstep run, read back with the `mcap` crate: every channel there, one state
@@ -16,7 +18,7 @@ fn run_mcap_reads_back_with_every_channel_and_one_state_per_cycle() {
         .args(["run", "--run-id", &id, "--json", "--no-plots", "--lockstep", "--duration", "2", "--out"])
         .arg(&dir)
         .args(["--scenario", &path])
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rep = json_of(&out);
@@ -113,12 +115,13 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
             .args(["run", "--run-id", &id, "--json", "--no-plots", "--duration", "2", "--scenario", &path, "--out"])
             .arg(&dir)
             .args(&extra)
-            .output()
+            .output_bounded()
             .unwrap();
         let rep = json_of(&out);
         assert!(rep["timing"]["cycles"].as_u64().unwrap() > 0, "{tag}: {}", String::from_utf8_lossy(&out.stderr));
         assert_clean(&id, &rep);
-        let replay = |args: &[&str]| supervisor().arg("replay").arg(&dir).arg("--json").args(args).output().unwrap();
+        let replay =
+            |args: &[&str]| supervisor().arg("replay").arg(&dir).arg("--json").args(args).output_bounded().unwrap();
         let same = replay(&[]);
         assert_eq!(same.status.code(), Some(0), "{tag}: {}", String::from_utf8_lossy(&same.stderr));
         let r = json_of(&same);
@@ -143,7 +146,8 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
 
         // export: the CSV files from run.mcap alone are the ones the run's online analysis wrote
         let x = dir.join("exported");
-        let e = supervisor().arg("export").arg(&dir).args(["--csv", "--json", "--out"]).arg(&x).output().unwrap();
+        let e =
+            supervisor().arg("export").arg(&dir).args(["--csv", "--json", "--out"]).arg(&x).output_bounded().unwrap();
         assert_eq!(e.status.code(), Some(0), "{tag}: {}", String::from_utf8_lossy(&e.stderr));
         let er = json_of(&e);
         assert_eq!(er["matches_report"], true, "{tag}: {er}");
@@ -154,7 +158,7 @@ fn replay_of_a_run_is_bit_identical_and_shows_the_differences_of_a_change() {
         }
         assert_eq!(er["trace_rows"].as_u64(), rep["samples"].as_u64());
         // report re-renders the plots from run.mcap
-        let r = supervisor().arg("report").arg(&dir).output().unwrap();
+        let r = supervisor().arg("report").arg(&dir).output_bounded().unwrap();
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         assert!(dir.join("latency-nines.png").exists() && dir.join("lateness.png").exists() == (tag == "realtime"));
         let _ = std::fs::remove_dir_all(dir);
@@ -240,7 +244,7 @@ fn live_view_serves_state_messages_to_a_websocket_client_during_the_run() {
     }
     let _ = ws.close(None);
     while ws.read().is_ok() {}
-    let out = child.wait_with_output().unwrap();
+    let out = child.wait_with_output_bounded().unwrap();
     let rest = drain.join().unwrap();
     assert_eq!(out.status.code(), Some(0), "{seen}{rest}");
     let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -266,12 +270,12 @@ fn a_stalled_monitor_still_joins_every_torque_and_the_replay_is_identical() {
     unsafe { libc::kill(sup.id() as i32, libc::SIGSTOP) };
     std::thread::sleep(std::time::Duration::from_millis(20));
     unsafe { libc::kill(sup.id() as i32, libc::SIGCONT) };
-    let out = sup.wait_with_output().unwrap();
+    let out = sup.wait_with_output_bounded().unwrap();
     let rep = json_of(&out);
     assert_eq!(out.status.code(), Some(0), "{rep:#}");
     assert_eq!(rep["recording"]["dropped"], 0);
     assert_clean(&id, &rep);
-    let r = supervisor().arg("replay").arg(&dir).args(["--json", "--no-plots"]).output().unwrap();
+    let r = supervisor().arg("replay").arg(&dir).args(["--json", "--no-plots"]).output_bounded().unwrap();
     let v = json_of(&r);
     assert_eq!(v["torques_without_state"], 0, "{v:#}\n{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(v["identical"], true, "{v:#}\n{}", String::from_utf8_lossy(&r.stderr));
@@ -300,7 +304,7 @@ fn a_run_that_cannot_have_its_recording_or_its_view_is_refused_before_start() {
             ])
             .arg(out)
             .args(extra)
-            .output()
+            .output_bounded()
             .unwrap()
     };
     // a folder with a run in it

@@ -4,6 +4,8 @@
 
 use std::io::BufReader;
 use std::process::{Child, Stdio};
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 #[test]
@@ -147,7 +149,7 @@ fn finish(mut child: Child, mut err: BufReader<std::process::ChildStderr>) -> (i
     std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
     let mut stdout = String::new();
     std::io::Read::read_to_string(child.stdout.as_mut().unwrap(), &mut stdout).unwrap();
-    let status = child.wait().unwrap();
+    let status = child.wait_bounded().unwrap();
     let rep = serde_json::from_str(&stdout).unwrap_or(serde_json::Value::Null);
     (status.code().unwrap_or(-1), rep, rest)
 }
@@ -320,7 +322,7 @@ fn hlog_files_read_back_with_hdrhistogram_give_the_report_counts() {
         .args(["--plant-watchdog-ticks", "1000000"])
         .args(["--scenario", &scenario("u-shape.toml"), "--out"])
         .arg(&dir)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rep = json_of(&out);
@@ -390,11 +392,11 @@ fn report_command_summarises_and_re_renders_a_run_folder() {
         .args(["run", "--run-id", &id, "--lockstep", "--duration", "1", "--no-plots"])
         .args(["--scenario", &scenario("line.toml"), "--out"])
         .arg(&dir)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success());
     assert!(!dir.join("latency-nines.png").exists());
-    let show = supervisor().arg("report").arg(&dir).output().unwrap();
+    let show = supervisor().arg("report").arg(&dir).output_bounded().unwrap();
     assert!(show.status.success(), "{}", String::from_utf8_lossy(&show.stderr));
     let text = String::from_utf8_lossy(&show.stdout);
     assert!(text.contains(&id) && text.contains("lockstep") && text.contains("trace_sha256"), "{text}");
@@ -423,7 +425,7 @@ fn bench_measures_floor_and_rig_side_by_side() {
         .args(["bench", "--scenario", &scenario("u-shape.toml"), "--seconds", "1", "--rounds", "1", "--json"])
         .args(["--rates", "1000,2000", "--rate-seconds", "0.5", "--out"])
         .arg(&dir)
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r = json_of(&out);
@@ -499,7 +501,7 @@ fn attach_connects_to_a_plant_started_by_hand() {
         // the supervisor gave up: the hand-started plant would wait for START for ever
         let _ = plant.kill();
     }
-    let st = plant.wait().unwrap();
+    let st = plant.wait_bounded().unwrap();
     assert_eq!(code, 0, "{err}");
     assert!(st.success(), "plant-proc: {st}");
     assert!(rep["pids"]["plant"].is_null(), "an attached plant is not the supervisor's child");
@@ -550,7 +552,7 @@ fn a_second_plant_on_the_same_run_fails_loudly() {
     let (child, _, err) = start_running(&id, &dir, &["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000"]);
     let second = std::process::Command::new(bin_dir().join("plant-proc"))
         .args(["--run-id", &id, "--scenario", &scenario("u-shape.toml")])
-        .output()
+        .output_bounded()
         .unwrap();
     // SAFETY: signalling our own child
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };

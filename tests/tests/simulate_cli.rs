@@ -1,5 +1,6 @@
 //! `supervisor simulate` and `sweep` as a user runs them: the real binary, real scenario files.
 
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 #[test]
@@ -45,7 +46,7 @@ fn initial_override_changes_the_run_and_is_checked_against_the_ppf() {
     assert_eq!(b["initial"], serde_json::json!([1.4, 1.4, 0.0]));
     assert_ne!(a["trace_sha256"], b["trace_sha256"]);
     // p0 = 0.5 m: an initial error of 0.6 m is outside the funnel's domain
-    let out = supervisor().args(["simulate", "--scenario", &scn, "--initial", "1.6,1.0,0"]).output().unwrap();
+    let out = supervisor().args(["simulate", "--scenario", &scn, "--initial", "1.6,1.0,0"]).output_bounded().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("initial.pose") && err.contains("p0_m"), "{err}");
@@ -57,7 +58,7 @@ fn bad_scenario_names_file_key_and_range() {
     let text = std::fs::read_to_string(scenario("u-shape.toml")).unwrap().replace("alpha3 = 0.6", "alpha3 = 1.6");
     let f = dir.join("bad.toml");
     std::fs::write(&f, text).unwrap();
-    let out = supervisor().args(["simulate", "--scenario", f.to_str().unwrap()]).output().unwrap();
+    let out = supervisor().args(["simulate", "--scenario", f.to_str().unwrap()]).output_bounded().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.toml") && err.contains("controller.fpp_nftsmc.alpha3") && err.contains("< 1"), "{err}");
@@ -103,7 +104,7 @@ fn sweep_reports_every_pose_and_flags_those_outside_the_ppf() {
             "--duration",
             "3",
         ])
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let j = json_of(&out);
@@ -129,7 +130,7 @@ fn sweep_reports_every_pose_and_flags_those_outside_the_ppf() {
             "x=0.3..1.7,y=0.9..1.1,theta=0..0",
         ])
         .args(["--seed", "7", "--controller", "fpp-nftsmc", "--json", "--duration", "3"])
-        .output()
+        .output_bounded()
         .unwrap();
     assert_eq!(json_of(&again)["outside_ppf_domain"], j["outside_ppf_domain"]);
 }
@@ -145,7 +146,7 @@ fn malformed_injections_are_rejected_naming_the_field() {
         ("at=1s kind=wobble", "kind"),
         ("at=1s kind=force for=-1s", "for"),
     ] {
-        let out = supervisor().args(["simulate", "--scenario", &scn, "--inject", spec]).output().unwrap();
+        let out = supervisor().args(["simulate", "--scenario", &scn, "--inject", spec]).output_bounded().unwrap();
         assert_eq!(out.status.code(), Some(2), "{spec}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(field), "`{spec}`: {err}");
@@ -161,7 +162,7 @@ fn malformed_injections_are_rejected_naming_the_field() {
     ] {
         let f = dir.join("inj.toml");
         std::fs::write(&f, format!("{base}\n{entry}")).unwrap();
-        let out = supervisor().args(["simulate", "--scenario", f.to_str().unwrap()]).output().unwrap();
+        let out = supervisor().args(["simulate", "--scenario", f.to_str().unwrap()]).output_bounded().unwrap();
         assert_eq!(out.status.code(), Some(2), "{entry}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(field) && err.contains("inj.toml"), "{entry}: {err}");
@@ -173,7 +174,7 @@ fn malformed_injections_are_rejected_naming_the_field() {
 fn simulate_refuses_rig_faults() {
     let out = supervisor()
         .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--inject", "at=1s kind=kill"])
-        .output()
+        .output_bounded()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("supervisor run"));
@@ -204,19 +205,19 @@ fn sweep_shards_merge_into_the_single_run_table() {
     };
     let mut single = supervisor();
     common_args(&mut single);
-    let single = single.arg("--json").output().unwrap();
+    let single = single.arg("--json").output_bounded().unwrap();
     assert!(single.status.success(), "{}", String::from_utf8_lossy(&single.stderr));
     let mut files = Vec::new();
     for i in 0..3 {
         let mut cmd = supervisor();
         common_args(&mut cmd);
-        let out = cmd.args(["--shard", &format!("{i}/3")]).output().unwrap();
+        let out = cmd.args(["--shard", &format!("{i}/3")]).output_bounded().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let f = dir.join(format!("shard{i}.json"));
         std::fs::write(&f, &out.stdout).unwrap();
         files.push(f.display().to_string());
     }
-    let merged = supervisor().arg("sweep-merge").args(&files).arg("--json").output().unwrap();
+    let merged = supervisor().arg("sweep-merge").args(&files).arg("--json").output_bounded().unwrap();
     assert!(merged.status.success(), "{}", String::from_utf8_lossy(&merged.stderr));
     let (a, b) = (json_of(&single), json_of(&merged));
     assert_eq!(a, b, "merged shards differ from the single run");
@@ -226,12 +227,12 @@ fn sweep_shards_merge_into_the_single_run_table() {
     // the text table prints poses as numbers
     let mut text = supervisor();
     common_args(&mut text);
-    let text = String::from_utf8(text.output().unwrap().stdout).unwrap();
+    let text = String::from_utf8(text.output_bounded().unwrap().stdout).unwrap();
     assert!(!text.contains("Some("), "{text}");
     for (args, what) in
         [(vec![&files[0], &files[2]], "shard 1/3 is missing"), (vec![&files[0], &files[0], &files[1]], "given twice")]
     {
-        let out = supervisor().arg("sweep-merge").args(args).output().unwrap();
+        let out = supervisor().arg("sweep-merge").args(args).output_bounded().unwrap();
         assert_eq!(out.status.code(), Some(2));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(what), "{err}");
@@ -246,7 +247,7 @@ fn a_wmr_log_that_is_no_filter_is_named_and_the_command_runs() {
     let out = supervisor()
         .env("WMR_LOG", "iceoryx2=loud")
         .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--duration", "0.2", "--json"])
-        .output()
+        .output_bounded()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
@@ -255,7 +256,7 @@ fn a_wmr_log_that_is_no_filter_is_named_and_the_command_runs() {
     let good = supervisor()
         .env("WMR_LOG", "info,iceoryx2=debug")
         .args(["simulate", "--scenario", &scenario("u-shape.toml"), "--duration", "0.2", "--json"])
-        .output()
+        .output_bounded()
         .unwrap();
     assert!(good.status.success() && !String::from_utf8_lossy(&good.stderr).contains("WMR_LOG"));
 }

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 struct Cluster {
@@ -17,7 +18,8 @@ struct Cluster {
 impl Cluster {
     /// None (with the reason printed) where the daemons cannot run.
     fn start(dir: &Path) -> Option<Cluster> {
-        let out = Command::new(repo().join("scripts/slurm/local-cluster.sh")).arg("start").arg(dir).output().unwrap();
+        let out =
+            Command::new(repo().join("scripts/slurm/local-cluster.sh")).arg("start").arg(dir).output_bounded().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
         if out.status.code() == Some(3) {
             eprintln!("SKIPPED: {}", String::from_utf8_lossy(&out.stderr).trim());
@@ -42,7 +44,7 @@ impl Cluster {
     fn drain(&self, bound: Duration) {
         let until = Instant::now() + bound;
         loop {
-            let q = self.cmd("squeue").args(["-h", "-o", "%i %T"]).output().unwrap();
+            let q = self.cmd("squeue").args(["-h", "-o", "%i %T"]).output_bounded().unwrap();
             let q = String::from_utf8_lossy(&q.stdout).to_string();
             if q.trim().is_empty() {
                 return;
@@ -61,7 +63,7 @@ impl Drop for Cluster {
 }
 
 fn supervisor_out(args: &[&str]) -> Vec<u8> {
-    let o = supervisor().args(args).output().unwrap();
+    let o = supervisor().args(args).output_bounded().unwrap();
     assert!(o.status.code().is_some_and(|c| c <= 1), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
     o.stdout
 }
@@ -77,7 +79,7 @@ fn a_sweep_and_a_sil_suite_as_array_jobs_merge_to_the_unsharded_results() {
         if sil_only {
             c.env("WMR_SUITE_SIL_ONLY", "1");
         }
-        c.output().unwrap()
+        c.output_bounded().unwrap()
     };
     let submit = |args: &[&str]| {
         let o = submit_with(args, false);
@@ -121,7 +123,7 @@ fn a_sweep_and_a_sil_suite_as_array_jobs_merge_to_the_unsharded_results() {
     assert_eq!(xml.matches("<testcase ").count(), table(&whole).len() - 1, "one testcase a criterion");
     drop(cluster);
     assert!(!dir.join("cluster").exists(), "the cluster's folder is removed");
-    let left = Command::new("pgrep").args(["-f", dir.join("cluster").to_str().unwrap()]).output().unwrap();
+    let left = Command::new("pgrep").args(["-f", dir.join("cluster").to_str().unwrap()]).output_bounded().unwrap();
     assert!(left.stdout.is_empty(), "daemons left: {}", String::from_utf8_lossy(&left.stdout));
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -148,21 +150,21 @@ fn a_missing_or_doubled_suite_shard_is_refused_by_name() {
     }
     let s0 = dir.join("s0").display().to_string();
     let s1 = dir.join("s1").display().to_string();
-    let o = supervisor().args(["test-merge", &s0]).output().unwrap();
+    let o = supervisor().args(["test-merge", &s0]).output_bounded().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("shard 1/2 is missing"),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let o = supervisor().args(["test-merge", &s0, &s0, &s1]).output().unwrap();
+    let o = supervisor().args(["test-merge", &s0, &s0, &s1]).output_bounded().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("shard 0/2 is given 2 times"),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let o = supervisor().args(["test-merge", &s1, &s0]).output().unwrap();
+    let o = supervisor().args(["test-merge", &s1, &s0]).output_bounded().unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -5,6 +5,8 @@
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// The tests here reap whatever this subreaper adopted: one at a time.
@@ -18,7 +20,7 @@ fn orphan(bin: &str, id: &str) -> i32 {
         bin_dir().join(bin).display(),
         scenario("u-shape.toml")
     );
-    let o = Command::new("sh").args(["-c", &script]).stdin(Stdio::null()).output().unwrap();
+    let o = Command::new("sh").args(["-c", &script]).stdin(Stdio::null()).output_bounded().unwrap();
     String::from_utf8_lossy(&o.stdout).trim().parse().expect("the peer's pid")
 }
 
@@ -116,7 +118,7 @@ fn peers_of_a_killed_supervisor_end_with_their_own_exit_codes() {
     }
     let t0 = Instant::now();
     sup.kill().unwrap();
-    sup.wait().unwrap();
+    sup.wait_bounded().unwrap();
     let mut left = peers.clone();
     while !left.is_empty() {
         let mut st = 0;

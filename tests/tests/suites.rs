@@ -5,6 +5,7 @@
 
 use std::path::Path;
 use std::process::Output;
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 /// (testsuites, tests, failures, errors, skipped, every "classname/name: kind") of a JUnit file,
@@ -26,7 +27,7 @@ for s in xml:
         out["cases"].append(f"{c.classname}/{c.name}: {','.join(kinds) or 'pass'}")
 print(json.dumps(out))
 "#;
-    let out = std::process::Command::new("python3").args(["-c", script]).arg(path).output().expect("python3");
+    let out = std::process::Command::new("python3").args(["-c", script]).arg(path).output_bounded().expect("python3");
     assert!(
         out.status.success(),
         "junitparser (scripts/deps.sh installs it): {}",
@@ -45,7 +46,7 @@ fn test_cmd(suite: &Path, dir: &Path, extra: &[&str]) -> Output {
         .arg(dir.join("junit.xml"))
         .args(["--run-id-prefix", &run_id("st")])
         .args(extra)
-        .output()
+        .output_bounded()
         .unwrap()
 }
 
@@ -171,7 +172,7 @@ fn one_case_in_every_mode_and_a_stall_that_fails_only_in_rt() {
         .arg("--suite")
         .arg(&suite)
         .args(["--case", "tracks through a stall"])
-        .output()
+        .output_bounded()
         .unwrap();
     assert_eq!(chk.status.code(), Some(1), "{}", String::from_utf8_lossy(&chk.stderr));
     let again = verdict_words(&String::from_utf8_lossy(&chk.stdout));

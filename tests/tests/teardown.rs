@@ -9,6 +9,7 @@
 use std::io::BufReader;
 use std::path::Path;
 use std::process::{Child, ChildStderr, Command, Stdio};
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 /// A supervisor run whose stderr the test reads line by line.
@@ -48,7 +49,7 @@ impl Run {
         std::io::Read::read_to_string(&mut self.err, &mut rest).unwrap();
         let mut stdout = String::new();
         std::io::Read::read_to_string(self.child.stdout.as_mut().unwrap(), &mut stdout).unwrap();
-        let status = self.child.wait().unwrap();
+        let status = self.child.wait_bounded().unwrap();
         let rep = serde_json::from_str(&stdout).unwrap_or(serde_json::Value::Null);
         (status.code().unwrap_or(-1), rep, self.seen.clone() + &rest)
     }

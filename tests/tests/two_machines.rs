@@ -6,6 +6,8 @@
 use std::io::{BufRead, BufReader};
 use std::process::Stdio;
 use wmr_hil_tests::pair::{out_dir, Pair};
+use wmr_hil_tests::Bounded;
+use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
 fn report(out: &std::process::Output) -> serde_json::Value {
@@ -19,7 +21,7 @@ fn lockstep_across_the_pair_equals_simulate() {
     let mut p = Pair::new();
     let (id, out) = (run_id("tml"), out_dir("tml"));
     p.start_controller_side(&id, &out, &[]);
-    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "2"]).output().unwrap();
+    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "2"]).output_bounded().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rep = report(&o);
     let sim = simulate(&scenario("u-shape.toml"), "fpp-nftsmc", &["--duration", "2"]);
@@ -62,7 +64,8 @@ fn a_controller_of_the_far_hosts_own_runs_across_the_pair() {
     let (id, out) = (run_id("tmo"), out_dir("tmo"));
     let law = bin_dir().join("examples/custom-law");
     p.start_controller_side_with(&id, &out, &[], &format!("{} --run-id {id}", law.display()));
-    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "1", "--attach-controller"]).output().unwrap();
+    let o =
+        p.supervisor(&id, &out, &["--lockstep", "--duration", "1", "--attach-controller"]).output_bounded().unwrap();
     let rep = report(&o);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(rep["outcome"], "passed");
@@ -96,7 +99,7 @@ fn a_real_time_run_across_the_pair_completes_with_its_report() {
                 "1000000000",
             ],
         )
-        .output()
+        .output_bounded()
         .unwrap();
     let rep = report(&o);
     assert!(o.status.success(), "{}\n{:#}", String::from_utf8_lossy(&o.stderr), rep["timing"]);
@@ -139,7 +142,7 @@ fn cutting_the_link_safe_stops_the_plant_and_the_report_names_the_link() {
         }
         line.clear();
     }
-    let o = sup.wait_with_output().unwrap();
+    let o = sup.wait_with_output_bounded().unwrap();
     assert!(cut, "{seen:?}");
     assert_eq!(o.status.code(), Some(4), "{seen:?}");
     let rep = report(&o);
@@ -163,7 +166,7 @@ fn a_far_controller_that_runs_another_law_is_refused_before_start() {
     let cp = bin_dir().join("controller-proc");
     let far = format!("{} --run-id {id} --scenario {} --controller smc", cp.display(), scenario("u-shape.toml"));
     p.start_controller_side_with(&id, &out, &[], &far);
-    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "1"]).output().unwrap();
+    let o = p.supervisor(&id, &out, &["--lockstep", "--duration", "1"]).output_bounded().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(

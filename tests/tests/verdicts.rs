@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::OnceLock;
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::*;
 
 /// The lockstep run every test here judges (made once, copied by each test that changes it).
@@ -20,7 +21,7 @@ fn folder() -> &'static Path {
             .args(["run", "--lockstep", "--no-plots", "--duration", "3.1", "--run-id", &id, "--out"])
             .arg(&dir)
             .args(["--scenario", &scenario("u-shape.toml")])
-            .output()
+            .output_bounded()
             .unwrap();
         assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
         assert!(residue(&id).is_empty());
@@ -53,7 +54,15 @@ const TRACKS: &str = "duration_s = 3.1\n[[case.expect]]\nsignal = \"/wmr/trackin
                       [[case.expect]]\nmetric = \"peak_torque_nm\"\nmax = 100.0\n";
 
 fn check(dir: &Path, suite: &Path, extra: &[&str]) -> Output {
-    supervisor().arg("check").arg(dir).arg("--suite").arg(suite).args(["--case", "c"]).args(extra).output().unwrap()
+    supervisor()
+        .arg("check")
+        .arg(dir)
+        .arg("--suite")
+        .arg(suite)
+        .args(["--case", "c"])
+        .args(extra)
+        .output_bounded()
+        .unwrap()
 }
 
 fn text(o: &Output) -> String {
@@ -115,7 +124,7 @@ with open(src, "rb") as f, open(dst, "wb") as g:
     w.finish()
 "#;
     let (src, dst) = (dir.join("run.mcap"), dir.join("run2.mcap"));
-    let out = std::process::Command::new("python3").args(["-c", script]).arg(&src).arg(&dst).output().unwrap();
+    let out = std::process::Command::new("python3").args(["-c", script]).arg(&src).arg(&dst).output_bounded().unwrap();
     assert!(
         out.status.success(),
         "python mcap (scripts/deps.sh installs it): {}",
@@ -185,7 +194,7 @@ fn every_mistake_of_a_suite_is_refused_at_once_before_anything_runs() {
         scenario("u-shape.toml")
     );
     std::fs::write(&p, text_).unwrap();
-    let o = supervisor().arg("test").arg(&p).arg("--out").arg(dir.join("suite")).output().unwrap();
+    let o = supervisor().arg("test").arg(&p).arg("--out").arg(dir.join("suite")).output_bounded().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     for key in ["case[0].inject[0]", "case[0].expect[0].signal", "case[0].expect[1].max", "case[1].scenario"] {
@@ -206,7 +215,7 @@ fn every_mistake_of_a_suite_is_refused_at_once_before_anything_runs() {
         .arg(dir.join("s2"))
         .arg("--junit")
         .arg(dir.join("no/j.xml"))
-        .output()
+        .output_bounded()
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!dir.join("s2").exists(), "nothing ran");
@@ -232,7 +241,7 @@ fn a_hung_case_is_stopped_by_its_timeout() {
         .arg("--out")
         .arg(dir.join("suite"))
         .args(["--run-id-prefix", &prefix])
-        .output()
+        .output_bounded()
         .unwrap();
     let t = text(&o);
     assert_eq!(o.status.code(), Some(9), "{t}");
@@ -258,7 +267,7 @@ fn a_crafted_report_json_value_runs_no_script_in_report_html() {
     }
     r["timing"]["deadline_misses"]["total"] = bad.into();
     std::fs::write(&p, serde_json::to_string(&r).unwrap()).unwrap();
-    let o = supervisor().arg("report").arg(&dir).output().unwrap();
+    let o = supervisor().arg("report").arg(&dir).output_bounded().unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let rendered = browser::render(&dir.join("report.html"));
     assert!(!rendered.dom.contains("data-pwned=\""), "an injected script ran");
