@@ -5,7 +5,7 @@
 # tests use: iproute2 and util-linux (the two-machines tests: ip netns, unshare), Slurm and munge
 # (the cluster test), Chromium (the pages' test, headless), iceoryx2's Python binding, the MCAP
 # Python reader, junitparser, FMPy and pythonfmu (the FMU tests' independent importer, validator
-# and exporter). Idempotent; needs root (or sudo) only when something is missing. cyclictest
+# and exporter), and gdb (the stacks of a test's command that ran past its bound). Idempotent; needs root (or sudo) only when something is missing. cyclictest
 # (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 # --tests: also what only the test suite uses (scripts/test.sh and CI pass it; main.sh does not)
@@ -30,6 +30,8 @@ if [ "$tests" = 1 ]; then
   command -v munged >/dev/null 2>&1 || need+=(munge)
   # the pages' test: report.html and suite.html opened by a real browser, headless, offline
   command -v chromium >/dev/null 2>&1 || need+=(chromium)
+  # a test's command that runs past its bound (tests/src/bounded.rs) is reported with its stacks
+  command -v gdb >/dev/null 2>&1 || need+=(gdb)
 fi
 if [ ${#need[@]} -gt 0 ]; then
   # one line of what and why; apt's own output goes to a log, shown in full only on a failure
