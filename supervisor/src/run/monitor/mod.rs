@@ -458,7 +458,14 @@ pub fn drive(
     let mut seen_ctrl = Seen::default();
     let peers = Peers { ports: &ports, svc: &svc, hb: &mut hb, plant: &mut plant, ctrl: &mut ctrl };
     let exp = crate::run::settings::expected(scn, a.controller);
-    if let Connected::Interrupted(missing) = connect(peers, scn, &exp, stop, &mut seen_plant, &mut seen_ctrl)? {
+    let connected = match connect(peers, scn, &exp, stop, &mut seen_plant, &mut seen_ctrl) {
+        Ok(c) => c,
+        Err(f) => {
+            leave_before_start(&mut plant, &mut ctrl);
+            return Err(f);
+        }
+    };
+    if let Connected::Interrupted(missing) = connected {
         // nothing ran: the report says so, and the children are reaped on the way out
         crate::say!("supervisor: interrupted while connecting; still missing: {}", missing.join(", "));
         info.run_end = Some(Monitor::interrupted_connecting(now_ns()));
@@ -510,6 +517,19 @@ pub fn drive(
     teardown(ends, &mut col, faults, &mut ports, scn, info, retries_n);
     hb.beat(phase::DONE);
     Ok(col)
+}
+
+/// A run that ends before START (a mismatch, a peer that exited, the connect timeout): the
+/// peers still running are asked to go (SIGTERM) and given [`CHILD_EXIT_WAIT_MS`] to leave their
+/// services whole before they are killed. A peer killed in the middle of opening its services
+/// leaves its half-registered ports for the sweep to clean (a node that died mid-set-up).
+fn leave_before_start(plant: &mut Option<ChildProc>, ctrl: &mut Option<ChildProc>) {
+    for c in plant.iter_mut().chain(ctrl.iter_mut()) {
+        if c.poll().is_none() {
+            signal(c.pid(), libc::SIGTERM);
+        }
+    }
+    crate::run::launch::finish_all(ctrl.iter_mut().chain(plant.as_mut()), CHILD_EXIT_WAIT_MS);
 }
 
 /// `--fmu FILE --map MAP` for a child, when the run gives them.
