@@ -7,7 +7,8 @@
 //! the IPC services and the real-time set-up first (each may fail, and nothing is armed yet);
 //! then start-up arms the axes (closed-loop torque control) and at once hands them to the one
 //! owner of the armed state ([`OdriveDrive`]), which feeds their watchdogs while READY and
-//! through the START lead and idles them on every exit; a panic writes Estop to the ports.
+//! through the START lead and idles them on every exit; a panic or a fatal signal writes Estop
+//! to the ports, twice, and nothing after it (`drive_bridge::bus::crash`).
 //!
 //! Exit codes: 0 run done (or stopped before START), 2 bad configuration (including a bus load
 //! over 80 %), 3 start-up refused (an axis did not reach CLOSED_LOOP_CONTROL without error),
@@ -23,7 +24,7 @@ use contract::alloc_count::CountingAlloc;
 use contract::endpoint::{describe_fault, IpcPlantTransport, MonotonicClock, NoStart, PlantEndpoint, Summary};
 use contract::ipc::{self, Services};
 use contract::{role, rt, Status};
-use drive_bridge::bus::{port, AxisShared, Bus};
+use drive_bridge::bus::{crash, AxisShared, Bus};
 use drive_bridge::config::{BridgeConfig, MAX_BUS_LOAD};
 use drive_bridge::drive::{Axis, OdriveDrive, RunLimits};
 use drive_bridge::odometry::Geometry;
@@ -52,6 +53,9 @@ struct Args {
     /// changed; prints percentiles and exits.
     #[arg(long)]
     probe_round_trip: Option<usize>,
+    /// Test hook: die at a tick of the run (`panic@TICK`, `abort@TICK`), to show the crash path.
+    #[arg(long, hide = true)]
+    test_crash: Option<drive_bridge::bus::crash::TestCrash>,
 }
 
 /// The exit code of a run that ended on a drive fault (as the supervisor's).
@@ -97,8 +101,12 @@ fn run() -> Result<u8> {
     let scn = Scenario::load(&a.peer.scenario)?;
     let cfg = BridgeConfig::load(&a.config)?;
     check_bus_loads(&cfg, &a.config, scn.sim.step_s)?;
-    // from the first open port on, a panic Estops every axis straight through the ports
-    port::install_panic_estop();
+    // from the first open port on, a panic or a fatal signal Estops every axis straight through
+    // the ports, and nothing is sent after it
+    let refused = crash::install();
+    if !refused.is_empty() {
+        peer::say!("drive-bridge: warning: no crash-path handler for signals {refused:?}: they would end the bridge without an Estop");
+    }
     let mut o = open(&a, &cfg, &scn)?;
     peer::say!(
         "drive-bridge: firmware {} (CAN Simple of ODrive {})",
@@ -126,7 +134,7 @@ fn run() -> Result<u8> {
         startup::idle_all(&mut o.buses, &o.axes);
         return r.map(|()| 0);
     }
-    serve(&cfg, &scn, o, &stop)
+    serve(&cfg, &scn, o, &stop, a.test_crash)
 }
 
 /// Buses, IPC services and the real-time set-up: everything that can fail or take long,
@@ -179,7 +187,13 @@ fn open(a: &Args, cfg: &BridgeConfig, scn: &Scenario) -> Result<Opened> {
 
 /// The armed axes as the plant endpoint's drive: READY until START (the watchdogs fed), the
 /// run, and the exit code of how it ended.
-fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Result<u8> {
+fn serve(
+    cfg: &BridgeConfig,
+    scn: &Scenario,
+    o: Opened,
+    stop: &AtomicBool,
+    test_crash: Option<crash::TestCrash>,
+) -> Result<u8> {
     let r = &scn.robot;
     let geo = Geometry {
         wheel_radius_m: r.r_m,
@@ -190,8 +204,9 @@ fn serve(cfg: &BridgeConfig, scn: &Scenario, o: Opened, stop: &AtomicBool) -> Re
     let fw_label = cfg.firmware().label();
     // the armed state's one owner, from here to the last frame (its Drop idles every axis)
     let run = RunLimits { h_s: scn.sim.step_s, max_torque_nm: scn.rig.max_torque_nm };
-    let mut drive =
-        OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg, run).with_telemetry(o.telemetry);
+    let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg, run)
+        .with_telemetry(o.telemetry)
+        .with_test_crash(test_crash);
     drive.zero_odometry();
     let pcfg = peer::plant_config(scn);
     let status = Status {

@@ -84,6 +84,12 @@ struct Args {
     /// (a Ctrl-C while the robot moves) without a sleep.
     #[arg(long, value_name = "SECONDS")]
     mark_at: Option<f64>,
+    /// Write every frame the host puts on the buses to FILE, one line each, in bus order as
+    /// they arrive (`bus B node N cmd 0xCC WORDS`), written out after every read: what a bus
+    /// analyser on the host's side would log (the crash-path tests read the frames after an
+    /// Estop).
+    #[arg(long, value_name = "FILE")]
+    host_log: Option<PathBuf>,
 }
 
 fn parse_firmware(s: &str) -> Result<Firmware, String> {
@@ -114,6 +120,8 @@ struct Buses {
     held: Vec<Option<Held>>,
     /// The adapters drop the host's frames queued with a `C` (fault `close-drops`).
     close_drops: bool,
+    /// `--host-log`: every host frame on the bus.
+    host_log: Option<std::io::BufWriter<std::fs::File>>,
 }
 
 /// A backlog in an adapter: the bytes for the host, handed over every `every_ticks`.
@@ -178,12 +186,18 @@ impl Buses {
                     self.trace.frame(bi, "host→drive", &f, now);
                     host_bits[bi] += u64::from(frame_bits(if f.rtr { 0 } else { f.len }));
                     let m = decode(fw, &f);
+                    if let Some(w) = self.host_log.as_mut() {
+                        let _ = writeln!(w, "bus {bi} node {} cmd 0x{:02X} {}", f.node(), f.cmd(), m.words(fw));
+                    }
                     for x in axes.iter_mut().filter(|x| x.bus == bi && x.node == f.node()) {
                         if let Some(line) = x.handle(&m, now) {
                             let [t, u, r] = truth;
                             println!("drive-sim: {line} [truth t = {t:.3} s, u = {u:+.4} m/s, r = {r:+.4} rad/s]");
                         }
                     }
+                }
+                if let Some(w) = self.host_log.as_mut() {
+                    let _ = w.flush();
                 }
             }
         }
@@ -485,6 +499,12 @@ fn main() -> Result<()> {
         held: ptys.iter().map(|_| None).collect(),
         close_drops: faults.iter().any(|f| f.close_drops),
         trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
+        host_log: match &a.host_log {
+            Some(p) => Some(std::io::BufWriter::new(
+                std::fs::File::create(p).with_context(|| format!("--host-log {}", p.display()))?,
+            )),
+            None => None,
+        },
         ptys,
     };
     let mut sent = Sent::default();

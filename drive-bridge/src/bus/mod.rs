@@ -9,6 +9,7 @@
 //! latched fault or stop also bumps the bus's epoch: torque frames queued before it are
 //! discarded by the send thread, so no stale torque reaches a drive after its Estop.
 
+pub mod crash;
 pub mod port;
 pub mod shared;
 
@@ -41,6 +42,8 @@ pub struct BusCounters {
     pub read_errors: AtomicU64,
     /// Torque frames discarded by the send thread: queued before a latched fault or stop.
     pub discarded_stale: AtomicU64,
+    /// Frames never written because the crash path had begun ([`crash::GATE`]).
+    pub suppressed_after_estop: AtomicU64,
     /// The most bytes found still waiting in the serial port after a read, since the tick
     /// last took it (SLCAN only: a backlog on the host side of the adapter).
     pub pending_max_bytes: AtomicU64,
@@ -75,6 +78,13 @@ pub enum BusError {
         device: String,
         #[source]
         source: std::io::Error,
+    },
+    #[error("bus `{bus}`: the crash path's Estop cannot be set up for {device}")]
+    Crash {
+        bus: String,
+        device: String,
+        #[source]
+        source: crash::RegisterError,
     },
 }
 
@@ -119,7 +129,7 @@ fn lanes(epoch: &Arc<AtomicU32>) -> (Senders, Lanes) {
 
 impl Bus {
     /// Opens the transport of `cfg`; `axes` are (node id, shared feedback) of the axes on it.
-    /// The port is registered for the panic hook's Estop ([`port::estop_now`]).
+    /// The port is registered for the crash path's Estop ([`crash::estop_now`]).
     pub fn open(cfg: &BusConfig, fw: Firmware, axes: Vec<(u8, Arc<AxisShared>)>) -> Result<Bus, BusError> {
         let nodes: Vec<u8> = axes.iter().map(|(n, _)| *n).collect();
         let (reader, writer) = open_port(cfg, &nodes)?;
@@ -150,11 +160,21 @@ impl Bus {
     /// A bus whose send thread writes through `write` (a test's recorder) and that has no
     /// receive thread.
     pub fn with_writer(name: &str, write: impl FnMut(&Frame) -> bool + Send + 'static) -> Bus {
+        Bus::with_writer_and_gate(name, write, &crash::GATE)
+    }
+
+    /// [`Bus::with_writer`] behind a gate of the test's own (closing the process's gate would
+    /// close every test's bus).
+    pub fn with_writer_and_gate(
+        name: &str,
+        write: impl FnMut(&Frame) -> bool + Send + 'static,
+        gate: &'static crash::Gate,
+    ) -> Bus {
         let counters = Arc::new(BusCounters::default());
         let epoch = Arc::new(AtomicU32::new(0));
         let (tx, rx) = lanes(&epoch);
         let c = counters.clone();
-        let t_tx = std::thread::spawn(move || port::transmit_with(write, rx, c));
+        let t_tx = std::thread::spawn(move || port::transmit_with(gate, write, rx, c));
         Bus {
             name: name.into(),
             tx: Some(tx),
@@ -300,9 +320,12 @@ impl TestLanes {
 /// The transport of `cfg`, as the receive thread's and the send thread's ends.
 fn open_port(cfg: &BusConfig, nodes: &[u8]) -> Result<(Port, Port), BusError> {
     let serial_err = |source| BusError::Serial { bus: cfg.name.clone(), device: cfg.device.clone(), source };
-    let estop_err = |source| BusError::Init { bus: cfg.name.clone(), device: cfg.device.clone(), source };
+    let crash_err = |source| BusError::Crash { bus: cfg.name.clone(), device: cfg.device.clone(), source };
     match cfg.transport {
         Transport::Slcan => {
+            // the crash path's own descriptor first: the serial port's exclusive mode refuses a
+            // second open (but root's) once it is open
+            crash::register_tty(&cfg.device, nodes).map_err(crash_err)?;
             let mut p = serialport::new(&cfg.device, 115_200)
                 .timeout(Duration::from_millis(5))
                 .open_native()
@@ -314,7 +337,6 @@ fn open_port(cfg: &BusConfig, nodes: &[u8]) -> Result<(Port, Port), BusError> {
                 device: cfg.device.clone(),
                 source,
             })?;
-            port::register_estop(p.as_raw_fd(), false, nodes).map_err(estop_err)?;
             let r = serialport::SerialPort::try_clone(&p).map_err(serial_err)?;
             Ok((Port::Serial(r), Port::Serial(Box::new(p))))
         }
@@ -326,7 +348,7 @@ fn open_port(cfg: &BusConfig, nodes: &[u8]) -> Result<(Port, Port), BusError> {
                 source,
             })?;
             let _ = s.set_read_timeout(Duration::from_millis(5));
-            port::register_estop(s.as_raw_fd(), true, nodes).map_err(estop_err)?;
+            crash::register_socket(s.as_raw_fd(), nodes).map_err(crash_err)?;
             let s = Arc::new(s);
             Ok((Port::Socket(s.clone()), Port::Socket(s)))
         }
@@ -457,8 +479,10 @@ mod tests {
         let mut fds = [0i32; 2];
         // SAFETY: a pipe of our own; both ends closed below.
         assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
-        port::register_estop(fds[1], false, &[4, 5]).unwrap();
-        assert!(port::estop_now() >= 2);
+        crash::register_fd(fds[1], &[4, 5]).unwrap();
+        // one round, as the crash path writes it (estop_now would close this process's gate,
+        // which the other tests' send threads share)
+        assert!(crash::estop_round() >= 2);
         let mut buf = [0u8; 256];
         // SAFETY: reads into our buffer from our pipe.
         let n = unsafe { libc::read(fds[0], buf.as_mut_ptr().cast(), buf.len()) };

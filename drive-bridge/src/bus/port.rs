@@ -1,18 +1,18 @@
 //! The two threads of a bus and what they touch: the receive loop (SLCAN lines or SocketCAN
-//! frames → [`deliver`]), the send loop (the priority lane first, then the torque lane, whose
-//! frames from before a latched stop are discarded), and the panic path: Estop frames written
-//! straight to each port from the panic hook, with no queue and no thread in between.
+//! frames → [`deliver`]) and the send loop (the priority lane first, then the torque lane, whose
+//! frames from before a latched stop are discarded; nothing once the crash path has begun,
+//! [`super::crash`]).
 
+use super::crash::{Gate, GATE};
 use super::shared::{deliver, AxisShared};
 use super::BusCounters;
-use crate::cansimple::{self, Firmware, Frame};
+use crate::cansimple::{Firmware, Frame};
 use crate::slcan;
 use contract::rt::now_ns;
 use std::io::Read;
-use std::os::fd::RawFd;
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
 use std::sync::atomic::{AtomicBool, AtomicU32};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::Arc;
 use std::time::Duration;
 
 pub(super) enum Port {
@@ -66,9 +66,14 @@ pub(super) fn next_frame(l: &mut Lanes, c: &BusCounters) -> Option<Frame> {
 }
 
 /// The send loop over any writer (a port, or a test's recorder): every frame of the lanes in
-/// order, counted as written or failed.
-pub(super) fn transmit_with(mut write: impl FnMut(&Frame) -> bool, mut lanes: Lanes, c: Arc<BusCounters>) {
+/// order, counted as written or failed. Once the crash path has closed `gate`, nothing more is
+/// written: the frames still queued are drained and counted as suppressed.
+pub(super) fn transmit_with(gate: &Gate, mut write: impl FnMut(&Frame) -> bool, mut lanes: Lanes, c: Arc<BusCounters>) {
     while let Some(f) = next_frame(&mut lanes, &c) {
+        let Some(_writing) = gate.begin_write() else {
+            c.suppressed_after_estop.fetch_add(1, Relaxed);
+            continue;
+        };
         if write(&f) {
             c.frames_tx.fetch_add(1, Relaxed);
         } else {
@@ -80,18 +85,28 @@ pub(super) fn transmit_with(mut write: impl FnMut(&Frame) -> bool, mut lanes: La
 pub(super) fn transmit(port: Port, lanes: Lanes, c: Arc<BusCounters>) {
     match port {
         Port::Serial(mut p) => {
-            let mut out = [0u8; 22];
+            // led by `\r` when the line before was cut (a write timed out part way): the
+            // adapter drops the broken line instead of reading it into the next frame
+            let (mut line, mut out) = ([0u8; 23], [0u8; 22]);
+            let mut dirty = false;
             transmit_with(
+                &GATE,
                 |f| {
+                    let lead = usize::from(dirty);
+                    line[0] = b'\r';
                     let n = slcan::encode(f, &mut out);
-                    p.write_all(&out[..n]).is_ok()
+                    line[1..=n].copy_from_slice(&out[..n]);
+                    dirty = p.write_all(&line[1 - lead..=n]).is_err();
+                    !dirty
                 },
                 lanes,
                 c,
             );
-            let _ = p.write_all(b"C\r");
+            if let Some(_writing) = GATE.begin_write() {
+                let _ = p.write_all(if dirty { b"\rC\r".as_slice() } else { b"C\r".as_slice() });
+            }
         }
-        Port::Socket(s) => transmit_with(|f| write_socket_frame(&s, f), lanes, c),
+        Port::Socket(s) => transmit_with(&GATE, |f| write_socket_frame(&s, f), lanes, c),
     }
 }
 
@@ -190,81 +205,4 @@ fn receive_socket(
             }
         }
     }
-}
-
-/// The bytes that Estop every axis of one port, ready to write from the panic hook: a port's
-/// own descriptor (a dup, never closed, so its number is never reused) and one write per frame.
-struct EstopTarget {
-    fd: RawFd,
-    /// One buffer per write: an SLCAN line (led by `\r`, which ends whatever half line the send
-    /// thread left) or a SocketCAN `struct can_frame`.
-    writes: Vec<Vec<u8>>,
-}
-
-fn targets() -> &'static Mutex<Vec<EstopTarget>> {
-    static T: OnceLock<Mutex<Vec<EstopTarget>>> = OnceLock::new();
-    T.get_or_init(|| Mutex::new(Vec::new()))
-}
-
-/// Registers the Estop frames of `nodes` on the port `fd` (duplicated here) for the panic hook.
-pub(super) fn register_estop(fd: RawFd, socket: bool, nodes: &[u8]) -> std::io::Result<()> {
-    // SAFETY: dup of a descriptor the caller holds open; the copy is ours and never closed.
-    let dup = unsafe { libc::fcntl(fd, libc::F_DUPFD_CLOEXEC, 0) };
-    if dup < 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    let writes = nodes
-        .iter()
-        .map(|&n| {
-            let f = cansimple::estop(n);
-            if socket {
-                can_frame_bytes(&f)
-            } else {
-                let mut out = [0u8; 22];
-                let len = slcan::encode(&f, &mut out);
-                [b"\r".as_slice(), &out[..len]].concat()
-            }
-        })
-        .collect();
-    targets().lock().unwrap_or_else(|p| p.into_inner()).push(EstopTarget { fd: dup, writes });
-    Ok(())
-}
-
-/// Linux's `struct can_frame` of a standard data frame: id, length, three bytes of padding and
-/// reserved fields, eight data bytes.
-fn can_frame_bytes(f: &Frame) -> Vec<u8> {
-    let mut b = vec![0u8; 16];
-    b[..4].copy_from_slice(&u32::from(f.id).to_ne_bytes());
-    b[4] = f.len;
-    b[8..8 + usize::from(f.len)].copy_from_slice(&f.data[..usize::from(f.len)]);
-    b
-}
-
-/// Writes every registered Estop frame to its port at once (from the panic hook: no queue, no
-/// thread, no allocation). Each is one write(2), which a tty or a CAN socket never interleaves
-/// with the send thread's own writes. Returns the frames written.
-pub fn estop_now() -> usize {
-    // try_lock: a panic while registering must not deadlock its own hook
-    let Ok(t) = targets().try_lock() else { return 0 };
-    let mut n = 0;
-    for target in t.iter() {
-        for w in &target.writes {
-            // SAFETY: our own descriptor and a buffer we own.
-            if unsafe { libc::write(target.fd, w.as_ptr().cast(), w.len()) } == w.len() as isize {
-                n += 1;
-            }
-        }
-    }
-    n
-}
-
-/// Installs the panic hook that Estops every registered axis before the process ends (release
-/// builds abort on panic: no Drop runs, so nothing else would disarm the drives).
-pub fn install_panic_estop() {
-    let previous = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        let n = estop_now();
-        peer::say!("drive-bridge: panic: Estop written to the ports ({n} frames)");
-        previous(info);
-    }));
 }

@@ -11,7 +11,7 @@
 //! The armed state has one owner: this value. Built right after start-up armed the axes, its
 //! `shutdown` (zero torque and IDLE on the priority lane, flushed) runs on every exit: from the
 //! endpoint, and from Drop on an error path or an unwinding panic. An aborting panic (release
-//! builds) is covered by the panic hook's Estop ([`crate::bus::port::install_panic_estop`]).
+//! builds) is covered by the crash path's Estop ([`crate::bus::crash`]).
 //!
 //! On a fault of an axis, a 0.6 bridge asks it for Get_Error so that the disarm reason reaches
 //! the record and the report ([`telemetry`]).
@@ -135,6 +135,8 @@ pub struct OdriveDrive {
     telemetry: Option<contract::ipc::Pub<DriveSample>>,
     /// Samples that could not be sent (the service refused a loan or a send).
     pub telemetry_failed: u64,
+    /// The hidden `--test-crash` hook.
+    test_crash: Option<crate::bus::crash::TestCrash>,
 }
 
 fn side_index(s: Side) -> usize {
@@ -200,7 +202,14 @@ impl OdriveDrive {
             shut_down: false,
             telemetry: None,
             telemetry_failed: 0,
+            test_crash: None,
         }
+    }
+
+    /// Test hook: die at a tick of the run ([`crate::bus::crash::TestCrash`]).
+    pub fn with_test_crash(mut self, c: Option<crate::bus::crash::TestCrash>) -> Self {
+        self.test_crash = c;
+        self
     }
 
     /// Publishes drive samples on `p` from now on.
@@ -375,7 +384,10 @@ impl Drive for OdriveDrive {
         })
     }
 
-    fn write(&mut self, _k: u64, _t_s: f64, wheel_nm: [f64; 2]) -> Applied {
+    fn write(&mut self, k: u64, _t_s: f64, wheel_nm: [f64; 2]) -> Applied {
+        if let Some(c) = self.test_crash {
+            c.at(k);
+        }
         let mut applied = Applied::default();
         let gear = self.odo.geo.gear_ratio;
         for i in 0..self.axes.len() {
