@@ -398,10 +398,13 @@ impl Drive for OdriveDrive {
             // limited by the clamp (not by the f32 the frame carries)
             applied.saturated |= want.abs() > self.motor_limit_nm;
             let a = &mut self.axes[i];
-            self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
-            a.last_sent_nm = sent;
+            // a frame that did not fit the lane never reaches the drive, which holds the torque
+            // it was last told: that is what is applied (and counted as the bus's overflow)
+            if self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent)) {
+                a.last_sent_nm = sent;
+            }
             // what the drive was told, back at the wheel
-            applied.wheel_nm[s] += f64::from(sent) * gear * a.direction;
+            applied.wheel_nm[s] += f64::from(a.last_sent_nm) * gear * a.direction;
         }
         self.last_feed_ns = now_ns();
         applied

@@ -496,3 +496,19 @@ fn a_fault_the_endpoint_found_is_an_estop_not_a_brake() {
     assert_eq!(d.fault(), Some(f));
     idle_heartbeats_soon(&d);
 }
+
+/// A torque frame that does not fit the torque lane is neither sent nor applied: the drive
+/// holds what it was last told, and that is what the tick reports as applied.
+#[test]
+fn a_torque_that_does_not_fit_the_lane_is_not_counted_as_applied() {
+    let (mut d, mut rx) = drive();
+    let first = d.write(0, 0.0, [0.2, 0.0]);
+    assert!(first.wheel_nm[0] > 0.0);
+    while d.buses[0].try_send(FILLER) {}
+    let overflow0 = d.buses[0].counters.send_overflow.load(Relaxed);
+    let second = d.write(1, 0.001, [-0.4, 0.0]);
+    assert_eq!(second.wheel_nm, first.wheel_nm, "the lane was full: the torque of before holds");
+    let sent = drain(&mut rx);
+    assert!(!sent.iter().any(|f| *f == cansimple::set_input_torque(0, -0.02)), "never sent");
+    assert_eq!(d.buses[0].counters.send_overflow.load(Relaxed), overflow0 + 2, "both axes' frames counted");
+}
