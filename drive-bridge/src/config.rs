@@ -101,6 +101,9 @@ pub struct AxisConfig {
     pub direction: i8,
 }
 
+/// The most axes a bridge drives (its fault codes and its priority lane are sized for them).
+pub const MAX_AXES: usize = 16;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BridgeConfig {
@@ -241,6 +244,9 @@ impl BridgeConfig {
             let dup = self.axis.iter().filter(|o| o.bus == ax.bus && o.node_id == ax.node_id).count() > 1;
             a.rule(&format!("{i}.node_id"), !dup, ax.node_id, "unique per bus")?;
         }
+        // a fault code keeps the axis's index in 6 bits, 63 meaning the whole drive; the priority
+        // lane holds the stop frames of 16 axes twice over
+        a.rule("count", self.axis.len() <= MAX_AXES, self.axis.len(), "at most 16 [[axis]] tables")?;
         for side in [Side::Left, Side::Right] {
             let n = self.axis.iter().filter(|x| x.side == side).count();
             a.rule(
@@ -424,5 +430,17 @@ mod tests {
         assert!(c.validate("b.toml").unwrap_err().to_string().contains("bus.0.bitrate"));
         let c = cfg(&[("a", 0, Side::Left)], &["a"]);
         assert!(c.validate("b.toml").unwrap_err().to_string().contains("no right axis"));
+    }
+
+    /// 16 axes are taken, a 17th is refused by name (a fault code keeps the axis in 6 bits).
+    #[test]
+    fn more_than_sixteen_axes_are_refused() {
+        let axes: Vec<(&str, u8, Side)> =
+            (0..17u8).map(|n| ("a", n, if n % 2 == 0 { Side::Left } else { Side::Right })).collect();
+        let c = cfg(&axes[..16], &["a"]);
+        assert!(c.validate("b.toml").is_ok(), "{:?}", c.validate("b.toml"));
+        let c = cfg(&axes, &["a"]);
+        let e = c.validate("b.toml").unwrap_err().to_string();
+        assert!(e.contains("axis.count") && e.contains("17") && e.contains("at most 16"), "{e}");
     }
 }
