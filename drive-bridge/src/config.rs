@@ -236,6 +236,11 @@ impl BridgeConfig {
             )?;
             b.rule(&format!("{i}.device"), !bus.device.is_empty(), "\"\"", "a device path or interface name")?;
         }
+        self.validate_axes(file)
+    }
+
+    /// The `[[axis]]` tables: each on a bus, its node id and direction, the count and the sides.
+    fn validate_axes(&self, file: &str) -> Result<(), ConfigError> {
         let a = Checker { file, prefix: "axis" };
         for (i, ax) in self.axis.iter().enumerate() {
             a.rule(&format!("{i}.bus"), self.bus.iter().any(|b| b.name == ax.bus), &ax.bus, "the name of a [[bus]]")?;

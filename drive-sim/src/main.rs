@@ -455,6 +455,17 @@ impl Rates {
     }
 }
 
+/// `--host-log FILE`, created.
+fn host_log(p: &Option<PathBuf>) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
+    p.as_ref()
+        .map(|p| {
+            Ok(std::io::BufWriter::new(
+                std::fs::File::create(p).with_context(|| format!("--host-log {}", p.display()))?,
+            ))
+        })
+        .transpose()
+}
+
 fn main() -> Result<()> {
     let mut a = Args::parse();
     let stop = Arc::new(AtomicBool::new(false));
@@ -499,12 +510,7 @@ fn main() -> Result<()> {
         held: ptys.iter().map(|_| None).collect(),
         close_drops: faults.iter().any(|f| f.close_drops),
         trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
-        host_log: match &a.host_log {
-            Some(p) => Some(std::io::BufWriter::new(
-                std::fs::File::create(p).with_context(|| format!("--host-log {}", p.display()))?,
-            )),
-            None => None,
-        },
+        host_log: host_log(&a.host_log)?,
         ptys,
     };
     let mut sent = Sent::default();

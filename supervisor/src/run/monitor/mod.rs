@@ -354,18 +354,22 @@ fn signal(pid: u32, sig: i32) {
     unsafe { libc::kill(pid as i32, sig) };
 }
 
-/// The supervisor's subscriber of drive samples, if the service opened (a warning if not).
-fn drive_subscriber(
-    svc: &Result<ipc::PubSub<contract::telemetry::DriveSample>, ipc::IpcError>,
-) -> Option<ipc::Sub<contract::telemetry::DriveSample>> {
-    match svc.as_ref().map(|svc| ipc::subscriber(svc, names::MONITOR_BUFFER, s::DRIVE)) {
-        Ok(Ok(sub)) => Some(sub),
-        Ok(Err(e)) => {
-            crate::say!("supervisor: warning: no drive telemetry: {e}");
-            None
-        }
+/// The supervisor's subscriber of an optional service (drive samples, live injection), if the
+/// service opened: a warning saying `what` is missing if not.
+fn optional_subscriber<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy>(
+    svc: &Result<ipc::PubSub<T>, ipc::IpcError>,
+    buffer: usize,
+    service: &'static str,
+    what: &str,
+) -> Option<ipc::Sub<T>> {
+    let sub = svc
+        .as_ref()
+        .map_err(|e| e.to_string())
+        .and_then(|svc| ipc::subscriber(svc, buffer, service).map_err(|e| e.to_string()));
+    match sub {
+        Ok(sub) => Some(sub),
         Err(e) => {
-            crate::say!("supervisor: warning: no drive telemetry: {e}");
+            crate::say!("supervisor: warning: no {what}: {e}");
             None
         }
     }
@@ -428,27 +432,16 @@ pub fn drive(
     // the drive-telemetry service, for as long as this scope (a plant without drives never
     // publishes on it)
     let drive_svc = ipc::drive_service(&node, "supervisor");
-    ports.drive_sub = drive_subscriber(&drive_svc);
+    ports.drive_sub = optional_subscriber(&drive_svc, names::MONITOR_BUFFER, s::DRIVE, "drive telemetry");
     // the run's inject service lives as long as this scope (the node owns it); a rig without it
     // still runs, and says why on stderr
     let inject_svc = ipc::inject_service(&node, true);
-    match &inject_svc {
-        Ok(svc) => match ipc::subscriber(svc, 16, s::INJECT) {
-            Ok(sub) => ports.inject_sub = Some(sub),
-            Err(e) => crate::say!("supervisor: warning: no live injection: {e}"),
-        },
-        Err(e) => crate::say!("supervisor: warning: no live injection: {e}"),
-    }
+    ports.inject_sub = optional_subscriber(&inject_svc, 16, s::INJECT, "live injection");
     let mut retries_n = 0u64;
     let retries = &mut retries_n;
 
     let (mut plant, mut ctrl) = spawn_peers(a, scn, resolved, run_id)?;
-    // the gateway's link events and summary (JSON lines on its stdout)
-    let link = a
-        .remote_controller
-        .as_ref()
-        .and_then(|_| ctrl.as_mut().and_then(|c| c.child.stdout.take()))
-        .map(crate::run::link::LinkWatch::start);
+    let link = link_watch(a, &mut ctrl);
     info.pids.plant = plant.as_ref().map(|p| p.pid());
     info.pids.controller = ctrl.as_ref().map(|c| c.pid());
 
@@ -517,6 +510,14 @@ pub fn drive(
     teardown(ends, &mut col, faults, &mut ports, scn, info, retries_n);
     hb.beat(phase::DONE);
     Ok(col)
+}
+
+/// The gateway's link events and summary (JSON lines on its stdout), with a remote controller.
+fn link_watch(a: &Args, ctrl: &mut Option<ChildProc>) -> Option<crate::run::link::LinkWatch> {
+    a.remote_controller
+        .as_ref()
+        .and_then(|_| ctrl.as_mut().and_then(|c| c.child.stdout.take()))
+        .map(crate::run::link::LinkWatch::start)
 }
 
 /// A run that ends before START (a mismatch, a peer that exited, the connect timeout): the
