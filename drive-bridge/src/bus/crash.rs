@@ -132,15 +132,20 @@ pub fn register_tty(device: &str, nodes: &[u8]) -> Result<(), RegisterError> {
     if fd < 0 {
         return Err(open_err(std::io::Error::last_os_error()));
     }
-    let writes = nodes
+    let writes = slcan_estops(nodes);
+    push(Target { fd, socket: false, writes })
+}
+
+/// The SLCAN lines of `nodes`' Estops, each led by `\r` (which ends any half line before it).
+fn slcan_estops(nodes: &[u8]) -> Vec<Vec<u8>> {
+    nodes
         .iter()
         .map(|&n| {
             let mut out = [0u8; 22];
             let len = slcan::encode(&cansimple::estop(n), &mut out);
             [b"\r".as_slice(), &out[..len]].concat()
         })
-        .collect();
-    push(Target { fd, socket: false, writes })
+        .collect()
 }
 
 /// Registers a CAN socket (duplicated here; the copy is never closed) with the Estops of
@@ -158,14 +163,7 @@ pub fn register_socket(fd: RawFd, nodes: &[u8]) -> Result<(), RegisterError> {
 /// Registers an already open descriptor written as an SLCAN line (tests: a pipe).
 #[cfg(test)]
 pub fn register_fd(fd: RawFd, nodes: &[u8]) -> Result<(), RegisterError> {
-    let writes = nodes
-        .iter()
-        .map(|&n| {
-            let mut out = [0u8; 22];
-            let len = slcan::encode(&cansimple::estop(n), &mut out);
-            [b"\r".as_slice(), &out[..len]].concat()
-        })
-        .collect();
+    let writes = slcan_estops(nodes);
     push(Target { fd, socket: false, writes })
 }
 
