@@ -49,6 +49,20 @@ pub struct DriveConfig {
     /// Armed and READY with no START this long: every axis IDLE and the bridge exits (4) [ms].
     #[serde(default = "minute")]
     pub ready_timeout_ms: u64,
+    /// The drives' own watchdog timeout as set on them (`axis.config.watchdog_timeout`) [ms]:
+    /// required unless `allow_no_watchdog` ([`crate::watchdog`]).
+    #[serde(default)]
+    pub watchdog_timeout_ms: Option<u64>,
+    /// Arm drives without a watchdog as stated (a bench drive without one): said at start-up.
+    #[serde(default)]
+    pub allow_no_watchdog: bool,
+    /// 0.6: the endpoint id of `axis0.config.enable_watchdog` in the drives' firmware's
+    /// `flat_endpoints.json` (start-up reads it over RxSdo).
+    #[serde(default)]
+    pub sdo_enable_watchdog_id: Option<u16>,
+    /// 0.6: the endpoint id of `axis0.config.watchdog_timeout`, from the same file.
+    #[serde(default)]
+    pub sdo_watchdog_timeout_id: Option<u16>,
 }
 
 fn one() -> u64 {
@@ -214,6 +228,7 @@ impl BridgeConfig {
             self.drive.ready_timeout_ms,
             "100 ≤ value ≤ 3600000",
         )?;
+        self.validate_watchdog(file)?;
         let b = Checker { file, prefix: "bus" };
         b.rule("name", !self.bus.is_empty(), "(none)", "at least one [[bus]]")?;
         for (i, bus) in self.bus.iter().enumerate() {
@@ -237,6 +252,39 @@ impl BridgeConfig {
             b.rule(&format!("{i}.device"), !bus.device.is_empty(), "\"\"", "a device path or interface name")?;
         }
         self.validate_axes(file)
+    }
+
+    /// The drives' watchdog as the config states it ([`crate::watchdog`]).
+    fn validate_watchdog(&self, file: &str) -> Result<(), ConfigError> {
+        let d = Checker { file, prefix: "drive" };
+        let dr = &self.drive;
+        match dr.watchdog_timeout_ms {
+            // longer than the 10 ms the bridge feeds the drives at while READY
+            Some(ms) => d.rule("watchdog_timeout_ms", (20..=1000).contains(&ms), ms, "20 ≤ value ≤ 1000")?,
+            None => d.rule(
+                "watchdog_timeout_ms",
+                dr.allow_no_watchdog,
+                "(missing)",
+                "the drives' axis.config.watchdog_timeout in ms (20 to 1000), or allow_no_watchdog = true for a bench drive without one",
+            )?,
+        }
+        let ids = [
+            ("sdo_enable_watchdog_id", dr.sdo_enable_watchdog_id),
+            ("sdo_watchdog_timeout_id", dr.sdo_watchdog_timeout_id),
+        ];
+        for ((key, v), (other, o)) in ids.iter().zip(ids.iter().rev()) {
+            if let Some(v) = v {
+                d.rule(
+                    key,
+                    dr.firmware == Some(Firmware::V0_6),
+                    v,
+                    "absent with firmware = \"0.5.6\" (no endpoint reads over CAN Simple)",
+                )?;
+                d.rule(key, o.is_some(), v, &format!("given with {other}: both ids or neither"))?;
+                d.rule(key, *o != Some(*v), v, &format!("another id than {other}'s"))?;
+            }
+        }
+        Ok(())
     }
 
     /// The `[[axis]]` tables: each on a bus, its node id and direction, the count and the sides.
@@ -323,6 +371,10 @@ mod tests {
                 gear_ratio: 10.0,
                 motor_torque_limit_nm: 1.0,
                 ready_timeout_ms: 60_000,
+                watchdog_timeout_ms: Some(50),
+                allow_no_watchdog: false,
+                sdo_enable_watchdog_id: None,
+                sdo_watchdog_timeout_id: None,
                 feedback_timeout_ms: 5,
                 startup_timeout_ms: 2000,
                 encoder_rate_ms: 1,
@@ -435,6 +487,30 @@ mod tests {
         assert!(c.validate("b.toml").unwrap_err().to_string().contains("bus.0.bitrate"));
         let c = cfg(&[("a", 0, Side::Left)], &["a"]);
         assert!(c.validate("b.toml").unwrap_err().to_string().contains("no right axis"));
+    }
+
+    /// The watchdog is stated (or allowed away, loudly), and its endpoint ids come in pairs, on
+    /// 0.6 only, each named when wrong.
+    #[test]
+    fn the_watchdog_is_stated_and_its_endpoint_ids_come_in_pairs() {
+        let base = cfg(&[("a", 0, Side::Left), ("a", 1, Side::Right)], &["a"]);
+        let err = |c: &BridgeConfig| c.validate("b.toml").unwrap_err().to_string();
+        let mut c = base.clone();
+        c.drive.watchdog_timeout_ms = None;
+        assert!(err(&c).contains("drive.watchdog_timeout_ms") && err(&c).contains("allow_no_watchdog"), "{}", err(&c));
+        c.drive.allow_no_watchdog = true;
+        assert!(c.validate("b.toml").is_ok());
+        c.drive.watchdog_timeout_ms = Some(5);
+        assert!(err(&c).contains("20 ≤ value ≤ 1000"), "{}", err(&c));
+        let mut c = base.clone();
+        c.drive.sdo_enable_watchdog_id = Some(201);
+        assert!(err(&c).contains("drive.sdo_enable_watchdog_id") && err(&c).contains("0.5.6"), "{}", err(&c));
+        c.drive.firmware = Some(Firmware::V0_6);
+        assert!(err(&c).contains("both ids or neither"), "{}", err(&c));
+        c.drive.sdo_watchdog_timeout_id = Some(201);
+        assert!(err(&c).contains("another id than"), "{}", err(&c));
+        c.drive.sdo_watchdog_timeout_id = Some(200);
+        assert!(c.validate("b.toml").is_ok(), "{:?}", c.validate("b.toml"));
     }
 
     /// 16 axes are taken, a 17th is refused by name (a fault code keeps the axis in 6 bits).

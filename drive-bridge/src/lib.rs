@@ -13,3 +13,4 @@ pub mod odometry;
 pub mod slcan;
 pub mod stamped;
 pub mod startup;
+pub mod watchdog;

@@ -116,8 +116,10 @@ fn run() -> Result<u8> {
             drive_bridge::cansimple::Firmware::V0_6 => "S1, Pro, Micro",
         }
     );
-    match startup::start(cfg.firmware(), &mut o.buses, &o.axes, &o.bus_names, cfg.drive.startup_timeout_ms, &stop) {
-        Ok(()) => {}
+    let watchdog = drive_bridge::watchdog::Spec::of(&cfg.drive);
+    let (buses, axes, names) = (&mut o.buses, &o.axes, &o.bus_names);
+    match startup::start(cfg.firmware(), &watchdog, buses, axes, names, cfg.drive.startup_timeout_ms, &stop) {
+        Ok(watchdog_line) => peer::say!("drive-bridge: {watchdog_line}"),
         Err(StartupError::Interrupted) => {
             startup::idle_all(&mut o.buses, &o.axes);
             peer::say!("drive-bridge: interrupted during start-up: every axis set IDLE");

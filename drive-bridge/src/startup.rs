@@ -5,9 +5,12 @@
 //!    refused, naming the axis and both versions. On 0.5.6 (which does not implement
 //!    Get_Version) the bridge still asks, and an answer is a 0.6 drive on a 0.5.6 config:
 //!    refused the same way.
-//! 2. Set_Controller_Mode(TORQUE_CONTROL, PASSTHROUGH), Clear_Errors (0.6: identify 0),
+//! 2. The drives' watchdog ([`crate::watchdog`]): on 0.6 with the endpoint ids in the config,
+//!    `enable_watchdog` and `watchdog_timeout` read of every axis; an axis without the
+//!    watchdog the config states is refused before anything is armed.
+//! 3. Set_Controller_Mode(TORQUE_CONTROL, PASSTHROUGH), Clear_Errors (0.6: identify 0),
 //!    Set_Input_Torque 0 and Set_Axis_State(CLOSED_LOOP_CONTROL) on every axis.
-//! 3. Wait until every heartbeat sent after the request shows state 8 and no error, and encoder
+//! 4. Wait until every heartbeat sent after the request shows state 8 and no error, and encoder
 //!    estimates flow. Otherwise the bridge refuses to start and says which axis, in which
 //!    state, with which errors by name; on 0.6 also the procedure result and the disarm reason
 //!    (Get_Error is asked of each refused axis).
@@ -152,18 +155,22 @@ fn pending(fw: Firmware, i: usize, a: &Axis, bus_names: &[String], asked: u64) -
 /// end it at the next 5 ms wait; the caller then sets every axis IDLE.
 pub fn start(
     fw: Firmware,
+    watchdog: &crate::watchdog::Spec,
     buses: &mut [Bus],
     axes: &[Axis],
     bus_names: &[String],
     timeout_ms: u64,
     stop: &AtomicBool,
-) -> Result<(), StartupError> {
+) -> Result<String, StartupError> {
     let until = now_ns() + timeout_ms * 1_000_000;
     let with_timeout = |e| match e {
         StartupError::Refused { axes, .. } => StartupError::Refused { timeout_ms, axes },
         other => other,
     };
     check_versions(fw, buses, axes, bus_names, until, stop).map_err(with_timeout)?;
+    // the watchdog before arming: a drive without one is never armed (unless allowed, loudly)
+    let at = |i: usize, a: &Axis| where_(i, a, bus_names);
+    let watchdog_line = crate::watchdog::check(fw, watchdog, buses, axes, at, until, stop).map_err(with_timeout)?;
     for a in axes {
         let b = &mut buses[a.bus];
         b.send(cansimple::set_controller_mode(
@@ -182,7 +189,7 @@ pub fn start(
         let refused: Vec<String> =
             axes.iter().enumerate().filter_map(|(i, a)| pending(fw, i, a, bus_names, asked)).collect();
         if refused.is_empty() {
-            return Ok(());
+            return Ok(watchdog_line);
         }
         if fw == Firmware::V0_6 {
             // an axis that came back in IDLE or with errors: ask why (again while unanswered), so

@@ -50,6 +50,11 @@ pub struct SimAxis {
     pub jitter_phase: bool,
     /// Answers to remote requests, sent with the axis's next frames.
     pub replies: [Option<Frame>; 4],
+    /// The watchdog's timeout [s] (None: disabled, fault `no-watchdog` or `--watchdog-ms 0`).
+    pub watchdog_s: Option<f32>,
+    /// 0.6: the endpoint ids of `enable_watchdog` and `watchdog_timeout` it answers RxSdo reads of
+    /// (the bridge config's; None: it answers none).
+    pub sdo_ids: Option<(u16, u16)>,
 }
 
 /// 0.6 procedure results the emulator uses.
@@ -101,6 +106,8 @@ impl SimAxis {
             jitter: false,
             jitter_phase: false,
             replies: [None; 4],
+            watchdog_s: None,
+            sdo_ids: None,
         }
     }
 
@@ -130,11 +137,26 @@ impl SimAxis {
         self.reply(f);
     }
 
+    /// An RxSdo read: the watchdog's two endpoints answered (as a bool and an f32 of seconds),
+    /// any other id left unanswered.
+    fn sdo_read(&mut self, id: u16) {
+        let Some((enable, timeout)) = self.sdo_ids else { return };
+        let value = if id == enable {
+            u32::from(self.watchdog_s.is_some())
+        } else if id == timeout {
+            self.watchdog_s.unwrap_or(0.0).to_bits()
+        } else {
+            return;
+        };
+        self.reply(cansimple::tx_sdo(self.node, id, value));
+    }
+
     /// A frame addressed to this axis. Returns a line to log, if any.
     pub fn handle(&mut self, m: &Msg, now_ns: u64) -> Option<String> {
         self.last_fed_ns = now_ns;
         match *m {
             Msg::Request { cmd, .. } => self.request(cmd),
+            Msg::SdoRequest { opcode: 0, endpoint_id, .. } => self.sdo_read(endpoint_id),
             Msg::SetInputTorque { motor_nm, .. } => {
                 self.torque_cmd_nm = if motor_nm.is_finite() { motor_nm } else { 0.0 }
             }
@@ -199,15 +221,16 @@ impl SimAxis {
         if self.state != axis_state::CLOSED_LOOP_CONTROL {
             return None;
         }
-        let (bit, what) = if watchdog_ns > 0 && now_ns.saturating_sub(self.last_fed_ns) > watchdog_ns {
-            (names::watchdog_bit(self.fw), "watchdog expired")
-        } else if self.fw == Firmware::V0_6 && self.bus_voltage_v < UNDER_VOLTAGE_V {
-            (names::axis_error::DC_BUS_UNDER_VOLTAGE_0_6, "bus under voltage")
-        } else if self.fw == Firmware::V0_6 && self.fet_temp_c > FET_TRIP_C {
-            (names::axis_error::INVERTER_OVER_TEMP_0_6, "inverter over temperature")
-        } else {
-            return None;
-        };
+        let (bit, what) =
+            if self.watchdog_s.is_some() && watchdog_ns > 0 && now_ns.saturating_sub(self.last_fed_ns) > watchdog_ns {
+                (names::watchdog_bit(self.fw), "watchdog expired")
+            } else if self.fw == Firmware::V0_6 && self.bus_voltage_v < UNDER_VOLTAGE_V {
+                (names::axis_error::DC_BUS_UNDER_VOLTAGE_0_6, "bus under voltage")
+            } else if self.fw == Firmware::V0_6 && self.fet_temp_c > FET_TRIP_C {
+                (names::axis_error::INVERTER_OVER_TEMP_0_6, "inverter over temperature")
+            } else {
+                return None;
+            };
         self.fail(bit);
         Some(format!("node {} {what} (error 0x{bit:X} {}) → IDLE", self.node, names::lowest_error_name(self.fw, bit)))
     }

@@ -22,6 +22,8 @@
 //!   as CANable's slcan firmware does, closing the channel the moment it parses the line;
 //! - `axis=1 jitter`: at standstill the axis's encoder estimate jitters by one count
 //!   (1/8192 rev) a tick, its speed estimate by that count per ms;
+//! - `axis=1 no-watchdog`: the axis's watchdog is disabled (it never trips; on 0.6 an RxSdo read
+//!   of `enable_watchdog` answers False);
 //! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
 
 use anyhow::{bail, Context, Result};
@@ -51,6 +53,8 @@ pub struct Fault {
     pub close_drops: bool,
     /// The axis's encoder jitters by one count at standstill.
     pub jitter: bool,
+    /// The axis has its watchdog disabled (0.6: `enable_watchdog` reads False over RxSdo).
+    pub no_watchdog: bool,
     pub drop_every: u64,
     pub corrupt_every: u64,
     pub done: bool,
@@ -111,10 +115,11 @@ pub fn parse(s: &str, v6: bool) -> Result<Fault> {
             }
             "close-drops" => f.close_drops = true,
             "jitter" => f.jitter = true,
+            "no-watchdog" => f.no_watchdog = true,
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, ignore-idle=N, close-drops, jitter, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, ignore-idle=N, close-drops, jitter, no-watchdog, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
             ),
         }
     }

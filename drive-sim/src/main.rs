@@ -389,9 +389,12 @@ fn sim_axes(
     cfg: &BridgeConfig,
     fw: Firmware,
     version: Version,
-    limit_nm: Option<f32>,
+    (limit_nm, watchdog_ms): (Option<f32>, u64),
     faults: &mut [Fault],
 ) -> Vec<SimAxis> {
+    let sdo_ids = (fw == Firmware::V0_6)
+        .then_some(())
+        .and(cfg.drive.sdo_enable_watchdog_id.zip(cfg.drive.sdo_watchdog_timeout_id));
     let mut axes: Vec<SimAxis> = cfg
         .axis
         .iter()
@@ -399,11 +402,18 @@ fn sim_axes(
             let bus = cfg.bus.iter().position(|b| b.name == x.bus).unwrap_or(0);
             let mut s = SimAxis::new(fw, version, x.node_id, bus, x.side == Side::Left, f64::from(x.direction));
             s.motor_limit_nm = limit_nm.unwrap_or(f32::INFINITY);
+            s.watchdog_s = (watchdog_ms > 0).then(|| watchdog_ms as f32 / 1000.0);
+            s.sdo_ids = sdo_ids;
             s
         })
         .collect();
-    for f in faults.iter_mut().filter(|f| f.refuse || f.unanswered > 0 || f.ignore_idle > 0 || f.jitter) {
+    for f in
+        faults.iter_mut().filter(|f| f.refuse || f.unanswered > 0 || f.ignore_idle > 0 || f.jitter || f.no_watchdog)
+    {
         if let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) {
+            if f.no_watchdog {
+                x.watchdog_s = None;
+            }
             x.refuse_closed_loop |= f.refuse;
             x.unanswered = x.unanswered.max(f.unanswered);
             x.ignore_idle = x.ignore_idle.max(f.ignore_idle);
@@ -484,7 +494,7 @@ fn main() -> Result<()> {
         p.link(&b.device)?;
         println!("drive-sim: bus {}: {} linked at {} ({} bit/s)", b.name, p.slave_path, b.device, b.bitrate);
     }
-    let mut axes = sim_axes(&cfg, fw, version, a.motor_limit_nm, &mut faults);
+    let mut axes = sim_axes(&cfg, fw, version, (a.motor_limit_nm, a.watchdog_ms), &mut faults);
     let injections = scn.physical_injections();
     let dist = WithInjections { base: &scn.disturbance, injections: &injections };
     let mut plant = Plant::new(scn.robot, scn.initial.pose, scn.sim.plant_substeps);

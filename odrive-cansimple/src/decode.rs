@@ -86,6 +86,19 @@ pub enum Msg {
     ClearErrors {
         node: u8,
     },
+    /// 0.6 RxSdo (host → drive): `opcode` 0 reads, 1 writes `value`.
+    SdoRequest {
+        node: u8,
+        opcode: u8,
+        endpoint_id: u16,
+        value: u32,
+    },
+    /// 0.6 TxSdo (drive → host): an endpoint's value.
+    Sdo {
+        node: u8,
+        endpoint_id: u16,
+        value: u32,
+    },
     Other {
         id: u16,
     },
@@ -134,6 +147,15 @@ pub fn decode(fw: Firmware, f: &Frame) -> Msg {
         }
         cmd::SET_INPUT_TORQUE if need(4) => Msg::SetInputTorque { node, motor_nm: f.f32_at(0) },
         cmd::CLEAR_ERRORS => Msg::ClearErrors { node },
+        cmd::RX_SDO if v6 && need(8) => Msg::SdoRequest {
+            node,
+            opcode: f.data[0],
+            endpoint_id: u16::from_le_bytes([f.data[1], f.data[2]]),
+            value: f.u32_at(4),
+        },
+        cmd::TX_SDO if v6 && need(8) => {
+            Msg::Sdo { node, endpoint_id: u16::from_le_bytes([f.data[1], f.data[2]]), value: f.u32_at(4) }
+        }
         _ => Msg::Other { id: f.id },
     }
 }

@@ -90,6 +90,10 @@ pub mod cmd {
     pub const ESTOP: u8 = 0x002;
     /// 0.6: Get_Error (0.5.6: Get_Motor_Error).
     pub const GET_ERROR: u8 = 0x003;
+    /// 0.6: RxSdo, the host reads or writes an endpoint by its id (0.5.6: Get_Encoder_Error).
+    pub const RX_SDO: u8 = 0x004;
+    /// 0.6: TxSdo, the drive's answer to an RxSdo read (0.5.6: Get_Sensorless_Error).
+    pub const TX_SDO: u8 = 0x005;
     pub const SET_AXIS_STATE: u8 = 0x007;
     pub const GET_ENCODER_ESTIMATES: u8 = 0x009;
     pub const SET_CONTROLLER_MODE: u8 = 0x00B;
@@ -141,6 +145,12 @@ pub fn clear_errors(fw: Firmware, node: u8) -> Frame {
 pub fn request(node: u8, cmd: u8) -> Frame {
     Frame::remote(id(node, cmd), 8)
 }
+/// 0.6 RxSdo read of endpoint `endpoint_id` (opcode 0; the id's meaning is the firmware's own,
+/// from its `flat_endpoints.json`).
+pub fn rx_sdo_read(node: u8, endpoint_id: u16) -> Frame {
+    let [lo, hi] = endpoint_id.to_le_bytes();
+    Frame::new(id(node, cmd::RX_SDO), &[0, lo, hi, 0, 0, 0, 0, 0])
+}
 pub fn set_axis_state(node: u8, state: u32) -> Frame {
     Frame::new(id(node, cmd::SET_AXIS_STATE), &padded(&state.to_le_bytes()))
 }
@@ -153,6 +163,13 @@ pub fn set_input_torque(node: u8, motor_nm: f32) -> Frame {
 }
 
 // What the drives send (drive-sim builds these; the bridge only decodes them).
+
+/// 0.6 TxSdo: the value of endpoint `endpoint_id` (a bool in the low byte, a float as its bits).
+pub fn tx_sdo(node: u8, endpoint_id: u16, value: u32) -> Frame {
+    let [lo, hi] = endpoint_id.to_le_bytes();
+    let v = value.to_le_bytes();
+    Frame::new(id(node, cmd::TX_SDO), &[0, lo, hi, 0, v[0], v[1], v[2], v[3]])
+}
 
 /// Heartbeat. On 0.6 byte 5 is the procedure result and byte 6 bit 0 trajectory-done; on 0.5.6
 /// bytes 5–7 are the motor, encoder and controller error flags (sent as 0 here).

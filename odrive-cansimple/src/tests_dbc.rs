@@ -185,6 +185,29 @@ fn the_0_6_signals_sit_where_its_dbc_says() {
     assert_eq!(d.dlc(id(n, cmd::ESTOP)), 0);
 }
 
+/// RxSdo and TxSdo (the endpoint reads of the drives' watchdog at start-up) against the 0.6.10
+/// DBC: opcode, endpoint id and value where it says, 8 bytes; decoded back.
+#[test]
+fn the_sdo_frames_sit_where_the_0_6_dbc_says() {
+    let d = dbc(Firmware::V0_6);
+    let n = 6u8;
+    let f = rx_sdo_read(n, 0x1234);
+    assert_eq!(f.len, d.dlc(f.id));
+    assert_eq!(field(&f, d.sig(n, cmd::RX_SDO, "Opcode")), 0, "read");
+    assert_eq!(field(&f, d.sig(n, cmd::RX_SDO, "Endpoint_ID")), 0x1234);
+    assert_eq!(field(&f, d.sig(n, cmd::RX_SDO, "Value")), 0);
+    let f = tx_sdo(n, 201, 0.05f32.to_bits());
+    assert_eq!(f.len, d.dlc(f.id));
+    assert_eq!(field(&f, d.sig(n, cmd::TX_SDO, "Reserved0")), 0);
+    assert_eq!(field(&f, d.sig(n, cmd::TX_SDO, "Endpoint_ID")), 201);
+    assert_eq!(field(&f, d.sig(n, cmd::TX_SDO, "Value")), u64::from(0.05f32.to_bits()));
+    assert_eq!(decode(Firmware::V0_6, &f), Msg::Sdo { node: n, endpoint_id: 201, value: 0.05f32.to_bits() });
+    let req = decode(Firmware::V0_6, &rx_sdo_read(n, 7));
+    assert_eq!(req, Msg::SdoRequest { node: n, opcode: 0, endpoint_id: 7, value: 0 });
+    // on 0.5.6 the same ids are other messages: never read as an SDO answer
+    assert!(!matches!(decode(Firmware::V0_5_6, &f), Msg::Sdo { .. }));
+}
+
 /// The name tables against the DBCs' value tables: every named bit, both ways.
 #[test]
 fn error_and_state_names_are_the_dbcs() {

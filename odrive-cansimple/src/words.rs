@@ -16,6 +16,10 @@ pub fn cmd_name(fw: Firmware, c: u8) -> &'static str {
         cmd::ESTOP => "Estop",
         cmd::GET_ERROR if v6 => "Get_Error",
         cmd::GET_ERROR => "Get_Motor_Error",
+        cmd::RX_SDO if v6 => "RxSdo",
+        cmd::RX_SDO => "Get_Encoder_Error",
+        cmd::TX_SDO if v6 => "TxSdo",
+        cmd::TX_SDO => "Get_Sensorless_Error",
         cmd::SET_AXIS_STATE => "Set_Axis_State",
         cmd::GET_ENCODER_ESTIMATES => "Get_Encoder_Estimates",
         cmd::SET_CONTROLLER_MODE => "Set_Controller_Mode",
@@ -78,6 +82,13 @@ impl Msg {
             }
             Msg::SetInputTorque { node, motor_nm } => format!("Set_Input_Torque node {node}: {motor_nm:.4} N·m"),
             Msg::ClearErrors { node } => format!("Clear_Errors node {node}"),
+            Msg::SdoRequest { node, opcode, endpoint_id, value } => match opcode {
+                0 => format!("RxSdo node {node}: read endpoint {endpoint_id}"),
+                _ => format!("RxSdo node {node}: write endpoint {endpoint_id} = 0x{value:08X} (opcode {opcode})"),
+            },
+            Msg::Sdo { node, endpoint_id, value } => {
+                format!("TxSdo node {node}: endpoint {endpoint_id} = 0x{value:08X}")
+            }
             Msg::Other { id } => format!("frame 0x{id:03X} (no message of firmware {})", fw.label()),
         }
     }

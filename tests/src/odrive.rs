@@ -43,6 +43,22 @@ pub fn bridge_config(dir: &Path, fw: &str) -> PathBuf {
     p
 }
 
+/// A bridge config for `fw` with `key = value` lines set under `[drive]` (a key already there
+/// is replaced).
+pub fn config_with(dir: &Path, fw: &str, set: &[(&str, &str)]) -> PathBuf {
+    let p = bridge_config(dir, fw);
+    let mut text = std::fs::read_to_string(&p).unwrap();
+    for (k, v) in set {
+        let line = text.lines().find(|l| l.starts_with(&format!("{k} "))).map(str::to_string);
+        text = match line {
+            Some(l) => text.replace(&l, &format!("{k} = {v}")),
+            None => text.replacen("[drive]\n", &format!("[drive]\n{k} = {v}\n"), 1),
+        };
+    }
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
 pub struct Sim {
     pub child: Child,
     /// drive-sim's stdout, line by line, from a reader thread (so every wait has a bound).

@@ -4,27 +4,12 @@
 //! host, IDLE asked by the host, Estop, watchdog expired): no sleeps, no timing thresholds.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+
 use std::process::Child;
 use wmr_hil_tests::odrive::*;
 use wmr_hil_tests::Bounded;
 use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
-
-/// A bridge config for `fw` with `key = value` lines set under `[drive]`.
-fn config_with(dir: &Path, fw: &str, set: &[(&str, &str)]) -> PathBuf {
-    let p = bridge_config(dir, fw);
-    let mut text = std::fs::read_to_string(&p).unwrap();
-    for (k, v) in set {
-        let line = text.lines().find(|l| l.starts_with(&format!("{k} "))).map(str::to_string);
-        text = match line {
-            Some(l) => text.replace(&l, &format!("{k} = {v}")),
-            None => text.replacen("[drive]\n", &format!("[drive]\n{k} = {v}\n"), 1),
-        };
-    }
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 /// Reads the bridge's stderr until a line contains `pat`; returns all it read.
 fn bridge_until(br: &mut Child, pat: &str) -> (BufReader<std::process::ChildStderr>, String) {

@@ -44,6 +44,8 @@ pub struct AxisShared {
     pub bus: Stamped,
     /// 0.6 Get_Temperature: FET, motor [°C].
     pub temperature: Stamped,
+    /// 0.6 TxSdo: the endpoint id, its value (the last answer to an RxSdo read).
+    pub sdo: Stamped,
     /// When the last encoder estimate arrived [ns] (the receive thread's alone).
     encoder_last_ns: AtomicU64,
     /// The longest gap between two encoder estimates since the tick last took it [ns]: a gap
@@ -122,6 +124,7 @@ pub fn deliver(fw: Firmware, f: &Frame, axes: &[(u8, Arc<AxisShared>)], now: u64
         Msg::Torques { target_nm, estimate_nm, .. } => a.torques.store(fl(target_nm, estimate_nm), now),
         Msg::BusVoltageCurrent { voltage_v, current_a, .. } => a.bus.store(fl(voltage_v, current_a), now),
         Msg::Temperature { fet_c, motor_c, .. } => a.temperature.store(fl(fet_c, motor_c), now),
+        Msg::Sdo { endpoint_id, value, .. } => a.sdo.store(join(u32::from(endpoint_id), value), now),
         _ => {}
     }
 }
