@@ -206,7 +206,7 @@ fn serve(
     let fw_label = cfg.firmware().label();
     // the armed state's one owner, from here to the last frame (its Drop idles every axis)
     let run = RunLimits { h_s: scn.sim.step_s, max_torque_nm: scn.rig.max_torque_nm };
-    let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, r.m_kg, run)
+    let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, (r.m_kg, r.iz_kgm2), run)
         .with_telemetry(o.telemetry)
         .with_test_crash(test_crash);
     drive.zero_odometry();
@@ -247,7 +247,12 @@ fn serve(
 fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
     let fault = drive.fault();
     if let Some(f) = fault {
-        peer::say!("drive-bridge: drive fault: {} ({}); Estop sent", describe_fault(f.code), f.what);
+        let estop = if drive.estop_sent() {
+            "Estop sent to every axis"
+        } else {
+            "no Estop went out (the priority lane stayed full): IDLE only"
+        };
+        peer::say!("drive-bridge: drive fault: {} ({}); {estop}", describe_fault(f.code), f.what);
         if let Some(w) = drive.fault_words() {
             peer::say!("drive-bridge: drive fault: {w}");
         }

@@ -50,7 +50,14 @@ fn u_shape_through_the_bridge(fw: &str) {
     );
     let ts = rep["settling_time_s_10mm"].as_f64().unwrap_or_else(|| panic!("{fw}: no settling; {seen}"));
     let ts_ref = sim_ref["settling_time_s_10mm"].as_f64().unwrap();
-    assert!((ts - ts_ref).abs() <= 0.010, "{fw}: t_s 10 mm {ts} against simulate {ts_ref}; {seen}");
+    // a torque discarded late (the loop missed its deadline under load) holds the one before:
+    // the robot then runs on other inputs than simulate's, and only the funnel below holds it
+    let late = rep["timing"]["deadline_misses"]["late_discarded"].as_u64().unwrap_or(0);
+    if late == 0 {
+        assert!((ts - ts_ref).abs() <= 0.010, "{fw}: t_s 10 mm {ts} against simulate {ts_ref}; {seen}");
+    } else {
+        eprintln!("{fw}: {late} torques discarded late: t_s 10 mm {ts} s (simulate {ts_ref} s) not compared");
+    }
     assert!(rep["max_error_to_bound_ratio"].as_f64().unwrap() < 1.0);
     // the truth inside the funnel around the reference, tick by tick
     let trace = csv(&dir.join("run/trace.csv"));
@@ -231,10 +238,15 @@ fn an_encoder_that_turns_nan_mid_run_is_a_drive_fault_of_its_axis_and_never_a_st
 fn an_axis_gone_silent_trips_the_feedback_timeout() {
     let _serial = one_at_a_time();
     for fw in FIRMWARES {
-        let (code, rep, _) = fault_run(fw, "at=2s axis=2 silent");
+        let (code, rep, logs) = fault_run(fw, "at=2s axis=2 silent");
         assert_eq!(code, 7, "{fw}: {rep:#}");
         let what = rep["drive_fault"]["what"].as_str().unwrap();
         assert!(what.contains("axis 2") && what.contains("feedback silent"), "{fw}: {what}");
+        // the silent axis's state is its last heartbeat's, with its age: never a stale
+        // "CLOSED_LOOP_CONTROL" as if it were now; the Estop said as it went
+        assert!(logs.contains("its last heartbeat, ") && logs.contains(" ms ago, said "), "{fw}: {logs}");
+        assert!(!logs.contains("(node 2): state CLOSED_LOOP_CONTROL"), "{fw}: {logs}");
+        assert!(logs.contains("Estop sent to every axis"), "{fw}: {logs}");
     }
 }
 

@@ -16,6 +16,7 @@
 //! On a fault of an axis, a 0.6 bridge asks it for Get_Error so that the disarm reason reaches
 //! the record and the report ([`telemetry`]).
 
+pub mod brake;
 mod judge;
 mod stop;
 mod telemetry;
@@ -104,8 +105,8 @@ pub struct OdriveDrive {
     frozen_bound_ns: u64,
     /// How old the estimates were found when a stale fault was latched [ms] (for the log).
     stale_ms: f64,
-    /// Braking torque per axis, motor side [N·m], and the speed below which it ramps down.
-    brake_motor_nm: f64,
+    /// The safe-stop's brake ([`brake`]).
+    brake: brake::Brake,
     at_rest_mps: f64,
     n_side: [f64; 2],
     bus_errors0: Vec<u64>,
@@ -147,26 +148,29 @@ fn side_index(s: Side) -> usize {
 }
 
 impl OdriveDrive {
-    /// `mass_kg` sizes the braking torque (deceleration × mass over the wheels), within the
-    /// run's `max_torque_nm` per side. Build it as soon as the axes are armed: from then on its
-    /// Drop disarms them.
+    /// `body` (m [kg], I_z [kg·m²]) sizes the brake ([`brake`]: the config's deceleration
+    /// and `BRAKE_ALPHA_RADPS2`), within 95 % of the run's `max_torque_nm` per side. Build it as
+    /// soon as the axes are armed: from then on its Drop disarms them.
     pub fn new(
         cfg: &BridgeConfig,
         buses: Vec<Bus>,
         axes: Vec<Axis>,
         geo: Geometry,
         t_pose: [f64; 3],
-        mass_kg: f64,
+        body: (f64, f64),
         run: RunLimits,
     ) -> Self {
         let n_side = [Side::Left, Side::Right].map(|s| axes.iter().filter(|a| a.side == s).count().max(1) as f64);
-        let n_axes = axes.len().max(1) as f64;
-        // a side's braking torque stays 5 % inside the run's limit (the endpoint refuses an
-        // applied torque beyond it as a drive fault): per axis, the side's share
-        let side_max = n_side[0].max(n_side[1]);
-        let brake_wheel_nm = (mass_kg * cfg.drive.brake_decel_mps2 * geo.wheel_radius_m / n_axes)
-            .min(0.95 * run.max_torque_nm / side_max);
         let d = &cfg.drive;
+        // a side's braking torque stays 5 % inside the run's limit (the endpoint refuses an
+        // applied torque beyond it as a drive fault)
+        let brake = brake::Brake {
+            force_n: body.0 * d.brake_decel_mps2,
+            moment_nm: body.1 * contract::timing::BRAKE_ALPHA_RADPS2,
+            half_track_m: geo.half_track_m,
+            wheel_radius_m: geo.wheel_radius_m,
+            side_max_nm: 0.95 * run.max_torque_nm,
+        };
         let bus_errors0 = buses.iter().map(|b| b.counters.hard_errors()).collect();
         let refusals_seen = buses.iter().map(|b| b.counters.adapter_errors.load(Relaxed)).collect();
         OdriveDrive {
@@ -182,7 +186,7 @@ impl OdriveDrive {
             rx_frames_per_s: cfg.rx_frames_per_s(),
             frozen_bound_ns: FROZEN_ESTIMATES * d.encoder_rate_ms * 1_000_000,
             stale_ms: 0.0,
-            brake_motor_nm: (brake_wheel_nm / geo.gear_ratio).min(d.motor_torque_limit_nm),
+            brake,
             at_rest_mps: d.at_rest_mps,
             n_side,
             bus_errors0,
@@ -255,6 +259,17 @@ impl OdriveDrive {
         if kind == fault_kind::FEEDBACK_STALE {
             return Some(format!("axis {i} (node {}): {} for {:.0} ms", a.node, f.what, self.stale_ms));
         }
+        if matches!(kind, fault_kind::FEEDBACK_SILENT | fault_kind::HEARTBEAT_SILENT | fault_kind::FEEDBACK_INVALID) {
+            // the axis's last heartbeat is from before the fault: its state then, with its age,
+            // never as if it were now
+            let age_ms = now_ns().saturating_sub(a.hb.at_ns) as f64 / 1e6;
+            let last = if a.hb.at_ns == 0 {
+                "no heartbeat ever".to_string()
+            } else {
+                format!("its last heartbeat, {age_ms:.0} ms ago, said {}", axis_state::name(a.hb.state))
+            };
+            return Some(format!("axis {i} (node {}): {}; {last}", a.node, f.what));
+        }
         Some(format!(
             "axis {i} (node {}): state {}, {}",
             a.node,
@@ -279,6 +294,11 @@ impl OdriveDrive {
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<DriveFault> {
         self.fault
+    }
+
+    /// Whether the fault's Estop went out to every axis (the priority lane took it).
+    pub fn estop_sent(&self) -> bool {
+        self.estop_sent
     }
 
     /// How the shutdown ended on the bus (None before it).
@@ -306,6 +326,18 @@ impl OdriveDrive {
 
     fn wheel_speed(&self, a: &Axis) -> f64 {
         self.odo.geo.wheel_mps(f64::from(a.enc.vel_revps), a.direction)
+    }
+
+    /// Each side's brake torque now [N·m at the wheels]: from the sides' mean wheel speeds, the
+    /// body's u and r (left = u + b·r), braked by [`brake::Brake`].
+    fn brake_now(&self) -> [f64; 2] {
+        let mut v = [0.0f64; 2];
+        for a in &self.axes {
+            v[side_index(a.side)] += self.wheel_speed(a) / self.n_side[side_index(a.side)];
+        }
+        let u = 0.5 * (v[0] + v[1]);
+        let r = (v[0] - v[1]) / (2.0 * self.odo.geo.half_track_m);
+        self.brake.wheel_nm(u, r)
     }
 
     /// Queues one frame per axis without waiting; true if every one was queued.
@@ -441,14 +473,15 @@ impl Drive for OdriveDrive {
             }
             return Applied::default();
         }
-        // brake: torque against each wheel's motion (this tick's judged snapshot), ramped down
-        // over the last 0.05 m/s
+        // brake: against the body's u and r (this tick's judged snapshot of the wheels),
+        // each side's share split over its axes
         let mut applied = Applied::default();
         let gear = self.odo.geo.gear_ratio;
+        let side_nm = self.brake_now();
         for i in 0..self.axes.len() {
-            let v = self.wheel_speed(&self.axes[i]);
             let a = &self.axes[i];
-            let sent = self.motor_nm(-(self.brake_motor_nm * (v / 0.05).clamp(-1.0, 1.0)) * a.direction);
+            let s = side_index(a.side);
+            let sent = self.motor_nm(side_nm[s] / self.n_side[s] / gear * a.direction);
             let a = &mut self.axes[i];
             self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
             a.last_sent_nm = sent;

@@ -18,7 +18,7 @@ fn drive() -> (OdriveDrive, TestLanes) {
     let axes = (0..2).map(|n| Axis::new(0, n, Side::Left, 1, Arc::new(AxisShared::default()))).collect();
     let geo = Geometry { wheel_radius_m: 0.1, half_track_m: 0.2, t_ahead_m: 0.1, gear_ratio: 10.0 };
     let run = RunLimits { h_s: 1e-3, max_torque_nm: 1000.0 };
-    let mut d = OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], 10.0, run);
+    let mut d = OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], (10.0, 0.8), run);
     // heartbeats every 10 ms: a test's drive that nothing answers gives up its stop in 38 ms
     d.heartbeat_period_ns = 10_000_000;
     (d, rx)
@@ -105,9 +105,13 @@ fn braking_discards_the_torques_queued_before_the_stop() {
     d.safe_stop(1, 0.001);
     let sent = drain(&mut rx);
     assert_eq!(sent.len(), 2, "{sent:?}");
+    // both axes on the left, forward: the brake of the body's u and r, the left side's share
+    // split over its two axes, motor side
+    let left_nm = d.brake_now()[0];
+    assert!(left_nm < 0.0, "against the motion: {left_nm}");
     for (n, f) in sent.iter().enumerate() {
-        let want = cansimple::set_input_torque(n as u8, -(d.brake_motor_nm as f32));
-        assert_eq!(*f, want, "axis {n}: full brake against a forward wheel");
+        let want = cansimple::set_input_torque(n as u8, d.motor_nm(left_nm / 2.0 / 10.0));
+        assert_eq!(*f, want, "axis {n}: the brake against a forward wheel");
     }
 }
 
@@ -212,7 +216,7 @@ fn the_brake_stays_within_the_runs_max_torque() {
     let axes = (0..2).map(|n| Axis::new(0, n, Side::Left, 1, Arc::new(AxisShared::default()))).collect();
     let geo = Geometry { wheel_radius_m: 0.1, half_track_m: 0.2, t_ahead_m: 0.1, gear_ratio: 10.0 };
     let run = RunLimits { h_s: 1e-3, max_torque_nm: 1.0 };
-    let mut d = OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], 60.0, run);
+    let mut d = OdriveDrive::new(&cfg, vec![bus], axes, geo, [0.0; 3], (60.0, 0.8), run);
     healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
     assert!(d.read(0, 0.0).is_ok());
     let applied = d.safe_stop(1, 0.001);
