@@ -256,7 +256,10 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
         let now = self.clock.now_ns();
         let late = c.t0_ns.saturating_add(self.cfg.h_ns) < now;
         let ok_time = self.cfg.lockstep || (!late && c.t0_ns <= now.saturating_add(timing::START_MAX_LEAD_NS));
-        if c.ticks == 0 || !ok_time {
+        // every tick's nominal time t_0 + k·h, k ≤ N, must fit a u64 (untrusted input: an
+        // overflow there would panic, or wrap, on the tick path)
+        let fits = c.ticks.checked_mul(self.cfg.h_ns).and_then(|d| d.checked_add(c.t0_ns)).is_some();
+        if c.ticks == 0 || !ok_time || !fits {
             self.violation(Violation::CommandBadStart, None, Example::Command(*c));
             if late && !self.cfg.lockstep {
                 // said in every READY beat from now on, so the run ends named, not as a silence

@@ -488,10 +488,15 @@ fn ready_is_beaten_until_start_and_a_bad_start_is_refused() {
         ));
         w.commands
             .push_back((at, Command { seq: 2, kind: command_kind::START, t0_ns: T0, ticks: 0, ..Default::default() }));
-        w.commands.push_back((at, Command { seq: 3, kind: 77, ..Default::default() }));
+        // N so large that t_0 + N·h does not fit a u64: refused (the tick times would overflow)
+        w.commands.push_back((
+            at,
+            Command { seq: 3, kind: command_kind::START, t0_ns: T0, ticks: u64::MAX / 2, ..Default::default() },
+        ));
+        w.commands.push_back((at, Command { seq: 4, kind: 77, ..Default::default() }));
         w.commands.push_back((
             at + 5_000_000,
-            Command { seq: 4, kind: command_kind::START, t0_ns: T0, ticks: 5, ..Default::default() },
+            Command { seq: 5, kind: command_kind::START, t0_ns: T0, ticks: 5, ..Default::default() },
         ));
     }
     let stop = AtomicBool::new(false);
@@ -503,7 +508,7 @@ fn ready_is_beaten_until_start_and_a_bad_start_is_refused() {
     assert!(ready.windows(2).all(|p| p[1].t_ns - p[0].t_ns <= timing::READY_PERIOD_MAX_NS));
     drop(w);
     let v = r.ep.violations;
-    assert_eq!(v.count(Violation::CommandBadStart), 2);
+    assert_eq!(v.count(Violation::CommandBadStart), 3);
     assert_eq!(v.count(Violation::CommandUnknownKind), 1);
 }
 
