@@ -162,6 +162,10 @@ pub fn start(
     timeout_ms: u64,
     stop: &AtomicBool,
 ) -> Result<String, StartupError> {
+    // a SIGINT/SIGTERM while the ports and services opened: nothing is asked, nothing armed
+    if stop.load(Relaxed) {
+        return Err(StartupError::Interrupted);
+    }
     let until = now_ns() + timeout_ms * 1_000_000;
     let with_timeout = |e| match e {
         StartupError::Refused { axes, .. } => StartupError::Refused { timeout_ms, axes },
@@ -224,5 +228,24 @@ pub fn idle_all(buses: &mut [Bus], axes: &[Axis]) {
         buses[a.bus].discard_queued();
         buses[a.bus].send_urgent(cansimple::set_input_torque(a.node, 0.0));
         buses[a.bus].send_urgent(cansimple::set_axis_state(a.node, u32::from(axis_state::IDLE)));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+
+    /// A signal that came while the ports and services opened ends start-up before its first
+    /// frame: nothing is asked of a drive, nothing armed.
+    #[test]
+    fn a_signal_before_start_up_sends_nothing() {
+        let (bus, mut rx) = Bus::detached("left");
+        let axes = vec![Axis::new(0, 1, crate::config::Side::Left, 1, Arc::new(AxisShared::default()))];
+        let spec = crate::watchdog::Spec { timeout_ms: Some(50), allow_none: false, ids: None };
+        let stop = AtomicBool::new(true);
+        let r = start(Firmware::V0_6, &spec, &mut [bus], &axes, &["left".into()], 2000, &stop);
+        assert!(matches!(r, Err(StartupError::Interrupted)), "{r:?}");
+        assert!(rx.drain().is_empty(), "no frame");
     }
 }

@@ -347,7 +347,13 @@ fn open_port(cfg: &BusConfig, nodes: &[u8]) -> Result<(Port, Port), BusError> {
                 device: cfg.device.clone(),
                 source,
             })?;
-            let _ = s.set_read_timeout(Duration::from_millis(5));
+            // without it the receive thread's read blocks for ever and the close, which joins
+            // it, with it
+            s.set_read_timeout(Duration::from_millis(5)).map_err(|source| BusError::Socket {
+                bus: cfg.name.clone(),
+                device: cfg.device.clone(),
+                source,
+            })?;
             crash::register_socket(s.as_raw_fd(), nodes).map_err(crash_err)?;
             let s = Arc::new(s);
             Ok((Port::Socket(s.clone()), Port::Socket(s)))
