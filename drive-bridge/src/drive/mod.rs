@@ -286,6 +286,12 @@ impl OdriveDrive {
             // judged from the run on: the gaps of start-up are not the run's
             a.shared.take_encoder_gap_ns();
         }
+        // the buses are judged from the run on too: the adapter's refusals and errors of a long
+        // READY (no tick leaks the refusal bucket there) would all land on tick 0 as a fault;
+        // they stay in the counters the end of the run prints
+        self.bus_errors0 = self.buses.iter().map(|b| b.counters.hard_errors()).collect();
+        self.refusals_seen = self.buses.iter().map(|b| b.counters.adapter_errors.load(Relaxed)).collect();
+        self.refusal_bucket.iter_mut().for_each(|b| *b = 0);
         for b in &self.buses {
             b.counters.pending_max_bytes.swap(0, Relaxed);
         }
@@ -512,6 +518,12 @@ impl Drive for OdriveDrive {
         for a in &self.axes {
             a.shared.take_encoder_gap_ns();
         }
+        // the buses are judged from the run on too: the adapter's refusals and errors of a long
+        // READY (no tick leaks the refusal bucket there) would all land on tick 0 as a fault;
+        // they stay in the counters the end of the run prints
+        self.bus_errors0 = self.buses.iter().map(|b| b.counters.hard_errors()).collect();
+        self.refusals_seen = self.buses.iter().map(|b| b.counters.adapter_errors.load(Relaxed)).collect();
+        self.refusal_bucket.iter_mut().for_each(|b| *b = 0);
         for b in &self.buses {
             b.counters.pending_max_bytes.swap(0, Relaxed);
         }

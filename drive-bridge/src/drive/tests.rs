@@ -516,3 +516,20 @@ fn a_torque_that_does_not_fit_the_lane_is_not_counted_as_applied() {
     assert!(!sent.iter().any(|f| *f == cansimple::set_input_torque(0, -0.02)), "never sent");
     assert_eq!(d.buses[0].counters.send_overflow.load(Relaxed), overflow0 + 2, "both axes' frames counted");
 }
+
+/// Refusals and errors the adapter counted while READY (a long wait for START) are no fault at
+/// the run's first tick: the run judges the buses from its own start on.
+#[test]
+fn the_refusals_of_a_long_ready_are_not_judged_at_tick_0() {
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.buses[0].counters.adapter_errors.fetch_add(500, Relaxed);
+    d.buses[0].counters.write_errors.fetch_add(3, Relaxed);
+    d.zero_odometry();
+    assert!(d.read(0, 0.0).is_ok(), "{:?}", d.fault());
+    // the run's own refusals still are: a sustained stream of them faults
+    d.buses[0].counters.adapter_errors.fetch_add(500, Relaxed);
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    let f = d.read(1, 0.001).unwrap_err();
+    assert!(f.what.contains("refuses frames"), "{f:?}");
+}
