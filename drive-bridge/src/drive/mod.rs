@@ -226,7 +226,11 @@ impl OdriveDrive {
     /// disarm reason. The request goes out in the safe-stop, after the Estop frames.
     fn ask_why(&mut self, code: u16) {
         let i = usize::from(code >> 10);
-        if self.fw == Firmware::V0_6 && i < self.axes.len() {
+        // a bus's fault names the bus (its code carries the bus's first axis only to have one):
+        // no drive on it has a disarm reason to tell
+        let kind = (code >> 6) & 0xF;
+        let of_bus = kind == fault_kind::BUS_ERROR || kind == fault_kind::ADAPTER_REFUSED;
+        if self.fw == Firmware::V0_6 && i < self.axes.len() && !of_bus {
             self.axes[i].error_wanted = true;
         }
     }

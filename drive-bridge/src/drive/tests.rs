@@ -533,3 +533,20 @@ fn the_refusals_of_a_long_ready_are_not_judged_at_tick_0() {
     let f = d.read(1, 0.001).unwrap_err();
     assert!(f.what.contains("refuses frames"), "{f:?}");
 }
+
+/// A bus's fault (here its write errors) asks no drive for Get_Error: the fault is the bus's,
+/// and the axis its code carries is only the bus's first.
+#[test]
+fn a_bus_fault_asks_no_axis_for_get_error() {
+    let (mut d, mut rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.zero_odometry();
+    d.buses[0].counters.write_errors.fetch_add(1, Relaxed);
+    let f = d.read(0, 0.0).unwrap_err();
+    assert_eq!((f.code >> 6) & 0xF, fault_kind::BUS_ERROR, "{f:?}");
+    d.safe_stop(0, 0.0);
+    d.safe_stop(1, 0.001);
+    let sent = drain(&mut rx);
+    assert!(sent.contains(&cansimple::estop(0)) && sent.contains(&cansimple::estop(1)), "{sent:?}");
+    assert!(!sent.iter().any(|f| f.cmd() == cmd::GET_ERROR), "{sent:?}");
+}
