@@ -132,7 +132,7 @@ fn run() -> Result<u8> {
     }
     peer::say!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", o.axes.len());
     if let Some(n) = a.probe_round_trip {
-        let r = probe(&mut o.buses, &o.axes, n);
+        let r = probe(&mut o.buses, &o.axes, n, &stop);
         startup::idle_all(&mut o.buses, &o.axes);
         return r.map(|()| 0);
     }
@@ -333,19 +333,33 @@ fn check_bus_loads(cfg: &BridgeConfig, config: &std::path::Path, h_s: f64) -> Re
 
 /// The CAN round trip: torque frame handed to the send thread → the first encoder estimate that
 /// reflects it (its velocity differs from the one before the pulse).
-fn probe(buses: &mut [Bus], axes: &[Axis], n: usize) -> Result<()> {
+fn probe(buses: &mut [Bus], axes: &[Axis], n: usize, stop: &AtomicBool) -> Result<()> {
     use drive_bridge::cansimple::set_input_torque;
     let a = axes.first().context("no axis")?;
     let mut rt_us = Vec::with_capacity(n);
     let mut lost = 0;
-    for i in 0..n {
-        // keep every other axis's watchdog fed
-        for o in &axes[1..] {
-            buses[o.bus].try_send(drive_bridge::cansimple::set_input_torque(o.node, 0.0));
+    // every axis's watchdog fed every 5 ms, also while a pulse waits for its answer: the others
+    // with zero, the probed one with the torque it holds
+    let mut fed_ns = 0u64;
+    let mut feed = |buses: &mut [Bus], held_nm: f32| {
+        if rt::now_ns().saturating_sub(fed_ns) >= 5_000_000 {
+            for o in &axes[1..] {
+                buses[o.bus].try_send(set_input_torque(o.node, 0.0));
+            }
+            buses[a.bus].try_send(set_input_torque(a.node, held_nm));
+            fed_ns = rt::now_ns();
         }
+    };
+    for i in 0..n {
+        if stop.load(Ordering::Relaxed) {
+            peer::say!("drive-bridge: probe interrupted after {i} of {n} pulses");
+            break;
+        }
+        feed(buses, 0.0);
         let v0 = a.shared.encoder().map_or(f32::NAN, |e| e.vel_revps);
         let t_send = rt::now_ns();
-        buses[a.bus].try_send(set_input_torque(a.node, if i % 2 == 0 { 0.05 } else { -0.05 }));
+        let pulse_nm = if i % 2 == 0 { 0.05 } else { -0.05 };
+        buses[a.bus].try_send(set_input_torque(a.node, pulse_nm));
         let until = t_send + 50_000_000;
         loop {
             let e = a.shared.encoder().unwrap_or_default();
@@ -353,14 +367,19 @@ fn probe(buses: &mut [Bus], axes: &[Axis], n: usize) -> Result<()> {
                 rt_us.push((e.at_ns - t_send) as f64 / 1e3);
                 break;
             }
-            if rt::now_ns() > until {
+            if rt::now_ns() > until || stop.load(Ordering::Relaxed) {
                 lost += 1;
                 break;
             }
+            feed(buses, pulse_nm);
             std::hint::spin_loop();
         }
         buses[a.bus].try_send(set_input_torque(a.node, 0.0));
-        rt::sleep_until_ns(rt::now_ns() + 5_000_000);
+        let pause = rt::now_ns() + 5_000_000;
+        while rt::now_ns() < pause {
+            feed(buses, 0.0);
+            rt::sleep_until_ns(pause.min(rt::now_ns() + 1_000_000));
+        }
     }
     rt_us.sort_by(f64::total_cmp);
     let q = |p: f64| rt_us.get(((rt_us.len().max(1) - 1) as f64 * p).round() as usize).copied().unwrap_or(f64::NAN);

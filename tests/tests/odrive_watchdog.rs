@@ -7,6 +7,7 @@
 
 use std::io::{BufRead, BufReader};
 use wmr_hil_tests::odrive::*;
+use wmr_hil_tests::Bounded;
 use wmr_hil_tests::BoundedChild;
 use wmr_hil_tests::*;
 
@@ -92,4 +93,35 @@ fn without_endpoint_ids_or_on_0_5_6_the_watchdog_is_said_to_be_unchecked() {
     let (code, err, _) = start("0.5.6", &[], &[]);
     assert_eq!(code, None, "{err}");
     assert!(err.contains("watchdog is unchecked (firmware 0.5.6"), "{err}");
+}
+
+/// `--probe-round-trip` keeps every axis's watchdog fed while a pulse waits for its answer (the
+/// others were fed once a pulse and the probed one not at all, up to 55 ms apart, past the
+/// drives' 50 ms): with axis 0's encoder frozen every pulse waits its full 50 ms, and no
+/// watchdog of drive-sim's expires.
+#[test]
+fn the_round_trip_probe_keeps_every_axis_fed() {
+    let _serial = one_at_a_time();
+    let dir = temp_dir("odp");
+    let cfg = bridge_config(&dir, "0.6");
+    let sim = Sim::start(&cfg, &dir.join("truth.csv"), &["at=0s axis=0 freeze"]);
+    let out = std::process::Command::new(bin_dir().join("drive-bridge"))
+        .args(["--run-id", &run_id("odp"), "--scenario", &scenario("u-shape.toml"), "--config"])
+        .arg(&cfg)
+        .args(["--probe-round-trip", "20"])
+        .output_bounded()
+        .unwrap();
+    let log = sim.log.clone() + &sim.stop();
+    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{text}");
+    // the frozen encoder answers no pulse after the first (which may come before the freeze)
+    let lost: u32 = text
+        .split(" lost")
+        .next()
+        .and_then(|h| h.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no `N lost`: {text}"));
+    assert!(lost >= 19, "{text}");
+    assert!(!log.contains("watchdog expired"), "{log}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
