@@ -265,14 +265,16 @@ fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
         let c = &b.counters;
         let g = |x: &std::sync::atomic::AtomicU64| x.load(Ordering::Relaxed);
         peer::say!(
-            "drive-bridge: bus {}: {} frames out, {} in, {} bad lines, {} adapter errors, {} queue overflows, {} stale torques discarded",
+            "drive-bridge: bus {}: {} frames out, {} in, {} bad lines, {} adapter errors, {} queue overflows, {} stale torques discarded, {} write errors, {} stop-frame writes tried again",
             b.name,
             g(&c.frames_tx),
             g(&c.frames_rx),
             g(&c.bad_lines),
             g(&c.adapter_errors),
             g(&c.send_overflow),
-            g(&c.discarded_stale)
+            g(&c.discarded_stale),
+            g(&c.write_errors),
+            g(&c.stop_write_retries)
         );
     }
     if drive.brake_bound_hit {

@@ -44,6 +44,8 @@ pub struct BusCounters {
     pub discarded_stale: AtomicU64,
     /// Frames never written because the crash path had begun ([`crash::GATE`]).
     pub suppressed_after_estop: AtomicU64,
+    /// Writes of priority-lane frames tried again after a failure ([`port::STOP_WRITE_TRIES`]).
+    pub stop_write_retries: AtomicU64,
     /// The most bytes found still waiting in the serial port after a read, since the tick
     /// last took it (SLCAN only: a backlog on the host side of the adapter).
     pub pending_max_bytes: AtomicU64,
@@ -310,7 +312,7 @@ impl TestLanes {
     /// What the send thread would send now, in its order (stale torque frames dropped).
     pub fn drain(&mut self) -> Vec<Frame> {
         let mut v = Vec::new();
-        while let Some(f) = port::try_next(&mut self.lanes, &self.counters) {
+        while let Some((f, _)) = port::try_next(&mut self.lanes, &self.counters) {
             v.push(f);
         }
         v
@@ -475,6 +477,31 @@ mod tests {
         // the frame in flight, then the Estop; nothing else
         assert_eq!(got.as_slice(), [stale, estop(0)]);
         assert_eq!(bus.counters.discarded_stale.load(Relaxed), queued - 1);
+    }
+
+    /// A stop frame whose write fails is tried again (up to STOP_WRITE_TRIES), a torque frame is
+    /// not: the next tick's replaces it, nothing replaces a lost IDLE.
+    #[test]
+    fn a_stop_frame_is_written_again_after_a_failed_write_and_a_torque_frame_is_not() {
+        use crate::cansimple::{set_axis_state, set_input_torque};
+        use std::sync::Mutex;
+        let attempts = Arc::new(Mutex::new(Vec::new()));
+        let a = attempts.clone();
+        let mut bus = Bus::with_writer("t", move |f| {
+            let mut v = a.lock().unwrap();
+            v.push(*f);
+            // each frame's first three writes fail
+            v.iter().filter(|g| *g == f).count() > 3
+        });
+        bus.send(set_input_torque(0, 0.5));
+        bus.send_urgent(set_axis_state(0, 1));
+        bus.close();
+        let v = attempts.lock().unwrap();
+        assert_eq!(v.iter().filter(|f| **f == set_input_torque(0, 0.5)).count(), 1, "a torque frame once: {v:?}");
+        assert_eq!(v.iter().filter(|f| **f == set_axis_state(0, 1)).count(), 4, "IDLE until it went: {v:?}");
+        assert_eq!(bus.counters.stop_write_retries.load(Relaxed), 3);
+        assert_eq!(bus.counters.write_errors.load(Relaxed), 1, "the torque frame");
+        assert_eq!(bus.counters.frames_tx.load(Relaxed), 1, "IDLE");
     }
 
     /// The panic hook's path: the Estop of every registered axis written straight to the port

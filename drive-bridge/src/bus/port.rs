@@ -31,23 +31,31 @@ pub(super) struct Lanes {
 
 /// The next frame to send now, the priority lane first; stale torque frames are discarded
 /// (counted) on the way. None: both lanes are empty.
-pub(super) fn try_next(l: &mut Lanes, c: &BusCounters) -> Option<Frame> {
+/// With the frame: whether it came from the priority lane (a stop frame: [`STOP_WRITE_TRIES`]).
+pub(super) fn try_next(l: &mut Lanes, c: &BusCounters) -> Option<(Frame, bool)> {
     if let Ok(f) = l.urgent.pop() {
-        return Some(f);
+        return Some((f, true));
     }
     while let Ok((e, f)) = l.normal.pop() {
         if e == l.epoch.load(Acquire) {
-            return Some(f);
+            return Some((f, false));
         }
         c.discarded_stale.fetch_add(1, Relaxed);
     }
     None
 }
 
+/// Tries a priority-lane frame (Estop, the stop's zero torque and IDLE) gets before it counts as
+/// a write error, [`STOP_RETRY_PAUSE`] apart: a stop frame is worth the wait a torque frame is
+/// not (the next tick's torque replaces a lost one; nothing replaces a lost IDLE). With the
+/// port's 5 ms write timeout, at most ~60 ms.
+pub const STOP_WRITE_TRIES: u32 = 10;
+const STOP_RETRY_PAUSE: Duration = Duration::from_millis(1);
+
 /// The next frame to send; parks until one is queued. None once the producer is gone and both
 /// lanes are drained (rtrb keeps what was pushed before it was abandoned: it must still be
 /// popped, or the last frames of a close are lost).
-pub(super) fn next_frame(l: &mut Lanes, c: &BusCounters) -> Option<Frame> {
+pub(super) fn next_frame(l: &mut Lanes, c: &BusCounters) -> Option<(Frame, bool)> {
     loop {
         if let Some(f) = try_next(l, c) {
             return Some(f);
@@ -69,12 +77,20 @@ pub(super) fn next_frame(l: &mut Lanes, c: &BusCounters) -> Option<Frame> {
 /// order, counted as written or failed. Once the crash path has closed `gate`, nothing more is
 /// written: the frames still queued are drained and counted as suppressed.
 pub(super) fn transmit_with(gate: &Gate, mut write: impl FnMut(&Frame) -> bool, mut lanes: Lanes, c: Arc<BusCounters>) {
-    while let Some(f) = next_frame(&mut lanes, &c) {
+    while let Some((f, stop_frame)) = next_frame(&mut lanes, &c) {
         let Some(_writing) = gate.begin_write() else {
             c.suppressed_after_estop.fetch_add(1, Relaxed);
             continue;
         };
-        if write(&f) {
+        let mut written = write(&f);
+        let mut tries = 1;
+        while !written && stop_frame && tries < STOP_WRITE_TRIES && !gate.is_closed() {
+            c.stop_write_retries.fetch_add(1, Relaxed);
+            std::thread::sleep(STOP_RETRY_PAUSE);
+            written = write(&f);
+            tries += 1;
+        }
+        if written {
             c.frames_tx.fetch_add(1, Relaxed);
         } else {
             c.write_errors.fetch_add(1, Relaxed);
