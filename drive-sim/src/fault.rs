@@ -22,6 +22,9 @@
 //!   as CANable's slcan firmware does, closing the channel the moment it parses the line;
 //! - `axis=1 jitter`: at standstill the axis's encoder estimate jitters by one count
 //!   (1/8192 rev) a tick, its speed estimate by that count per ms;
+//! - `at=2s axis=1 bel-cmd=0x07 times=1`: from `at`, the adapter of the axis's bus refuses (BEL)
+//!   the host's next frame of command 0x07 (Set_Axis_State) to that axis and passes it not on
+//!   (`times=0` or none: every one): a refusal of one frame kind, as of the IDLE request itself;
 //! - `axis=1 no-watchdog`: the axis's watchdog is disabled (it never trips; on 0.6 an RxSdo read
 //!   of `enable_watchdog` answers False);
 //! - `drop-every=N` / `corrupt-every=N`: outgoing frames.
@@ -55,6 +58,10 @@ pub struct Fault {
     pub jitter: bool,
     /// The axis has its watchdog disabled (0.6: `enable_watchdog` reads False over RxSdo).
     pub no_watchdog: bool,
+    /// From `at`, the adapter refuses (BEL) the host's frames of this command to the axis.
+    pub bel_cmd: Option<u8>,
+    /// With `bel_cmd`: this many of them (0: every one).
+    pub times: u32,
     pub drop_every: u64,
     pub corrupt_every: u64,
     pub done: bool,
@@ -69,6 +76,7 @@ impl Fault {
             || self.undervoltage
             || self.overtemp
             || self.bel
+            || self.bel_cmd.is_some()
             || self.freeze
             || self.backlog_ms > 0
     }
@@ -116,10 +124,20 @@ pub fn parse(s: &str, v6: bool) -> Result<Fault> {
             "close-drops" => f.close_drops = true,
             "jitter" => f.jitter = true,
             "no-watchdog" => f.no_watchdog = true,
+            "bel-cmd" => {
+                let hex = v.trim_start_matches("0x");
+                f.bel_cmd = Some(
+                    u8::from_str_radix(hex, 16)
+                        .ok()
+                        .filter(|c| *c < 0x20)
+                        .with_context(|| format!("--fault {s}: bel-cmd={v}: a CAN Simple command, 0x00-0x1F"))?,
+                );
+            }
+            "times" => f.times = v.parse().with_context(|| format!("--fault {s}: times={v}: a count of frames"))?,
             "drop-every" => f.drop_every = v.parse()?,
             "corrupt-every" => f.corrupt_every = v.parse()?,
             _ => bail!(
-                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, ignore-idle=N, close-drops, jitter, no-watchdog, bel, encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
+                "--fault {s}: unknown word `{k}` (at=, axis=, error=0x…, silent, refuse, unanswered=N, ignore-idle=N, close-drops, jitter, no-watchdog, bel, bel-cmd=0xCC [times=N], encoder=nan|inf|absurd, freeze, backlog=MSms, undervoltage, overtemp, drop-every=, corrupt-every=)"
             ),
         }
     }

@@ -122,6 +122,8 @@ struct Buses {
     close_drops: bool,
     /// `--host-log`: every host frame on the bus.
     host_log: Option<std::io::BufWriter<std::fs::File>>,
+    /// Fault `bel-cmd`: (bus, node, command, refusals left; None: every one).
+    refuse_cmd: Vec<(usize, u8, u8, Option<u32>)>,
 }
 
 /// A backlog in an adapter: the bytes for the host, handed over every `every_ticks`.
@@ -181,6 +183,18 @@ impl Buses {
                     if self.refusing[bi] {
                         // the adapter's refusal: BEL, and the frame never reaches the bus
                         let _ = p.write(b"\x07");
+                        continue;
+                    }
+                    let kind = self
+                        .refuse_cmd
+                        .iter_mut()
+                        .find(|(b, n, c, left)| *b == bi && *n == f.node() && *c == f.cmd() && *left != Some(0));
+                    if let Some((_, _, _, left)) = kind {
+                        if let Some(k) = left.as_mut() {
+                            *k -= 1;
+                        }
+                        let _ = p.write(b"\x07");
+                        println!("drive-sim: bus {bi} adapter refused node {} cmd 0x{:02X} (BEL)", f.node(), f.cmd());
                         continue;
                     }
                     self.trace.frame(bi, "host→drive", &f, now);
@@ -348,11 +362,17 @@ fn transmit(
 
 /// The timed faults due at plant time `t_s`.
 fn apply_faults(faults: &mut [Fault], axes: &mut [SimAxis], buses: &mut Buses, t_s: f64, h_ns: u64) {
-    let (refusing, held) = (&mut buses.refusing, &mut buses.held);
+    let (refusing, held, refuse_cmd) = (&mut buses.refusing, &mut buses.held, &mut buses.refuse_cmd);
     for f in faults.iter_mut().filter(|f| !f.done && f.timed() && t_s >= f.at_s) {
         f.done = true;
         let Some(x) = f.axis.and_then(|i| axes.get_mut(i)) else { continue };
-        if f.bel {
+        if let Some(cmd) = f.bel_cmd {
+            refuse_cmd.push((x.bus, x.node, cmd, (f.times > 0).then_some(f.times)));
+            println!(
+                "drive-sim: bus {} adapter refuses node {}'s cmd 0x{cmd:02X} frames (BEL) from t = {t_s:.3} s",
+                x.bus, x.node
+            );
+        } else if f.bel {
             refusing[x.bus] = true;
             println!("drive-sim: bus {} adapter refuses every host frame (BEL) from t = {t_s:.3} s", x.bus);
         } else if f.freeze {
@@ -521,6 +541,7 @@ fn main() -> Result<()> {
         close_drops: faults.iter().any(|f| f.close_drops),
         trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
         host_log: host_log(&a.host_log)?,
+        refuse_cmd: Vec::new(),
         ptys,
     };
     let mut sent = Sent::default();

@@ -357,3 +357,32 @@ fn a_stop_within_a_low_max_torque_is_no_drive_fault() {
     assert_eq!(out.status.code(), Some(0), "{br_err}");
     assert!(residue(&id).is_empty(), "{:?}", residue(&id));
 }
+
+/// The adapter refuses (BEL) the IDLE request of one axis, the frame kind itself: the bridge
+/// asks again (1.25 heartbeat periods on) and the stop is confirmed on the bus all the same.
+#[test]
+fn a_refused_idle_frame_is_asked_again_and_the_stop_confirmed() {
+    let _serial = one_at_a_time();
+    let fw = "0.6";
+    let id = run_id("odb");
+    let dir = temp_dir("odb");
+    let cfg = bridge_config(&dir, fw);
+    let faults = ["at=0.5s axis=1 bel-cmd=0x07 times=1"];
+    let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &faults, &["--mark-at", "1"]);
+    let br = bridge(&id, &cfg);
+    let (mut sup, err) = started_attached_run_with(&id, &dir, &["--rt", "--escalate-after", "1000000"]);
+    sim.wait_for("drive-sim: mark", 1);
+    sigint(&sup);
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    let refused = sim.log.lines().find(|l| l.contains("cmd 0x07 (BEL)")).map(str::to_string);
+    assert!(refused.is_some(), "the IDLE request was not refused: {}", sim.log);
+    let _ = rest_of(err);
+    let _ = sup.wait_bounded();
+    let out = br.wait_with_output_bounded().unwrap();
+    let br_err = String::from_utf8_lossy(&out.stderr);
+    let _ = sim.stop();
+    eprintln!("{refused:?} then {idle:?}");
+    assert_eq!(out.status.code(), Some(0), "{br_err}");
+    assert!(br_err.contains("every axis confirmed IDLE on the bus"), "{br_err}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
