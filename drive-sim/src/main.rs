@@ -19,6 +19,7 @@
 mod axis;
 mod fault;
 mod pty;
+mod trace;
 
 use anyhow::{Context, Result};
 use axis::SimAxis;
@@ -35,6 +36,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use trace::Trace;
 
 #[derive(Parser)]
 #[command(
@@ -155,6 +157,25 @@ impl Buses {
 }
 
 impl Buses {
+    fn new(
+        ptys: Vec<pty::Pty>,
+        faults: &[Fault],
+        trace: Trace,
+        host_log: Option<std::io::BufWriter<std::fs::File>>,
+    ) -> Buses {
+        Buses {
+            splitters: ptys.iter().map(|_| Splitter::default()).collect(),
+            backlog: ptys.iter().map(|_| Default::default()).collect(),
+            refusing: vec![false; ptys.len()],
+            held: ptys.iter().map(|_| None).collect(),
+            close_drops: faults.iter().any(|f| f.close_drops),
+            trace,
+            host_log,
+            refuse_cmd: Vec::new(),
+            ptys,
+        }
+    }
+
     /// Host → drives: every frame waiting on every bus, handed to its axes. Returns the bits
     /// the host used on each bus. A change of an axis's state is printed with the truth at that
     /// moment (`truth`: t [s], u [m/s], r [rad/s]), so a test reads how fast the robot went when
@@ -216,42 +237,6 @@ impl Buses {
             }
         }
         host_bits
-    }
-}
-
-/// The first frames on the bus, printed (`--trace-frames`).
-/// From the host's first frame on; the drives' encoder estimates (one per axis and ms) are
-/// left out, so what shows is the start-up exchange.
-struct Trace {
-    fw: Firmware,
-    /// How long to trace [ns] (0: not at all).
-    for_ns: u64,
-    t0_ns: u64,
-}
-
-impl Trace {
-    fn frame(&mut self, bus: usize, dir: &str, f: &Frame, now: u64) {
-        let host = dir.starts_with("host");
-        let over = self.t0_ns != 0 && now.saturating_sub(self.t0_ns) > self.for_ns;
-        if self.for_ns == 0 || over || (self.t0_ns == 0 && !host) || f.cmd() == cansimple::cmd::GET_ENCODER_ESTIMATES {
-            return;
-        }
-        if self.t0_ns == 0 {
-            self.t0_ns = now;
-        }
-        let mut out = [0u8; 22];
-        let n = slcan::encode(f, &mut out);
-        let text = String::from_utf8_lossy(&out[..n - 1]);
-        let what = match decode(self.fw, f) {
-            cansimple::Msg::Other { .. } => String::new(),
-            m => format!("  {}", m.words(self.fw)),
-        };
-        println!(
-            "drive-sim: frame {:>9.3} ms bus {bus} {dir} node {:>2} cmd 0x{:02X} {text}{what}",
-            now.saturating_sub(self.t0_ns) as f64 / 1e6,
-            f.node(),
-            f.cmd()
-        );
     }
 }
 
@@ -533,17 +518,8 @@ fn main() -> Result<()> {
     std::io::stdout().flush()?;
 
     let rates = Rates::of(&cfg, v6);
-    let mut buses = Buses {
-        splitters: ptys.iter().map(|_| Splitter::default()).collect(),
-        backlog: ptys.iter().map(|_| Default::default()).collect(),
-        refusing: vec![false; ptys.len()],
-        held: ptys.iter().map(|_| None).collect(),
-        close_drops: faults.iter().any(|f| f.close_drops),
-        trace: Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 },
-        host_log: host_log(&a.host_log)?,
-        refuse_cmd: Vec::new(),
-        ptys,
-    };
+    let mut buses =
+        Buses::new(ptys, &faults, Trace { fw, for_ns: a.trace_ms * 1_000_000, t0_ns: 0 }, host_log(&a.host_log)?);
     let mut sent = Sent::default();
     let mut t_plant: Option<u64> = None; // plant ticks since the first non-zero torque
     let mut next = now_ns();
