@@ -21,6 +21,7 @@ pub mod endpoint;
 pub mod ipc;
 pub mod names;
 pub mod payload;
+pub mod refusal;
 pub mod rt;
 pub mod telemetry;
 pub mod timing;

@@ -74,7 +74,9 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             peer::say!("controller-proc: error: {e:#}");
-            std::process::ExitCode::from(peer::exit_code(e.as_ref()))
+            let code = peer::exit_code(e.as_ref());
+            peer::refusal::report(code, &format!("{e:#}"));
+            std::process::ExitCode::from(code)
         }
     }
 }
@@ -141,6 +143,7 @@ fn fmu_controller(file: &std::path::Path, map: &std::path::Path, scn: &Scenario,
 
 fn run() -> Result<()> {
     let a = Args::parse();
+    peer::refusal::note(&a.peer.run_id, "controller", "controller-proc");
     if !peer::follow_parent(&a.peer) {
         return Ok(());
     }

@@ -73,6 +73,7 @@ fn main() -> std::process::ExitCode {
             let refused =
                 e.chain().any(|c| matches!(c.downcast_ref::<StartupError>(), Some(StartupError::Refused { .. })));
             let code = if refused { 3 } else { peer::exit_code(e.as_ref()) };
+            peer::refusal::report(code, &format!("{e:#}"));
             std::process::ExitCode::from(code)
         }
     }
@@ -94,6 +95,7 @@ struct Opened {
 
 fn run() -> Result<u8> {
     let a = Args::parse();
+    peer::refusal::note(&a.peer.run_id, "plant", "drive-bridge");
     if !peer::follow_parent(&a.peer) {
         return Ok(0);
     }

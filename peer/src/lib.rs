@@ -8,6 +8,7 @@
 //! plain data mapped here, field by field.
 
 pub mod log;
+pub mod refusal;
 pub mod settings;
 
 use common::scenario::{MissPolicy, RtConfig};

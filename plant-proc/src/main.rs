@@ -71,7 +71,9 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             peer::say!("plant-proc: error: {e:#}");
-            std::process::ExitCode::from(peer::exit_code(e.as_ref()))
+            let code = peer::exit_code(e.as_ref());
+            peer::refusal::report(code, &format!("{e:#}"));
+            std::process::ExitCode::from(code)
         }
     }
 }
@@ -86,6 +88,7 @@ fn parse_pose(s: &str) -> Result<[f64; 3]> {
 
 fn run() -> Result<()> {
     let a = Args::parse();
+    peer::refusal::note(&a.peer.run_id, "plant", "plant-proc");
     if !peer::follow_parent(&a.peer) {
         return Ok(());
     }

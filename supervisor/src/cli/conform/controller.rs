@@ -165,6 +165,7 @@ impl Play {
             {
                 return Ok(p);
             }
+            super::refused(&a.run_id)?;
             anyhow::ensure!(
                 now_ns() < give_up,
                 "no controller announced READY (with its torque publisher and state subscriber) on run `{}` within {} ms",

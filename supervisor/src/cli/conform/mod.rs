@@ -106,6 +106,36 @@ fn timing_rule(v: &mut Vec<Rule>, name: &'static str, pass: bool, measured: Stri
     v.push(Rule { rule: name, timing: true, pass, measured, limit: limit.into() });
 }
 
+/// The peer refused its configuration (`contract::refusal`): it left its words for this run.
+#[derive(Debug)]
+pub struct Refused {
+    program: String,
+    words: String,
+}
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{} refused its configuration (exit 2) before it announced READY: \"{}\"", self.program, self.words)
+    }
+}
+
+impl std::error::Error for Refused {}
+
+/// Err if the peer under test left a refusal of its configuration for run `run_id`.
+fn refused(run_id: &str) -> Result<(), Refused> {
+    match contract::refusal::read(run_id) {
+        Some((program, words)) => Err(Refused { program, words }),
+        None => Ok(()),
+    }
+}
+
+/// A phase that could not be played: a refused configuration is exit 2, anything else a peer
+/// that was not there (exit 4).
+fn peer_failure(e: anyhow::Error) -> exit::Failure {
+    let code = if e.downcast_ref::<Refused>().is_some() { exit::CONFIG } else { exit::PEER_LOST };
+    exit::Failure { code, error: e }
+}
+
 pub fn run(a: Args) -> Outcome {
     contract::names::validate_run_id(&a.run_id).code(exit::CONFIG)?;
     let r = check(&a);
@@ -131,9 +161,9 @@ fn check(a: &Args) -> Outcome {
         }
         let stop_phase = ph == &"stop";
         if a.role == "controller" {
-            controller::phase(a, &scn, stop_phase, &mut rules).code(exit::PEER_LOST)?;
+            controller::phase(a, &scn, stop_phase, &mut rules).map_err(peer_failure)?;
         } else {
-            let mut p = plant::Phase::connect(a, &scn).code(exit::PEER_LOST)?;
+            let mut p = plant::Phase::connect(a, &scn).map_err(peer_failure)?;
             p.ready_rules(&mut rules);
             p.play(a, &scn, stop_phase, &mut rules);
         }

@@ -59,6 +59,7 @@ impl Phase {
             if watch_until.is_some_and(|t| now_ns() >= t) && svc.state.dynamic_config_publishers() {
                 return Ok(p);
             }
+            super::refused(&a.run_id)?;
             if now_ns() > give_up {
                 anyhow::bail!("no plant announced READY on run `{}` within {} ms", a.run_id, a.connect_timeout_ms);
             }

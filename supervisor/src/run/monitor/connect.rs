@@ -4,8 +4,9 @@
 //! path is a unit test on a virtual clock.
 //!
 //! Precedence, within one period: a contract mismatch names itself first (a peer of another
-//! version may also exit, or never show a port); then a peer that exited; then SIGINT/SIGTERM;
-//! then START once nothing is missing; then the connect timeout.
+//! version may also exit, or never show a port); then a peer's refusal of its configuration
+//! (`contract::refusal`: it exits too, and an attached one is never seen to); then a peer that
+//! exited; then SIGINT/SIGTERM; then START once nothing is missing; then the connect timeout.
 
 /// One period's observation while connecting.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -15,6 +16,8 @@ pub struct ConnectObs {
     pub missing: usize,
     /// A peer's status speaks another contract version.
     pub mismatch: bool,
+    /// A peer left its refusal of its configuration for this run.
+    pub refused: bool,
     /// A child of ours exited.
     pub peer_exited: bool,
     /// SIGINT/SIGTERM received so far.
@@ -29,6 +32,7 @@ pub enum ConnectStep {
     /// Everything is there: START.
     Start,
     Mismatch,
+    Refused,
     PeerExited,
     Interrupted,
     TimedOut,
@@ -48,6 +52,8 @@ impl Connect {
     pub fn step(&self, o: &ConnectObs) -> ConnectStep {
         if o.mismatch {
             ConnectStep::Mismatch
+        } else if o.refused {
+            ConnectStep::Refused
         } else if o.peer_exited {
             ConnectStep::PeerExited
         } else if o.interrupts > 0 {
@@ -92,8 +98,24 @@ mod tests {
     #[test]
     fn a_mismatch_names_itself_before_the_exit_it_causes() {
         let c = Connect::new(0, 10 * MS);
-        let o = ConnectObs { mismatch: true, peer_exited: true, interrupts: 1, missing: 2, now_ns: 99 * MS };
+        let o =
+            ConnectObs { mismatch: true, refused: true, peer_exited: true, interrupts: 1, missing: 2, now_ns: 99 * MS };
         assert_eq!(c.step(&o), ConnectStep::Mismatch);
+    }
+
+    /// A refusal is named before the exit it comes with, and before a signal or the timeout.
+    #[test]
+    fn a_refusal_names_itself_before_the_exit_and_the_timeout() {
+        let c = Connect::new(0, 10 * MS);
+        let o = ConnectObs {
+            refused: true,
+            peer_exited: true,
+            interrupts: 1,
+            missing: 2,
+            now_ns: 99 * MS,
+            ..Default::default()
+        };
+        assert_eq!(c.step(&o), ConnectStep::Refused);
     }
 
     #[test]
@@ -115,15 +137,18 @@ mod tests {
         /// outlives the timeout.
         #[test]
         fn start_and_wait_are_only_what_they_say(
-            now_ms in 0u64..30_000, missing in 0usize..7, mismatch: bool, peer_exited: bool, interrupts in 0u32..3,
+            now_ms in 0u64..30_000, missing in 0usize..7, mismatch: bool, refused: bool, peer_exited: bool,
+            interrupts in 0u32..3,
         ) {
             let c = Connect::new(0, 10_000 * MS);
-            let o = ConnectObs { now_ns: now_ms * MS, missing, mismatch, peer_exited, interrupts };
+            let o = ConnectObs { now_ns: now_ms * MS, missing, mismatch, refused, peer_exited, interrupts };
+            let wrong = mismatch || refused || peer_exited || interrupts > 0;
             match c.step(&o) {
-                ConnectStep::Start => prop_assert!(missing == 0 && !mismatch && !peer_exited && interrupts == 0),
-                ConnectStep::Wait => prop_assert!(now_ms <= 10_000 && missing > 0),
-                ConnectStep::TimedOut => prop_assert!(now_ms > 10_000 && missing > 0),
-                _ => prop_assert!(mismatch || peer_exited || interrupts > 0),
+                ConnectStep::Start => prop_assert!(missing == 0 && !wrong),
+                ConnectStep::Wait => prop_assert!(now_ms <= 10_000 && missing > 0 && !wrong),
+                ConnectStep::TimedOut => prop_assert!(now_ms > 10_000 && missing > 0 && !wrong),
+                ConnectStep::Refused => prop_assert!(refused && !mismatch),
+                _ => prop_assert!(wrong),
             }
         }
     }

@@ -202,6 +202,7 @@ fn spawn_peers(
 
 /// What `connect` works on: the supervisor's ports and the children.
 struct Peers<'a> {
+    run_id: &'a str,
     ports: &'a Ports,
     svc: &'a Services,
     hb: &'a mut Heartbeat,
@@ -226,17 +227,19 @@ fn connect(
     seen_plant: &mut Seen,
     seen_ctrl: &mut Seen,
 ) -> Result<Connected, Failure> {
-    let Peers { ports, svc, hb, plant, ctrl } = p;
+    let Peers { run_id, ports, svc, hb, plant, ctrl } = p;
     let connect = Connect::new(now_ns(), scn.rig.connect_timeout_ms * 1_000_000);
     loop {
         drain_seen(&ports.status_plant, seen_plant);
         drain_seen(&ports.status_ctrl, seen_ctrl);
         let missing = missing_endpoints(svc, seen_plant, seen_ctrl);
         let exited = plant.iter_mut().chain(ctrl.iter_mut()).find_map(|c| c.poll().map(|st| (c.name, st)));
+        let refusal = contract::refusal::read(run_id);
         let obs = ConnectObs {
             now_ns: now_ns(),
             missing: missing.len(),
             mismatch: mismatch(seen_plant, seen_ctrl, exp).is_some(),
+            refused: refusal.is_some(),
             peer_exited: exited.is_some(),
             interrupts: stop.load(Ordering::Relaxed),
         };
@@ -251,6 +254,13 @@ fn connect(
                 return Ok(Connected::Ready);
             }
             ConnectStep::Mismatch => return Err(mismatch(seen_plant, seen_ctrl, exp).expect("a mismatch was seen")),
+            ConnectStep::Refused => {
+                let (program, words) = refusal.expect("a refusal was read");
+                return Err(anyhow!(
+                    "{program} refused its configuration (exit 2) before the rig connected: \"{words}\""
+                ))
+                .code(exit::CONFIG);
+            }
             ConnectStep::PeerExited => {
                 let (name, st) = exited.expect("a peer exited");
                 if st.code() == Some(i32::from(ipc::EXIT_CONTRACT_MISMATCH)) {
@@ -449,7 +459,7 @@ pub fn drive(
     crate::say!("supervisor: run {run_id}: connecting (up to {} ms)", scn.rig.connect_timeout_ms);
     let mut seen_plant = Seen::default();
     let mut seen_ctrl = Seen::default();
-    let peers = Peers { ports: &ports, svc: &svc, hb: &mut hb, plant: &mut plant, ctrl: &mut ctrl };
+    let peers = Peers { run_id, ports: &ports, svc: &svc, hb: &mut hb, plant: &mut plant, ctrl: &mut ctrl };
     let exp = crate::run::settings::expected(scn, a.controller);
     let connected = match connect(peers, scn, &exp, stop, &mut seen_plant, &mut seen_ctrl) {
         Ok(c) => c,
