@@ -43,7 +43,7 @@ impl OdriveDrive {
                 what: names::lowest_error_name(self.fw, err),
             });
         }
-        if state != axis_state::CLOSED_LOOP_CONTROL && !self.idle_sent {
+        if state != axis_state::CLOSED_LOOP_CONTROL && !self.stop.leaving() {
             return Some(DriveFault {
                 code: fault_code(i, fault_kind::AXIS_STATE, u32::from(state)),
                 what: axis_state::name(state),
@@ -77,7 +77,7 @@ impl OdriveDrive {
         let mut found = None;
         for (i, a) in self.axes.iter().enumerate() {
             let gap = a.shared.take_encoder_gap_ns();
-            if found.is_some() || self.idle_sent {
+            if found.is_some() || self.stop.leaving() {
                 continue;
             }
             let still_ns = a.enc.at_ns.saturating_sub(a.enc_changed_ns);
@@ -95,7 +95,7 @@ impl OdriveDrive {
             let fps = self.rx_frames_per_s.get(b).copied().unwrap_or(0.0);
             // a frame of the drives is one SLCAN line of an 8-byte frame
             let age_ns = if fps > 0.0 { (waiting as f64 / SLCAN_LINE_BYTES / fps * 1e9) as u64 } else { 0 };
-            if age_ns > bound && found.is_none() && !self.idle_sent {
+            if age_ns > bound && found.is_none() && !self.stop.leaving() {
                 let axis = self.axes.iter().position(|a| a.bus == b).unwrap_or(0);
                 found = Some(fault(axis, stale::QUEUED, age_ns));
             }

@@ -20,7 +20,7 @@ pub mod brake;
 mod judge;
 mod stop;
 mod telemetry;
-pub use stop::{StopReport, REST_TICKS};
+pub use stop::{Stop, StopReport, REST_TICKS};
 pub use telemetry::TELEMETRY_EVERY;
 
 use crate::bus::{AxisShared, Bus, Encoder, Heartbeat};
@@ -118,8 +118,8 @@ pub struct OdriveDrive {
     /// The faulted axis's error word when the fault was latched (before our Estop adds
     /// ESTOP_REQUESTED to it).
     fault_errors: u32,
-    /// Braking began (at this tick): the torques queued before it were discarded.
-    braking: Option<u64>,
+    /// Where the stop is ([`Stop`]).
+    stop: Stop,
     /// The braking's bound was reached before the robot came to rest.
     pub brake_bound_hit: bool,
     /// This tick's at-rest judgement ([`stop`]).
@@ -129,8 +129,6 @@ pub struct OdriveDrive {
     heartbeat_period_ns: u64,
     /// How the shutdown ended on the bus (None: not shut down yet).
     stop_report: Option<StopReport>,
-    estop_sent: bool,
-    idle_sent: bool,
     last_feed_ns: u64,
     shut_down: bool,
     telemetry: Option<contract::ipc::Pub<DriveSample>>,
@@ -193,15 +191,13 @@ impl OdriveDrive {
             refusals_seen,
             fault: None,
             fault_errors: 0,
-            braking: None,
+            stop: Stop::Running,
             brake_bound_hit: false,
             rest_now: false,
             h_s: run.h_s,
             brake_max_ticks: (contract::timing::STOP_BRAKE_MAX_NS as f64 / (run.h_s * 1e9)).ceil() as u64,
             heartbeat_period_ns: d.heartbeat_rate_ms * 1_000_000,
             stop_report: None,
-            estop_sent: false,
-            idle_sent: false,
             last_feed_ns: 0,
             shut_down: false,
             telemetry: None,
@@ -308,7 +304,7 @@ impl OdriveDrive {
 
     /// Whether the fault's Estop went out to every axis (the priority lane took it).
     pub fn estop_sent(&self) -> bool {
-        self.estop_sent
+        self.stop == Stop::Estopped
     }
 
     /// How the shutdown ended on the bus (None before it).
@@ -336,6 +332,15 @@ impl OdriveDrive {
 
     fn wheel_speed(&self, a: &Axis) -> f64 {
         self.odo.geo.wheel_mps(f64::from(a.enc.vel_revps), a.direction)
+    }
+
+    /// Zero torque, then IDLE, to every axis on the priority lane: [`Stop::IdleQueued`] once
+    /// every frame is in (a full lane: again next tick).
+    fn queue_idle(&mut self) {
+        let zero = self.urgent_all(|n| cansimple::set_input_torque(n, 0.0));
+        if zero & self.urgent_all(|n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE))) {
+            self.stop = Stop::IdleQueued;
+        }
     }
 
     /// Each side's brake torque now [N·m at the wheels]: from the sides' mean wheel speeds, the
@@ -457,30 +462,43 @@ impl Drive for OdriveDrive {
             // a drive fault: no braking we can trust; every axis to Estop (→ IDLE) at once, on
             // the priority lane and ahead of every torque still queued (discarded). A full lane
             // is queued again next tick until every axis's frame is in (Estop is idempotent).
-            if !self.estop_sent {
-                self.idle_sent = true;
-                self.discard_queued();
-                self.estop_sent = self.urgent_all(cansimple::estop);
+            if self.stop != Stop::Estopped {
+                if self.stop != Stop::Estopping {
+                    self.stop = Stop::Estopping;
+                    self.discard_queued();
+                }
+                if self.urgent_all(cansimple::estop) {
+                    self.stop = Stop::Estopped;
+                }
             }
-            if self.estop_sent {
+            if self.stop == Stop::Estopped {
                 self.send_asks();
             }
             return Applied::default();
         }
-        let since = *self.braking.get_or_insert(k);
-        if since == k {
-            // the torques the controller asked before the stop are not sent after it
-            self.discard_queued();
-        }
+        let since = match self.stop {
+            Stop::Running => {
+                // the torques the controller asked before the stop are not sent after it
+                self.discard_queued();
+                self.stop = Stop::Braking { since_tick: k };
+                k
+            }
+            Stop::Braking { since_tick } => since_tick,
+            // zero torque and IDLE did not all fit the priority lane: again, no more braking
+            Stop::Idling => {
+                self.queue_idle();
+                return Applied::default();
+            }
+            // zero torque and IDLE are queued (or Estop, which a fault latched after them sends
+            // above): nothing more to brake
+            Stop::IdleQueued | Stop::Estopping | Stop::Estopped => return Applied::default(),
+        };
         // at rest, or braked for as long as a stop may: zero torque and IDLE
         let bound = self.brake_bound_reached(since, k);
         self.brake_bound_hit |= bound && !self.at_rest();
         if self.at_rest() || bound {
-            if !self.idle_sent {
-                // again next tick if any frame found the lane full
-                let zero = self.urgent_all(|n| cansimple::set_input_torque(n, 0.0));
-                self.idle_sent = zero & self.urgent_all(|n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE)));
-            }
+            self.stop = Stop::Idling;
+            self.queue_idle();
             return Applied::default();
         }
         // brake: against the body's u and r (this tick's judged snapshot of the wheels),
@@ -522,12 +540,6 @@ impl Drive for OdriveDrive {
         for a in &self.axes {
             a.shared.take_encoder_gap_ns();
         }
-        // the buses are judged from the run on too: the adapter's refusals and errors of a long
-        // READY (no tick leaks the refusal bucket there) would all land on tick 0 as a fault;
-        // they stay in the counters the end of the run prints
-        self.bus_errors0 = self.buses.iter().map(|b| b.counters.hard_errors()).collect();
-        self.refusals_seen = self.buses.iter().map(|b| b.counters.adapter_errors.load(Relaxed)).collect();
-        self.refusal_bucket.iter_mut().for_each(|b| *b = 0);
         for b in &self.buses {
             b.counters.pending_max_bytes.swap(0, Relaxed);
         }

@@ -19,6 +19,32 @@ use super::OdriveDrive;
 use crate::cansimple::{self, axis_state};
 use contract::rt::now_ns;
 
+/// Where the drive's stop is: one owner of the answer (it used to be four booleans, one of which,
+/// `idle_sent`, meant both "IDLE went out" and "the axes were told to leave closed loop").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    /// No stop yet: the controller's torques go out.
+    Running,
+    /// Braking since this tick (the torques queued before it discarded).
+    Braking { since_tick: u64 },
+    /// At rest (or the braking's bound): zero torque and IDLE being queued, not all in yet.
+    Idling,
+    /// Zero torque and IDLE queued for every axis.
+    IdleQueued,
+    /// A drive fault: Estop being queued, not all in yet.
+    Estopping,
+    /// Estop queued for every axis.
+    Estopped,
+}
+
+impl Stop {
+    /// The axes were told to leave closed loop (IDLE queued, or Estop): a state other than
+    /// CLOSED_LOOP_CONTROL, and feedback that stops, are what was asked, not a fault.
+    pub fn leaving(self) -> bool {
+        matches!(self, Stop::IdleQueued | Stop::Estopping | Stop::Estopped)
+    }
+}
+
 /// Ticks over which at-rest is judged (20 ms at 1 kHz).
 pub const REST_TICKS: usize = 20;
 /// Heartbeat periods after the IDLE request before it is sent again to an axis not confirmed.

@@ -550,3 +550,28 @@ fn a_bus_fault_asks_no_axis_for_get_error() {
     assert!(sent.contains(&cansimple::estop(0)) && sent.contains(&cansimple::estop(1)), "{sent:?}");
     assert!(!sent.iter().any(|f| f.cmd() == cmd::GET_ERROR), "{sent:?}");
 }
+
+/// The stop's states in order: Running, Braking from the stop's first tick, IdleQueued at rest;
+/// a robot pushed into motion after IDLE (an external force) gets no brake torque: nothing is
+/// sent after IDLE but what a fault asks (Estop).
+#[test]
+fn the_stop_goes_braking_then_idle_and_sends_no_torque_after_idle() {
+    let (mut d, mut rx) = drive();
+    assert_eq!(d.stop, Stop::Running);
+    healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
+    assert!(d.read(10, 0.01).is_ok());
+    d.safe_stop(10, 0.01);
+    assert_eq!(d.stop, Stop::Braking { since_tick: 10 });
+    assert!(!drain(&mut rx).is_empty(), "brake torques");
+    rest(&mut d);
+    d.safe_stop(40, 0.04);
+    assert_eq!(d.stop, Stop::IdleQueued);
+    assert!(d.stop.leaving());
+    let idle = |n| cansimple::set_axis_state(n, u32::from(axis_state::IDLE));
+    assert_eq!(drain(&mut rx)[2..], [idle(0), idle(1)]);
+    // pushed back into motion: still nothing
+    healthy(&d, &[(1.0, 5.0), (1.0, 5.0)]);
+    let _ = d.read(41, 0.041);
+    d.safe_stop(41, 0.041);
+    assert!(drain(&mut rx).is_empty(), "a frame after IDLE");
+}
