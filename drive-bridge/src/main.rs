@@ -259,11 +259,11 @@ fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
             peer::say!("drive-bridge: drive fault: {w}");
         }
     }
-    if drive.telemetry_failed > 0 {
-        peer::say!("drive-bridge: {} drive samples could not be sent", drive.telemetry_failed);
+    if drive.telemetry_failed() > 0 {
+        peer::say!("drive-bridge: {} drive samples could not be sent", drive.telemetry_failed());
     }
     peer::print_violations("drive-bridge", &s.violations);
-    for b in &drive.buses {
+    for b in drive.buses() {
         let c = &b.counters;
         let g = |x: &std::sync::atomic::AtomicU64| x.load(Ordering::Relaxed);
         peer::say!(
@@ -279,7 +279,7 @@ fn print_end(drive: &OdriveDrive, s: &Summary) -> u8 {
             g(&c.stop_write_retries)
         );
     }
-    if drive.brake_bound_hit {
+    if drive.brake_bound_hit() {
         peer::say!("drive-bridge: the braking reached its bound (STOP_BRAKE_MAX_NS) before the robot was at rest");
     }
     stop_confirmed(drive, if fault.is_some() { EXIT_DRIVE_FAULT } else { 0 })

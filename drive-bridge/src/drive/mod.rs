@@ -33,7 +33,8 @@ use contract::telemetry::DriveSample;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 
-/// One axis as the tick sees it.
+/// One axis as the tick sees it: where it is (read by start-up and the probe), and the drive's
+/// own snapshot of it (the drive's alone).
 pub struct Axis {
     pub bus: usize,
     pub node: u8,
@@ -41,9 +42,9 @@ pub struct Axis {
     pub direction: f64,
     pub shared: Arc<AxisShared>,
     /// This tick's encoder estimate (taken once per `read`, judged before use).
-    pub enc: Encoder,
+    pub(crate) enc: Encoder,
     /// This tick's heartbeat.
-    pub hb: Heartbeat,
+    pub(crate) hb: Heartbeat,
     last_pos_rev: f64,
     /// The motor torque last handed to the bus for this axis [N·m].
     last_sent_nm: f32,
@@ -91,10 +92,10 @@ pub const SLCAN_LINE_BYTES: f64 = 21.0;
 pub const FROZEN_ESTIMATES: u64 = 20;
 
 pub struct OdriveDrive {
-    pub fw: Firmware,
-    pub buses: Vec<Bus>,
-    pub bus_names: Vec<String>,
-    pub axes: Vec<Axis>,
+    fw: Firmware,
+    buses: Vec<Bus>,
+    bus_names: Vec<String>,
+    axes: Vec<Axis>,
     odo: Odometry,
     motor_limit_nm: f64,
     feedback_timeout_ns: u64,
@@ -121,7 +122,7 @@ pub struct OdriveDrive {
     /// Where the stop is ([`Stop`]).
     stop: Stop,
     /// The braking's bound was reached before the robot came to rest.
-    pub brake_bound_hit: bool,
+    brake_bound_hit: bool,
     /// This tick's at-rest judgement ([`stop`]).
     rest_now: bool,
     h_s: f64,
@@ -133,7 +134,7 @@ pub struct OdriveDrive {
     shut_down: bool,
     telemetry: Option<contract::ipc::Pub<DriveSample>>,
     /// Samples that could not be sent (the service refused a loan or a send).
-    pub telemetry_failed: u64,
+    telemetry_failed: u64,
     /// The hidden `--test-crash` hook.
     test_crash: Option<crate::bus::crash::TestCrash>,
 }
@@ -300,6 +301,21 @@ impl OdriveDrive {
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<DriveFault> {
         self.fault
+    }
+
+    /// The buses, for their counters.
+    pub fn buses(&self) -> &[Bus] {
+        &self.buses
+    }
+
+    /// Whether a safe-stop's braking reached its bound before the robot was at rest.
+    pub fn brake_bound_hit(&self) -> bool {
+        self.brake_bound_hit
+    }
+
+    /// Drive samples that could not be sent.
+    pub fn telemetry_failed(&self) -> u64 {
+        self.telemetry_failed
     }
 
     /// Whether the fault's Estop went out to every axis (the priority lane took it).
