@@ -119,26 +119,28 @@ fn run() -> Result<u8> {
         }
     );
     let watchdog = drive_bridge::watchdog::Spec::of(&cfg.drive);
-    let (buses, axes, names) = (&mut o.buses, &o.axes, &o.bus_names);
-    match startup::start(cfg.firmware(), &watchdog, buses, axes, names, cfg.drive.startup_timeout_ms, &stop) {
-        Ok(watchdog_line) => peer::say!("drive-bridge: {watchdog_line}"),
-        Err(StartupError::Interrupted) => {
-            startup::idle_all(&mut o.buses, &o.axes);
-            peer::say!("drive-bridge: interrupted during start-up: every axis set IDLE");
-            return Ok(0);
-        }
-        Err(e) => {
-            startup::idle_all(&mut o.buses, &o.axes);
-            return Err(e.into());
-        }
-    }
-    peer::say!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", o.axes.len());
+    let (buses, axes) = (std::mem::take(&mut o.buses), std::mem::take(&mut o.axes));
+    // every way out of start-up but Ok has set every axis IDLE (the armed axes' guard)
+    let mut armed =
+        match startup::start(cfg.firmware(), &watchdog, buses, axes, &o.bus_names, cfg.drive.startup_timeout_ms, &stop)
+        {
+            Ok((armed, watchdog_line)) => {
+                peer::say!("drive-bridge: {watchdog_line}");
+                armed
+            }
+            Err(StartupError::Interrupted) => {
+                peer::say!("drive-bridge: interrupted during start-up: every axis set IDLE");
+                return Ok(0);
+            }
+            Err(e) => return Err(e.into()),
+        };
+    peer::say!("drive-bridge: {} axes in CLOSED_LOOP_CONTROL", armed.axes().len());
     if let Some(n) = a.probe_round_trip {
-        let r = probe(&mut o.buses, &o.axes, n, &stop);
-        startup::idle_all(&mut o.buses, &o.axes);
-        return r.map(|()| 0);
+        let (buses, axes) = armed.parts_mut();
+        // the armed axes set IDLE as `armed` goes
+        return probe(buses, axes, n, &stop).map(|()| 0);
     }
-    serve(&cfg, &scn, o, &stop, a.test_crash)
+    serve(&cfg, &scn, o, armed, &stop, a.test_crash)
 }
 
 /// Buses, IPC services and the real-time set-up: everything that can fail or take long,
@@ -195,6 +197,7 @@ fn serve(
     cfg: &BridgeConfig,
     scn: &Scenario,
     o: Opened,
+    armed: startup::Armed,
     stop: &AtomicBool,
     test_crash: Option<crash::TestCrash>,
 ) -> Result<u8> {
@@ -208,7 +211,8 @@ fn serve(
     let fw_label = cfg.firmware().label();
     // the armed state's one owner, from here to the last frame (its Drop idles every axis)
     let run = RunLimits { h_s: scn.sim.step_s, max_torque_nm: scn.rig.max_torque_nm };
-    let mut drive = OdriveDrive::new(cfg, o.buses, o.axes, geo, scn.initial.pose, (r.m_kg, r.iz_kgm2), run)
+    let (buses, axes) = armed.into_parts();
+    let mut drive = OdriveDrive::new(cfg, buses, axes, geo, scn.initial.pose, (r.m_kg, r.iz_kgm2), run)
         .with_telemetry(o.telemetry)
         .with_test_crash(test_crash);
     drive.zero_odometry();

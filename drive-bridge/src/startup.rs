@@ -151,9 +151,28 @@ fn pending(fw: Firmware, i: usize, a: &Axis, bus_names: &[String], asked: u64) -
     (!enc).then(|| format!("{at}: no encoder estimates"))
 }
 
-/// Brings every axis to closed-loop torque control, or says why not. SIGINT/SIGTERM (`stop`)
-/// end it at the next 5 ms wait; the caller then sets every axis IDLE.
+/// Brings every axis to closed-loop torque control, or says why not: the [`Armed`] axes and
+/// the watchdog's line. SIGINT/SIGTERM (`stop`) end it at the next 5 ms wait. From its first
+/// frame on, every way out that is not `Ok` sets every axis IDLE ([`Armed`]'s Drop).
 pub fn start(
+    fw: Firmware,
+    watchdog: &crate::watchdog::Spec,
+    buses: Vec<Bus>,
+    axes: Vec<Axis>,
+    bus_names: &[String],
+    timeout_ms: u64,
+    stop: &AtomicBool,
+) -> Result<(Armed, String), StartupError> {
+    // a SIGINT/SIGTERM while the ports and services opened: nothing is asked, nothing armed
+    if stop.load(Relaxed) {
+        return Err(StartupError::Interrupted);
+    }
+    let mut armed = Armed { buses, axes, taken: false };
+    let line = bring_up(fw, watchdog, &mut armed.buses, &armed.axes, bus_names, timeout_ms, stop)?;
+    Ok((armed, line))
+}
+
+fn bring_up(
     fw: Firmware,
     watchdog: &crate::watchdog::Spec,
     buses: &mut [Bus],
@@ -162,10 +181,6 @@ pub fn start(
     timeout_ms: u64,
     stop: &AtomicBool,
 ) -> Result<String, StartupError> {
-    // a SIGINT/SIGTERM while the ports and services opened: nothing is asked, nothing armed
-    if stop.load(Relaxed) {
-        return Err(StartupError::Interrupted);
-    }
     let until = now_ns() + timeout_ms * 1_000_000;
     let with_timeout = |e| match e {
         StartupError::Refused { axes, .. } => StartupError::Refused { timeout_ms, axes },
@@ -221,6 +236,41 @@ pub fn start(
     }
 }
 
+/// The axes from start-up's first frame until their owner (the drive) takes them: dropped
+/// before that (a refused or interrupted start-up, an error, the probe's end), it sets every axis
+/// IDLE. Arming returns it, so no path between arming and the drive can leave an axis armed.
+pub struct Armed {
+    buses: Vec<Bus>,
+    axes: Vec<Axis>,
+    taken: bool,
+}
+
+impl Armed {
+    pub fn buses_mut(&mut self) -> &mut [Bus] {
+        &mut self.buses
+    }
+    pub fn axes(&self) -> &[Axis] {
+        &self.axes
+    }
+    /// Both at once (the probe writes to the buses of the axes it reads).
+    pub fn parts_mut(&mut self) -> (&mut [Bus], &[Axis]) {
+        (&mut self.buses, &self.axes)
+    }
+    /// Hands the armed axes to their owner, whose Drop disarms them from then on.
+    pub fn into_parts(mut self) -> (Vec<Bus>, Vec<Axis>) {
+        self.taken = true;
+        (std::mem::take(&mut self.buses), std::mem::take(&mut self.axes))
+    }
+}
+
+impl Drop for Armed {
+    fn drop(&mut self) {
+        if !self.taken {
+            idle_all(&mut self.buses, &self.axes);
+        }
+    }
+}
+
 /// Every axis to IDLE, on the priority lane (a refused or interrupted start-up, before the
 /// drive that owns the armed state exists).
 pub fn idle_all(buses: &mut [Bus], axes: &[Axis]) {
@@ -244,8 +294,23 @@ mod tests {
         let axes = vec![Axis::new(0, 1, crate::config::Side::Left, 1, Arc::new(AxisShared::default()))];
         let spec = crate::watchdog::Spec { timeout_ms: Some(50), allow_none: false, ids: None };
         let stop = AtomicBool::new(true);
-        let r = start(Firmware::V0_6, &spec, &mut [bus], &axes, &["left".into()], 2000, &stop);
-        assert!(matches!(r, Err(StartupError::Interrupted)), "{r:?}");
+        let r = start(Firmware::V0_6, &spec, vec![bus], axes, &["left".into()], 2000, &stop);
+        assert!(matches!(r, Err(StartupError::Interrupted)), "{:?}", r.err());
         assert!(rx.drain().is_empty(), "no frame");
+    }
+
+    /// Armed axes dropped before the drive takes them are set IDLE (zero torque, then IDLE, on
+    /// the priority lane); taken, they are the drive's to disarm.
+    #[test]
+    fn armed_axes_dropped_are_set_idle_and_taken_are_not() {
+        let axis = || vec![Axis::new(0, 1, crate::config::Side::Left, 1, Arc::new(AxisShared::default()))];
+        let (bus, mut rx) = Bus::detached("left");
+        drop(Armed { buses: vec![bus], axes: axis(), taken: false });
+        let idle = u32::from(axis_state::IDLE);
+        assert_eq!(rx.drain(), [cansimple::set_input_torque(1, 0.0), cansimple::set_axis_state(1, idle)]);
+        let (bus, mut rx) = Bus::detached("left");
+        let (buses, axes) = Armed { buses: vec![bus], axes: axis(), taken: false }.into_parts();
+        assert!(rx.drain().is_empty(), "taken: nothing sent");
+        drop((buses, axes));
     }
 }
