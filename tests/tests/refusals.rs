@@ -98,13 +98,8 @@ fn a_peer_that_starts_again_takes_its_old_refusal_back() {
     // SAFETY: plain kill(2) on our child.
     unsafe { libc::kill(again.id() as i32, libc::SIGTERM) };
     let _ = wmr_hil_tests::BoundedChild::wait_bounded(&mut again);
-    let _ = supervisor_sweep(&id);
+    // the run's files, removed as a supervisor's end of run would (this plant ran without one)
+    let _ = wmr_hil_tests::odrive::contract_clean(&id);
     assert!(gone, "the old refusal is still there after the peer started again");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// The run's files, removed as the supervisor's end of a run would (the test's own plant ran
-/// without one).
-fn supervisor_sweep(id: &str) -> usize {
-    wmr_hil_tests::odrive::contract_clean(id)
 }

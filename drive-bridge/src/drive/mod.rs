@@ -139,6 +139,13 @@ pub struct OdriveDrive {
     test_crash: Option<crate::bus::crash::TestCrash>,
 }
 
+/// A fault of a bus (its errors, its adapter's refusals): its code carries the bus's index as
+/// the detail and the bus's first axis only to have one.
+fn of_bus(code: u16) -> bool {
+    let kind = (code >> 6) & 0xF;
+    kind == fault_kind::BUS_ERROR || kind == fault_kind::ADAPTER_REFUSED
+}
+
 fn side_index(s: Side) -> usize {
     match s {
         Side::Left => 0,
@@ -223,11 +230,8 @@ impl OdriveDrive {
     /// disarm reason. The request goes out in the safe-stop, after the Estop frames.
     fn ask_why(&mut self, code: u16) {
         let i = usize::from(code >> 10);
-        // a bus's fault names the bus (its code carries the bus's first axis only to have one):
-        // no drive on it has a disarm reason to tell
-        let kind = (code >> 6) & 0xF;
-        let of_bus = kind == fault_kind::BUS_ERROR || kind == fault_kind::ADAPTER_REFUSED;
-        if self.fw == Firmware::V0_6 && i < self.axes.len() && !of_bus {
+        // a bus's fault: no drive on it has a disarm reason to tell
+        if self.fw == Firmware::V0_6 && i < self.axes.len() && !of_bus(code) {
             self.axes[i].error_wanted = true;
         }
     }
@@ -250,7 +254,7 @@ impl OdriveDrive {
     pub fn fault_words(&self) -> Option<String> {
         let f = self.fault?;
         let (kind, detail) = ((f.code >> 6) & 0xF, usize::from(f.code & 0x3F));
-        if kind == fault_kind::BUS_ERROR || kind == fault_kind::ADAPTER_REFUSED {
+        if of_bus(f.code) {
             let name = self.bus_names.get(detail).map_or("?", |s| s.as_str());
             return Some(format!("bus `{name}`: {}", f.what));
         }
