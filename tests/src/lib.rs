@@ -138,6 +138,12 @@ pub fn assert_clean(run_id: &str, report: &serde_json::Value) {
     }
 }
 
+/// The rig's flags for a real-time run whose test is not about timing: no miss ends the run
+/// and the plant's own watchdog waits 1e9 ticks. This VM stalls for more than the default 100
+/// ticks now and then; a real-time run that must pass has to say so (the brief: no timing
+/// thresholds in tests). Timing itself is judged in the benchmarks and the rig's reports.
+pub const NO_TIMING: [&str; 4] = ["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000000"];
+
 /// `supervisor run ... --json` to completion; returns (exit code, report, stderr).
 pub fn run_rig(run_id: &str, args: &[&str]) -> (i32, serde_json::Value, String) {
     let dir = temp_dir("rig");

@@ -118,9 +118,6 @@ fn a_controller_that_ignores_stop_fails_exactly_the_stop_rule() {
     broken_controller_fails("ignore-stop", &["STOP honoured"]);
 }
 
-/// Timing-agnostic rig flags: a Python peer (and a debug plant) on a loaded VM misses ticks.
-const NO_TIMING: [&str; 4] = ["--miss-policy", "warn", "--plant-watchdog-ticks", "1000000000"];
-
 #[test]
 fn a_run_with_the_attached_python_controller_completes_with_its_report() {
     let id = run_id("pcrig");

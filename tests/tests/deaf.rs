@@ -19,7 +19,7 @@ use wmr_hil_tests::*;
 fn a_stalled_monitor_reports_its_own_overrun_not_a_plant_gap() {
     let id = run_id("deafstall");
     let dir = temp_dir("deafstall");
-    let mut sup = spawn_run(&id, &dir.join("run"), &["--duration", "8", "--miss-policy", "warn"]);
+    let mut sup = spawn_run(&id, &dir.join("run"), &[&["--duration", "8"][..], &NO_TIMING].concat());
     let mut err = stderr_of(&mut sup);
     let mut seen = String::new();
     read_until(&mut err, "started run", &mut seen);
@@ -57,7 +57,9 @@ fn a_stderr_nobody_reads_holds_up_no_run() {
     let (rd, wr) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
     let mut sup = supervisor()
         .args(["run", "--run-id", &id, "--json", "--no-plots", "--scenario", &scenario("u-shape.toml")])
-        .args(["--duration", "4", "--miss-policy", "warn", "--out"])
+        .args(["--duration", "4"])
+        .args(NO_TIMING)
+        .arg("--out")
         .arg(dir.join("run"))
         .stdout(Stdio::piped())
         .stderr(Stdio::from(wr.try_clone().unwrap()))

@@ -120,8 +120,7 @@ fn the_rig_running_its_own_fmus_reproduces_simulate_in_lockstep_and_runs_in_real
     }
     // real time: doStep is the plant step, timed; the controller FMU's own doStep percentiles said
     let id = run_id("fmu-rt");
-    let (rep, err) =
-        rig(&dir, &id, &[&["--rt", "--escalate-after", "1000000", "--duration", "3"][..], &fmus].concat(), &[]);
+    let (rep, err) = rig(&dir, &id, &[&["--rt", "--duration", "3"][..], &NO_TIMING, &fmus].concat(), &[]);
     assert_eq!(rep["outcome"], "passed", "{err}");
     // 3 s less the 1 s warm-up
     assert!(rep["timing"]["plant_step_us"]["count"].as_u64().unwrap() >= 1900, "{:#}", rep["timing"]);
@@ -186,9 +185,8 @@ fn a_controller_fmu_built_by_pythonfmu_controls_a_real_time_run() {
     let (lib, home) = python_env();
     let id = run_id("fmu-py");
     let env = [("LD_PRELOAD", lib.as_str()), ("PYTHONHOME", home.as_str())];
-    let args =
-        ["--rt", "--escalate-after", "1000000", "--duration", "3", "--controller-fmu", &fmu, "--controller-map", &map];
-    let (rep, err) = rig(&dir, &id, &args, &env);
+    let args = ["--rt", "--duration", "3", "--controller-fmu", &fmu, "--controller-map", &map];
+    let (rep, err) = rig(&dir, &id, &[&args[..], &NO_TIMING].concat(), &env);
     assert_eq!(rep["outcome"], "passed", "{err}");
     assert!(err.contains("the controller is the FMU") && err.contains("doStep µs p50"), "{err}");
     assert!(err.contains("0 states left without a torque"), "{err}");
