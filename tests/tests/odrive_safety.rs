@@ -134,7 +134,7 @@ fn an_adapter_that_refuses_every_frame_is_a_fault_of_its_bus() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(code, 7, "{fw}: {rep:#}");
         let what = rep["drive_fault"]["what"].as_str().unwrap();
-        assert!(what.contains("refuses frames (BEL)") && what.contains("bus 1"), "{fw}: {what}");
+        assert_eq!(what, "bus 1: its CAN adapter refuses frames (BEL), sustained", "{fw}: the bus's, no axis's");
         assert!(err.contains("bus `right`: the CAN adapter refuses frames (BEL), sustained"), "{fw}: {err}");
         assert_eq!(out.status.code(), Some(7), "{fw}: {err}");
         assert!(residue(&id).is_empty(), "{:?}", residue(&id));

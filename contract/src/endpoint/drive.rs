@@ -47,6 +47,10 @@ pub mod fault_kind {
     pub const ADAPTER_REFUSED: u16 = 7;
     /// An axis's encoder estimates arrive but are old; the detail is a [`stale`] reason.
     pub const FEEDBACK_STALE: u16 = 8;
+    /// More frames wait on the host side of a bus (the adapter's serial buffer) than the bus
+    /// carries within the feedback timeout: every estimate read on it is at least that old.
+    /// The detail is the bus.
+    pub const BUS_BACKLOG: u16 = 9;
     pub const OTHER: u16 = 15;
 }
 
@@ -60,16 +64,13 @@ pub mod stale {
     /// A gap longer than the bound between two estimates, then a burst: the tick did not see
     /// the silence (it was held up as well), but what arrived after it had waited.
     pub const GAP: u32 = 2;
-    /// More frames were waiting on the host side of the bus (the adapter's serial buffer)
-    /// than the bus carries within the bound: every value read is at least that old.
-    pub const QUEUED: u32 = 3;
+    // 3 was a backlog on the bus: a fault of the bus now ([`super::fault_kind::BUS_BACKLOG`])
 
     /// Words for a detail.
     pub fn what(detail: u32) -> &'static str {
         match detail {
             FROZEN => "encoder estimates stale (frozen while the wheel moves)",
             GAP => "encoder estimates stale (a gap beyond the feedback timeout, then a backlog)",
-            QUEUED => "encoder estimates stale (a backlog on the bus older than the feedback timeout)",
             _ => "encoder estimates stale",
         }
     }
@@ -78,6 +79,21 @@ pub mod stale {
 /// The axis number of a fault of the drive as a whole (not of one axis): the endpoint's own
 /// judgement of the feedback a drive handed it.
 pub const WHOLE_DRIVE: usize = 63;
+
+/// The axis number of a fault of a bus, not of an axis on it (its read or write errors, its
+/// adapter's refusals, its backlog): the detail is the bus's index. No axis is blamed for what
+/// its bus did; a drive has at most 16 axes, so 62 is never an axis.
+pub const A_BUS: usize = 62;
+
+/// The fault code of `kind` on bus `bus` (see [`A_BUS`]).
+pub fn bus_fault_code(kind: u16, bus: usize) -> u16 {
+    fault_code(A_BUS, kind, bus as u32)
+}
+
+/// A fault of a bus (its code made by [`bus_fault_code`]): no axis has words for it.
+pub fn is_bus_fault(code: u16) -> bool {
+    usize::from(code >> 10) == A_BUS
+}
 
 /// The detail of a [`fault_kind::FEEDBACK_INVALID`] fault: which quantity, and how it is wrong.
 pub mod invalid {
@@ -169,11 +185,10 @@ pub fn describe_fault(code: u16) -> String {
         fault_kind::FEEDBACK_SILENT => "feedback silent (encoder estimates timed out)".to_string(),
         fault_kind::FEEDBACK_STALE => stale::what(u32::from(detail)).to_string(),
         fault_kind::HEARTBEAT_SILENT => "heartbeat silent".to_string(),
-        fault_kind::BUS_ERROR => {
-            format!("bus error on its bus (bus {detail}: a read or write failed, or the send queue stayed full)")
-        }
-        fault_kind::ADAPTER_REFUSED => {
-            format!("the CAN adapter of its bus (bus {detail}) refuses frames (BEL), sustained")
+        fault_kind::BUS_ERROR => "bus error (a read or write failed, or the send queue stayed full)".to_string(),
+        fault_kind::ADAPTER_REFUSED => "its CAN adapter refuses frames (BEL), sustained".to_string(),
+        fault_kind::BUS_BACKLOG => {
+            "a backlog on the host side older than the feedback timeout (every estimate read is that old)".to_string()
         }
         fault_kind::FEEDBACK_INVALID => {
             let d = u32::from(detail);
@@ -189,6 +204,9 @@ pub fn describe_fault(code: u16) -> String {
     };
     if usize::from(axis) == WHOLE_DRIVE {
         return format!("drive feedback: {what}");
+    }
+    if usize::from(axis) == A_BUS {
+        return format!("bus {detail}: {what}");
     }
     format!("axis {axis}: {what}")
 }
@@ -213,6 +231,11 @@ pub trait Drive {
     fn safe_stop(&mut self, k: u64, t_s: f64) -> Applied;
     /// The robot stands still.
     fn at_rest(&self) -> bool;
+    /// The endpoint's clock [ns], given before every `read` and `keep_alive`: a drive that
+    /// judges ages (silence, staleness, its watchdog's feed) takes its time from here, so the
+    /// tick has one time and a virtual clock reaches the drive. A drive with no use for it
+    /// ignores it.
+    fn tick_time(&mut self, _now_ns: u64) {}
     /// Called with every READY beat while the endpoint waits for START: a real drive feeds its
     /// own watchdog here (an ODrive disarms when no frame reaches it for `watchdog_timeout`).
     fn keep_alive(&mut self) {}

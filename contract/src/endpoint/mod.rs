@@ -16,8 +16,8 @@ mod stop;
 mod tests;
 
 pub use drive::{
-    describe_fault, fault_code, fault_kind, invalid, judge_feedback, stale, Applied, Drive, DriveFault, Feedback,
-    WHOLE_DRIVE,
+    bus_fault_code, describe_fault, fault_code, fault_kind, invalid, is_bus_fault, judge_feedback, stale, Applied,
+    Drive, DriveFault, Feedback, A_BUS, WHOLE_DRIVE,
 };
 pub use io::{Clock, IpcPlantTransport, MonotonicClock, PlantTransport};
 
@@ -213,6 +213,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     pub fn wait_start_until(&mut self, stop: &AtomicBool, until_ns: u64) -> Result<Start, NoStart> {
         loop {
             self.beat(phase::READY);
+            let now = self.clock.now_ns();
+            self.drive.tick_time(now);
             self.drive.keep_alive();
             if stop.load(Ordering::Relaxed) {
                 return Err(NoStart::Stopped);
@@ -243,8 +245,9 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
     /// an ODrive's usual 50 ms `watchdog_timeout`).
     fn lead(&mut self, t0_ns: u64) {
         loop {
-            self.drive.keep_alive();
             let now = self.clock.now_ns();
+            self.drive.tick_time(now);
+            self.drive.keep_alive();
             if now >= t0_ns {
                 return;
             }
@@ -328,6 +331,7 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
             let inject_flag = self.take_injection(k, start.ticks);
             // what a drive read is judged before it can reach a state: a NaN or absurd value
             // is a drive fault (safe-stop; the last good feedback is published)
+            self.drive.tick_time(t_wake);
             match self.drive.read(k, t_s).and_then(|f| judge_feedback(&f).map_or(Ok(f), Err)) {
                 Ok(f) => self.feedback = f,
                 Err(fault) => {

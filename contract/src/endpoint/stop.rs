@@ -59,6 +59,8 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
                 self.clock.sleep_until_ns(start.t0_ns + k * self.cfg.h_ns);
             }
             let t_s = k as f64 * self.cfg.h_s;
+            let now = self.clock.now_ns();
+            self.drive.tick_time(now);
             if let Err(fault) = self.drive.read(k, t_s).and_then(|f| judge_feedback(&f).map_or(Ok(f), Err)) {
                 self.engage(k, SafeStopCause::DriveFault(fault));
             }

@@ -124,13 +124,33 @@ struct RecDrive {
     never_at_rest: bool,
     /// Brake ticks before it is at rest (0: the default, 3).
     rest_after: usize,
+    /// The times `tick_time` gave; a time given and not yet taken by a read or keep_alive;
+    /// the reads and keep_alives that came without one.
+    told: Vec<u64>,
+    told_pending: bool,
+    untold: u32,
 }
 struct SharedDrive(Rc<RefCell<RecDrive>>, Shared);
+impl SharedDrive {
+    /// A read or keep_alive must come with the endpoint's time, given just before it.
+    fn note_told(&mut self) {
+        let mut d = self.0.borrow_mut();
+        if !std::mem::take(&mut d.told_pending) {
+            d.untold += 1;
+        }
+    }
+}
 impl Drive for SharedDrive {
     fn name(&self) -> &str {
         "recording"
     }
+    fn tick_time(&mut self, now_ns: u64) {
+        let mut d = self.0.borrow_mut();
+        d.told.push(now_ns);
+        d.told_pending = true;
+    }
     fn read(&mut self, k: u64, _t: f64) -> Result<Feedback, DriveFault> {
+        self.note_told();
         if self.0.borrow().fail_read_at.is_some_and(|f| k >= f) {
             return Err(DriveFault { code: 0x42, what: "encoder lost" });
         }
@@ -169,6 +189,7 @@ impl Drive for SharedDrive {
         self.0.borrow_mut().shutdowns += 1;
     }
     fn keep_alive(&mut self) {
+        self.note_told();
         let now = self.1.borrow().now;
         self.0.borrow_mut().keep_alives.push(now);
     }
@@ -542,6 +563,14 @@ fn a_fault_code_says_which_axis_and_what() {
         "axis 1: encoder estimates stale (frozen while the wheel moves)"
     );
     assert!(describe_fault(fault_code(1, fault_kind::AXIS_STATE, 1)).contains("state 1"));
+    // a bus's fault names the bus, never an axis on it
+    let b = bus_fault_code(fault_kind::BUS_BACKLOG, 1);
+    assert!(is_bus_fault(b) && !is_bus_fault(fault_code(1, fault_kind::BUS_BACKLOG, 1)));
+    assert!(describe_fault(b).starts_with("bus 1: a backlog on the host side"), "{}", describe_fault(b));
+    assert_eq!(
+        describe_fault(bus_fault_code(fault_kind::ADAPTER_REFUSED, 0)),
+        "bus 0: its CAN adapter refuses frames (BEL), sustained"
+    );
     // out-of-range parts are masked, never spill into the neighbour field
     assert_eq!(fault_code(64 + 5, 1, 999) >> 10, 5);
     assert_eq!(fault_code(0, 1, 999) & 0x3F, 63);
@@ -679,4 +708,24 @@ fn a_flooding_controller_never_stops_the_plants_clock() {
     assert!(reads < FLOOD_GUARD, "a drain read the flood until the guard: {reads}");
     // at most DRAIN_MAX a drain, a few drains a tick (one per wake-up before the deadline)
     assert!(reads <= 21 * 8 * DRAIN_MAX as u64, "{reads} reads for 21 ticks");
+}
+
+/// The endpoint gives the drive its clock's time before every read and keep_alive
+/// ([`Drive::tick_time`]): a tick's read gets the tick's wake time, the one its state carries.
+#[test]
+fn the_drive_is_told_the_endpoint_s_time_before_every_read_and_keep_alive() {
+    let mut r = rig(cfg());
+    answer(&r, 0..10);
+    start(&mut r, 10);
+    let d = r.drive.borrow();
+    assert_eq!(d.untold, 0, "a read or keep_alive without the endpoint's time");
+    assert!(!d.keep_alives.is_empty());
+    let wakes: Vec<u64> = states(&r).iter().map(|s| s.t_wake_ns).collect();
+    // the ticks' reads in a row (the READY beats before them, the braking to rest after)
+    assert!(
+        d.told.windows(wakes.len()).any(|w| w == &wakes[..]),
+        "each tick's read at its wake time: {:?} in {:?}",
+        wakes,
+        d.told
+    );
 }

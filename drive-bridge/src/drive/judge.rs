@@ -6,7 +6,7 @@
 use super::{Axis, OdriveDrive, REFUSAL_ALLOWANCE_TICKS, REFUSAL_BUDGET, SLCAN_LINE_BYTES};
 use crate::cansimple::{axis_state, names};
 use contract::check::limits;
-use contract::endpoint::{fault_code, fault_kind, invalid, stale, DriveFault};
+use contract::endpoint::{bus_fault_code, fault_code, fault_kind, invalid, stale, DriveFault};
 use std::sync::atomic::Ordering::Relaxed;
 
 impl OdriveDrive {
@@ -96,8 +96,12 @@ impl OdriveDrive {
             // a frame of the drives is one SLCAN line of an 8-byte frame
             let age_ns = if fps > 0.0 { (waiting as f64 / SLCAN_LINE_BYTES / fps * 1e9) as u64 } else { 0 };
             if age_ns > bound && found.is_none() && !self.stop.leaving() {
-                let axis = self.axes.iter().position(|a| a.bus == b).unwrap_or(0);
-                found = Some(fault(axis, stale::QUEUED, age_ns));
+                // the bus's fault, not one of its axes': every axis on it reads that old
+                let f = DriveFault {
+                    code: bus_fault_code(fault_kind::BUS_BACKLOG, b),
+                    what: "a backlog on the bus older than the feedback timeout",
+                };
+                found = Some((f, age_ns as f64 / 1e6));
             }
         }
         found
@@ -108,10 +112,8 @@ impl OdriveDrive {
     fn check_buses(&mut self) -> Option<DriveFault> {
         for i in 0..self.buses.len() {
             let c = &self.buses[i].counters;
-            // named by the first axis on that bus; the detail is the bus index
-            let axis = self.axes.iter().position(|a| a.bus == i).unwrap_or(0);
             if c.hard_errors() > self.bus_errors0[i] {
-                return Some(DriveFault { code: fault_code(axis, fault_kind::BUS_ERROR, i as u32), what: "bus error" });
+                return Some(DriveFault { code: bus_fault_code(fault_kind::BUS_ERROR, i), what: "bus error" });
             }
             let seen = c.adapter_errors.load(Relaxed);
             let new = seen.saturating_sub(self.refusals_seen[i]);
@@ -120,7 +122,7 @@ impl OdriveDrive {
             *b = (*b + new * REFUSAL_ALLOWANCE_TICKS).saturating_sub(1);
             if *b > REFUSAL_BUDGET * REFUSAL_ALLOWANCE_TICKS {
                 return Some(DriveFault {
-                    code: fault_code(axis, fault_kind::ADAPTER_REFUSED, i as u32),
+                    code: bus_fault_code(fault_kind::ADAPTER_REFUSED, i),
                     what: "the CAN adapter refuses frames (BEL), sustained",
                 });
             }

@@ -27,7 +27,7 @@ use crate::bus::{AxisShared, Bus, Encoder, Heartbeat};
 use crate::cansimple::{self, axis_state, cmd, names, Firmware};
 use crate::config::{BridgeConfig, Side};
 use crate::odometry::{Geometry, Odometry};
-use contract::endpoint::{fault_kind, Applied, Drive, DriveFault, Feedback};
+use contract::endpoint::{fault_kind, is_bus_fault, Applied, Drive, DriveFault, Feedback};
 use contract::rt::now_ns;
 use contract::telemetry::DriveSample;
 use std::sync::atomic::Ordering::Relaxed;
@@ -131,19 +131,18 @@ pub struct OdriveDrive {
     /// How the shutdown ended on the bus (None: not shut down yet).
     stop_report: Option<StopReport>,
     last_feed_ns: u64,
+    /// The endpoint's time for this tick ([`Drive::tick_time`]), taken by the next `read` or
+    /// `keep_alive`; without it (a caller that gives none) the drive reads the clock itself.
+    told_ns: Option<u64>,
+    /// The time of the last `read` or `keep_alive`: what `write`, `safe_stop` and the log
+    /// words measure from.
+    tick_ns: u64,
     shut_down: bool,
     telemetry: Option<contract::ipc::Pub<DriveSample>>,
     /// Samples that could not be sent (the service refused a loan or a send).
     telemetry_failed: u64,
     /// The hidden `--test-crash` hook.
     test_crash: Option<crate::bus::crash::TestCrash>,
-}
-
-/// A fault of a bus (its errors, its adapter's refusals): its code carries the bus's index as
-/// the detail and the bus's first axis only to have one.
-fn of_bus(code: u16) -> bool {
-    let kind = (code >> 6) & 0xF;
-    kind == fault_kind::BUS_ERROR || kind == fault_kind::ADAPTER_REFUSED
 }
 
 fn side_index(s: Side) -> usize {
@@ -207,6 +206,8 @@ impl OdriveDrive {
             heartbeat_period_ns: d.heartbeat_rate_ms * 1_000_000,
             stop_report: None,
             last_feed_ns: 0,
+            told_ns: None,
+            tick_ns: 0,
             shut_down: false,
             telemetry: None,
             telemetry_failed: 0,
@@ -231,7 +232,7 @@ impl OdriveDrive {
     fn ask_why(&mut self, code: u16) {
         let i = usize::from(code >> 10);
         // a bus's fault: no drive on it has a disarm reason to tell
-        if self.fw == Firmware::V0_6 && i < self.axes.len() && !of_bus(code) {
+        if self.fw == Firmware::V0_6 && i < self.axes.len() && !is_bus_fault(code) {
             self.axes[i].error_wanted = true;
         }
     }
@@ -254,8 +255,11 @@ impl OdriveDrive {
     pub fn fault_words(&self) -> Option<String> {
         let f = self.fault?;
         let (kind, detail) = ((f.code >> 6) & 0xF, usize::from(f.code & 0x3F));
-        if of_bus(f.code) {
+        if is_bus_fault(f.code) {
             let name = self.bus_names.get(detail).map_or("?", |s| s.as_str());
+            if kind == fault_kind::BUS_BACKLOG {
+                return Some(format!("bus `{name}`: {}: frames waited {:.0} ms", f.what, self.stale_ms));
+            }
             return Some(format!("bus `{name}`: {}", f.what));
         }
         let i = usize::from(f.code >> 10);
@@ -267,7 +271,7 @@ impl OdriveDrive {
         if matches!(kind, fault_kind::FEEDBACK_SILENT | fault_kind::HEARTBEAT_SILENT | fault_kind::FEEDBACK_INVALID) {
             // the axis's last heartbeat is from before the fault: its state then, with its age,
             // never as if it were now
-            let age_ms = now_ns().saturating_sub(a.hb.at_ns) as f64 / 1e6;
+            let age_ms = self.tick_ns.saturating_sub(a.hb.at_ns) as f64 / 1e6;
             let last = if a.hb.at_ns == 0 {
                 "no heartbeat ever".to_string()
             } else {
@@ -416,11 +420,16 @@ impl Drive for OdriveDrive {
         "ODrive (CAN Simple)"
     }
 
+    fn tick_time(&mut self, now_ns: u64) {
+        self.told_ns = Some(now_ns);
+    }
+
     fn read(&mut self, k: u64, _t_s: f64) -> Result<Feedback, DriveFault> {
+        self.tick_ns = self.told_ns.take().unwrap_or_else(now_ns);
         self.snapshot();
         self.note_rest();
         if self.fault.is_none() {
-            self.fault = self.check(now_ns());
+            self.fault = self.check(self.tick_ns);
             if let Some(a) = self.fault.and_then(|f| self.axes.get(usize::from(f.code >> 10))) {
                 self.fault_errors = a.hb.axis_error;
             }
@@ -473,7 +482,7 @@ impl Drive for OdriveDrive {
             // what the drive was told, back at the wheel
             applied.wheel_nm[s] += f64::from(a.last_sent_nm) * gear * a.direction;
         }
-        self.last_feed_ns = now_ns();
+        self.last_feed_ns = self.tick_ns;
         applied
     }
 
@@ -531,11 +540,14 @@ impl Drive for OdriveDrive {
             let s = side_index(a.side);
             let sent = self.motor_nm(side_nm[s] / self.n_side[s] / gear * a.direction);
             let a = &mut self.axes[i];
-            self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent));
-            a.last_sent_nm = sent;
-            applied.wheel_nm[side_index(a.side)] += f64::from(sent) * gear * a.direction;
+            // as in `write`: a brake frame that did not fit leaves the drive on what it was
+            // last told, and that is what is applied
+            if self.buses[a.bus].try_send(cansimple::set_input_torque(a.node, sent)) {
+                a.last_sent_nm = sent;
+            }
+            applied.wheel_nm[side_index(a.side)] += f64::from(a.last_sent_nm) * gear * a.direction;
         }
-        self.last_feed_ns = now_ns();
+        self.last_feed_ns = self.tick_ns;
         applied
     }
 
@@ -554,7 +566,8 @@ impl Drive for OdriveDrive {
     fn keep_alive(&mut self) {
         // feed each axis's watchdog while READY and through the START lead, every
         // KEEP_ALIVE_NS however often this is called
-        let now = now_ns();
+        let now = self.told_ns.take().unwrap_or_else(now_ns);
+        self.tick_ns = now;
         // the run's staleness is judged from its first tick: gaps and backlogs while READY
         // steer nothing
         for a in &self.axes {

@@ -6,20 +6,19 @@ use super::OdriveDrive;
 use crate::bus::{floats, AxisShared};
 use crate::cansimple::Firmware;
 use crate::stamped::Stamped;
-use contract::rt::now_ns;
 use contract::telemetry::{fields, protocol, DriveSample};
 
 /// Drive samples go out every this many ticks (100 Hz at 1 kHz).
 pub const TELEMETRY_EVERY: u64 = 10;
 
 impl OdriveDrive {
-    /// Axis `i`'s sample now (no allocation).
+    /// Axis `i`'s sample at the tick's time (no allocation).
     pub fn sample(&self, i: usize, k: u64) -> DriveSample {
         let a = &self.axes[i];
         let sh = &a.shared;
         let mut d = DriveSample {
             seq: k,
-            t_ns: now_ns(),
+            t_ns: self.tick_ns,
             axis: i as u32,
             protocol: match self.fw {
                 Firmware::V0_5_6 => protocol::ODRIVE_0_5_6,

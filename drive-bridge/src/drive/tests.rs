@@ -467,7 +467,7 @@ mod stale_feedback {
     }
 
     #[test]
-    fn a_backlog_on_the_host_side_older_than_the_bound_is_stale_and_names_the_bus_s_first_axis() {
+    fn a_backlog_on_the_host_side_older_than_the_bound_is_a_fault_of_the_bus_not_of_an_axis() {
         let (mut d, _rx) = drive();
         // the example's left bus: 2 axes × (1000 encoder + 10 heartbeat + 100 + 10 + 10) frames/s
         let fps = 2.0 * 1130.0;
@@ -477,8 +477,11 @@ mod stale_feedback {
         assert_eq!(tick(&mut d, (1.0, 5.0), 1000), None, "15 ms waiting");
         d.buses[0].counters.pending_max_bytes.store(bytes(35.0), Relaxed);
         let f = tick(&mut d, (1.1, 5.0), 1001).expect("35 ms waiting");
-        assert_eq!(f.code, fault_code(0, fault_kind::FEEDBACK_STALE, stale::QUEUED));
+        assert_eq!(f.code, contract::endpoint::bus_fault_code(fault_kind::BUS_BACKLOG, 0));
         assert!((d.stale_ms - 35.0).abs() < 0.1, "{}", d.stale_ms);
+        d.fault = Some(f);
+        let words = d.fault_words().unwrap();
+        assert!(words.starts_with("bus `left`: a backlog") && words.ends_with("waited 35 ms"), "{words}");
         assert_eq!(d.buses[0].counters.pending_max_bytes.load(Relaxed), 0, "taken once per tick");
     }
 }
@@ -517,6 +520,22 @@ fn a_torque_that_does_not_fit_the_lane_is_not_counted_as_applied() {
     assert_eq!(d.buses[0].counters.send_overflow.load(Relaxed), overflow0 + 2, "both axes' frames counted");
 }
 
+/// The same for the brake: a brake frame that does not fit is not applied; the tick reports
+/// the torque the drive was last told.
+#[test]
+fn a_brake_torque_that_does_not_fit_the_lane_is_not_counted_as_applied() {
+    let (mut d, mut rx) = drive();
+    healthy(&d, &[(0.0, 5.0), (0.0, 5.0)]);
+    d.zero_odometry();
+    assert!(d.read(0, 0.0).is_ok());
+    let first = d.write(0, 0.0, [0.2, 0.0]);
+    drain(&mut rx);
+    while d.buses[0].try_send(FILLER) {}
+    let braked = d.safe_stop(1, 0.001);
+    assert_eq!(braked.wheel_nm, first.wheel_nm, "the lane was full: the torque of before holds");
+    assert!(drain(&mut rx).iter().all(|f| f.id & 0x1F != u16::from(cmd::SET_INPUT_TORQUE) || f.id == 0x7FF));
+}
+
 /// Refusals and errors the adapter counted while READY (a long wait for START) are no fault at
 /// the run's first tick: the run judges the buses from its own start on.
 #[test]
@@ -534,8 +553,8 @@ fn the_refusals_of_a_long_ready_are_not_judged_at_tick_0() {
     assert!(f.what.contains("refuses frames"), "{f:?}");
 }
 
-/// A bus's fault (here its write errors) asks no drive for Get_Error: the fault is the bus's,
-/// and the axis its code carries is only the bus's first.
+/// A bus's fault (here its write errors) asks no drive for Get_Error and names no axis: the
+/// fault is the bus's.
 #[test]
 fn a_bus_fault_asks_no_axis_for_get_error() {
     let (mut d, mut rx) = drive();
@@ -543,7 +562,11 @@ fn a_bus_fault_asks_no_axis_for_get_error() {
     d.zero_odometry();
     d.buses[0].counters.write_errors.fetch_add(1, Relaxed);
     let f = d.read(0, 0.0).unwrap_err();
-    assert_eq!((f.code >> 6) & 0xF, fault_kind::BUS_ERROR, "{f:?}");
+    assert_eq!(f.code, contract::endpoint::bus_fault_code(fault_kind::BUS_ERROR, 0), "{f:?}");
+    assert_eq!(
+        contract::endpoint::describe_fault(f.code),
+        "bus 0: bus error (a read or write failed, or the send queue stayed full)"
+    );
     d.safe_stop(0, 0.0);
     d.safe_stop(1, 0.001);
     let sent = drain(&mut rx);
@@ -574,4 +597,23 @@ fn the_stop_goes_braking_then_idle_and_sends_no_torque_after_idle() {
     let _ = d.read(41, 0.041);
     d.safe_stop(41, 0.041);
     assert!(drain(&mut rx).is_empty(), "a frame after IDLE");
+}
+
+/// The drive judges ages on the endpoint's time ([`Drive::tick_time`]), not a clock of its
+/// own: the same fresh frames are healthy at their own time and silent 10 s later on the
+/// endpoint's clock; the log words and the telemetry carry that time too.
+#[test]
+fn the_drive_judges_silence_on_the_time_the_endpoint_gives() {
+    let (mut d, _rx) = drive();
+    healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
+    d.zero_odometry();
+    let t = now_ns();
+    d.tick_time(t);
+    assert!(d.read(0, 0.0).is_ok(), "fresh at the endpoint's time");
+    assert_eq!(d.sample(0, 0).t_ns, t, "the sample is stamped with the tick's time");
+    d.tick_time(t + 10_000_000_000);
+    let f = d.read(1, 0.001).expect_err("10 s later on the endpoint's clock");
+    assert_eq!((f.code >> 6) & 0xF, fault_kind::FEEDBACK_SILENT, "{f:?}");
+    let words = d.fault_words().unwrap();
+    assert!(words.contains("its last heartbeat, 10000 ms ago"), "{words}");
 }

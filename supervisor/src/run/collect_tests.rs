@@ -237,7 +237,7 @@ fn a_final_at_seq_1e12_is_refused_and_named() {
 /// safe-stop reports no watchdog.
 #[test]
 fn a_drive_fault_after_the_plant_watchdog_reports_both() {
-    use contract::endpoint::{fault_code, fault_kind};
+    use contract::endpoint::{bus_fault_code, fault_kind};
     let scn = scenario();
     for (stop_at, fault_at) in [(10u64, 20u64), (20, 20)] {
         let mut col = collected(&scn);
@@ -260,12 +260,12 @@ fn a_drive_fault_after_the_plant_watchdog_reports_both() {
         let mut inf = info(&scn);
         inf.drive_fault_at_s = Some(fault_at as f64 * 1e-3);
         inf.plant_fault_detail =
-            Some(contract::detail::DRIVE_FAULT_BASE | u32::from(fault_code(1, fault_kind::BUS_ERROR, 0)));
+            Some(contract::detail::DRIVE_FAULT_BASE | u32::from(bus_fault_code(fault_kind::BUS_ERROR, 1)));
         let rep = report::build(&scn, &inf, &col);
         assert_eq!(rep.outcome, "drive_fault");
         assert_eq!(rep.exit_code, crate::exit::DRIVE_FAULT);
         let what = &rep.drive_fault.as_ref().unwrap().what;
-        assert!(what.contains("axis 1") && what.contains("bus error"), "{what}");
+        assert!(what.starts_with("bus 1: bus error"), "{what}");
         // the report's times are ticks': tick k is the one whose step ended in state k+1
         let want = (stop_at < fault_at).then_some((stop_at - 1) as f64 * 1e-3);
         assert_eq!(rep.plant_watchdog_safe_stop_at_s, want, "safe-stop at {stop_at}, fault at {fault_at}");
