@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Installs what the build needs beyond the Rust toolchain: pkg-config, fontconfig/freetype headers
-# (plotters draws its PNG text through them), SQLite's library (the run index) and libclang
+# Installs what the build needs beyond the Rust toolchain: pkg-config, SQLite's library (the run
+# index) and libclang
 # (bindgen, run by iceoryx2's build for its OS bindings and by the fmi crate's for FMU import). With --tests (scripts/test.sh, CI) also what only the
 # tests use: iproute2 and util-linux (the two-machines tests: ip netns, unshare), Slurm and munge
 # (the cluster test), Chromium (the pages' test, headless), iceoryx2's Python binding, the MCAP
@@ -13,8 +13,6 @@ tests=0
 [ "${1:-}" = "--tests" ] && tests=1
 need=()
 command -v pkg-config >/dev/null 2>&1 || need+=(pkg-config)
-pkg-config --exists fontconfig 2>/dev/null || need+=(libfontconfig1-dev)
-pkg-config --exists freetype2 2>/dev/null || need+=(libfreetype-dev)
 # the run index: rusqlite links the system's SQLite (no C build of a bundled copy)
 pkg-config --exists sqlite3 2>/dev/null || need+=(libsqlite3-dev)
 # bindgen loads libclang: iceoryx2-pal-os-api's build (every binary) and fmi-sys's (FMU import)

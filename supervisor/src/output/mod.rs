@@ -3,6 +3,7 @@
 //! ([`plots`]), the run folder ([`folder`]) and run.mcap, written while the run goes ([`mcap`]).
 
 pub mod folder;
+pub mod font;
 pub mod html;
 pub mod mcap;
 pub mod mcap_msgs;

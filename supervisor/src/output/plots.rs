@@ -21,6 +21,7 @@ pub const PALETTE: [RGBColor; 6] = [
 /// plotters' own `bitmap_encoder` does through the `image` crate (8-bit RGB, fast deflate,
 /// adaptive filtering), by the `png` crate alone, so the files are the same bytes.
 fn png_file(path: &Path, draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>) -> Result<()> {
+    super::font::ensure();
     let mut rgb = vec![0u8; (W * H * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();

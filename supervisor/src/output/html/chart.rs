@@ -119,6 +119,8 @@ fn range(lines: &[Line], extra_y: &[f64], log: (bool, bool)) -> ((f64, f64), (f6
 
 /// The chart as an SVG element (no XML declaration: it goes inside the page).
 pub fn svg(c: &Chart, lines: &[Line]) -> String {
+    // the layout of the text is measured with the built-in font
+    crate::output::font::ensure();
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, (W, H)).into_drawing_area();
@@ -230,6 +232,7 @@ fn draw(root: &DrawingArea<SVGBackend, Shift>, c: &Chart, lines: &[Line]) -> Res
 
 /// A row of small bars (counts per second: the misses), as SVG.
 pub fn bars(title: &str, y_label: &str, counts: &[u64]) -> String {
+    crate::output::font::ensure();
     let pts: Vec<(f64, f64)> = counts.iter().enumerate().map(|(i, n)| (i as f64, *n as f64)).collect();
     let mut buf = String::new();
     {
