@@ -9,8 +9,12 @@
 # (rt-tests) is optional and only used by `supervisor bench`.
 set -euo pipefail
 # --tests: also what only the test suite uses (scripts/test.sh and CI pass it; main.sh does not)
+# --cluster: only the cross toolchain of the cluster build (scripts/cluster-build.sh); --tests
+# includes it (the cluster binary's test)
 tests=0
-[ "${1:-}" = "--tests" ] && tests=1
+cluster=0
+[ "${1:-}" = "--tests" ] && tests=1 && cluster=1
+[ "${1:-}" = "--cluster" ] && cluster=1
 need=()
 command -v pkg-config >/dev/null 2>&1 || need+=(pkg-config)
 # the run index: rusqlite links the system's SQLite (no C build of a bundled copy)
@@ -30,6 +34,10 @@ if [ "$tests" = 1 ]; then
   command -v chromium >/dev/null 2>&1 || need+=(chromium)
   # a test's command that runs past its bound (tests/src/bounded.rs) is reported with its stacks
   command -v gdb >/dev/null 2>&1 || need+=(gdb)
+fi
+# the cluster build's venv (below)
+if [ "$cluster" = 1 ]; then
+  python3 -c "import ensurepip" >/dev/null 2>&1 || need+=(python3-venv)
 fi
 if [ ${#need[@]} -gt 0 ]; then
   # one line of what and why; apt's own output goes to a log, shown in full only on a failure
@@ -68,6 +76,16 @@ if [ "$tests" = 1 ]; then
   if ! python3 -c "import pythonfmu" >/dev/null 2>&1; then
     echo "deps: installing pythonfmu (pip install pythonfmu==0.7.0)"
     python3 -m pip install --quiet "pythonfmu==0.7.0" </dev/null
+  fi
+fi
+if [ "$cluster" = 1 ]; then
+  # the cluster build links against glibc 2.28 through zig (PyPI's ziglang) driven by
+  # cargo-zigbuild, both pinned, in a venv of their own (WMR_ZIG_VENV)
+  venv="${WMR_ZIG_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/wmr-hil/zig}"
+  if ! "$venv/bin/cargo-zigbuild" --version >/dev/null 2>&1 || ! "$venv/bin/python3" -m ziglang version >/dev/null 2>&1; then
+    echo "deps: installing the cluster build's cross linker (pip install cargo-zigbuild==0.24.0 ziglang==0.13.0 into $venv)"
+    python3 -m venv "$venv"
+    "$venv/bin/python3" -m pip install --quiet "cargo-zigbuild==0.24.0" "ziglang==0.13.0" </dev/null
   fi
 fi
 command -v cargo >/dev/null 2>&1 || { echo "deps: cargo not found: install the Rust toolchain (rustup)" >&2; exit 1; }

@@ -7,6 +7,8 @@ cd "$(dirname "$0")/.."
 scripts/deps.sh --tests
 # --lib: the FMU export cdylib (libfmu_export.so) beside the binaries, for `supervisor fmu export`
 cargo build --workspace --bins --examples --lib
+# the supervisor for cluster nodes (glibc 2.28): its own test and the Slurm test's nodes run it
+scripts/cluster-build.sh
 echo "test.sh: [${SECONDS} s] built; cargo test"
 # the tests' own runs stay out of the user's run index (runs/index.sqlite); the tests of the
 # index and the pages give each run an index of its own

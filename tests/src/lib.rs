@@ -33,6 +33,20 @@ pub fn bin_dir() -> PathBuf {
     dir
 }
 
+/// The folder of the cluster build's supervisor (scripts/cluster-build.sh, which
+/// scripts/test.sh runs before the tests): target/x86_64-unknown-linux-gnu/cluster beside
+/// target/<profile>.
+pub fn cluster_bin_dir() -> PathBuf {
+    let target = bin_dir().parent().expect("target/").to_path_buf();
+    let dir = target.join("x86_64-unknown-linux-gnu/cluster");
+    assert!(
+        dir.join("supervisor").exists(),
+        "the cluster build is missing in {}: run scripts/cluster-build.sh first (scripts/test.sh does)",
+        dir.display()
+    );
+    dir
+}
+
 /// The supervisor, run from the repository root, with no run index (a test that wants one sets
 /// WMR_RUN_INDEX on the command: the user's runs/index.sqlite never gets the tests' runs).
 pub fn supervisor() -> Command {

@@ -2,6 +2,7 @@
 //! munged, slurmctld, slurmd in a temporary folder), a sweep and a SIL suite submitted as array
 //! jobs with their dependent merges (scripts/slurm/submit.sh), and the merged results compared
 //! with the unsharded ones: the sweep's JSON byte for byte, the suite's table line for line.
+//! The nodes run the cluster build (scripts/cluster-build.sh), the unsharded runs the test build.
 //! Every daemon is stopped and its folder removed on every path (the guard's Drop).
 
 use std::path::{Path, PathBuf};
@@ -75,7 +76,9 @@ fn a_sweep_and_a_sil_suite_as_array_jobs_merge_to_the_unsharded_results() {
     let out = dir.join("shared");
     let submit_with = |args: &[&str], sil_only: bool| {
         let mut c = cluster.cmd(repo().join("scripts/slurm/submit.sh"));
-        c.env("WMR_BIN", bin_dir()).args(args);
+        // the nodes run the cluster build (glibc 2.28, scripts/cluster-build.sh); the
+        // unsharded results it is compared with come from the test build
+        c.env("WMR_BIN", cluster_bin_dir()).args(args);
         if sil_only {
             c.env("WMR_SUITE_SIL_ONLY", "1");
         }
