@@ -110,7 +110,8 @@ impl Default for RigConfig {
 }
 
 /// `[rig.rt]`: the real-time profile asked for. Plain data; each process maps it onto the
-/// contract's `rt::RtProfile`.
+/// contract's `rt::RtProfile` (`peer::rt_profile`, which names every field, so a field added on
+/// one side only does not compile); the defaults are the contract's, tested equal in `peer`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RtConfig {

@@ -218,6 +218,16 @@ mod tests {
         assert_eq!((p.plant_cpu, p.controller_cpu, p.dma_latency_zero, p.timer_slack_ns), (Some(1), Some(0), true, 7));
     }
 
+    /// The defaults are written twice (the scenario format's and the contract's; neither crate
+    /// depends on the other): a scenario without `[rig.rt]` asks for exactly the contract's
+    /// profile, so changing one side alone fails here.
+    #[test]
+    fn the_scenario_s_default_profile_is_the_contract_s() {
+        for enabled in [false, true] {
+            assert_eq!(rt_profile(&RtConfig::default(), enabled), RtProfile { enabled, ..RtProfile::default() });
+        }
+    }
+
     #[test]
     fn each_miss_policy_maps_to_its_namesake() {
         assert_eq!(miss_policy(MissPolicy::Warn), endpoint::MissPolicy::Warn);
