@@ -6,10 +6,20 @@
 //! yaw rate. The torque input is the pair of wheel torques [τ_L, τ_R] — what a real drive takes —
 //! converted here to τ_u = τ_L + τ_R, τ_r = τ_L − τ_R (SPEC §0).
 
-use crate::control::Measurement;
 pub use crate::disturbance::BodyInputs;
 use crate::params::{Derived, RobotParams};
 use nalgebra::{SVector, Vector2};
+
+/// What the controller sees at one sample (SPEC §10.5); `control` re-exports it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Measurement {
+    /// Position of T [m].
+    pub pos: Vector2<f64>,
+    /// Velocity of T including skid [m/s].
+    pub vel: Vector2<f64>,
+    /// Heading θ [rad].
+    pub theta: f64,
+}
 
 /// z = [X, Y, θ, u, r].
 pub type State5 = SVector<f64, 5>;

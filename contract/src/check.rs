@@ -7,6 +7,7 @@
 //! message as the example.
 
 use crate::payload::{phase, role, state_flags, torque_flags, Command, State, Status, Torque};
+use crate::telemetry::DriveSample;
 use crate::timing::FUTURE_SLACK_NS;
 
 macro_rules! violations {
@@ -106,7 +107,7 @@ pub enum Example {
     Torque(Torque),
     Status(Status),
     Command(Command),
-    Drive(crate::telemetry::DriveSample),
+    Drive(DriveSample),
 }
 
 /// How often one class was broken, first where and by what.
@@ -423,6 +424,52 @@ pub fn role_of_service(service: &str) -> u32 {
         crate::names::service::STATUS_PLANT => role::PLANT,
         crate::names::service::STATUS_CONTROLLER => role::CONTROLLER,
         _ => role::SUPERVISOR,
+    }
+}
+
+/// The supervisor's check of drive samples.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct DriveSampleChecker;
+
+impl DriveSampleChecker {
+    /// The rules a sample broke (empty: it may be used).
+    pub fn check(&self, d: &DriveSample, now_ns: u64) -> Broken {
+        use crate::telemetry::drive_limits::*;
+        use crate::telemetry::{fields, protocol, MAX_AXES};
+        let mut b = Broken::default();
+        if d.axis >= MAX_AXES || !matches!(d.protocol, protocol::ODRIVE_0_5_6 | protocol::ODRIVE_0_6) {
+            b.add(Violation::DriveSampleBadAxis);
+        }
+        if d.fields & !fields::KNOWN != 0 || d._pad != 0 {
+            b.add(Violation::DriveSampleUnknownFields);
+        }
+        if d.t_ns > now_ns + FUTURE_SLACK_NS {
+            b.add(Violation::DriveSampleTimestampFuture);
+        }
+        let has = |f: u32| d.fields & f != 0;
+        let mut values: [(f32, f32, f32); 7] = [(0.0, 0.0, 0.0); 7];
+        let mut n = 0;
+        let mut push = |present: bool, v: f32, lo: f32, hi: f32| {
+            if present {
+                values[n] = (v, lo, hi);
+                n += 1;
+            }
+        };
+        push(has(fields::COMMANDED), d.torque_commanded_nm, -TORQUE_NM, TORQUE_NM);
+        push(has(fields::TORQUES), d.torque_target_nm, -TORQUE_NM, TORQUE_NM);
+        push(has(fields::TORQUES), d.torque_estimate_nm, -TORQUE_NM, TORQUE_NM);
+        push(has(fields::BUS), d.bus_voltage_v, 0.0, BUS_VOLTAGE_V);
+        push(has(fields::BUS), d.bus_current_a, -BUS_CURRENT_A, BUS_CURRENT_A);
+        push(has(fields::TEMPERATURE), d.fet_temp_c, TEMP_MIN_C, TEMP_MAX_C);
+        push(has(fields::TEMPERATURE), d.motor_temp_c, TEMP_MIN_C, TEMP_MAX_C);
+        for &(v, lo, hi) in &values[..n] {
+            if !v.is_finite() {
+                b.add(Violation::DriveSampleNonFinite);
+            } else if v < lo || v > hi {
+                b.add(Violation::DriveSampleAbsurd);
+            }
+        }
+        b
     }
 }
 

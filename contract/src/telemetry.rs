@@ -3,13 +3,11 @@
 //! optional service `wmr/drive`, for the record and the report. Nothing in the control loop
 //! reads it; a plant that has no drives (plant-proc, the Python plant) never publishes it.
 //!
-//! A sample is untrusted like every other message: [`DriveSampleChecker`] bounds the axis index,
+//! A sample is untrusted like every other message: `check::DriveSampleChecker` bounds the axis index,
 //! the protocol and the flag bits and checks every present value is finite and physical, before
 //! the supervisor uses anything of it.
 
-use crate::check::{Broken, Violation};
 use crate::payload::{spoken_version, CONTRACT_VERSION};
-use crate::timing::FUTURE_SLACK_NS;
 use iceoryx2::prelude::ZeroCopySend;
 use std::mem::{offset_of, size_of};
 
@@ -107,54 +105,10 @@ pub mod drive_limits {
     pub const TEMP_MAX_C: f32 = 1e4;
 }
 
-/// The supervisor's check of drive samples.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct DriveSampleChecker;
-
-impl DriveSampleChecker {
-    /// The rules a sample broke (empty: it may be used).
-    pub fn check(&self, d: &DriveSample, now_ns: u64) -> Broken {
-        use drive_limits::*;
-        let mut b = Broken::default();
-        if d.axis >= MAX_AXES || !matches!(d.protocol, protocol::ODRIVE_0_5_6 | protocol::ODRIVE_0_6) {
-            b.add(Violation::DriveSampleBadAxis);
-        }
-        if d.fields & !fields::KNOWN != 0 || d._pad != 0 {
-            b.add(Violation::DriveSampleUnknownFields);
-        }
-        if d.t_ns > now_ns + FUTURE_SLACK_NS {
-            b.add(Violation::DriveSampleTimestampFuture);
-        }
-        let has = |f: u32| d.fields & f != 0;
-        let mut values: [(f32, f32, f32); 7] = [(0.0, 0.0, 0.0); 7];
-        let mut n = 0;
-        let mut push = |present: bool, v: f32, lo: f32, hi: f32| {
-            if present {
-                values[n] = (v, lo, hi);
-                n += 1;
-            }
-        };
-        push(has(fields::COMMANDED), d.torque_commanded_nm, -TORQUE_NM, TORQUE_NM);
-        push(has(fields::TORQUES), d.torque_target_nm, -TORQUE_NM, TORQUE_NM);
-        push(has(fields::TORQUES), d.torque_estimate_nm, -TORQUE_NM, TORQUE_NM);
-        push(has(fields::BUS), d.bus_voltage_v, 0.0, BUS_VOLTAGE_V);
-        push(has(fields::BUS), d.bus_current_a, -BUS_CURRENT_A, BUS_CURRENT_A);
-        push(has(fields::TEMPERATURE), d.fet_temp_c, TEMP_MIN_C, TEMP_MAX_C);
-        push(has(fields::TEMPERATURE), d.motor_temp_c, TEMP_MIN_C, TEMP_MAX_C);
-        for &(v, lo, hi) in &values[..n] {
-            if !v.is_finite() {
-                b.add(Violation::DriveSampleNonFinite);
-            } else if v < lo || v > hi {
-                b.add(Violation::DriveSampleAbsurd);
-            }
-        }
-        b
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::check::{DriveSampleChecker, Violation};
 
     fn good() -> DriveSample {
         DriveSample {

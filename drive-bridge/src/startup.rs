@@ -189,7 +189,10 @@ fn bring_up(
     check_versions(fw, buses, axes, bus_names, until, stop).map_err(with_timeout)?;
     // the watchdog before arming: a drive without one is never armed (unless allowed, loudly)
     let at = |i: usize, a: &Axis| where_(i, a, bus_names);
-    let watchdog_line = crate::watchdog::check(fw, watchdog, buses, axes, at, until, stop).map_err(with_timeout)?;
+    let watchdog_line = crate::watchdog::check(fw, watchdog, buses, axes, at, until, stop).map_err(|e| match e {
+        crate::watchdog::WatchdogError::Refused { axes } => StartupError::Refused { timeout_ms, axes },
+        crate::watchdog::WatchdogError::Interrupted => StartupError::Interrupted,
+    })?;
     for a in axes {
         let b = &mut buses[a.bus];
         b.send(cansimple::set_controller_mode(

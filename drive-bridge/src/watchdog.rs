@@ -24,6 +24,17 @@ use crate::stamped::split;
 use contract::rt::{now_ns, sleep_until_ns};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
+/// Why the check did not pass: start-up (which owns the timeout) turns it into its own error.
+#[derive(Debug, thiserror::Error)]
+pub enum WatchdogError {
+    /// One line per axis whose watchdog is not as the config states.
+    #[error("{}", .axes.join("; "))]
+    Refused { axes: Vec<String> },
+    /// SIGINT or SIGTERM while reading.
+    #[error("interrupted (SIGINT/SIGTERM)")]
+    Interrupted,
+}
+
 /// What start-up checks of the watchdog, from the config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Spec {
@@ -91,7 +102,7 @@ fn read_all(
     id: u16,
     until_ns: u64,
     stop: &AtomicBool,
-) -> Result<Vec<Option<u32>>, crate::startup::StartupError> {
+) -> Result<Vec<Option<u32>>, WatchdogError> {
     let asked = now_ns();
     let mut last = 0u64;
     loop {
@@ -109,7 +120,7 @@ fn read_all(
         }
         sleep_until_ns(now_ns() + 2_000_000);
         if stop.load(Relaxed) {
-            return Err(crate::startup::StartupError::Interrupted);
+            return Err(WatchdogError::Interrupted);
         }
     }
 }
@@ -124,7 +135,7 @@ pub fn check(
     where_: impl Fn(usize, &Axis) -> String,
     until_ns: u64,
     stop: &AtomicBool,
-) -> Result<String, crate::startup::StartupError> {
+) -> Result<String, WatchdogError> {
     let stated = spec.timeout_ms.map_or("not stated".to_string(), |ms| format!("{ms} ms"));
     let ids = match (fw, spec.ids) {
         (Firmware::V0_6, Some(ids)) => ids,
@@ -166,7 +177,7 @@ pub fn check(
             wrong.join("; ")
         ));
     }
-    Err(crate::startup::StartupError::Refused { timeout_ms: 0, axes: wrong })
+    Err(WatchdogError::Refused { axes: wrong })
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! The supervisor's tests check this table against what it writes: the MCAP messages' fields
 //! (`runfile::signals`), the events it emits, the keys of a real report.json.
 
+use crate::metrics::nearest;
 use crate::suite::{Criterion, Mode, Problem, Suite, Window};
 
 /// Whether a mode has a topic, and how surely.
@@ -320,31 +321,6 @@ pub fn anchor(s: &str) -> Result<Anchor, String> {
         };
     }
     event_ref(s).map(Anchor::Event)
-}
-
-/// `, did you mean `x`?` for the known name nearest to `name` (none when nothing is near).
-pub fn nearest<'a>(name: &str, known: impl Iterator<Item = &'a str>) -> String {
-    let best = known.map(|k| (edits(name, k), k)).min();
-    match best {
-        Some((d, k)) if d <= name.chars().count().max(3) / 2 + 1 => format!(", did you mean `{k}`?"),
-        _ => String::new(),
-    }
-}
-
-/// Levenshtein distance.
-fn edits(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let keep = row[j + 1];
-            row[j + 1] = (prev + usize::from(ca != *cb)).min(row[j] + 1).min(keep + 1);
-            prev = keep;
-        }
-    }
-    row[b.len()]
 }
 
 /// Every signal name any mode records (`/topic.field`).

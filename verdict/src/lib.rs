@@ -7,11 +7,13 @@
 pub mod catalogue;
 pub mod eval;
 pub mod junit;
+pub mod load;
 pub mod metrics;
 pub mod suite;
 
 pub use eval::{evaluate, overall, Event, Judgement, Lost, Recording, Signal, Verdict};
-pub use suite::{load, load_with, Bound, Case, Criterion, Direction, Expect, Mode, Problem, Suite, SuiteError};
+pub use load::{load, load_with};
+pub use suite::{Bound, Case, Criterion, Direction, Expect, Mode, Problem, Suite, SuiteError};
 
 #[cfg(test)]
 mod tests;

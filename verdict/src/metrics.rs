@@ -4,7 +4,6 @@
 //! array index, `*` one key, `**` any rest, and `a|b` either of two keys. The supervisor's
 //! tests check every numeric leaf of a real SIL and rig report against this list.
 
-use crate::catalogue::nearest;
 use crate::suite::Mode;
 
 /// Who measures a value.
@@ -129,4 +128,29 @@ pub fn cannot(mode: Mode, path: &str) -> Option<String> {
         }
         _ => None,
     }
+}
+
+/// `, did you mean `x`?` for the known name nearest to `name` (none when nothing is near).
+pub fn nearest<'a>(name: &str, known: impl Iterator<Item = &'a str>) -> String {
+    let best = known.map(|k| (edits(name, k), k)).min();
+    match best {
+        Some((d, k)) if d <= name.chars().count().max(3) / 2 + 1 => format!(", did you mean `{k}`?"),
+        _ => String::new(),
+    }
+}
+
+/// Levenshtein distance.
+fn edits(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let keep = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != *cb)).min(row[j] + 1).min(keep + 1);
+            prev = keep;
+        }
+    }
+    row[b.len()]
 }

@@ -23,16 +23,9 @@ pub use ft_nftsmc::{FtNftsmc, FtNftsmcGains};
 pub use nftsmc::{Nftsmc, NftsmcGains};
 pub use smc::{Smc, SmcGains};
 
-/// What the controller sees at one sample (SPEC §10.5).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Measurement {
-    /// Position of T [m].
-    pub pos: Vector2<f64>,
-    /// Velocity of T including skid [m/s].
-    pub vel: Vector2<f64>,
-    /// Heading θ [rad].
-    pub theta: f64,
-}
+/// What the controller sees at one sample (SPEC §10.5): the plant's output, defined beside the
+/// plant that measures it (the controllers sit above the plant, never beside it).
+pub use crate::plant::Measurement;
 
 /// Event bits a controller raises on a step. They are counted by the caller, never ignored.
 pub mod flags {

@@ -380,7 +380,8 @@ fn the_get_error_request_is_not_discarded_with_the_stale_torques() {
 /// physical: a NaN estimate never reaches the supervisor.
 #[test]
 fn a_sample_carries_what_the_drive_measured_and_leaves_out_what_is_not_physical() {
-    use contract::telemetry::{fields, DriveSampleChecker};
+    use contract::check::DriveSampleChecker;
+    use contract::telemetry::fields;
     let (mut d, _rx) = drive();
     healthy(&d, &[(0.0, 0.0), (0.0, 0.0)]);
     d.write(0, 0.0, [0.4, 0.0]);

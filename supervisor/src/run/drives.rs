@@ -7,8 +7,9 @@
 //! per axis two histograms of the torque errors (HdrHistogram, 3 significant digits over
 //! 1 µN·m – 10 kN·m: a few tens of KB each), not the samples themselves.
 
+use contract::check::DriveSampleChecker;
 use contract::check::{Example, ViolationLog};
-use contract::telemetry::{fields, protocol, DriveSample, DriveSampleChecker, MAX_AXES};
+use contract::telemetry::{fields, protocol, DriveSample, MAX_AXES};
 use hdrhistogram::Histogram;
 use odrive_cansimple::{axis_state, names, Firmware};
 use serde::Serialize;

@@ -1,12 +1,10 @@
 //! The suite file (docs/testing.md): cases, each a stimulus (scenario, controller, overrides,
-//! injections, modes) and its acceptance criteria. Parsed strictly ([`parse`]): an unknown key, a
+//! injections, modes) and its acceptance criteria: the types. Parsed strictly
+//! ([`crate::load`], which sits above this module and the catalogue): an unknown key, a
 //! value out of range, a key that does not apply to a criterion's kind, or a name the rig does
 //! not record (the [`crate::catalogue`]) is a [`Problem`] naming the file, the key and the range;
 //! every problem of a file is reported at once, each once, before anything runs.
 
-mod parse;
-
-pub use parse::{load, load_with, parse, CONTROLLERS};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;

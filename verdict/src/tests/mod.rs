@@ -8,6 +8,7 @@ mod evidence;
 mod loading;
 
 use crate::eval::*;
+use crate::load::parse;
 use crate::suite::*;
 use std::collections::BTreeSet;
 use std::path::Path;

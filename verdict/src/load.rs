@@ -2,8 +2,8 @@
 //! rule of docs/testing.md checked, each mistake a [`Problem`], all of them collected before
 //! the file is refused; then the names against the [`catalogue`] of what the rig records.
 
-use super::{Bound, Case, Criterion, Expect, Mode, Problem, Suite, SuiteError, Temporal, Window};
 use crate::catalogue;
+use crate::suite::{slug, Bound, Case, Criterion, Expect, Mode, Problem, Suite, SuiteError, Temporal, Window};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -184,9 +184,8 @@ fn lenient(text: &str, path: &Path) -> Result<(Suite, Vec<Problem>), SuiteError>
         let key = format!("case[{i}].name");
         if case.name.trim().is_empty() || cases.iter().any(|x| x.name == case.name) {
             bad.push(Problem::new(key, format!("{:?}", case.name), "a name no other case of the suite has"));
-        } else if let Some(other) = cases.iter().find(|x| super::slug(&x.name) == super::slug(&case.name)) {
-            let range =
-                format!("a name whose folder (`{}`) is not that of case {:?}", super::slug(&case.name), other.name);
+        } else if let Some(other) = cases.iter().find(|x| slug(&x.name) == slug(&case.name)) {
+            let range = format!("a name whose folder (`{}`) is not that of case {:?}", slug(&case.name), other.name);
             bad.push(Problem::new(key, format!("{:?}", case.name), range));
         }
         cases.push(case);
