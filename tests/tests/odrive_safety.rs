@@ -176,6 +176,40 @@ fn ctrl_c_mid_run_brakes_to_rest_before_idle() {
     }
 }
 
+/// Every axis's encoder jitters by one count at standstill (drive-sim `jitter`, ≈ 0.006 m/s at
+/// the ground, above `at_rest_mps`): Ctrl-C mid-run still ends at rest, found over the debounce
+/// window, well inside the braking's bound, never at the bound with the robot "still moving".
+#[test]
+fn a_stop_with_standstill_jitter_ends_at_rest_within_its_bound() {
+    let _serial = one_at_a_time();
+    let fw = "0.6";
+    let id = run_id("odj");
+    let dir = temp_dir("odj");
+    let cfg = bridge_config(&dir, fw);
+    let jitter = ["axis=0 jitter", "axis=1 jitter", "axis=2 jitter", "axis=3 jitter"];
+    let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &jitter, &["--mark-at", "1"]);
+    let br = bridge(&id, &cfg);
+    let (mut sup, err) = started_attached_run_with(&id, &dir, &["--rt", "--escalate-after", "1000000"]);
+    let moving = sim.wait_for("drive-sim: mark", 1);
+    moving_at_mark(&moving[0]);
+    sigint(&sup);
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    let sup_err = rest_of(err);
+    let code = sup.wait_bounded().unwrap().code();
+    let out = br.wait_with_output_bounded().unwrap();
+    let br_err = String::from_utf8_lossy(&out.stderr);
+    let log = sim.log.clone() + &sim.stop();
+    idle_at_rest(fw, &log, &idle);
+    assert_eq!(code, Some(130), "{sup_err}");
+    let line = br_err.lines().find(|l| l.contains(": stop at tick")).unwrap_or_else(|| panic!("{br_err}"));
+    assert!(line.ends_with("at rest at zero torque"), "{line}");
+    let braked_s: f64 = line.split("braked ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
+    let bound_s = contract::timing::STOP_BRAKE_MAX_NS as f64 * 1e-9;
+    assert!(braked_s < bound_s, "braked {braked_s} s: the bound ({bound_s} s) ended it, not rest: {line}");
+    assert_eq!(out.status.code(), Some(0), "{br_err}");
+    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+}
+
 /// `--duration 2`, shorter than the scenario: the run ends at tick N with the robot moving at
 /// about 0.5 m/s. FINAL at N (the record is the scenario's), then the bridge brakes to rest
 /// and only then sets the axes IDLE.

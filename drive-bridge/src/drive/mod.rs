@@ -569,9 +569,12 @@ impl Drive for OdriveDrive {
         let now = self.told_ns.take().unwrap_or_else(now_ns);
         self.tick_ns = now;
         // the run's staleness is judged from its first tick: gaps and backlogs while READY
-        // steer nothing
-        for a in &self.axes {
+        // steer nothing, and how long the estimates have stood still counts from the first
+        // tick's look (the last look was before READY: a standstill estimate whose jitter
+        // happened to show the same count then and at tick 0 read as frozen for the whole wait)
+        for a in &mut self.axes {
             a.shared.take_encoder_gap_ns();
+            a.enc_changed_ns = 0;
         }
         for b in &self.buses {
             b.counters.pending_max_bytes.swap(0, Relaxed);

@@ -426,6 +426,37 @@ mod stale_feedback {
         d.check(at_ms * MS)
     }
 
+    /// A standstill estimate that jitters between two counts can show the same one at the last
+    /// look before READY and again at tick 0: how long it stood still counts from tick 0, not
+    /// from before the wait (found with drive-sim's `jitter`: a frozen fault at t = 0.001 s,
+    /// "for 98 ms", the length of READY).
+    #[test]
+    fn a_count_seen_before_ready_and_again_at_tick_0_is_not_frozen() {
+        let (mut d, _rx) = drive();
+        // one count (1/8192 rev) per ms: the jitter's speed estimate, above at_rest_mps
+        let (count, v) = (1.0 / 8192.0, 1000.0 / 8192.0);
+        tick(&mut d, (0.0, v), 1000);
+        // READY: the estimates keep coming, jittering, with a beat every 50 ms
+        for ms in 1001..=1100u64 {
+            let (pos, vel) = if ms % 2 == 1 { (count, -v) } else { (0.0, v) };
+            arrive(&d, 0, pos, vel, ms);
+            arrive(&d, 1, ms as f32 * 1e-3, 1.0, ms);
+            if ms % 50 == 0 {
+                d.tick_time(ms * MS);
+                d.keep_alive();
+            }
+        }
+        assert_eq!(tick(&mut d, (0.0, v), 1101), None, "the same count after READY is no frozen estimate");
+        // still judged from tick 0 on: the same bits for longer than the bound are
+        for ms in 1102..1125 {
+            if let Some(f) = tick(&mut d, (0.0, v), ms) {
+                assert_eq!(f.code, fault_code(0, fault_kind::FEEDBACK_STALE, stale::FROZEN), "{ms}");
+                return;
+            }
+        }
+        panic!("frozen from tick 0 for 24 ms was not found");
+    }
+
     #[test]
     fn values_that_stand_still_while_they_say_the_wheel_moves_are_stale() {
         let (mut d, _rx) = drive();
