@@ -101,8 +101,8 @@ fn payload<T: Copy + Default>(data: &[u8]) -> T {
 /// The contract's checks, on messages made of the bytes: a stream of states, torques, statuses
 /// and drive samples through the checkers the supervisor runs.
 pub fn contract_checks(data: &[u8]) {
-    use contract::check::{RunShape, StateChecker, StatusChecker, TorqueChecker};
     use contract::check::DriveSampleChecker;
+    use contract::check::{RunShape, StateChecker, StatusChecker, TorqueChecker};
     use contract::telemetry::DriveSample;
     use contract::{State, Status, Torque};
     let shape = RunShape { ticks: 1000, h_ns: 1_000_000, t0_ns: Some(1_000_000_000), max_torque_nm: 10.0 };

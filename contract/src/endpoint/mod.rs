@@ -428,20 +428,16 @@ impl<D: Drive, C: Clock, T: PlantTransport> PlantEndpoint<D, C, T> {
 
     #[inline]
     fn fill_state(&mut self, k: u64, t_nominal: u64, t_wake: u64, t_s: f64) {
-        let f = self.feedback;
+        // taken apart with no `..`: a field added to the feedback does not compile until the
+        // state says where it goes
+        let Feedback { x_m, y_m, xdot_mps, ydot_mps, theta_rad, u_mps, r_radps, disturbance } = self.feedback;
         let s = &mut self.state;
         s.seq = k;
         s.t_nominal_ns = t_nominal;
         s.t_wake_ns = t_wake;
         s.t_s = t_s;
-        s.x_m = f.x_m;
-        s.y_m = f.y_m;
-        s.xdot_mps = f.xdot_mps;
-        s.ydot_mps = f.ydot_mps;
-        s.theta_rad = f.theta_rad;
-        s.u_mps = f.u_mps;
-        s.r_radps = f.r_radps;
-        s.disturbance = f.disturbance;
+        (s.x_m, s.y_m, s.xdot_mps, s.ydot_mps, s.theta_rad) = (x_m, y_m, xdot_mps, ydot_mps, theta_rad);
+        (s.u_mps, s.r_radps, s.disturbance) = (u_mps, r_radps, disturbance);
         s.flags = self.next_flags;
         self.next_flags = 0;
         if self.safe_stop.is_some() {

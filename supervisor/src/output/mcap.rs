@@ -438,36 +438,13 @@ impl Writer {
             }
             Rec::Torque(t, seen) => {
                 let at = self.wall(t.t_send_ns);
-                let m = TorqueMsg {
-                    seq: t.seq,
-                    tau_l_nm: t.tau_l_nm,
-                    tau_r_nm: t.tau_r_nm,
-                    t_receive_ns: t.t_receive_ns,
-                    t_send_ns: t.t_send_ns,
-                    sigma_x: t.sigma[0],
-                    sigma_y: t.sigma[1],
-                    flags: t.flags,
-                    controller_id: t.controller_id,
-                    received_ns: seen,
-                };
+                let m = TorqueMsg::of(&t, seen);
                 self.torque.log_with_time(&m, at);
                 self.counts[1] += 1;
                 self.join.push_torque(t);
             }
             Rec::Status { plant, status: s, seen_ns } => {
-                let m = StatusMsg {
-                    role: s.role,
-                    phase: s.phase,
-                    pid: s.pid,
-                    contract_version: s.contract_version,
-                    beat: s.beat,
-                    t_ns: s.t_ns,
-                    last_seq: s.last_seq,
-                    loop_allocations: s.loop_allocations,
-                    loop_allocations_ipc: s.loop_allocations_ipc,
-                    rt_flags: s.rt_flags,
-                    detail: s.detail,
-                };
+                let m = StatusMsg::of(&s);
                 let at = self.wall(seen_ns);
                 if plant {
                     self.status_plant.log_with_time(&m, at);
@@ -496,37 +473,7 @@ impl Writer {
 
     fn state_msg(&mut self, s: &State, seen: u64) {
         let at = self.wall(s.t_publish_ns);
-        let d = s.disturbance;
-        let m = StateMsg {
-            seq: s.seq,
-            t_nominal_ns: s.t_nominal_ns,
-            t_wake_ns: s.t_wake_ns,
-            t_publish_ns: s.t_publish_ns,
-            t_s: s.t_s,
-            x_m: s.x_m,
-            y_m: s.y_m,
-            xdot_mps: s.xdot_mps,
-            ydot_mps: s.ydot_mps,
-            theta_rad: s.theta_rad,
-            u_mps: s.u_mps,
-            r_radps: s.r_radps,
-            skid_vs_mps: d[0],
-            skid_dvs_mps2: d[1],
-            slip_dul_mps2: d[2],
-            slip_dur_mps2: d[3],
-            px_n: d[4],
-            py_n: d[5],
-            md_nm: d[6],
-            prev_applied_left_nm: s.prev_applied_wheel_nm[0],
-            prev_applied_right_nm: s.prev_applied_wheel_nm[1],
-            prev_step_ns: s.prev_step_ns,
-            flags: s.flags,
-            misses_total: s.misses_total,
-            rejected_total: s.rejected_total,
-            late_total: s.late_total,
-            saturated_total: s.saturated_total,
-            received_ns: seen,
-        };
+        let m = StateMsg::of(s, seen);
         self.state.log_with_time(&m, at);
         self.counts[0] += 1;
         let r = self.traj.eval(s.t_s);

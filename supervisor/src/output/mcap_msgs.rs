@@ -1,5 +1,10 @@
 //! The messages of `run.mcap`'s own channels (protobuf schemas derived by the `foxglove` SDK
-//! from these structs): the contract's fields with their names and units.
+//! from these structs): the contract's fields with their names and units. Each message is made
+//! from its payload by an `of` that takes the payload apart field by field, with no `..`: a
+//! field added to a payload does not compile here until the record says what becomes of it.
+
+use contract::payload::{State, Status, Torque};
+use contract::telemetry::DriveSample;
 
 /// The run's own messages, with the contract's field names and units.
 #[derive(foxglove::Encode)]
@@ -121,24 +126,161 @@ pub struct DriveMsg {
 }
 
 impl DriveMsg {
-    pub fn of(d: &contract::telemetry::DriveSample, received_ns: u64) -> DriveMsg {
+    pub fn of(d: &DriveSample, received_ns: u64) -> DriveMsg {
+        let DriveSample {
+            seq,
+            t_ns,
+            axis,
+            protocol,
+            fields,
+            _pad: _,
+            torque_commanded_nm,
+            torque_target_nm,
+            torque_estimate_nm,
+            bus_voltage_v,
+            bus_current_a,
+            fet_temp_c,
+            motor_temp_c,
+            active_errors,
+            disarm_reason,
+            axis_state,
+        } = *d;
         DriveMsg {
-            seq: d.seq,
-            t_ns: d.t_ns,
-            axis: d.axis,
-            protocol: d.protocol,
-            fields: d.fields,
-            torque_commanded_nm: d.torque_commanded_nm,
-            torque_target_nm: d.torque_target_nm,
-            torque_estimate_nm: d.torque_estimate_nm,
-            bus_voltage_v: d.bus_voltage_v,
-            bus_current_a: d.bus_current_a,
-            fet_temp_c: d.fet_temp_c,
-            motor_temp_c: d.motor_temp_c,
-            active_errors: d.active_errors,
-            disarm_reason: d.disarm_reason,
-            axis_state: d.axis_state,
+            seq,
+            t_ns,
+            axis,
+            protocol,
+            fields,
+            torque_commanded_nm,
+            torque_target_nm,
+            torque_estimate_nm,
+            bus_voltage_v,
+            bus_current_a,
+            fet_temp_c,
+            motor_temp_c,
+            active_errors,
+            disarm_reason,
+            axis_state,
             received_ns,
+        }
+    }
+}
+
+impl StateMsg {
+    pub fn of(s: &State, received_ns: u64) -> StateMsg {
+        let State {
+            seq,
+            t_nominal_ns,
+            t_wake_ns,
+            t_publish_ns,
+            t_s,
+            x_m,
+            y_m,
+            xdot_mps,
+            ydot_mps,
+            theta_rad,
+            u_mps,
+            r_radps,
+            disturbance: d,
+            prev_applied_wheel_nm: [prev_applied_left_nm, prev_applied_right_nm],
+            prev_step_ns,
+            flags,
+            _pad: _,
+            misses_total,
+            rejected_total,
+            late_total,
+            saturated_total,
+        } = *s;
+        StateMsg {
+            seq,
+            t_nominal_ns,
+            t_wake_ns,
+            t_publish_ns,
+            t_s,
+            x_m,
+            y_m,
+            xdot_mps,
+            ydot_mps,
+            theta_rad,
+            u_mps,
+            r_radps,
+            skid_vs_mps: d[0],
+            skid_dvs_mps2: d[1],
+            slip_dul_mps2: d[2],
+            slip_dur_mps2: d[3],
+            px_n: d[4],
+            py_n: d[5],
+            md_nm: d[6],
+            prev_applied_left_nm,
+            prev_applied_right_nm,
+            prev_step_ns,
+            flags,
+            misses_total,
+            rejected_total,
+            late_total,
+            saturated_total,
+            received_ns,
+        }
+    }
+}
+
+impl TorqueMsg {
+    pub fn of(t: &Torque, received_ns: u64) -> TorqueMsg {
+        let Torque {
+            seq,
+            tau_l_nm,
+            tau_r_nm,
+            t_receive_ns,
+            t_send_ns,
+            sigma: [sigma_x, sigma_y],
+            flags,
+            controller_id,
+        } = *t;
+        TorqueMsg {
+            seq,
+            tau_l_nm,
+            tau_r_nm,
+            t_receive_ns,
+            t_send_ns,
+            sigma_x,
+            sigma_y,
+            flags,
+            controller_id,
+            received_ns,
+        }
+    }
+}
+
+impl StatusMsg {
+    pub fn of(s: &Status) -> StatusMsg {
+        let Status {
+            role,
+            phase,
+            pid,
+            contract_version,
+            beat,
+            t_ns,
+            last_seq,
+            loop_allocations,
+            loop_allocations_ipc,
+            rt_flags,
+            detail,
+            // what a peer runs is compared before START and kept in report.json's `settings`;
+            // it does not change during a run, so the per-beat record leaves it out
+            settings: _,
+        } = *s;
+        StatusMsg {
+            role,
+            phase,
+            pid,
+            contract_version,
+            beat,
+            t_ns,
+            last_seq,
+            loop_allocations,
+            loop_allocations_ipc,
+            rt_flags,
+            detail,
         }
     }
 }
