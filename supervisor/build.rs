@@ -13,8 +13,12 @@ fn main() {
         }
     }
     println!("cargo:rerun-if-changed=src");
+    // GIT_OPTIONAL_LOCKS=0: `--dirty` must not refresh (rewrite) .git/index, which this script
+    // watches: it did, so every build of this crate made the next one run it again and rebuild
+    // the crate (2–3 min a release build) with nothing changed
     let described = Command::new("git")
         .args(["describe", "--always", "--dirty", "--tags"])
+        .env("GIT_OPTIONAL_LOCKS", "0")
         .current_dir(&root)
         .output()
         .ok()
