@@ -1,8 +1,18 @@
-//! Names the build for the run index: `git describe --always --dirty --tags` of the tree the
-//! supervisor is compiled from, as WMR_GIT_DESCRIBE ("" outside a git checkout: the crate's
-//! version is used instead). Rerun when HEAD, the index or the supervisor's sources change, so
-//! "-dirty" is as of the last build of this crate (WMR_BUILD at run time overrides it all).
+//! Names the build for the run index: `git describe --always --tags` of the tree the
+//! supervisor is compiled from, with `-dirty` when the work tree differs from HEAD, as
+//! WMR_GIT_DESCRIBE ("" outside a git checkout: the crate's version is used instead). Rerun
+//! when HEAD, the index or the supervisor's sources change, so "-dirty" is as of the last build
+//! of this crate (WMR_BUILD at run time overrides it all).
+//!
+//! Nothing here may write `.git/index`, which this script watches: `git describe --dirty`
+//! refreshes it, so every build of this crate made the next one run the script again and
+//! rebuild the crate with nothing changed (2–3 min a release build). `describe` without
+//! `--dirty` and `diff-index` (which compares without refreshing) only read it.
 use std::process::Command;
+
+fn git(root: &std::path::Path, args: &[&str]) -> Option<std::process::Output> {
+    Command::new("git").args(args).env("GIT_OPTIONAL_LOCKS", "0").current_dir(root).output().ok()
+}
 
 fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -13,17 +23,12 @@ fn main() {
         }
     }
     println!("cargo:rerun-if-changed=src");
-    // GIT_OPTIONAL_LOCKS=0: `--dirty` must not refresh (rewrite) .git/index, which this script
-    // watches: it did, so every build of this crate made the next one run it again and rebuild
-    // the crate (2–3 min a release build) with nothing changed
-    let described = Command::new("git")
-        .args(["describe", "--always", "--dirty", "--tags"])
-        .env("GIT_OPTIONAL_LOCKS", "0")
-        .current_dir(&root)
-        .output()
-        .ok()
+    let described = git(&root, &["describe", "--always", "--tags"])
         .filter(|o| o.status.success())
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_default();
-    println!("cargo:rustc-env=WMR_GIT_DESCRIBE={described}");
+    // exit 1: the tracked files differ from HEAD (a file only touched counts too: no refresh)
+    let dirty = git(&root, &["diff-index", "--quiet", "HEAD", "--"]).is_some_and(|o| o.status.code() == Some(1));
+    let name = if dirty && !described.is_empty() { format!("{described}-dirty") } else { described };
+    println!("cargo:rustc-env=WMR_GIT_DESCRIBE={name}");
 }
