@@ -141,6 +141,49 @@ fn an_adapter_that_refuses_every_frame_is_a_fault_of_its_bus() {
     }
 }
 
+/// What a Ctrl-C of the supervisor mid-run (the robot moving, drive-sim's mark at 1 s) left.
+struct CtrlC {
+    /// The supervisor's exit code, its report (stdout) and its stderr.
+    code: Option<i32>,
+    report: String,
+    sup_err: String,
+    /// The bridge's exit code and stderr.
+    bridge_code: Option<i32>,
+    bridge_err: String,
+    run_id: String,
+}
+
+/// A run through drive-sim (with `faults`) and the bridge on `fw`, Ctrl-C'd once the robot
+/// moves; every axis's IDLE checked at rest on drive-sim's truth (`idle_at_rest`).
+fn ctrl_c_mid_run(fw: &str, tag: &str, faults: &[&str]) -> CtrlC {
+    let id = run_id(tag);
+    let dir = temp_dir(tag);
+    let cfg = bridge_config(&dir, fw);
+    let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), faults, &["--mark-at", "1"]);
+    let br = bridge(&id, &cfg);
+    let (mut sup, err) = started_attached_run_with(&id, &dir, &["--rt", "--escalate-after", "1000000"]);
+    let moving = sim.wait_for("drive-sim: mark", 1);
+    moving_at_mark(&moving[0]);
+    sigint(&sup);
+    let idle = sim.wait_for("IDLE (asked by the host)", 4);
+    let sup_err = rest_of(err);
+    let mut report = String::new();
+    std::io::Read::read_to_string(sup.stdout.as_mut().unwrap(), &mut report).unwrap();
+    let code = sup.wait_bounded().unwrap().code();
+    let out = br.wait_with_output_bounded().unwrap();
+    let log = sim.log.clone() + &sim.stop();
+    let t_idle_s = idle_at_rest(fw, &log, &idle);
+    eprintln!("{fw}: Ctrl-C after `{}`, every axis IDLE at t = {t_idle_s:.3} s; {idle:?}", moving[0]);
+    CtrlC {
+        code,
+        report,
+        sup_err,
+        bridge_code: out.status.code(),
+        bridge_err: String::from_utf8_lossy(&out.stderr).to_string(),
+        run_id: id,
+    }
+}
+
 /// Every stop brakes (IEC 60204-1 stop category 1): Ctrl-C of the supervisor while the robot
 /// moves at 0.3 m/s. The bridge brakes to rest, FINAL|STOPPED follows, and only then are the
 /// axes set IDLE: the truth drive-sim prints beside each IDLE is at rest.
@@ -148,31 +191,14 @@ fn an_adapter_that_refuses_every_frame_is_a_fault_of_its_bus() {
 fn ctrl_c_mid_run_brakes_to_rest_before_idle() {
     let _serial = one_at_a_time();
     for fw in FIRMWARES {
-        let id = run_id("odc");
-        let dir = temp_dir("odc");
-        let cfg = bridge_config(&dir, fw);
-        let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &[], &["--mark-at", "1"]);
-        let br = bridge(&id, &cfg);
-        let (mut sup, err) = started_attached_run_with(&id, &dir, &["--rt", "--escalate-after", "1000000"]);
-        let moving = sim.wait_for("drive-sim: mark", 1);
-        moving_at_mark(&moving[0]);
-        sigint(&sup);
-        let idle = sim.wait_for("IDLE (asked by the host)", 4);
-        let sup_err = rest_of(err);
-        let mut stdout = String::new();
-        std::io::Read::read_to_string(sup.stdout.as_mut().unwrap(), &mut stdout).unwrap();
-        let code = sup.wait_bounded().unwrap().code();
-        let out = br.wait_with_output_bounded().unwrap();
-        let br_err = String::from_utf8_lossy(&out.stderr);
-        let log = sim.log.clone() + &sim.stop();
-        let t_idle = idle_at_rest(fw, &log, &idle);
-        eprintln!("{fw}: Ctrl-C after `{}`, every axis IDLE at t = {t_idle:.3} s; {idle:?}", moving[0]);
-        assert_eq!(code, Some(130), "{sup_err}");
-        let rep: serde_json::Value = serde_json::from_str(&stdout).expect("report");
+        let r = ctrl_c_mid_run(fw, "odc", &[]);
+        assert_eq!(r.code, Some(130), "{}", r.sup_err);
+        let rep: serde_json::Value = serde_json::from_str(&r.report).expect("report");
         assert_eq!(rep["run_end"]["ending"], "final", "FINAL after the braking: {rep:#}");
+        let br_err = &r.bridge_err;
         assert!(br_err.contains("braked") && br_err.contains("at rest at zero torque"), "{fw}: {br_err}");
-        assert_eq!(out.status.code(), Some(0), "{fw}: {br_err}");
-        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+        assert_eq!(r.bridge_code, Some(0), "{fw}: {br_err}");
+        assert!(residue(&r.run_id).is_empty(), "{:?}", residue(&r.run_id));
     }
 }
 
@@ -182,32 +208,17 @@ fn ctrl_c_mid_run_brakes_to_rest_before_idle() {
 #[test]
 fn a_stop_with_standstill_jitter_ends_at_rest_within_its_bound() {
     let _serial = one_at_a_time();
-    let fw = "0.6";
-    let id = run_id("odj");
-    let dir = temp_dir("odj");
-    let cfg = bridge_config(&dir, fw);
     let jitter = ["axis=0 jitter", "axis=1 jitter", "axis=2 jitter", "axis=3 jitter"];
-    let mut sim = Sim::start_with(&cfg, &dir.join("truth.csv"), &jitter, &["--mark-at", "1"]);
-    let br = bridge(&id, &cfg);
-    let (mut sup, err) = started_attached_run_with(&id, &dir, &["--rt", "--escalate-after", "1000000"]);
-    let moving = sim.wait_for("drive-sim: mark", 1);
-    moving_at_mark(&moving[0]);
-    sigint(&sup);
-    let idle = sim.wait_for("IDLE (asked by the host)", 4);
-    let sup_err = rest_of(err);
-    let code = sup.wait_bounded().unwrap().code();
-    let out = br.wait_with_output_bounded().unwrap();
-    let br_err = String::from_utf8_lossy(&out.stderr);
-    let log = sim.log.clone() + &sim.stop();
-    idle_at_rest(fw, &log, &idle);
-    assert_eq!(code, Some(130), "{sup_err}");
+    let r = ctrl_c_mid_run("0.6", "odj", &jitter);
+    assert_eq!(r.code, Some(130), "{}", r.sup_err);
+    let br_err = &r.bridge_err;
     let line = br_err.lines().find(|l| l.contains(": stop at tick")).unwrap_or_else(|| panic!("{br_err}"));
     assert!(line.ends_with("at rest at zero torque"), "{line}");
     let braked_s: f64 = line.split("braked ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
     let bound_s = contract::timing::STOP_BRAKE_MAX_NS as f64 * 1e-9;
     assert!(braked_s < bound_s, "braked {braked_s} s: the bound ({bound_s} s) ended it, not rest: {line}");
-    assert_eq!(out.status.code(), Some(0), "{br_err}");
-    assert!(residue(&id).is_empty(), "{:?}", residue(&id));
+    assert_eq!(r.bridge_code, Some(0), "{br_err}");
+    assert!(residue(&r.run_id).is_empty(), "{:?}", residue(&r.run_id));
 }
 
 /// `--duration 2`, shorter than the scenario: the run ends at tick N with the robot moving at
