@@ -46,7 +46,8 @@ fn ctrl_c_during_start_up_sets_every_armed_axis_idle() {
         let dir = temp_dir("odi");
         let cfg = config_with(&dir, fw, &[("startup_timeout_ms", "60000")]);
         let mut sim = Sim::start(&cfg, &dir.join("truth.csv"), &["axis=1 refuse"]);
-        let br = bridge(&run_id("odi"), &cfg);
+        let id = run_id("odi");
+        let br = bridge(&id, &cfg);
         sim.wait_for("armed by the host", 3);
         sigint(&br);
         let idle = sim.wait_for("IDLE (asked by the host)", 3);
@@ -59,6 +60,9 @@ fn ctrl_c_during_start_up_sets_every_armed_axis_idle() {
             assert!(idle.iter().any(|l| l.contains(&format!("node {n} IDLE"))), "{fw}: {idle:?}");
         }
         assert!(!log.contains("watchdog expired"), "{fw}: {log}");
+        // a peer alone leaves the run's global management file, which a supervisor removes
+        let _ = contract_clean(&id);
+        assert!(residue(&id).is_empty(), "{:?}", residue(&id));
     }
 }
 
